@@ -1,0 +1,40 @@
+# Build / test entry points.  Everything runs from the project venv (.venv).
+
+SHELL := /bin/bash
+PYTHON_BOOTSTRAP := $(shell command -v python3.11 >/dev/null 2>&1 && echo python3.11 || echo python3)
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+DIST := dist
+
+# Blender's own extension CLI (what `blender --command extension ...` runs), from the bpy wheel.
+BLENDER_EXT = $(shell $(PY) -c "import importlib.util, pathlib; print(pathlib.Path(importlib.util.find_spec('bpy').origin).parent / '5.0/scripts/addons_core/bl_pkg/cli/blender_ext.py')")
+
+.PHONY: venv test demo zip validate clean distclean
+
+venv: $(STAMP)
+
+$(STAMP): requirements-dev.txt
+	$(PYTHON_BOOTSTRAP) -m venv $(VENV)
+	$(PY) -m pip install -r requirements-dev.txt
+	touch $@
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+demo: $(STAMP)
+	$(PY) scripts/plan_cameras.py --out results/demo/plan.json --save-blend results/demo/plan.blend
+
+validate: $(STAMP)
+	$(PY) $(BLENDER_EXT) validate .
+
+zip: $(STAMP)
+	mkdir -p $(DIST)
+	$(PY) $(BLENDER_EXT) build --source-dir . --output-dir $(DIST)
+
+clean:
+	rm -rf $(DIST) results .pytest_cache
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -exec rm -rf {} +
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,311 @@
+"""Optimisers of camera networks, steppable one generation at a time (DESIGN 3).
+
+- ``ParisianEngine``: a population of N-camera subnetworks, J = M / N of them aggregated;
+- ``CanonicalGA``: each individual is a whole network of M cameras, fitness f_global;
+- ``RingHeuristic``: one or two evenly spaced rings, the best over a grid of elevations;
+- ``RandomSearch``: uniform random networks on the allowed band, with the GA's evaluation budget.
+
+All of them look the criterion up in a ``NetworkEvaluator`` at the nearest grid direction of each
+camera and keep continuous angles as genes. ``step()`` runs one generation and returns False once
+the run is finished; ``result()`` is the best network so far, so a cancelled run still has one.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import operators as ops
+from .camera import sphere_positions
+from .fitness import NetworkEvaluator
+from .visibility import DirectionGrid
+
+
+@dataclass
+class EngineSettings:
+    """Optimiser settings; the defaults are the paper's where it gives one."""
+
+    cameras: int = 9                  # M
+    subnet_size: int = 3              # N (Parisian only)
+    population: int = 30
+    generations: int = 100
+    lambda1: float = 1.0              # reward/punishment of the aggregate's members (eq. 7)
+    lambda2: float = 1.0              # boost of individuals covering what the aggregate misses
+    sharing_radius: float = 0.75      # sigma_sh, Hausdorff distance on the unit sphere
+    crossover_probability: float = 0.95
+    mutation_probability: float = 0.05  # per gene
+    sbx_eta: float = ops.SBX_ETA
+    mutation_eta: float = ops.MUTATION_ETA
+    seed: int = 0
+
+    def validate(self):
+        if self.cameras < 2:
+            raise ValueError("at least 2 cameras are needed to triangulate")
+        if self.subnet_size < 2 or self.cameras % self.subnet_size:
+            raise ValueError(f"the number of cameras M={self.cameras} must be a multiple of the "
+                             f"subnetwork size N={self.subnet_size} (N >= 2)")
+        if self.population < 2 or self.generations < 1:
+            raise ValueError("population must be >= 2 and generations >= 1")
+        if self.sharing_radius <= 0:
+            raise ValueError("the sharing radius must be positive")
+
+
+@dataclass
+class Network:
+    """A camera network: angles in degrees, subnetwork membership (0..J-1), the optimiser's
+    (grid) estimate of its global fitness."""
+
+    azimuth_deg: np.ndarray
+    elevation_deg: np.ndarray
+    subnetwork: np.ndarray
+    fitness: float
+
+
+@dataclass
+class _Record:
+    history: list = field(default_factory=list)
+    best: Network | None = None
+
+
+class _Engine:
+    """Shared bookkeeping: generation counter, timing, history and best network."""
+
+    def __init__(self, evaluator: NetworkEvaluator, grid: DirectionGrid, settings: EngineSettings):
+        settings.validate()
+        self.evaluator = evaluator
+        self.grid = grid
+        self.settings = settings
+        self.limits = (grid.elevation_min_deg, grid.elevation_max_deg)
+        self.rng = np.random.default_rng(settings.seed)
+        self.generation = 0
+        self.elapsed_s = 0.0
+        self.record = _Record()
+
+    @property
+    def total_generations(self):
+        return self.settings.generations
+
+    @property
+    def done(self):
+        return self.generation >= self.total_generations
+
+    @property
+    def history(self):
+        return self.record.history
+
+    def result(self) -> Network | None:
+        return self.record.best
+
+    def random_angles(self, shape):
+        """Uniform on the allowed band of the sphere: (..., n) azimuths and elevations."""
+        lo, hi = np.radians(self.limits)
+        az = self.rng.uniform(0.0, 360.0, shape)
+        el = np.degrees(np.arcsin(self.rng.uniform(np.sin(lo), np.sin(hi), shape)))
+        return az, el
+
+    def interleave(self, az, el):
+        out = np.empty(az.shape[:-1] + (2 * az.shape[-1],))
+        out[..., 0::2], out[..., 1::2] = az, el
+        return out
+
+    def directions(self, genes):
+        """Grid directions (K, n) of individuals' genes (K, 2n)."""
+        return self.grid.nearest(genes[:, 0::2], genes[:, 1::2])
+
+    def _keep(self, genes, subnetwork, fitness):
+        best = self.record.best
+        if best is None or fitness > best.fitness:
+            self.record.best = Network(genes[0::2].copy(), genes[1::2].copy(),
+                                       np.asarray(subnetwork, int), float(fitness))
+
+    def _log(self, local, aggregate):
+        self.record.history.append({
+            "generation": self.generation, "best_local": float(np.max(local)),
+            "mean_local": float(np.mean(local)), "worst_local": float(np.min(local)),
+            "aggregate_global": float(aggregate),
+            "evaluations": int(self.evaluator.pairs_evaluated),
+            "elapsed_s": round(self.elapsed_s, 6)})
+
+    def step(self) -> bool:
+        """Run one generation; False when the run is (already) finished."""
+        if self.done:
+            return False
+        t0 = time.perf_counter()
+        self._generation()
+        self.generation += 1
+        self.elapsed_s += time.perf_counter() - t0
+        return not self.done
+
+    def run(self, callback=None):
+        while self.step():
+            if callback is not None and callback(self) is False:
+                break
+        return self.result()
+
+
+def hausdorff(points):
+    """Symmetric Hausdorff distances (K, K) between point sets (K, n, 3)."""
+    d = np.linalg.norm(points[:, None, :, None, :] - points[None, :, None, :, :], axis=-1)
+    return np.maximum(d.min(axis=3).max(axis=2), d.min(axis=2).max(axis=2))
+
+
+def sharing_divisor(distances, radius):
+    """sum_j sh(d_ij), sh(d) = 1 - d / radius for d < radius (self included: sh(0) = 1)."""
+    return np.where(distances < radius, 1.0 - distances / radius, 0.0).sum(axis=1)
+
+
+def aggregate(local_fitness, distances, J, radius):
+    """Indices of J individuals: repeatedly the best remaining one, then every individual within
+    the sharing radius of it is removed. When fewer than J remain, the rest is filled with the best
+    individuals not chosen yet, whatever their distance."""
+    order = np.argsort(-np.asarray(local_fitness), kind="stable")
+    available = np.ones(len(order), bool)
+    chosen = []
+    for i in order:
+        if len(chosen) == J:
+            break
+        if available[i]:
+            chosen.append(i)
+            available &= distances[i] >= radius
+    for i in order:
+        if len(chosen) == J:
+            break
+        if i not in chosen:
+            chosen.append(i)
+    return np.array(chosen, dtype=np.int64)
+
+
+def redistribute(local, members, misses_uncovered, ratio, lambda1, lambda2):
+    """Paper 4.4: members get f += lambda1 f (ratio - 1); individuals that capture a region the
+    aggregate misses get f += lambda2 (f_best - f)."""
+    f = np.asarray(local, float).copy()
+    best = f.max()
+    f[members] += lambda1 * f[members] * (ratio - 1.0)
+    helper = np.asarray(misses_uncovered, bool).copy()
+    helper[members] = False
+    f[helper] += lambda2 * (best - f[helper])
+    return f
+
+
+class ParisianEngine(_Engine):
+    """The Parisian optimiser of DESIGN 3."""
+
+    def __init__(self, evaluator, grid, settings: EngineSettings, seed_angles=None):
+        super().__init__(evaluator, grid, settings)
+        N, K = settings.subnet_size, settings.population
+        self.J = settings.cameras // N
+        az, el = self.random_angles((K, N))
+        self.population = self.interleave(az, el)
+        if seed_angles is not None:
+            seeds = np.asarray(seed_angles, float).reshape(-1, 2)
+            rows = seeds[: (len(seeds) // N) * N].reshape(-1, 2 * N)[:K]
+            self.population[: len(rows)] = rows
+        self.previous_global = None
+
+    def unit_positions(self, genes):
+        return sphere_positions(genes[:, 0::2], genes[:, 1::2], (0.0, 0.0, 0.0), 1.0)
+
+    def _generation(self):
+        s = self.settings
+        pop = self.population
+        dirs = self.directions(pop)
+        local = self.evaluator.evaluate(dirs)
+        f_loc = local.fitness
+        distances = hausdorff(self.unit_positions(pop))
+        members = aggregate(f_loc, distances, self.J, s.sharing_radius)
+        glob = self.evaluator.evaluate(dirs[members].reshape(1, -1), penalise_incomplete=True)
+        f_global = float(glob.fitness[0])
+        ratio = 1.0 if not self.previous_global else f_global / self.previous_global
+        missing = ~glob.captured[0] & self.evaluator.required
+        helps = (local.captured & missing[None, :]).any(axis=1)
+        adjusted = redistribute(f_loc, members, helps, ratio, s.lambda1, s.lambda2)
+        shared = adjusted / sharing_divisor(distances, s.sharing_radius)
+        self._keep(pop[members].ravel(), np.repeat(np.arange(self.J), s.subnet_size), f_global)
+        self.previous_global = f_global
+        self._log(f_loc, f_global)
+        self.population = ops.reproduce(pop, shared, self.limits, self.rng,
+                                        s.crossover_probability, s.mutation_probability,
+                                        s.sbx_eta, s.mutation_eta)
+
+
+class CanonicalGA(_Engine):
+    """The canonical GA: an individual is the whole network, fitness f_global."""
+
+    def __init__(self, evaluator, grid, settings: EngineSettings, seed_angles=None):
+        super().__init__(evaluator, grid, settings)
+        az, el = self.random_angles((settings.population, settings.cameras))
+        self.population = self.interleave(az, el)
+        if seed_angles is not None:
+            seeds = np.asarray(seed_angles, float).reshape(-1)
+            if len(seeds) == 2 * settings.cameras:
+                self.population[0] = seeds
+
+    def _generation(self):
+        s = self.settings
+        pop = self.population
+        f = self.evaluator.evaluate(self.directions(pop), penalise_incomplete=True).fitness
+        best = int(np.argmax(f))
+        self._keep(pop[best], np.arange(s.cameras) // s.subnet_size, f[best])
+        self._log(f, f[best])
+        self.population = ops.reproduce(pop, f, self.limits, self.rng, s.crossover_probability,
+                                        s.mutation_probability, s.sbx_eta, s.mutation_eta)
+
+
+class RandomSearch(_Engine):
+    """Uniform random networks, ``population`` per generation: the GA's budget, no evolution."""
+
+    def _generation(self):
+        s = self.settings
+        az, el = self.random_angles((s.population, s.cameras))
+        genes = self.interleave(az, el)
+        f = self.evaluator.evaluate(self.directions(genes), penalise_incomplete=True).fitness
+        best = int(np.argmax(f))
+        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best])
+        self._log(f, self.record.best.fitness)
+
+
+def ring_networks(M, elevations, limits):
+    """Candidate ring networks (n, 2M) genes: one ring of M at each elevation, and two rings of
+    ceil(M/2) and floor(M/2) cameras (the upper one rotated by half a step) for every pair."""
+    candidates = []
+    lo, hi = limits
+    els = [e for e in elevations if lo <= e <= hi]
+    for e in els:
+        az = np.arange(M) * 360.0 / M
+        candidates.append((az, np.full(M, e)))
+    m1 = (M + 1) // 2
+    m2 = M - m1
+    if m2 >= 2:
+        for i, e1 in enumerate(els):
+            for e2 in els[i + 1:]:
+                az = np.concatenate([np.arange(m1) * 360.0 / m1, (np.arange(m2) + 0.5) * 360.0 / m2])
+                candidates.append((az, np.concatenate([np.full(m1, e1), np.full(m2, e2)])))
+    genes = np.zeros((len(candidates), 2 * M))
+    for k, (az, el) in enumerate(candidates):
+        genes[k, 0::2], genes[k, 1::2] = az, el
+    return genes
+
+
+class RingHeuristic(_Engine):
+    """What people place by hand: evenly spaced rings, the best over an elevation grid (10 deg)."""
+
+    @property
+    def total_generations(self):
+        return 1
+
+    def _generation(self):
+        s = self.settings
+        lo, hi = self.limits
+        els = np.arange(np.ceil(lo / 10.0) * 10.0, hi + 1e-9, 10.0)
+        if len(els) == 0:
+            els = np.array([0.5 * (lo + hi)])
+        genes = ring_networks(s.cameras, els, self.limits)
+        f = self.evaluator.evaluate(self.directions(genes), penalise_incomplete=True).fitness
+        best = int(np.argmax(f))
+        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best])
+        self._log(f, f[best])
+
+
+ENGINES = {"parisian": ParisianEngine, "canonical": CanonicalGA, "ring": RingHeuristic,
+           "random": RandomSearch}

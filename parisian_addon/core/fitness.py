@@ -1,0 +1,82 @@
+"""Region capture, f1 and the paper's fitness (eq. 5-6, DESIGN 2 "Fitness"), batched.
+
+A network is a set of grid directions from the visibility database. For a batch of networks
+(B, n) the per-target terms of their cameras are summed in one gather per camera slot, then each
+target's f1 is computed in closed form (``covariance``). Targets are stored sorted by region so
+that per-region reductions are ``reduceat`` calls.
+
+A region is captured when each of its targets is reconstructable (observed by at least two of the
+network's cameras with non-parallel rays). ``fitness = #V / max f1`` over the captured regions,
+where #V counts the targets of the captured regions; 0 when none is captured. The global fitness
+is the same expression for a whole network, and exactly 1 when it misses a region.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import covariance as cov
+
+
+@dataclass
+class Evaluation:
+    fitness: np.ndarray        # (B,)
+    captured: np.ndarray       # (B, R) bool
+    region_f1: np.ndarray      # (B, R) scene units^2, inf where not captured
+    n_visible: np.ndarray      # (B,) targets in captured regions
+
+
+class NetworkEvaluator:
+    """Fast criterion over a visibility database for batches of networks.
+
+    terms: (D, T, k) float32 from the database; visible: (D, T) bool; target_region: (T,) region
+    index of each target (any order; the evaluator sorts); n_regions: R; term_scale: see database.
+    """
+
+    def __init__(self, terms, visible, target_region, n_regions, model, term_scale):
+        order = np.argsort(target_region, kind="stable")
+        self.order = order
+        self.terms = np.ascontiguousarray(terms[:, order])
+        self.counts = np.ascontiguousarray(visible[:, order]).astype(np.uint8)
+        region = np.asarray(target_region)[order]
+        self.n_regions = n_regions
+        self.region_sizes = np.bincount(region, minlength=n_regions)
+        # regions without any target are not required (their targets were all excluded)
+        self.required = self.region_sizes > 0
+        self.starts = np.concatenate([[0], np.cumsum(self.region_sizes)[:-1]])[self.required]
+        self.model = model
+        self.term_scale = term_scale
+        self.pairs_evaluated = 0
+
+    @property
+    def n_targets(self):
+        return self.terms.shape[1]
+
+    def target_f1(self, networks):
+        """f1 of every target (B, T) (scene units^2, inf when not reconstructable)."""
+        networks = np.asarray(networks, dtype=np.int64)
+        acc = self.terms[networks[:, 0]].copy()
+        cnt = self.counts[networks[:, 0]].copy()
+        for j in range(1, networks.shape[1]):
+            acc += self.terms[networks[:, j]]
+            cnt += self.counts[networks[:, j]]
+        self.pairs_evaluated += networks.size * self.n_targets
+        return cov.criterion(acc, cnt, self.model) / self.term_scale
+
+    def evaluate(self, networks, penalise_incomplete=False) -> Evaluation:
+        """Local fitness (eq. 5), or global fitness (eq. 6) with ``penalise_incomplete``."""
+        f1 = self.target_f1(networks)
+        B, R = len(f1), self.n_regions
+        region_f1 = np.full((B, R), np.inf)
+        if len(self.starts):
+            region_f1[:, self.required] = np.maximum.reduceat(f1, self.starts, axis=1)
+        captured = np.isfinite(region_f1)
+        n_visible = (captured * self.region_sizes[None, :]).sum(axis=1)
+        worst = np.where(captured, region_f1, 0.0).max(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fitness = np.where(n_visible > 0, n_visible / worst, 0.0)
+        if penalise_incomplete:
+            complete = captured[:, self.required].all(axis=1)
+            fitness = np.where(complete, fitness, 1.0)
+        return Evaluation(fitness, captured, region_f1, n_visible)

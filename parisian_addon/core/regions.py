@@ -1,0 +1,78 @@
+"""Targets and regions from mesh faces, without Blender.
+
+Targets are face centroids with face normals; above ``max_targets`` faces an area-weighted sample
+(without replacement, seeded) is taken. Automatic region tagging is a seeded, area-weighted k-means
+on a feature that mixes the face normal with the position scaled by the object size, so regions
+are spatially coherent patches of similar orientation.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+REGION_ATTRIBUTE = "parisian_region"
+NORMAL_WEIGHT = 1.0
+POSITION_WEIGHT = 1.0
+
+
+def sample_targets(areas, max_targets, seed):
+    """Indices (sorted) of the faces used as targets."""
+    n = len(areas)
+    if n <= max_targets:
+        return np.arange(n)
+    rng = np.random.default_rng(seed)
+    a = np.asarray(areas, float)
+    p = a / a.sum() if a.sum() > 0 else None
+    # at most as many as faces of non-zero area
+    k = min(max_targets, int(np.count_nonzero(a)) if p is not None else max_targets)
+    return np.sort(rng.choice(n, k, replace=False, p=p))
+
+
+def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50):
+    """Region index (F,) in 0..R-1 of every face: every region non-empty, deterministic for a seed.
+
+    Region 0 is the largest by area, then decreasing.
+    """
+    F = len(centroids)
+    if n_regions < 1:
+        raise ValueError("the number of regions must be at least 1")
+    if n_regions > F:
+        raise ValueError(f"{n_regions} regions asked for a mesh of only {F} faces")
+    c = np.asarray(centroids, float)
+    size = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
+    feat = np.hstack([NORMAL_WEIGHT * np.asarray(normals, float),
+                      POSITION_WEIGHT * (c - c.mean(0)) / size * 2.0])
+    w = np.asarray(areas, float)
+    w = w / w.sum() if w.sum() > 0 else np.full(F, 1.0 / F)
+    rng = np.random.default_rng(seed)
+    # k-means++ seeding
+    centres = [feat[rng.choice(F, p=w)]]
+    for _ in range(1, n_regions):
+        d2 = np.min([((feat - ctr) ** 2).sum(1) for ctr in centres], axis=0)
+        p = w * d2
+        p = p / p.sum() if p.sum() > 0 else w
+        centres.append(feat[rng.choice(F, p=p)])
+    centres = np.array(centres)
+    labels = np.zeros(F, np.int64)
+    for _ in range(iterations):
+        d2 = ((feat[:, None, :] - centres[None]) ** 2).sum(-1)
+        new = d2.argmin(1)
+        for r in range(n_regions):  # an empty cluster takes the face farthest from its centre
+            if not np.any(new == r):
+                far = np.argmax(d2[np.arange(F), new] * (np.bincount(new, minlength=n_regions)[new] > 1))
+                new[far] = r
+        if np.array_equal(new, labels) and _ > 0:
+            break
+        labels = new
+        for r in range(n_regions):
+            m = labels == r
+            centres[r] = (feat[m] * w[m, None]).sum(0) / max(w[m].sum(), 1e-300)
+    area_per = np.bincount(labels, weights=np.asarray(areas, float), minlength=n_regions)
+    rank = np.empty(n_regions, np.int64)
+    rank[np.argsort(-area_per, kind="stable")] = np.arange(n_regions)
+    return rank[labels]
+
+
+def compact_regions(face_region):
+    """Relabel arbitrary (hand-painted) region values to 0..R-1; returns labels and the values."""
+    values, labels = np.unique(np.asarray(face_region), return_inverse=True)
+    return labels.astype(np.int64), values

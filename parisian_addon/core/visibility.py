@@ -1,0 +1,192 @@
+"""Which targets each camera position observes (DESIGN 2 "Observations").
+
+An observation of target X (normal n) by a camera at C exists when X is in front of the camera and
+projects inside the image, the incidence angle between n and C - X is below the limit, and the
+segment from X (offset slightly along n) to C is not blocked by the mesh. Back-facing and
+over-incidence pairs are culled in numpy before any ray is cast; the rays themselves are cast by a
+``RayBlocked`` callable (Blender's BVH tree in the add-on, a numpy brute force in tests).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from . import camera as cam
+from . import covariance as cov
+
+# blocked(origins (n,3), unit directions (n,3), distances (n,)) -> bool (n,): True when hit
+RayBlocked = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class DirectionGrid:
+    """A regular azimuth x elevation grid of camera positions (degrees), the database's index."""
+
+    step_deg: float
+    elevation_min_deg: float
+    elevation_max_deg: float
+
+    @property
+    def n_azimuth(self) -> int:
+        return max(1, int(round(360.0 / self.step_deg)))
+
+    @property
+    def n_elevation(self) -> int:
+        span = self.elevation_max_deg - self.elevation_min_deg
+        return max(1, int(round(span / self.step_deg)) + 1)
+
+    def angles(self):
+        """Azimuth and elevation (D,) of every grid direction, azimuth fastest."""
+        az = np.arange(self.n_azimuth) * (360.0 / self.n_azimuth)
+        if self.n_elevation == 1:
+            el = np.array([self.elevation_min_deg])
+        else:
+            el = np.linspace(self.elevation_min_deg, self.elevation_max_deg, self.n_elevation)
+        A, E = np.meshgrid(az, el)
+        return A.ravel(), E.ravel()
+
+    def nearest(self, azimuth_deg, elevation_deg):
+        """Index of the nearest grid direction for arrays of angles (azimuth wraps)."""
+        ia = np.rint(np.mod(azimuth_deg, 360.0) * (self.n_azimuth / 360.0)).astype(np.int64)
+        ia %= self.n_azimuth
+        if self.n_elevation == 1:
+            ie = np.zeros_like(ia)
+        else:
+            de = (self.elevation_max_deg - self.elevation_min_deg) / (self.n_elevation - 1)
+            ie = np.rint((np.asarray(elevation_deg) - self.elevation_min_deg) / de).astype(np.int64)
+            ie = np.clip(ie, 0, self.n_elevation - 1)
+        return ie * self.n_azimuth + ia
+
+
+def candidate_pairs(P, C, X, n, width, height, max_incidence_deg):
+    """Geometric tests without occlusion for cameras P (C,3,4) at centres C (C,3).
+
+    Returns (mask (T, C) bool, incidence_deg (T, C)).
+    """
+    Xh = np.concatenate([X, np.ones((len(X), 1))], axis=1)
+    proj = np.einsum("cij,tj->tci", P, Xh)
+    depth = proj[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = proj[..., 0] / depth
+        v = proj[..., 1] / depth
+    to_cam = C[None, :, :] - X[:, None, :]
+    dist = np.linalg.norm(to_cam, axis=-1)
+    cos_inc = np.einsum("tcj,tj->tc", to_cam, n) / np.maximum(dist, 1e-300)
+    incidence = np.degrees(np.arccos(np.clip(cos_inc, -1.0, 1.0)))
+    mask = ((depth > 0) & (u >= 0) & (u <= width) & (v >= 0) & (v <= height)
+            & (incidence < max_incidence_deg))
+    return mask, incidence
+
+
+def observe(P, C, X, n, width, height, max_incidence_deg, blocked: RayBlocked, offset):
+    """Exact observations of targets X (T,3) with normals n by cameras P/C, occlusion included.
+
+    ``offset``: how far along n the ray starts (scene units), so a target does not hit its own face.
+    Returns (mask (T, C) bool, incidence_deg (T, C)); also the number of rays cast.
+    """
+    mask, incidence = candidate_pairs(P, C, X, n, width, height, max_incidence_deg)
+    ti, ci = np.nonzero(mask)
+    if len(ti):
+        origins = X[ti] + offset * n[ti]
+        seg = C[ci] - origins
+        dist = np.linalg.norm(seg, axis=1)
+        hit = np.asarray(blocked(origins, seg / dist[:, None], dist), dtype=bool)
+        mask[ti[hit], ci[hit]] = False
+    return mask, incidence, len(ti)
+
+
+@dataclass
+class VisibilityDatabase:
+    """Observations of every target from every grid direction, plus the criterion's terms.
+
+    visible: (D, T) bool; incidence_deg: (D, T) float32; terms: (D, T, k) float32 model terms
+    (zero where not visible) divided by ``term_scale``; rays: rays cast to build it.
+    """
+
+    grid: DirectionGrid
+    visible: np.ndarray
+    incidence_deg: np.ndarray
+    terms: np.ndarray
+    term_scale: float
+    model: str
+    rays: int
+    build_s: float
+
+
+def build_database(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X, n,
+                   max_incidence_deg, blocked: RayBlocked, offset, model=cov.LINEAR,
+                   noise=None, sigma_scale=1.0, chunk=64):
+    """Visibility and criterion terms from every grid direction (DESIGN 2, issue 2)."""
+    import time
+
+    t0 = time.perf_counter()
+    noise = noise or cov.PAPER_NOISE
+    X = np.asarray(X, float)
+    n = np.asarray(n, float)
+    az, el = grid.angles()
+    K = intr.K()
+    _, P = sphere.cameras(az, el, K)
+    C = sphere.positions(az, el)
+    D, T = len(az), len(X)
+    f = K[0, 0]
+    scale = f * f
+    k = 12 if model == cov.LINEAR else 6
+    visible = np.zeros((D, T), bool)
+    incidence = np.zeros((D, T), np.float32)
+    terms = np.zeros((D, T, k), np.float32)
+    rays = 0
+    for s in range(0, D, chunk):
+        sl = slice(s, min(D, s + chunk))
+        mask, inc, nr = observe(P[sl], C[sl], X, n, intr.width, intr.height, max_incidence_deg,
+                                blocked, offset)
+        rays += nr
+        visible[sl] = mask.T
+        incidence[sl] = inc.T
+        G, w = cov.observation_terms(P[sl], X)
+        sigma = cov.sigma_incidence(np.where(mask, inc, 0.0), scale=sigma_scale, **noise)
+        t = cov.model_terms(G / scale, w, sigma, model)  # Lambda from these terms is scale x true
+        t[~mask] = 0.0
+        terms[sl] = np.transpose(t, (1, 0, 2))
+    return VisibilityDatabase(grid, visible, incidence, terms, scale, model, rays,
+                              time.perf_counter() - t0)
+
+
+class BruteForceRayCaster:
+    """Möller-Trumbore against every triangle, in numpy: an independent check of the BVH."""
+
+    def __init__(self, vertices, triangles, eps=1e-12):
+        tri = np.asarray(vertices, float)[np.asarray(triangles)]
+        self.v0 = tri[:, 0]
+        self.e1 = tri[:, 1] - tri[:, 0]
+        self.e2 = tri[:, 2] - tri[:, 0]
+        self.eps = eps
+
+    def __call__(self, origins, directions, distances, chunk=2048):
+        out = np.zeros(len(origins), bool)
+        for s in range(0, len(origins), chunk):
+            o = origins[s:s + chunk, None, :]
+            d = directions[s:s + chunk, None, :]
+            pvec = np.cross(d, self.e2[None])
+            det = np.einsum("rtj,tj->rt", pvec, self.e1)
+            ok = np.abs(det) > self.eps
+            inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+            tvec = o - self.v0[None]
+            u = np.einsum("rtj,rtj->rt", tvec, pvec) * inv
+            qvec = np.cross(tvec, self.e1[None])
+            v = np.einsum("rtj,rtj->rt", d, qvec) * inv
+            t = np.einsum("tj,rtj->rt", self.e2, qvec) * inv
+            hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < distances[s:s + chunk, None])
+            out[s:s + chunk] = hit.any(axis=1)
+        return out
+
+
+def triangulate(faces):
+    """Fan-triangulate polygons (list of vertex index lists) -> (F, 3) and the source face ids."""
+    tris, src = [], []
+    for fi, f in enumerate(faces):
+        for j in range(1, len(f) - 1):
+            tris.append((f[0], f[j], f[j + 1]))
+            src.append(fi)
+    return np.array(tris, dtype=np.int64).reshape(-1, 3), np.array(src, dtype=np.int64)
