@@ -2,9 +2,11 @@
 
 A U-shaped block (1.0 x 0.6 x 0.5 scene units, standing on z = 0, open at the bottom) whose
 channel makes parts of the object occlude others. Every planar face is split into a grid of quads
-of ``cell`` units so there are many target points, and the faces carry the paper's R = 6 regions:
-0 front (-Y), 1 back (+Y), 2 left outside (-X), 3 right outside (+X), 4 upward faces (arm tops and
-channel floor, +Z), 5 the channel's inner walls.
+of ``cell`` units so there are many target points, and the faces carry the paper's R = 6 regions,
+each one visible as a whole from one side so that a small subnetwork can capture it:
+0 front (-Y), 1 back (+Y), 2 faces looking to +X (right outside and the channel's left inner
+wall), 3 faces looking to -X (left outside and right inner wall), 4 upward faces with x < 0 (left
+arm top, left half of the channel floor), 5 upward faces with x > 0.
 """
 from __future__ import annotations
 
@@ -28,20 +30,19 @@ def _rect(origin, eu, ev, cell):
 
 def build(cell=0.05):
     """Vertices (V, 3), quad faces (F, 4) and the region of every face (F,)."""
-    X0, X1, XI = 0.5, 0.2, 0.2     # outer half-width, channel half-width
+    X0, X1 = 0.5, 0.25             # outer half-width, channel half-width
     Y = 0.3                        # half depth
-    H, HF = 0.5, 0.2               # height, channel floor height
+    H, HF = 0.5, 0.3               # height, channel floor height
     x, y, z = np.eye(3)
     parts = [  # (origin, eu, ev, region)
         ((-X0, -Y, 0), (X0 - X1) * x, H * z, 0), ((-X1, -Y, 0), 2 * X1 * x, HF * z, 0),
         ((X1, -Y, 0), (X0 - X1) * x, H * z, 0),
         ((-X0, Y, 0), H * z, (X0 - X1) * x, 1), ((-X1, Y, 0), HF * z, 2 * X1 * x, 1),
         ((X1, Y, 0), H * z, (X0 - X1) * x, 1),
-        ((-X0, -Y, 0), H * z, 2 * Y * y, 2),
-        ((X0, -Y, 0), 2 * Y * y, H * z, 3),
-        ((-X0, -Y, H), (X0 - X1) * x, 2 * Y * y, 4), ((X1, -Y, H), (X0 - X1) * x, 2 * Y * y, 4),
-        ((-X1, -Y, HF), 2 * X1 * x, 2 * Y * y, 4),
-        ((-XI, -Y, HF), 2 * Y * y, (H - HF) * z, 5), ((XI, -Y, HF), (H - HF) * z, 2 * Y * y, 5),
+        ((X0, -Y, 0), 2 * Y * y, H * z, 2), ((-X1, -Y, HF), 2 * Y * y, (H - HF) * z, 2),
+        ((-X0, -Y, 0), H * z, 2 * Y * y, 3), ((X1, -Y, HF), (H - HF) * z, 2 * Y * y, 3),
+        ((-X0, -Y, H), (X0 - X1) * x, 2 * Y * y, 4), ((-X1, -Y, HF), X1 * x, 2 * Y * y, 4),
+        ((X1, -Y, H), (X0 - X1) * x, 2 * Y * y, 5), ((0, -Y, HF), X1 * x, 2 * Y * y, 5),
     ]
     verts, faces, regions, offset = [], [], [], 0
     for origin, eu, ev, region in parts:

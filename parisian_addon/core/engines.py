@@ -37,6 +37,7 @@ class EngineSettings:
     mutation_probability: float = 0.05  # per gene
     sbx_eta: float = ops.SBX_ETA
     mutation_eta: float = ops.MUTATION_ETA
+    elitism: bool = True              # carry the best network's genes into the next generation
     seed: int = 0
 
     def validate(self):
@@ -118,6 +119,14 @@ class _Engine:
         if best is None or fitness > best.fitness:
             self.record.best = Network(genes[0::2].copy(), genes[1::2].copy(),
                                        np.asarray(subnetwork, int), float(fitness))
+
+    def _carry_elite(self, children, elite_rows):
+        """Elitism (the paper's 4.6 "heuristic provisions"): the best network found so far
+        replaces randomly chosen children, so selection can never lose it."""
+        if self.settings.elitism and elite_rows is not None:
+            slots = self.rng.choice(len(children), len(elite_rows), replace=False)
+            children[slots] = elite_rows
+        return children
 
     def _log(self, local, aggregate):
         self.record.history.append({
@@ -224,9 +233,11 @@ class ParisianEngine(_Engine):
         self._keep(pop[members].ravel(), np.repeat(np.arange(self.J), s.subnet_size), f_global)
         self.previous_global = f_global
         self._log(f_loc, f_global)
-        self.population = ops.reproduce(pop, shared, self.limits, self.rng,
-                                        s.crossover_probability, s.mutation_probability,
-                                        s.sbx_eta, s.mutation_eta)
+        children = ops.reproduce(pop, shared, self.limits, self.rng, s.crossover_probability,
+                                 s.mutation_probability, s.sbx_eta, s.mutation_eta)
+        best = self.record.best
+        elite = self.interleave(best.azimuth_deg, best.elevation_deg).reshape(self.J, -1)
+        self.population = self._carry_elite(children, elite)
 
 
 class CanonicalGA(_Engine):
@@ -248,8 +259,11 @@ class CanonicalGA(_Engine):
         best = int(np.argmax(f))
         self._keep(pop[best], np.arange(s.cameras) // s.subnet_size, f[best])
         self._log(f, f[best])
-        self.population = ops.reproduce(pop, f, self.limits, self.rng, s.crossover_probability,
-                                        s.mutation_probability, s.sbx_eta, s.mutation_eta)
+        children = ops.reproduce(pop, f, self.limits, self.rng, s.crossover_probability,
+                                 s.mutation_probability, s.sbx_eta, s.mutation_eta)
+        best = self.record.best
+        elite = self.interleave(best.azimuth_deg, best.elevation_deg)[None]
+        self.population = self._carry_elite(children, elite)
 
 
 class RandomSearch(_Engine):

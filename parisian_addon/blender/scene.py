@@ -1,0 +1,147 @@
+"""Camera objects and collections for a plan, and loading meshes from files."""
+from __future__ import annotations
+
+import os
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+PLAN_PROPERTY = "parisian_plan_for"      # on a result's parent collection: the object's name
+SUBNET_PROPERTY = "parisian_subnetwork"  # on camera objects and child collections
+COLOR_TAGS = [f"COLOR_0{i}" for i in range(1, 9)]
+SUBNET_RGBA = [(0.9, 0.25, 0.2, 1), (0.95, 0.6, 0.1, 1), (0.95, 0.9, 0.2, 1), (0.3, 0.8, 0.3, 1),
+               (0.25, 0.55, 0.95, 1), (0.6, 0.35, 0.85, 1), (0.85, 0.45, 0.65, 1), (0.5, 0.4, 0.3, 1)]
+
+
+def result_collections(object_name):
+    return [c for c in bpy.data.collections if c.get(PLAN_PROPERTY) == object_name]
+
+
+def clear_result(object_name):
+    """Delete the cameras and collections of a previous plan for this object (only ours)."""
+    removed = 0
+    for parent in result_collections(object_name):
+        for coll in [parent, *parent.children_recursive]:
+            for ob in list(coll.objects):
+                if ob.get(SUBNET_PROPERTY) is not None and ob.type == 'CAMERA':
+                    data = ob.data
+                    bpy.data.objects.remove(ob)
+                    if data.users == 0:
+                        bpy.data.cameras.remove(data)
+                    removed += 1
+        for coll in list(parent.children_recursive) + [parent]:
+            if coll.get(PLAN_PROPERTY) == object_name or coll.get(SUBNET_PROPERTY) is not None:
+                if len(coll.objects) == 0 and len(coll.children) == 0:
+                    bpy.data.collections.remove(coll)
+    return removed
+
+
+def set_camera_data(cam_data, settings):
+    cam_data.lens = settings["lens"]
+    cam_data.sensor_width = settings["sensor_width"]
+    cam_data.sensor_height = settings["sensor_height"]
+    cam_data.sensor_fit = settings["sensor_fit"]
+    cam_data.shift_x = settings.get("shift_x", 0.0)
+    cam_data.shift_y = settings.get("shift_y", 0.0)
+    radius = settings.get("_sphere_radius")
+    if radius:
+        cam_data.clip_end = max(cam_data.clip_end, 4.0 * radius)
+
+
+def build_result(scene, object_name, report):
+    """One parent collection for the object, a child per subnetwork holding its camera objects.
+
+    Replaces that object's previous result; the user's own objects are not touched. Writes the
+    Blender object names back into ``report['cameras']``. Returns the parent collection.
+    """
+    clear_result(object_name)
+    settings = dict(report["settings"])
+    settings["_sphere_radius"] = report["object"]["sphere_radius"]
+    parent = bpy.data.collections.new(f"Camera plan: {object_name}")
+    parent[PLAN_PROPERTY] = object_name
+    parent["parisian_resolution"] = list(settings["resolution"])
+    scene.collection.children.link(parent)
+    children = {}
+    for i, c in enumerate(report["cameras"]):
+        sub = int(c["subnetwork"])
+        if sub not in children:
+            label = f"subnetwork {sub}" if sub >= 0 else "given cameras"
+            child = bpy.data.collections.new(f"{object_name}: {label}")
+            child[SUBNET_PROPERTY] = sub
+            child.color_tag = COLOR_TAGS[sub % 8] if sub >= 0 else 'NONE'
+            parent.children.link(child)
+            children[sub] = child
+        data = bpy.data.cameras.new(c["name"])
+        set_camera_data(data, settings)
+        ob = bpy.data.objects.new(c["name"], data)
+        ob.matrix_world = Matrix(c["matrix_world"])
+        ob[SUBNET_PROPERTY] = sub
+        ob["parisian_index"] = i
+        ob.color = SUBNET_RGBA[sub % 8] if sub >= 0 else (0.8, 0.8, 0.8, 1)
+        children[sub].objects.link(ob)
+        c["name"] = ob.name
+    return parent
+
+
+def result_cameras(object_name):
+    """Camera objects of the current plan for an object, in report order."""
+    cams = []
+    for parent in result_collections(object_name):
+        for coll in parent.children_recursive:
+            cams.extend(o for o in coll.objects if o.type == 'CAMERA' and o.get(SUBNET_PROPERTY) is not None)
+    return sorted(cams, key=lambda o: o.get("parisian_index", 0))
+
+
+IMPORTERS = {
+    ".obj": lambda p: bpy.ops.wm.obj_import(filepath=p),
+    ".ply": lambda p: bpy.ops.wm.ply_import(filepath=p),
+    ".stl": lambda p: bpy.ops.wm.stl_import(filepath=p),
+    ".glb": lambda p: bpy.ops.import_scene.gltf(filepath=p),
+    ".gltf": lambda p: bpy.ops.import_scene.gltf(filepath=p),
+}
+
+
+def load_mesh_file(path):
+    """Open a .blend or import a mesh file into an empty scene. Raises ValueError with a
+    one-line message."""
+    if not os.path.isfile(path):
+        raise ValueError(f"mesh file not found: {path}")
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".blend":
+        try:
+            bpy.ops.wm.open_mainfile(filepath=path)
+        except RuntimeError as exc:
+            raise ValueError(f"cannot open {path}: {str(exc).strip().splitlines()[-1]}") from None
+        return
+    if ext not in IMPORTERS:
+        raise ValueError(f"unsupported mesh format {ext!r} (.obj .ply .stl .glb .gltf .blend)")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    try:
+        IMPORTERS[ext](path)
+    except (RuntimeError, AttributeError) as exc:
+        raise ValueError(f"cannot import {path}: {str(exc).strip().splitlines()[-1]}") from None
+    if not any(o.type == 'MESH' for o in bpy.context.scene.objects):
+        raise ValueError(f"{path} contains no mesh")
+
+
+def pick_object(scene, name=None):
+    """The object to plan for: by name, else the only mesh, else the active mesh."""
+    if name:
+        ob = scene.objects.get(name)
+        if ob is None:
+            raise ValueError(f"no object named {name!r} in the scene")
+        return ob
+    meshes = [o for o in scene.objects if o.type == 'MESH']
+    if len(meshes) == 1:
+        return meshes[0]
+    active = bpy.context.view_layer.objects.active if bpy.context.view_layer else None
+    if active is not None and active.type == 'MESH':
+        return active
+    if not meshes:
+        raise ValueError("the scene has no mesh object")
+    raise ValueError(f"the scene has {len(meshes)} meshes and none is active: pass --object NAME")
+
+
+def np_matrix(m):
+    return np.array([list(r) for r in m])
