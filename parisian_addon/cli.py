@@ -11,7 +11,7 @@ import json
 import math
 import os
 import sys
-import tempfile
+import uuid
 import time
 
 from .core.planner import METHODS, PlanError, PlanSettings
@@ -135,9 +135,8 @@ class _Outputs:
     def temp_for(self, path):
         path = os.path.abspath(path)
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".partial-", suffix=os.path.splitext(path)[1],
-                                   dir=os.path.dirname(path))
-        os.close(fd)
+        tmp = os.path.join(os.path.dirname(path),
+                           f".partial-{uuid.uuid4().hex[:12]}{os.path.splitext(path)[1]}")
         self.pending.append((tmp, path))
         return tmp
 
@@ -148,8 +147,9 @@ class _Outputs:
 
     def discard(self):
         for tmp, _ in self.pending:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+            for leftover in (tmp, tmp + "1"):  # Blender may also leave a .blend1 backup
+                if os.path.exists(leftover):
+                    os.remove(leftover)
         self.pending = []
 
 

@@ -184,6 +184,12 @@ def resolve_regions(mesh: MeshData, s: PlanSettings):
 
 def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
     """Targets, regions, sphere and the (cached) visibility database for a mesh."""
+    return vis.run_steps(prepare_steps(mesh, s))
+
+
+def prepare_steps(mesh: MeshData, s: PlanSettings):
+    """``prepare`` as a generator: yields the fraction of the database built, returns the
+    ``Problem``. Bad input raises ``PlanError`` before the first yield."""
     s.validate()
     if len(mesh.polygons) == 0:
         raise PlanError(f"mesh {mesh.name!r} has no faces")
@@ -211,8 +217,9 @@ def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
     key = _database_key(X, n, sphere, intr, s)
     db = _DATABASE_CACHE.get(key)
     if db is None:
-        db = vis.build_database(grid, sphere, intr, X, n, s.max_incidence, mesh.blocked, offset,
-                                s.covariance, s.noise(), s.sigma_scale)
+        db = yield from vis.build_database_steps(grid, sphere, intr, X, n, s.max_incidence,
+                                                 mesh.blocked, offset, s.covariance, s.noise(),
+                                                 s.sigma_scale)
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
         _DATABASE_CACHE[key] = db
     excluded = db.visible.sum(axis=0) < 2

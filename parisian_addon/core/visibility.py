@@ -115,10 +115,11 @@ class VisibilityDatabase:
     build_s: float
 
 
-def build_database(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X, n,
-                   max_incidence_deg, blocked: RayBlocked, offset, model=cov.LINEAR,
-                   noise=None, sigma_scale=1.0, chunk=64):
-    """Visibility and criterion terms from every grid direction (DESIGN 2, issue 2)."""
+def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X,
+                         n, max_incidence_deg, blocked: RayBlocked, offset, model=cov.LINEAR,
+                         noise=None, sigma_scale=1.0, chunk=32):
+    """Build the database a chunk of directions at a time: yields the fraction done, returns the
+    ``VisibilityDatabase`` (so a UI timer can drive it; ``build_database`` runs it through)."""
     import time
 
     t0 = time.perf_counter()
@@ -130,8 +131,7 @@ def build_database(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Int
     _, P = sphere.cameras(az, el, K)
     C = sphere.positions(az, el)
     D, T = len(az), len(X)
-    f = K[0, 0]
-    scale = f * f
+    scale = K[0, 0] ** 2
     k = 12 if model == cov.LINEAR else 6
     visible = np.zeros((D, T), bool)
     incidence = np.zeros((D, T), np.float32)
@@ -149,8 +149,23 @@ def build_database(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Int
         t = cov.model_terms(G / scale, w, sigma, model)  # Lambda from these terms is scale x true
         t[~mask] = 0.0
         terms[sl] = np.transpose(t, (1, 0, 2))
+        yield sl.stop / D
     return VisibilityDatabase(grid, visible, incidence, terms, scale, model, rays,
                               time.perf_counter() - t0)
+
+
+def run_steps(steps):
+    """Drive a step generator to its end and return its value."""
+    while True:
+        try:
+            next(steps)
+        except StopIteration as stop:
+            return stop.value
+
+
+def build_database(*args, **kwargs) -> VisibilityDatabase:
+    """``build_database_steps`` run to completion."""
+    return run_steps(build_database_steps(*args, **kwargs))
 
 
 class BruteForceRayCaster:
