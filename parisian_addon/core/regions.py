@@ -27,10 +27,11 @@ def sample_targets(areas, max_targets, seed):
     return np.sort(rng.choice(n, k, replace=False, p=p))
 
 
-def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50):
+def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50, restarts=5):
     """Region index (F,) in 0..R-1 of every face: every region non-empty, deterministic for a seed.
 
-    Region 0 is the largest by area, then decreasing.
+    The best of ``restarts`` seeded k-means runs (lowest area-weighted inertia); region 0 is the
+    largest by area, then decreasing.
     """
     F = len(centroids)
     if n_regions < 1:
@@ -44,6 +45,20 @@ def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50):
     w = np.asarray(areas, float)
     w = w / w.sum() if w.sum() > 0 else np.full(F, 1.0 / F)
     rng = np.random.default_rng(seed)
+    best, best_inertia = None, np.inf
+    for _ in range(restarts):
+        labels, inertia = _kmeans(feat, w, n_regions, rng, iterations)
+        if inertia < best_inertia - 1e-12:
+            best, best_inertia = labels, inertia
+    area_per = np.bincount(best, weights=np.asarray(areas, float), minlength=n_regions)
+    rank = np.empty(n_regions, np.int64)
+    rank[np.argsort(-area_per, kind="stable")] = np.arange(n_regions)
+    return rank[best]
+
+
+def _kmeans(feat, w, n_regions, rng, iterations):
+    """One weighted k-means run with k-means++ seeding: labels and inertia."""
+    F = len(feat)
     # k-means++ seeding
     centres = [feat[rng.choice(F, p=w)]]
     for _ in range(1, n_regions):
@@ -53,23 +68,21 @@ def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50):
         centres.append(feat[rng.choice(F, p=p)])
     centres = np.array(centres)
     labels = np.zeros(F, np.int64)
-    for _ in range(iterations):
+    for it in range(iterations):
         d2 = ((feat[:, None, :] - centres[None]) ** 2).sum(-1)
         new = d2.argmin(1)
         for r in range(n_regions):  # an empty cluster takes the face farthest from its centre
             if not np.any(new == r):
                 far = np.argmax(d2[np.arange(F), new] * (np.bincount(new, minlength=n_regions)[new] > 1))
                 new[far] = r
-        if np.array_equal(new, labels) and _ > 0:
+        if it > 0 and np.array_equal(new, labels):
             break
         labels = new
         for r in range(n_regions):
             m = labels == r
             centres[r] = (feat[m] * w[m, None]).sum(0) / max(w[m].sum(), 1e-300)
-    area_per = np.bincount(labels, weights=np.asarray(areas, float), minlength=n_regions)
-    rank = np.empty(n_regions, np.int64)
-    rank[np.argsort(-area_per, kind="stable")] = np.arange(n_regions)
-    return rank[labels]
+    inertia = float((w * ((feat - centres[labels]) ** 2).sum(1)).sum())
+    return labels, inertia
 
 
 def compact_regions(face_region):

@@ -1,0 +1,79 @@
+"""The optimisers on the built-in object: steppable, deterministic, better than chance."""
+import bpy
+import numpy as np
+import pytest
+
+from parisian_addon.blender import mesh as bm
+from parisian_addon.core import planner
+from parisian_addon.core.engines import Network
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return bm.mesh_data(bm.create_default_object())
+
+
+def _exact_fitness(problem, az, el, sub):
+    cams = planner.cameras_from_network(problem, Network(np.asarray(az), np.asarray(el), np.asarray(sub), 0.0))
+    ev = planner.evaluate_cameras(problem, cams)
+    return planner.region_fitness(problem, np.where(problem.excluded, np.inf, ev["f1"]))
+
+
+def test_engine_is_steppable_and_deterministic(mesh):
+    s = planner.PlanSettings(population=12, generations=6, seed=11)
+    problem = planner.prepare(mesh, s)
+    a, b = planner.make_engine(problem), planner.make_engine(problem)
+    steps = 0
+    while a.step():
+        steps += 1
+    assert steps == 5 and a.generation == 6 and not a.step()
+    b.run()
+    assert [h["aggregate_global"] for h in a.history] == [h["aggregate_global"] for h in b.history]
+    np.testing.assert_array_equal(a.result().azimuth_deg, b.result().azimuth_deg)
+    other = planner.make_engine(planner.prepare(mesh, planner.PlanSettings(population=12, generations=6, seed=12)))
+    other.run()
+    assert not np.array_equal(other.result().azimuth_deg, a.result().azimuth_deg)
+    # the history is complete and counts the evaluation work
+    h = a.history
+    assert [e["generation"] for e in h] == list(range(6))
+    assert all(e["worst_local"] <= e["mean_local"] <= e["best_local"] for e in h)
+    assert np.all(np.diff([e["evaluations"] for e in h]) > 0)
+    # membership: J = 3 subnetworks of N = 3 cameras
+    assert sorted(a.result().subnetwork.tolist()) == [0, 0, 0, 1, 1, 1, 2, 2, 2]
+
+
+def test_cancel_keeps_the_best_network_so_far(mesh):
+    s = planner.PlanSettings(population=10, generations=50, seed=1)
+    engine = planner.make_engine(planner.prepare(mesh, s))
+    engine.run(lambda e: e.generation < 3)
+    assert engine.generation == 3 and engine.result() is not None
+    assert engine.result().fitness == max(h["aggregate_global"] for h in engine.history)
+
+
+def test_parisian_captures_every_region_and_beats_random_placement(mesh):
+    s = planner.PlanSettings(seed=3)  # the paper's settings: M 9, N 3, R 6, population 30, 100 generations
+    problem = planner.prepare(mesh, s)
+    engine = planner.make_engine(problem)
+    net = engine.run()
+    regions, parisian = _exact_fitness(problem, net.azimuth_deg, net.elevation_deg, net.subnetwork)
+    assert all(r["captured"] for r in regions)
+    # random placements of the same 9 cameras, evaluated exactly in the same way
+    rng = np.random.default_rng(0)
+    lo, hi = np.radians([s.elevation_min, s.elevation_max])
+    scores = []
+    for _ in range(30):
+        az = rng.uniform(0, 360, 9)
+        el = np.degrees(np.arcsin(rng.uniform(np.sin(lo), np.sin(hi), 9)))
+        scores.append(_exact_fitness(problem, az, el, np.zeros(9, int))[1])
+    assert parisian > 3.0 * np.median(scores)
+    assert parisian > 1.3 * max(scores)
+
+
+@pytest.mark.parametrize("method", ["canonical", "ring", "random"])
+def test_baselines_run_and_report(mesh, method):
+    s = planner.PlanSettings(method=method, population=10, generations=5, seed=2)
+    _, report = planner.plan(mesh, s)
+    assert len(report["cameras"]) == 9
+    assert report["settings"]["method"] == method
+    assert len(report["history"]) == (1 if method == "ring" else 5)

@@ -1,0 +1,168 @@
+"""Targets, regions and visibility on real Blender meshes, checked against brute force."""
+import bpy
+import numpy as np
+import pytest
+from mathutils import Matrix
+
+from parisian_addon.blender import mesh as bm
+from parisian_addon.core import camera as cam
+from parisian_addon.core import default_object, planner, regions
+from parisian_addon.core import visibility as vis
+
+
+@pytest.fixture(autouse=True)
+def empty_scene():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+
+
+def _object_from(verts, faces, name="m"):
+    me = bpy.data.meshes.new(name)
+    me.from_pydata([tuple(v) for v in verts], [], [tuple(f) for f in faces])
+    me.update()
+    ob = bpy.data.objects.new(name, me)
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def _tris(md):
+    return vis.triangulate(md.polygons)[0]
+
+
+def test_bvh_ray_cast_agrees_with_brute_force():
+    ob = bm.create_default_object()
+    md = bm.mesh_data(ob)
+    brute = vis.BruteForceRayCaster(md.vertices, _tris(md))
+    rng = np.random.default_rng(0)
+    o = rng.normal(size=(3000, 3))
+    o = 1.5 * o / np.linalg.norm(o, axis=1, keepdims=True) + np.array([0, 0, 0.25])
+    aim = rng.uniform([-0.6, -0.4, -0.1], [0.6, 0.4, 0.6], (3000, 3))  # around the object
+    d = aim - o
+    dist = np.linalg.norm(d, axis=1) * rng.uniform(0.5, 1.5, 3000)   # some stop short
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    a, b = md.blocked(o, d, dist), brute(o, d, dist)
+    assert 0.1 < a.mean() < 0.9                  # a meaningful mix of hits and misses
+    assert np.count_nonzero(a != b) <= 2        # at most grazing edge cases differ
+
+
+def test_database_agrees_with_brute_force_visibility():
+    verts, faces, _ = default_object.build(cell=0.125)
+    ob = _object_from(verts, faces)
+    md = bm.mesh_data(ob)
+    s = planner.PlanSettings(grid_step=20.0)
+    problem = planner.prepare(md, s)
+    db = problem.database
+    brute = vis.BruteForceRayCaster(md.vertices, _tris(md))
+    ref = vis.build_database(db.grid, problem.sphere, problem.intrinsics, problem.X, problem.n,
+                             s.max_incidence, brute, problem.offset)
+    assert db.visible.sum() > 0.15 * db.visible.size
+    assert np.count_nonzero(db.visible != ref.visible) <= 2
+    # culling happened before ray casting: fewer rays than pairs
+    assert db.rays < db.visible.size
+    # an independent check of the geometric culling for one direction and all targets
+    az, el = db.grid.angles()
+    i = 7
+    C = problem.sphere.positions(az[i], el[i])
+    to_c = C - problem.X
+    inc = np.degrees(np.arccos(np.sum(to_c * problem.n, 1) / np.linalg.norm(to_c, axis=1)))
+    assert not np.any(db.visible[i] & (inc >= s.max_incidence))
+    np.testing.assert_allclose(db.incidence_deg[i], inc, atol=1e-3)
+
+
+def test_occluded_target_is_not_observed():
+    # a small floor tile at the origin facing up, and a tall wall at x = 0.5 between it and +X
+    tile = [(-0.05, -0.05, 0), (0.05, -0.05, 0), (0.05, 0.05, 0), (-0.05, 0.05, 0)]
+    wall = [(0.5, -2, -0.1), (0.5, 2, -0.1), (0.5, 2, 3), (0.5, -2, 3)]
+    ob = _object_from(tile + wall, [(0, 1, 2, 3), (4, 5, 6, 7)])
+    md = bm.mesh_data(ob)
+    X, n = md.centroids[:1], md.normals[:1]
+    sphere = cam.ViewingSphere((0, 0, 0), 6.0, 0, 90)
+    intr = cam.Intrinsics(lens_mm=20)
+    az = np.array([0.0, 180.0, 90.0])
+    el = np.array([45.0, 45.0, 45.0])
+    _, P = sphere.cameras(az, el, intr.K())
+    C = sphere.positions(az, el)
+    mask, inc, rays = vis.observe(P, C, X, n, intr.width, intr.height, 70.0, md.blocked, 1e-5)
+    assert list(mask[0]) == [False, True, True]   # behind the wall: hidden; elsewhere: seen
+    assert rays == 3
+    np.testing.assert_allclose(inc[0], 45.0, atol=1e-9)
+
+
+def test_evaluated_world_space_mesh_with_modifier_rotation_and_scale():
+    verts, faces, _ = default_object.build(cell=0.25)
+    ob = _object_from(verts, faces)
+    sub = ob.modifiers.new("sub", "SUBSURF")
+    sub.subdivision_type, sub.levels = 'SIMPLE', 1
+    ob.rotation_euler = (0.3, -0.2, 1.1)
+    ob.scale = (2.0, 0.5, 1.5)
+    ob.location = (1.0, 2.0, -0.5)
+    bpy.context.view_layer.update()
+    md = bm.mesh_data(ob)
+    assert len(md.polygons) == 4 * len(faces)        # the modifier is applied
+    ev = ob.evaluated_get(bpy.context.evaluated_depsgraph_get()).to_mesh()
+    M = np.array(ob.matrix_world)
+    local = np.array([v.co[:] for v in ev.vertices])
+    world = local @ M[:3, :3].T + M[:3, 3]
+    np.testing.assert_allclose(md.vertices, world, atol=1e-5)
+    # face normals are unit, perpendicular to their faces in world space
+    for f in range(0, len(md.polygons), 37):
+        p = md.vertices[md.polygons[f]]
+        assert abs(np.dot(p[1] - p[0], md.normals[f])) < 1e-4
+        np.testing.assert_allclose(np.linalg.norm(md.normals[f]), 1.0, atol=1e-5)
+    # areas scale with the transform: total world area from the triangles themselves
+    tri = md.vertices[_tris(md)]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    assert md.areas.sum() == pytest.approx(area, rel=1e-3)
+
+
+def test_area_weighted_target_sampling():
+    areas = np.concatenate([np.full(500, 1.0), np.full(500, 9.0)])
+    picks = np.concatenate([regions.sample_targets(areas, 100, seed) for seed in range(40)])
+    big = np.mean(picks >= 500)
+    # without replacement from 10 x 1 : 9 weights; far more from the big faces than the small
+    assert 0.8 < big < 0.95
+    assert len(regions.sample_targets(areas, 100, 3)) == 100
+    np.testing.assert_array_equal(regions.sample_targets(areas, 100, 3), regions.sample_targets(areas, 100, 3))
+    np.testing.assert_array_equal(regions.sample_targets(areas, 2000, 3), np.arange(1000))
+
+
+def test_automatic_regions_on_a_subdivided_cube_are_its_sides():
+    bpy.ops.mesh.primitive_cube_add(size=2.0)
+    ob = bpy.context.object
+    ob.modifiers.new("sub", "SUBSURF").subdivision_type = 'SIMPLE'
+    ob.modifiers["sub"].levels = 2
+    md = bm.mesh_data(ob)
+    labels = regions.tag_regions(md.centroids, md.normals, md.areas, 6, seed=0)
+    assert np.bincount(labels, minlength=6).tolist() == [16] * 6
+    for r in range(6):
+        nr = md.normals[labels == r]
+        np.testing.assert_allclose(nr, np.repeat(nr[:1], len(nr), 0), atol=1e-6)  # one side each
+    np.testing.assert_array_equal(labels, regions.tag_regions(md.centroids, md.normals, md.areas, 6, seed=0))
+
+
+def test_hand_painted_regions_are_respected_and_stored_as_face_attribute():
+    ob = bm.create_default_object()
+    attr = ob.data.attributes[regions.REGION_ATTRIBUTE]
+    assert attr.domain == 'FACE' and attr.data_type == 'INT'
+    painted = (np.arange(len(ob.data.polygons)) % 3) * 10 + 5    # values 5, 15, 25
+    bm.write_regions(ob, painted)
+    md = bm.mesh_data(ob)
+    problem = planner.prepare(md, planner.PlanSettings(regions=3, generations=1))
+    assert problem.regions_source == "attribute"
+    np.testing.assert_array_equal(problem.face_region, (painted - 5) // 10)
+    # asking for another R re-tags automatically
+    other = planner.prepare(md, planner.PlanSettings(regions=4, generations=1))
+    assert other.regions_source == "automatic" and len(np.unique(other.face_region)) == 4
+
+
+def test_unobservable_targets_are_excluded_and_counted():
+    verts, faces, _ = default_object.build(cell=0.1)
+    # a face under the object, facing down: no camera above the horizon can see it
+    n0 = len(verts)
+    verts = np.vstack([verts, [(-0.1, -0.1, -0.2), (-0.1, 0.1, -0.2), (0.1, 0.1, -0.2), (0.1, -0.1, -0.2)]])
+    ob = _object_from(verts, [*faces.tolist(), (n0, n0 + 1, n0 + 2, n0 + 3)])
+    md = bm.mesh_data(ob)
+    assert md.normals[-1][2] < -0.99
+    problem = planner.prepare(md, planner.PlanSettings(regions=6, retag_regions=True))
+    assert problem.excluded.sum() == 1
+    assert problem.excluded[-1]
+    assert problem.evaluator.n_targets == len(problem.X) - 1
