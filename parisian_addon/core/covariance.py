@@ -81,64 +81,109 @@ def model_terms(G, w, sigma, model=LINEAR):
     raise ValueError(f"unknown covariance model {model!r} (linear or ml)")
 
 
-def _adjugate(s):
-    """Adjugate (..., 6) and determinant of symmetric 3x3 matrices given as 6-vectors."""
-    xx, yy, zz, xy, xz, yz = np.moveaxis(s, -1, 0)
-    cxx = yy * zz - yz * yz
-    cyy = xx * zz - xz * xz
-    czz = xx * yy - xy * xy
-    cxy = xz * yz - xy * zz
-    cxz = xy * yz - xz * yy
-    cyz = xy * xz - xx * yz
-    det = xx * cxx + xy * cxy + xz * cxz
-    return np.stack([cxx, cyy, czz, cxy, cxz, cyz], axis=-1), det
+def _adjugate(xx, yy, zz, xy, xz, yz):
+    """Adjugate entries (cxx, cyy, czz, cxy, cxz, cyz) and determinant of symmetric 3x3
+    matrices given by their entries (arrays of any shape)."""
+    cxx = yy * zz
+    cxx -= yz * yz
+    cyy = xx * zz
+    cyy -= xz * xz
+    czz = xx * yy
+    czz -= xy * xy
+    cxy = xz * yz
+    cxy -= xy * zz
+    cxz = xy * yz
+    cxz -= xz * yy
+    cyz = xy * xz
+    cyz -= xx * yz
+    det = xx * cxx
+    det += xy * cxy
+    det += xz * cxz
+    return (cxx, cyy, czz, cxy, cxz, cyz), det
 
 
-def _singular(s, det):
-    tr = s[..., 0] + s[..., 1] + s[..., 2]
-    return ~(det > DEGENERATE_REL_DET * (tr / 3.0) ** 3)
+def _quadratic(T, b0, b1, b2):
+    """b^T T b for symmetric T given by its 6 entries."""
+    txx, tyy, tzz, txy, txz, tyz = T
+    q = txy * b1
+    q += txz * b2
+    q *= 2.0
+    q += txx * b0
+    q *= b0
+    r = tyz * b2
+    r *= 2.0
+    r += tyy * b1
+    r *= b1
+    q += r
+    r = tzz * b2
+    r *= b2
+    q += r
+    return q
 
 
-def _quad_rows(adj, T):
-    """diag(adj T adj) for symmetric adj, T as 6-vectors -> (..., 3)."""
-    rows = [(adj[..., 0], adj[..., 3], adj[..., 4]), (adj[..., 3], adj[..., 1], adj[..., 5]),
-            (adj[..., 4], adj[..., 5], adj[..., 2])]
-    out = []
-    for b0, b1, b2 in rows:
-        out.append(T[..., 0] * b0 * b0 + T[..., 1] * b1 * b1 + T[..., 2] * b2 * b2
-                   + 2.0 * (T[..., 3] * b0 * b1 + T[..., 4] * b0 * b2 + T[..., 5] * b1 * b2))
-    return np.stack(out, axis=-1)
+def _diagonal(sums, count, model, axis):
+    """The three diagonal elements of Lambda_X and a mask of the points not reconstructable.
+
+    ``sums`` holds the summed terms along ``axis`` (12 for linear, 6 for ML). Works in the
+    dtype of ``sums`` (float32 in the optimiser, float64 for reports); the singularity threshold
+    follows the precision.
+    """
+    c = np.moveaxis(np.asarray(sums), axis, 0)
+    if c.ndim == 1:  # a single point: keep array semantics
+        c = c[:, None]
+        count = np.reshape(count, (1,))
+    S = c[:6]
+    adj, det = _adjugate(*S)
+    tr = S[0] + S[1] + S[2]
+    tr *= 1.0 / 3.0
+    rel = DEGENERATE_REL_DET if c.dtype == np.float64 else 1e-6
+    bad = ~(det > rel * tr * tr * tr)
+    bad |= np.asarray(count) < 2
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if model == LINEAR:
+            T = c[6:12]
+            scale = 1.0 / (det * det)
+            cxx, cyy, czz, cxy, cxz, cyz = adj
+            d = (_quadratic(T, cxx, cxy, cxz), _quadratic(T, cxy, cyy, cyz),
+                 _quadratic(T, cxz, cyz, czz))
+        elif model == ML:
+            scale = 1.0 / det
+            d = adj[:3]
+        else:
+            raise ValueError(f"unknown covariance model {model!r} (linear or ml)")
+        d = tuple(di * scale for di in d)
+    return d, bad
 
 
-def covariance_diagonal(sums, count, model=LINEAR):
-    """Diagonal of Lambda_X (..., 3) from summed terms (..., 12 or 6) and observation counts;
-    inf where the point is not reconstructable."""
-    sums = np.asarray(sums, dtype=np.float64)
-    if model == LINEAR:
-        S, T = sums[..., :6], sums[..., 6:]
-        adj, det = _adjugate(S)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            diag = _quad_rows(adj, T) / (det * det)[..., None]
-    else:
-        adj, det = _adjugate(sums[..., :6])
-        S = sums[..., :6]
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            diag = adj[..., :3] / det[..., None]
-    bad = _singular(S, det) | (np.asarray(count) < 2)
-    return np.where(bad[..., None], np.inf, diag)
+def covariance_diagonal(sums, count, model=LINEAR, axis=-1):
+    """Diagonal of Lambda_X (..., 3) from summed terms (12 entries for linear, 6 for ML, along
+    ``axis``) and observation counts; inf where the point is not reconstructable."""
+    d, bad = _diagonal(sums, count, model, axis)
+    out = np.where(bad[..., None], np.inf, np.stack(d, axis=-1))
+    return out[0] if np.ndim(sums) == 1 else out
 
 
-def criterion(sums, count, model=LINEAR):
+def criterion(sums, count, model=LINEAR, axis=-1):
     """f1: the largest diagonal element of Lambda_X (scene units squared), inf when not
     reconstructable."""
-    return covariance_diagonal(sums, count, model).max(axis=-1)
+    (d0, d1, d2), bad = _diagonal(sums, count, model, axis)
+    f1 = np.maximum(d0, d1)
+    np.maximum(f1, d2, out=f1)
+    np.copyto(f1, np.inf, where=bad)
+    return f1[0] if np.ndim(sums) == 1 else f1
+
+
+def _singular(S6):
+    adj, det = _adjugate(*np.moveaxis(S6, -1, 0))
+    tr = (S6[..., 0] + S6[..., 1] + S6[..., 2]) / 3.0
+    return ~(det > DEGENERATE_REL_DET * tr ** 3)
 
 
 def covariance_matrix(sums, count, model=LINEAR):
     """Full Lambda_X (3, 3) for one point from its summed terms, or None if not reconstructable."""
     sums = np.asarray(sums, dtype=np.float64)
     S = full3(sums[:6])
-    if count < 2 or _singular(sums[:6], _adjugate(sums[:6])[1]):
+    if count < 2 or _singular(sums[:6]):
         return None
     if model == LINEAR:
         Sinv = np.linalg.inv(S)

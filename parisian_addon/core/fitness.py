@@ -37,7 +37,8 @@ class NetworkEvaluator:
     def __init__(self, terms, visible, target_region, n_regions, model, term_scale):
         order = np.argsort(target_region, kind="stable")
         self.order = order
-        self.terms = np.ascontiguousarray(terms[:, order])
+        # (D, k, T): each term is a contiguous row over the targets
+        self.terms = np.ascontiguousarray(np.transpose(terms[:, order], (0, 2, 1)), np.float32)
         self.counts = np.ascontiguousarray(visible[:, order]).astype(np.uint8)
         region = np.asarray(target_region)[order]
         self.n_regions = n_regions
@@ -51,7 +52,7 @@ class NetworkEvaluator:
 
     @property
     def n_targets(self):
-        return self.terms.shape[1]
+        return self.terms.shape[2]
 
     def target_f1(self, networks):
         """f1 of every target (B, T) (scene units^2, inf when not reconstructable)."""
@@ -62,7 +63,9 @@ class NetworkEvaluator:
             acc += self.terms[networks[:, j]]
             cnt += self.counts[networks[:, j]]
         self.pairs_evaluated += networks.size * self.n_targets
-        return cov.criterion(acc, cnt, self.model) / self.term_scale
+        f1 = cov.criterion(acc, cnt, self.model, axis=1)
+        f1 *= np.float32(1.0 / self.term_scale)
+        return f1
 
     def evaluate(self, networks, penalise_incomplete=False) -> Evaluation:
         """Local fitness (eq. 5), or global fitness (eq. 6) with ``penalise_incomplete``."""
