@@ -1,9 +1,10 @@
 """Mesh objects to world-space numpy arrays, the region face attribute, BVH ray casting."""
 from __future__ import annotations
 
+import gc
+
 import bpy
 import numpy as np
-from mathutils import Vector
 from mathutils.bvhtree import BVHTree
 
 from ..core import default_object
@@ -18,11 +19,16 @@ class BVHRayCaster:
         self.tree = BVHTree.FromPolygons([tuple(v) for v in vertices], polygons, all_triangles=False)
 
     def __call__(self, origins, directions, distances):
-        cast = self.tree.ray_cast
-        out = np.zeros(len(origins), bool)
-        for i, (o, d, dist) in enumerate(zip(origins.tolist(), directions.tolist(), distances.tolist())):
-            out[i] = cast(Vector(o), Vector(d), dist)[0] is not None
-        return out
+        # map() calls ray_cast from C; the collector would rescan the many result tuples
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            hits = list(map(self.tree.ray_cast, np.asarray(origins).tolist(),
+                            np.asarray(directions).tolist(), np.asarray(distances).tolist()))
+        finally:
+            if collecting:
+                gc.enable()
+        return np.array([h[0] is not None for h in hits], dtype=bool)
 
 
 def check_object(obj):
