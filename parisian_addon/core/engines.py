@@ -6,7 +6,8 @@
 - ``RandomSearch``: uniform random networks on the allowed band, with the GA's evaluation budget.
 
 All of them look the criterion up in a ``NetworkEvaluator`` at the nearest grid direction of each
-camera and keep continuous angles as genes. ``step()`` runs one generation and returns False once
+camera and keep continuous angles as genes; the networks they return stand at those grid
+directions (the phenotype), so the exact report evaluates what the search evaluated. ``step()`` runs one generation and returns False once
 the run is finished; ``result()`` is the best network so far, so a cancelled run still has one.
 """
 from __future__ import annotations
@@ -79,6 +80,7 @@ class _Engine:
         self.settings = settings
         self.limits = (grid.elevation_min_deg, grid.elevation_max_deg)
         self.rng = np.random.default_rng(settings.seed)
+        self.grid_angles = grid.angles()
         self.generation = 0
         self.elapsed_s = 0.0
         self.record = _Record()
@@ -115,10 +117,13 @@ class _Engine:
         return self.grid.nearest(genes[:, 0::2], genes[:, 1::2])
 
     def _keep(self, genes, subnetwork, fitness):
+        """Keep the network if it is the best so far, at its grid directions: the cameras are
+        placed where the criterion was evaluated, so the exact report agrees with the search."""
         best = self.record.best
         if best is None or fitness > best.fitness:
-            self.record.best = Network(genes[0::2].copy(), genes[1::2].copy(),
-                                       np.asarray(subnetwork, int), float(fitness))
+            az, el = self.grid_angles
+            d = self.grid.nearest(genes[0::2], genes[1::2])
+            self.record.best = Network(az[d], el[d], np.asarray(subnetwork, int), float(fitness))
 
     def _carry_elite(self, children, elite_rows):
         """Elitism (the paper's 4.6 "heuristic provisions"): the best network found so far
