@@ -78,9 +78,19 @@ def build_parser():
     a("--out", help="write the plan report JSON here")
     a("--save-blend", help="save the scene with the camera collections")
     a("--render", help="render one image per camera into this folder")
-    a("--render-samples", type=int, default=16)
+    a("--render-samples", type=int, default=16, help="samples per pixel (default 16)")
+    a("--render-engine", default="CYCLES",
+      choices=("CYCLES", "BLENDER_EEVEE", "BLENDER_EEVEE_NEXT", "BLENDER_WORKBENCH"),
+      help="render engine (default CYCLES, on the CPU)")
+    a("--render-resolution", type=_resolution, default=None,
+      help="WxH of the renders (default: the planning resolution; K is scaled to it)")
+    a("--render-no-denoise", action="store_true",
+      help="switch Cycles denoising off for the renders (default: the scene's setting)")
     a("--export-colmap", help="write a COLMAP text model into this folder")
-    a("--export-nerf", help="write a NeRF transforms.json")
+    a("--export-nerf", help="write a NeRF transforms.json (images: the --render folder, else "
+                            "an 'images' folder next to it)")
+    a("--summary-png", nargs="?", const="", default=None, metavar="FILE",
+      help="write a PNG precision summary; without FILE: <out>_summary.png next to --out")
     a("--quiet", action="store_true", help="print only the summary line")
     return p
 
@@ -192,10 +202,18 @@ def summary_lines(report):
         f"target sigma (sqrt trace): worst {mm(s['worst_sigma_total_mm'])}, "
         f"RMS {mm(s['rms_sigma_total_mm'])}, relative precision 1:{s['relative_precision']:.0f}",
     ]
+    per_region = {g["index"]: g for g in s.get("precision", {}).get("regions", [])}
+    unit_mm = s.get("precision", {}).get("mm_per_unit", 1000.0)
     for r in report["regions"]:
         f1 = r["f1"]
-        lines.append(f"  region {r['index']}: {r['n_targets']} targets, captured {r['captured']}, "
-                     f"worst sigma {mm(math.sqrt(f1) * 1000 if f1 else None)}")
+        g = per_region.get(r["index"])
+        extra = (f", sigma worst {mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}"
+                 if g else "")
+        lines.append(f"  region {r['index']}: {r['n_targets']} targets, captured {r['captured']}"
+                     f"{extra}, worst coordinate sigma {mm(math.sqrt(f1) * unit_mm if f1 else None)}")
+    if "precision" in s:
+        from .core.summary_plot import precision_lines
+        lines.extend(precision_lines(report))
     t = report["timing"]
     lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
                  f"total {t['total_s']:.2f} s")
@@ -222,36 +240,76 @@ def run(argv):
     elif args.object:
         obj = bscene.pick_object(bpy.context.scene, args.object)
     else:
-        if not bpy.app.background or bpy.data.filepath:
-            pass
         bpy.ops.wm.read_factory_settings(use_empty=True)
         obj = bmesh.create_default_object(bpy.context)
     mesh = bmesh.mesh_data(obj)
     problem, report = planner.plan(mesh, settings, seed_cameras)
     report["timing"]["total_s"] = time.perf_counter() - t0
     outputs = _Outputs()
+    from .core import export
+    from .core import summary_plot
+    summary_plot.add_precision_summary(report)
+    folders = []  # folder outputs: staged in hidden sibling folders, moved into place at the end
     try:
+        if args.summary_png is not None and not (args.summary_png or args.out):
+            raise UsageError("--summary-png without a FILE needs --out (it goes next to it)")
+        staged = {}
+        for key in ("render", "export_colmap"):
+            if getattr(args, key):
+                folders.append(export.StagedFolder(getattr(args, key)))
+                staged[key] = folders[-1].tmp
         if args.save_blend or args.render:
             bscene.build_result(bpy.context.scene, obj.name, report)
         if args.render:
             from .blender import render
-            render.render_plan(bpy.context.scene, obj.name, report, args.render,
-                               samples=args.render_samples)
-        if args.export_colmap or args.export_nerf:
-            from .core import export
-            if args.export_colmap:
-                export.write_colmap(report, args.export_colmap)
-            if args.export_nerf:
+            if args.render_samples < 1:
+                raise UsageError("--render-samples must be at least 1")
+            done = render.render_plan(bpy.context.scene, obj.name, report, staged["render"],
+                                      samples=args.render_samples, engine=args.render_engine,
+                                      resolution=args.render_resolution,
+                                      denoise=False if args.render_no_denoise else None)
+            if not args.quiet:
+                n = len(done["images"])
+                print(f"rendered {n} images in {done['seconds']:.1f} s "
+                      f"({done['seconds'] / max(n, 1):.2f} s each) into {args.render}")
+        # the exports describe the rendered images when there are renders (--render-resolution)
+        exported = export.with_render_cameras(report, done["images"]) if args.render else report
+        if args.export_colmap:
+            export.write_colmap(exported, staged["export_colmap"])
+        if args.export_nerf:
+            try:
                 tmp = outputs.temp_for(args.export_nerf)
-                export.write_nerf(report, tmp, image_dir=args.render)
+            except OSError as exc:
+                raise UsageError(f"cannot write {args.export_nerf}: {exc.strerror or exc}") from None
+            export.write_nerf(exported, tmp, image_dir=args.render)
+        if args.summary_png is not None:
+            png = args.summary_png or os.path.splitext(args.out)[0] + "_summary.png"
+            if os.path.isdir(png):
+                raise UsageError(f"output {png} is a folder, a file name is needed")
+            try:
+                tmp = outputs.temp_for(png)
+            except OSError as exc:
+                raise UsageError(f"cannot write {png}: {exc.strerror or exc}") from None
+            try:
+                summary_plot.write_summary_png(report, tmp)
+            except summary_plot.MatplotlibMissing as exc:
+                outputs.pending.remove((tmp, os.path.abspath(png)))
+                print(f"note: summary PNG {png} skipped: {exc}")
+        if args.save_blend:
+            from .blender import precision
+            precision.write_sigma_colors(obj, report)
         if args.out:
             write_json(outputs.temp_for(args.out), report)
         if args.save_blend:
             tmp = outputs.temp_for(args.save_blend)
             bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True)
+        for folder in folders:
+            folder.commit()
         outputs.commit()
     except BaseException:
         outputs.discard()
+        for folder in folders:
+            folder.discard()
         raise
     lines = summary_lines(report)
     print("\n".join(lines[-1:] if args.quiet else lines))
@@ -266,5 +324,9 @@ def main(argv=None):
         run(argv)
     except (UsageError, PlanError, ValueError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output that cannot be written
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"{PROG}: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     return 0

@@ -358,14 +358,18 @@ def build_report(problem: Problem, cameras, history=(), timing=None, units_to_mm
     n_recon = int(np.sum(np.isfinite(f1_exact) & valid))
     size = float(np.linalg.norm(problem.mesh.vertices.max(0) - problem.mesh.vertices.min(0)))
     st = np.array(sig_total) if sig_total else np.array([np.inf])
+    # a valid target that is not reconstructable makes the worst sigma infinite (null in JSON)
+    worst = float(st.max()) if n_recon == int(valid.sum()) else float("inf")
+    rms = float(np.sqrt(np.mean(st ** 2)))
     summary = {"n_reconstructable": n_recon, "n_valid_targets": int(valid.sum()),
                "coverage": n_recon / max(int(valid.sum()), 1),
                "all_regions_captured": all(g["captured"] for g in regions if g["n_targets"]),
-               "worst_sigma_total": float(st.max()), "rms_sigma_total": float(np.sqrt(np.mean(st ** 2))),
-               "worst_sigma_total_mm": float(st.max() * units_to_mm),
-               "rms_sigma_total_mm": float(np.sqrt(np.mean(st ** 2)) * units_to_mm),
+               "worst_sigma_total": worst, "rms_sigma_total": rms,
+               "worst_sigma_total_mm": worst * units_to_mm, "rms_sigma_total_mm": rms * units_to_mm,
+               "worst_sigma_reconstructed_mm": float(st.max() * units_to_mm),
+               "mm_per_unit": units_to_mm,
                "worst_f1": float(np.max(f1_exact[valid])) if valid.any() else None,
-               "relative_precision": float(size / st.max()) if np.isfinite(st.max()) else 0.0,
+               "relative_precision": float(size / worst) if np.isfinite(worst) else 0.0,
                "mean_rays_per_target": float(ev["counts"][valid].mean()) if valid.any() else 0.0,
                "rays_cast_for_report": int(ev["rays"])}
     mesh = problem.mesh

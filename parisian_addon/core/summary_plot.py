@@ -1,0 +1,233 @@
+"""The precision report for people: summary figures, a colour scale for sigma, a PNG summary.
+
+numpy only at import; matplotlib is imported lazily by ``write_summary_png`` (a real Blender has
+no matplotlib: the caller then skips the PNG, see ``MatplotlibMissing``).
+
+Figures (all over the targets that are not excluded; sigma = sqrt(trace of the covariance), the
+radius of the 1-sigma error sphere, in millimetres assuming 1 scene unit = 1 m unless the report
+says otherwise):
+- worst / RMS sigma, overall and per region, relative precision 1 : (object size / worst sigma);
+- rays per target: the number of cameras that observe it;
+- intersection angle of a target: the largest angle between the rays from the target to the
+  cameras that observe it (degrees); min / median / max over targets seen at least twice;
+- excluded targets (no two allowed views) and targets seen by fewer than two cameras.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# viridis at 9 stops (sRGB): dark blue = small sigma, yellow = large sigma (the weak spots)
+_STOPS = np.array([
+    (0.267, 0.005, 0.329), (0.283, 0.141, 0.458), (0.254, 0.265, 0.530), (0.207, 0.372, 0.553),
+    (0.164, 0.471, 0.558), (0.128, 0.567, 0.551), (0.135, 0.659, 0.518), (0.267, 0.749, 0.441),
+    (0.478, 0.821, 0.318)])
+_STOPS = np.vstack([_STOPS, [(0.741, 0.873, 0.150), (0.993, 0.906, 0.144)]])
+NO_DATA_RGB = (0.5, 0.5, 0.5)          # faces or targets without information
+NOT_RECONSTRUCTED_RGB = (0.85, 0.0, 0.85)  # targets seen by fewer than two cameras
+
+
+class MatplotlibMissing(RuntimeError):
+    """matplotlib cannot be imported (for instance inside a real Blender)."""
+
+
+def sigma_range(values):
+    """(lo, hi) of the finite positive values, for a log colour scale; None when there are none."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v) & (v > 0)]
+    if not len(v):
+        return None
+    return float(v.min()), float(v.max())
+
+
+def precision_colors(values, value_range=None, missing_rgb=NOT_RECONSTRUCTED_RGB):
+    """sRGB colours (n, 3) in [0, 1] of sigma values on a log scale between ``value_range`` (the
+    finite values' min and max by default); non-finite or NaN values get ``missing_rgb``."""
+    v = np.asarray(values, float)
+    rng = value_range or sigma_range(v)
+    out = np.tile(np.asarray(missing_rgb, float), (len(v), 1))
+    ok = np.isfinite(v) & (v > 0)
+    if rng is None or not ok.any():
+        return out
+    lo, hi = np.log(rng[0]), np.log(rng[1])
+    s = np.zeros(ok.sum()) if hi <= lo else np.clip((np.log(v[ok]) - lo) / (hi - lo), 0.0, 1.0)
+    x = s * (len(_STOPS) - 1)
+    i = np.minimum(x.astype(int), len(_STOPS) - 2)
+    f = (x - i)[:, None]
+    out[ok] = (1 - f) * _STOPS[i] + f * _STOPS[i + 1]
+    return out
+
+
+def srgb_to_linear(rgb):
+    """sRGB [0, 1] to linear (Blender's float colour attributes are linear)."""
+    c = np.asarray(rgb, float)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _mm_per_unit(report):
+    return (report.get("summary") or {}).get("mm_per_unit", 1000.0)
+
+
+def _stats(values):
+    v = np.asarray(values, float)
+    if not len(v):
+        return {"min": None, "median": None, "max": None, "mean": None}
+    return {"min": float(v.min()), "median": float(np.median(v)), "max": float(v.max()),
+            "mean": float(v.mean())}
+
+
+def intersection_angles(report):
+    """Largest angle (degrees) between the rays of each target to its observing cameras; NaN for
+    targets seen by fewer than two cameras. Returns an array over ``report['targets']``."""
+    C = np.array([c["location"] if "location" in c else np.asarray(c["matrix_world"])[:3, 3]
+                  for c in report["cameras"]], float).reshape(-1, 3)
+    out = np.full(len(report["targets"]), np.nan)
+    for ti, t in enumerate(report["targets"]):
+        idx = [o["camera"] for o in t["observations"]]
+        if len(idx) < 2:
+            continue
+        d = C[idx] - np.asarray(t["position"], float)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        cos = np.clip(d @ d.T, -1.0, 1.0)
+        out[ti] = float(np.degrees(np.arccos(cos.min())))
+    return out
+
+
+def precision_summary(report):
+    """The figures for people (see the module text) as a dict of plain values."""
+    mm = _mm_per_unit(report)
+    targets = report["targets"]
+    excluded = np.array([bool(t.get("excluded", False)) for t in targets], bool)
+    sig = np.array([t["sigma_total"] if t.get("covariance") is not None and "sigma_total" in t
+                    else np.nan for t in targets], float)
+    rays = np.array([len(t["observations"]) for t in targets], int)
+    region = np.array([int(t["region"]) for t in targets], int)
+    angles = intersection_angles(report)
+    valid = ~excluded
+    ok = valid & np.isfinite(sig)
+    size = (report.get("object") or {}).get("size")
+    regions = []
+    for r in report.get("regions", []):
+        m = valid & (region == r["index"])
+        s = sig[m & np.isfinite(sig)]
+        regions.append({"index": int(r["index"]), "n_targets": int(m.sum()),
+                        "n_reconstructed": int(len(s)), "captured": bool(r.get("captured")),
+                        "worst_sigma_mm": float(s.max() * mm) if len(s) else None,
+                        "rms_sigma_mm": float(np.sqrt(np.mean(s ** 2)) * mm) if len(s) else None,
+                        "relative_precision": float(size / s.max()) if len(s) and size else None,
+                        "min_intersection_angle_deg": float(np.nanmin(angles[m]))
+                        if np.isfinite(angles[m]).any() else None})
+    a = angles[valid & np.isfinite(angles)]
+    return {"mm_per_unit": mm,
+            "n_targets": int(len(targets)), "n_excluded": int(excluded.sum()),
+            "n_seen_fewer_than_twice": int((valid & (rays < 2)).sum()),
+            "n_reconstructed": int(ok.sum()),
+            "worst_sigma_mm": float(sig[ok].max() * mm) if ok.any() else None,
+            "rms_sigma_mm": float(np.sqrt(np.mean(sig[ok] ** 2)) * mm) if ok.any() else None,
+            "relative_precision": float(size / sig[ok].max()) if ok.any() and size else None,
+            "rays_per_target": _stats(rays[valid]),
+            "intersection_angle_deg": _stats(a),
+            "regions": regions}
+
+
+def add_precision_summary(report):
+    """Store ``precision_summary`` in ``report['summary']`` (keys ``precision``,
+    ``rays_per_target``, ``intersection_angle_deg``, ``n_excluded``). Returns the figures."""
+    p = precision_summary(report)
+    s = report.setdefault("summary", {})
+    s["precision"] = p
+    s["rays_per_target"] = p["rays_per_target"]
+    s["intersection_angle_deg"] = p["intersection_angle_deg"]
+    s["n_excluded"] = p["n_excluded"]
+    return p
+
+
+def precision_lines(report):
+    """Extra printed lines: rays per target, intersection angles, excluded targets."""
+    p = (report.get("summary") or {}).get("precision") or precision_summary(report)
+    f = lambda v, spec=".1f": "-" if v is None else format(v, spec)
+    r, a = p["rays_per_target"], p["intersection_angle_deg"]
+    return [f"rays per target: min {f(r['min'], 'g')}, median {f(r['median'], 'g')}, "
+            f"mean {f(r['mean'], '.2f')}, max {f(r['max'], 'g')}",
+            f"intersection angle (largest between a target's rays): min {f(a['min'])} deg, "
+            f"median {f(a['median'])} deg, max {f(a['max'])} deg",
+            f"excluded targets: {p['n_excluded']} of {p['n_targets']} (no two allowed views); "
+            f"seen by fewer than two cameras: {p['n_seen_fewer_than_twice']}"]
+
+
+def write_summary_png(report, path, dpi=100):
+    """A one-page PNG: worst and RMS sigma per region (mm), the convergence curve, and the
+    histograms of sigma and of intersection angles. Raises ``MatplotlibMissing`` without
+    matplotlib. Uses no pyplot state (safe inside Blender and in threads)."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise MatplotlibMissing(f"matplotlib is not available ({exc})") from None
+    p = (report.get("summary") or {}).get("precision") or precision_summary(report)
+    fig = Figure(figsize=(11, 7.5), dpi=dpi)
+    FigureCanvasAgg(fig)
+    axs = fig.subplots(2, 2)
+    o = report.get("object", {})
+    fig.suptitle(f"{o.get('name', '?')}: {len(report['cameras'])} cameras "
+                 f"({report.get('settings', {}).get('method', '?')}), worst sigma "
+                 f"{_fmt(p['worst_sigma_mm'])} mm, RMS {_fmt(p['rms_sigma_mm'])} mm, 1:"
+                 f"{_fmt(p['relative_precision'], '.0f')}")
+    ax = axs[0, 0]
+    regs = p["regions"]
+    x = np.arange(len(regs))
+    worst = [r["worst_sigma_mm"] or 0.0 for r in regs]
+    rms = [r["rms_sigma_mm"] or 0.0 for r in regs]
+    ax.bar(x - 0.2, worst, 0.4, label="worst", color="#d95f02")
+    ax.bar(x + 0.2, rms, 0.4, label="RMS", color="#1b9e77")
+    for xi, r in zip(x, regs):
+        if not r["captured"]:
+            ax.annotate("not captured", (xi, 0), ha="center", va="bottom", rotation=90, fontsize=8)
+    ax.set_xticks(x, [str(r["index"]) for r in regs])
+    ax.set_xlabel("region")
+    ax.set_ylabel("target sigma (mm)")
+    ax.set_title("precision per region")
+    ax.legend()
+    ax = axs[0, 1]
+    hist = report.get("history") or []
+    if hist:
+        g = [h["generation"] for h in hist]
+        for key, lab in (("best_local", "best local"), ("mean_local", "mean local"),
+                         ("aggregate_global", "aggregate global")):
+            y = [h.get(key) for h in hist]
+            y = [v if v is not None and v > 0 else np.nan for v in y]
+            if np.isfinite(y).any():
+                ax.plot(g, y, label=lab)
+        ax.set_yscale("log")
+        ax.legend()
+    else:
+        ax.text(0.5, 0.5, "no optimisation history", ha="center", va="center",
+                transform=ax.transAxes)
+    ax.set_xlabel("generation")
+    ax.set_ylabel("fitness")
+    ax.set_title("convergence")
+    ax = axs[1, 0]
+    sig = np.array([t["sigma_total"] for t in report["targets"]
+                    if t.get("covariance") is not None and "sigma_total" in t], float)
+    sig = sig[np.isfinite(sig)] * p["mm_per_unit"]
+    if len(sig):
+        ax.hist(sig, bins=40, color="#7570b3")
+    ax.set_xlabel("target sigma (mm)")
+    ax.set_ylabel("targets")
+    ax.set_title(f"{p['n_reconstructed']} reconstructed, {p['n_excluded']} excluded")
+    ax = axs[1, 1]
+    ang = intersection_angles(report)
+    ang = ang[np.isfinite(ang)]
+    if len(ang):
+        ax.hist(ang, bins=36, range=(0, 180), color="#e7298a")
+    ax.set_xlabel("largest intersection angle (deg)")
+    ax.set_ylabel("targets")
+    ax.set_title("ray intersection angles")
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+    return path
+
+
+def _fmt(v, spec=".4f"):
+    return "-" if v is None else format(v, spec)
