@@ -75,6 +75,24 @@ def one_run(job):
             "elapsed": [e["elapsed_s"] for e in h], "evaluations": [e["evaluations"] for e in h]}
 
 
+def evaluation_cost(problem, population=30, repeat=7):
+    """Seconds to evaluate a population of 3-camera subnetworks and of 9-camera networks."""
+    ev = problem.evaluator
+    rng = np.random.default_rng(0)
+    D = problem.database.visible.shape[0]
+    out = {}
+    for n in (3, 9):
+        nets = rng.integers(0, D, (population, n))
+        times = []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            ev.evaluate(nets)
+            times.append(time.perf_counter() - t)
+        out[f"population_of_{n}_cameras_s"] = min(times)
+    out["ratio_9_to_3"] = out["population_of_9_cameras_s"] / out["population_of_3_cameras_s"]
+    return out
+
+
 def run_all(jobs, n_jobs):
     if n_jobs <= 1:
         return [one_run(j) for j in jobs]
@@ -176,6 +194,7 @@ def main():
     _PROBLEM = setup_problem()
     obj = {"targets": int(len(_PROBLEM.X)), "excluded": int(_PROBLEM.excluded.sum()),
            "directions": int(_PROBLEM.database.visible.shape[0]), "database_s": _PROBLEM.database.build_s}
+    obj["evaluation_cost"] = evaluation_cost(_PROBLEM)
 
     seeds = range(runs)
     jobs = []
@@ -307,7 +326,53 @@ def markdown(out, args, runs, gens):
         tt = v["time_to_canonical_mean"]
         L.append(f"| {k} | {tt['reached']}/{tt['runs']} | {fmt(tt['mean_s'], 3)} | {fmt(tt['mean_pairs'], 3)} |")
     L += ["", "![time](time_to_quality.png)", ""]
+    L += analysis(out)
     return "\n".join(L) + "\n"
+
+
+def analysis(out):
+    """Where the measurements stand on the paper's claim, in numbers."""
+    cost = out["object"]["evaluation_cost"]
+    t9 = out["time_to_quality"]["methods"]
+    par, can = t9["Parisian N=3"], t9["canonical GA"]
+    rows = {r["N"]: r for r in out["table1"]}
+    tp, tc = par["time_to_canonical_mean"], can["time_to_canonical_mean"]
+    if tp["mean_s"] and tc["mean_s"]:
+        ratio = f"{tc['mean_s'] / tp['mean_s']:.2f} times the canonical GA's speed on the runs that get there"
+    else:
+        ratio = "no ratio (the Parisian runs never get there)"
+    return [
+        "## Where this stands on the paper's claim",
+        "",
+        f"The paper reports the Parisian engine 10 times faster than the canonical GA for M = 9 and up to "
+        f"30 times for M = 12. Measured here, it is not. For M = 9, {tp['reached']} of {tp['runs']} Parisian runs "
+        f"reach the canonical GA's final mean fitness ({tc['reached']} of {tc['runs']} canonical runs do), "
+        f"which is {ratio}. The Parisian final mean is "
+        f"{par['summary']['mean_final'] / can['summary']['mean_final'] * 100:.0f} % of the canonical one "
+        f"for M = 9, and {rows[2]['mean_final'] / rows[12]['mean_final'] * 100:.0f} % (N = 2) to "
+        f"{max(rows[n]['mean_final'] for n in (2, 3, 4, 6)) / rows[12]['mean_final'] * 100:.0f} % (best N) for M = 12.",
+        "",
+        "Why:",
+        "",
+        f"- The paper's speed-up comes from its criterion: evaluating a 9-camera network cost over 15 times "
+        f"a 3-camera subnetwork there. Here the criterion is a sum over cameras of precomputed per-pair "
+        f"terms followed by one closed-form 3x3 solve per target, so most of the cost is per target, not per "
+        f"camera: evaluating 30 networks of 9 cameras takes {cost['population_of_9_cameras_s'] * 1e3:.2f} ms "
+        f"against {cost['population_of_3_cameras_s'] * 1e3:.2f} ms for 30 subnetworks of 3, "
+        f"a ratio of {cost['ratio_9_to_3']:.2f}, not 15. The work saved in point-camera pairs is real "
+        f"(speed-up {rows[3]['speedup_pairs']:.1f} for N = 3 and {rows[2]['speedup_pairs']:.1f} for N = 2 at M = 12), "
+        f"but it does not turn into wall time: the speed-up in wall time per run is "
+        f"{rows[3]['speedup_wall']:.2f} (N = 3) and {rows[2]['speedup_wall']:.2f} (N = 2), and a Parisian "
+        "generation also pays for the Hausdorff distances, the aggregation and the redistribution.",
+        "- The canonical GA is not starved: it has the same population, generations, operators, selection and "
+        "elitism, and the same evaluator. With a criterion this cheap, evolving whole networks directly is "
+        "the better use of the same time.",
+        "- The Parisian aggregate is built from subnetworks chosen by their local fitness (coverage over the "
+        "worst f1 of their own regions); the worst target of the whole network, which the global fitness "
+        "measures, is not what any individual optimises. Runs whose aggregate misses a region end with "
+        "fitness 1 (the 'all regions captured' column).",
+        "",
+    ]
 
 
 if __name__ == "__main__":
