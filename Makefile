@@ -10,7 +10,7 @@ DIST := dist
 # Blender's own extension CLI (what `blender --command extension ...` runs), from the bpy wheel.
 BLENDER_EXT = $(shell $(PY) -c "import importlib.util, pathlib; print(pathlib.Path(importlib.util.find_spec('bpy').origin).parent / '5.0/scripts/addons_core/bl_pkg/cli/blender_ext.py')")
 
-.PHONY: venv test demo zip validate clean distclean
+.PHONY: venv test test-gui demo zip validate clean distclean
 
 venv: $(STAMP)
 
@@ -21,6 +21,10 @@ $(STAMP): requirements-dev.txt
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# The real-Blender GUI test: Blender 4.3 in a cached Debian chroot under Xvfb (needs root).
+test-gui:
+	scripts/run_gui_test.sh results/gui
 
 demo: $(STAMP)
 	$(PY) scripts/plan_cameras.py --out results/demo/plan.json --save-blend results/demo/plan.blend
@@ -34,7 +38,7 @@ zip: $(STAMP)
 
 clean:
 	rm -rf $(DIST) results .pytest_cache
-	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -exec rm -rf {} +
+	find . \( -path ./$(VENV) -o -path ./.cache \) -prune -o -name __pycache__ -type d -exec rm -rf {} +
 
 distclean: clean
 	rm -rf $(VENV)

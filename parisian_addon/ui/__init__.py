@@ -1,0 +1,28 @@
+"""The Blender UI of the planner: properties, operators, panels and the timer-driven run.
+
+Registration comes from the per-module class lists (``props.CLASSES``, ``ops.CLASSES``,
+``panel.CLASSES``).  Only this package (and ``parisian_addon.blender``) imports ``bpy``.
+"""
+import bpy
+
+from . import ops, panel, props, runner
+
+MODULES = (props, ops, panel)
+
+
+def register():
+    for module in MODULES:
+        for cls in module.CLASSES:
+            bpy.utils.register_class(cls)
+    props.register_properties()
+    runner.register()
+
+
+def unregister():
+    runner.unregister()
+    panel.free_previews()
+    props.unregister_properties()
+    for module in reversed(MODULES):
+        for cls in reversed(module.CLASSES):
+            if getattr(cls, "is_registered", False):
+                bpy.utils.unregister_class(cls)

@@ -1,0 +1,372 @@
+"""What a finished plan or evaluation leaves in the file: camera collections (``blender.scene``),
+the report JSON in a text datablock, a summary in ``scene.parisian_planner.results``, the region
+and per-face precision colour attributes on the mesh.  Also the target checks the operators share.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import bpy
+import numpy as np
+
+from ..blender import mesh as bmesh
+from ..blender import scene as bscene
+from ..core.regions import REGION_ATTRIBUTE
+from . import props as uprops
+
+REGION_COLOR_ATTRIBUTE = "parisian_region_color"
+PRECISION_COLOR_ATTRIBUTE = "parisian_sigma"     # the names blender/precision.py writes
+SIGMA_ATTRIBUTE = "parisian_sigma_mm"
+NO_TARGET_RGB = (0.45, 0.45, 0.45)      # faces left out of the target sample
+UNRECONSTRUCTED_RGB = (0.85, 0.0, 0.85)  # targets seen by fewer than two cameras
+
+
+# ---------------------------------------------------------------- targets
+
+def resolve_target(context):
+    """(object, None) or (None, reason): the Target setting, else the active object."""
+    scene = context.scene
+    props = uprops.get(scene)
+    if props.target is not None:
+        return props.target, None
+    meshes = [o for o in getattr(context, "selected_objects", None) or () if o.type == 'MESH']
+    if len(meshes) > 1:
+        return None, (f"{len(meshes)} meshes are selected: select only the mesh to plan for "
+                      f"(or set Target)")
+    obj = getattr(context, "active_object", None)
+    if obj is None and len(meshes) == 1:
+        obj = meshes[0]
+    if obj is None:
+        return None, "no active object: select a mesh (or set Target)"
+    return obj, None
+
+
+def target_problem(obj, scene):
+    """Why ``obj`` cannot be planned for in ``scene`` (one line), or None."""
+    reason = bmesh.check_object(obj)
+    if reason:
+        return reason
+    if obj.library is not None:
+        return (f"{obj.name!r} is linked from {obj.library.filepath!r}: make it local first "
+                f"(Object > Relations > Make Local)")
+    if obj.data.library is not None:
+        return (f"the mesh of {obj.name!r} is linked from {obj.data.library.filepath!r}: make it "
+                f"local first (Object > Relations > Make Local > Object and Data)")
+    if scene.objects.get(obj.name) is not obj:
+        return f"{obj.name!r} is not in scene {scene.name!r}"
+    return None
+
+
+def checked_target(context):
+    """(object, None) or (None, reason)."""
+    obj, reason = resolve_target(context)
+    if reason:
+        return None, reason
+    reason = target_problem(obj, context.scene)
+    return (None, reason) if reason else (obj, None)
+
+
+# ---------------------------------------------------------------- colours on the mesh
+
+def _colormap(t):
+    """Blue (best) -> cyan -> green -> yellow -> red (worst) for t in [0, 1]."""
+    stops = np.array([(0.10, 0.20, 0.90), (0.10, 0.75, 0.90), (0.20, 0.85, 0.25),
+                      (0.95, 0.85, 0.10), (0.90, 0.10, 0.10)])
+    t = np.clip(np.asarray(t, float), 0.0, 1.0) * (len(stops) - 1)
+    i = np.minimum(t.astype(int), len(stops) - 2)
+    f = (t - i)[..., None]
+    return stops[i] * (1 - f) + stops[i + 1] * f
+
+
+def show_in_viewports(context, props):
+    """Solid viewports show attribute colours (only in the GUI, only when asked)."""
+    if bpy.app.background or not props.show_colors:
+        return
+    wm = getattr(context, "window_manager", None)
+    for win in (wm.windows if wm else ()):
+        for area in win.screen.areas:
+            if area.type != 'VIEW_3D':
+                continue
+            for space in area.spaces:
+                if space.type == 'VIEW_3D' and space.shading.type == 'SOLID':
+                    items = space.shading.bl_rna.properties["color_type"].enum_items.keys()
+                    # 'VERTEX' shows the active colour attribute up to 4.x, 'ATTRIBUTE' in 5.0
+                    mode = 'ATTRIBUTE' if 'ATTRIBUTE' in items else 'VERTEX'
+                    if mode in items:
+                        space.shading.color_type = mode
+            area.tag_redraw()
+
+
+def set_active_color(obj, name):
+    me = obj.data
+    attr = me.color_attributes.get(name)
+    if attr is None:
+        return False
+    me.color_attributes.active_color = attr
+    try:
+        me.color_attributes.render_color_index = list(me.color_attributes).index(attr)
+    except (ValueError, AttributeError, TypeError):
+        pass
+    me.update()
+    return True
+
+
+def write_corner_colors(obj, name, face_rgb):
+    """A colour attribute with one colour per face, stored on the face corners (the viewport
+    shows colour attributes of the point and corner domains only). Returns True if written."""
+    me = obj.data
+    F = len(me.polygons)
+    if len(face_rgb) != F:
+        return False
+    loop_total = np.empty(F, np.int64)
+    me.polygons.foreach_get("loop_total", loop_total)
+    rgba = np.ones((F, 4), np.float32)
+    rgba[:, :3] = face_rgb
+    old = me.color_attributes.get(name)
+    while old is not None:
+        me.color_attributes.remove(old)
+        old = me.color_attributes.get(name)
+    attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'CORNER')
+    attr.data.foreach_set("color", np.repeat(rgba, loop_total, axis=0).ravel())
+    me.update()
+    return True
+
+
+def write_region_colors(obj, face_region):
+    rgb = np.array([bmesh.region_color(int(r)) for r in range(int(np.max(face_region)) + 1)])
+    ok = write_corner_colors(obj, REGION_COLOR_ATTRIBUTE, rgb[np.asarray(face_region, int)])
+    if ok:
+        set_active_color(obj, REGION_COLOR_ATTRIBUTE)
+    return ok
+
+
+def stored_regions(obj):
+    """The mesh's own region attribute (F,) or None."""
+    me = obj.data
+    attr = me.attributes.get(REGION_ATTRIBUTE)
+    if attr is None or attr.domain != 'FACE' or len(attr.data) != len(me.polygons):
+        return None
+    values = np.empty(len(me.polygons), np.int64 if attr.data_type == 'INT' else np.float64)
+    attr.data.foreach_get("value", values)
+    return values.astype(np.int64)
+
+
+def base_faces(obj):
+    """World-space centroids, unit normals and areas of the object's own faces (no modifiers)."""
+    me = obj.data
+    nf = len(me.polygons)
+    c, n, a = np.empty(nf * 3), np.empty(nf * 3), np.empty(nf)
+    me.polygons.foreach_get("center", c)
+    me.polygons.foreach_get("normal", n)
+    me.polygons.foreach_get("area", a)
+    M = np.array([list(r) for r in obj.matrix_world])
+    L = M[:3, :3]
+    c = c.reshape(-1, 3) @ L.T + M[:3, 3]
+    nt = n.reshape(-1, 3) @ np.linalg.inv(L)  # normals transform with the inverse transpose
+    if np.linalg.det(L) < 0:
+        nt = -nt
+    nt /= np.maximum(np.linalg.norm(nt, axis=1, keepdims=True), 1e-300)
+    scale = abs(np.linalg.det(L)) ** (2.0 / 3.0)  # areas: exact for uniform scale, else approx.
+    return c, nt, a * scale
+
+
+def write_precision(obj, report, units_to_mm):
+    """Per-face sigma on the mesh: ``blender.precision.write_sigma_colors`` when it is there, else
+    a plain blue-to-red colour attribute of the same name. Only when the report's faces are the
+    mesh's own (no topology-changing modifier). Returns True if written."""
+    me = obj.data
+    nf = len(me.polygons)
+    if report["object"]["n_faces"] != nf:
+        return False
+    try:
+        from ..blender import precision
+    except ImportError:
+        precision = None
+    if precision is not None:
+        ok = precision.write_sigma_colors(obj, report, PRECISION_COLOR_ATTRIBUTE,
+                                          units_to_mm=units_to_mm)
+        if ok:
+            set_active_color(obj, PRECISION_COLOR_ATTRIBUTE)
+        return ok
+    sigma = np.full(nf, np.nan)
+    seen = np.zeros(nf, bool)
+    for t in report["targets"]:
+        f = t.get("face")
+        if f is None or not 0 <= f < nf:
+            continue
+        seen[f] = True
+        st = t.get("sigma_total")
+        if st is not None and math.isfinite(st):
+            sigma[f] = st * units_to_mm
+    good = np.isfinite(sigma)
+    rgb = np.tile(NO_TARGET_RGB, (nf, 1))
+    rgb[seen & ~good] = UNRECONSTRUCTED_RGB
+    if good.any():
+        lo, hi = float(sigma[good].min()), float(sigma[good].max())
+        rgb[good] = _colormap((sigma[good] - lo) / (hi - lo) if hi > lo else np.zeros(good.sum()))
+    attr = me.attributes.get(SIGMA_ATTRIBUTE)
+    if attr is not None:
+        me.attributes.remove(attr)
+    me.attributes.new(SIGMA_ATTRIBUTE, 'FLOAT', 'FACE').data.foreach_set(
+        "value", sigma.astype(np.float32))
+    ok = write_corner_colors(obj, PRECISION_COLOR_ATTRIBUTE, rgb)
+    if ok:
+        set_active_color(obj, PRECISION_COLOR_ATTRIBUTE)
+    return ok
+
+
+def clear_precision(obj):
+    me = obj.data
+    for name in (PRECISION_COLOR_ATTRIBUTE, SIGMA_ATTRIBUTE):
+        attr = me.attributes.get(name)
+        while attr is not None:
+            me.attributes.remove(attr)
+            attr = me.attributes.get(name)
+    if "parisian_sigma_range_mm" in obj:
+        del obj["parisian_sigma_range_mm"]
+    set_active_color(obj, REGION_COLOR_ATTRIBUTE)
+
+
+# ---------------------------------------------------------------- reports
+
+def _plain(o):
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _plain(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_plain(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _plain(o.tolist())
+    if isinstance(o, np.generic):
+        return _plain(o.item())
+    return o
+
+
+def report_json(report):
+    """The report as JSON text (inf and NaN as null, like the command line's --out). Indented:
+    Blender's text datablocks are slow with very long lines (seconds for one 400 kB line)."""
+    return json.dumps(_plain(report), indent=1)
+
+
+def text_name(object_name, kind):
+    return f"Parisian {'plan' if kind == 'PLAN' else 'evaluation'}: {object_name}.json"
+
+
+def load_report(entry):
+    """The report dict of a results entry, or None."""
+    if entry is None or not entry.text_name:
+        return None
+    txt = bpy.data.texts.get(entry.text_name)
+    if txt is None:
+        return None
+    try:
+        return json.loads(txt.as_string())
+    except ValueError:
+        return None
+
+
+def _write_text(name, content, previous=None):
+    txt = bpy.data.texts.get(previous) if previous else None
+    if txt is None:
+        txt = bpy.data.texts.get(name) or bpy.data.texts.new(name)
+    txt.from_string(content)
+    return txt.name
+
+
+def store_result(scene, object_name, report, kind, *, cancelled=False, generations_total=0):
+    """Write (or replace) the results entry and the report text for an object; returns it."""
+    props = uprops.get(scene)
+    _, entry = uprops.find_result(props, object_name, kind)
+    if entry is None:
+        entry = props.results.add()
+        entry.object_name, entry.kind = object_name, kind
+    entry.text_name = _write_text(text_name(object_name, kind), report_json(report), entry.text_name)
+    s, o = report["summary"], report["object"]
+    entry.method = str(report["settings"].get("method", ""))
+    entry.global_fitness = float(report["fitness"]["global"])
+    entry.worst_sigma_mm = _finite_or(s["worst_sigma_total_mm"], -1.0)
+    entry.rms_sigma_mm = _finite_or(s["rms_sigma_total_mm"], -1.0)
+    entry.coverage = float(s["coverage"])
+    entry.all_captured = bool(s["all_regions_captured"])
+    entry.regions_captured = sum(1 for r in report["regions"] if r["captured"])
+    entry.n_regions = int(o["n_regions"])
+    entry.n_cameras = len(report["cameras"])
+    entry.n_targets = int(o["n_targets"])
+    entry.n_excluded = int(o["n_excluded"])
+    entry.generations_run = len(report["history"])
+    entry.generations_total = int(generations_total)
+    entry.cancelled = bool(cancelled)
+    entry.total_s = float(report.get("timing", {}).get("total_s", 0.0) or 0.0)
+    entry.history_json = json.dumps([[_finite_or(h["best_local"], 0.0),
+                                      _finite_or(h["aggregate_global"], 0.0)]
+                                     for h in report["history"]])
+    return entry
+
+
+def _finite_or(v, default):
+    return float(v) if v is not None and math.isfinite(v) else default
+
+
+def remove_result(scene, object_name, kind=None):
+    """Remove an object's results entries (and their texts); with kind None, all of them."""
+    props = uprops.get(scene)
+    removed = 0
+    for i in reversed(range(len(props.results))):
+        r = props.results[i]
+        if r.object_name == object_name and (kind is None or r.kind == kind):
+            txt = bpy.data.texts.get(r.text_name) if r.text_name else None
+            if txt is not None:
+                bpy.data.texts.remove(txt)
+            props.results.remove(i)
+            removed += 1
+    return removed
+
+
+def finish_plan(scene, obj, problem, report, *, cancelled=False, generations_total=0,
+                units_to_mm=1000.0, context=None):
+    """Build the camera collections and store the plan; returns (parent collection, notes)."""
+    notes = []
+    # The active scene camera stays what it was; if it was one of this object's planned cameras
+    # (about to be replaced), the new camera with the same index takes its place.
+    keep_index = None
+    if scene.camera is not None and scene.camera in bscene.result_cameras(obj.name):
+        keep_index = scene.camera.get("parisian_index")
+    parent = bscene.build_result(scene, obj.name, report)
+    if keep_index is not None:
+        for cam in bscene.result_cameras(obj.name):
+            if cam.get("parisian_index") == keep_index:
+                scene.camera = cam
+    s = problem.settings
+    painted = stored_regions(obj)
+    if problem.regions_source == "automatic":
+        if painted is None or s.retag_regions:
+            if bmesh.write_regions(obj, problem.face_region):
+                write_region_colors(obj, problem.face_region)
+            else:
+                notes.append("modifiers change the face count: the automatic regions are not "
+                             "stored on the mesh")
+        else:
+            notes.append(f"the painted regions have {len(np.unique(painted))} values, not R = "
+                         f"{s.regions}: tagged automatically for this plan (the painted ones "
+                         f"are kept on the mesh)")
+    if not write_precision(obj, report, units_to_mm):
+        notes.append("modifiers change the face count: per-face precision is not shown on the "
+                     "mesh")
+    store_result(scene, obj.name, report, "PLAN", cancelled=cancelled,
+                 generations_total=generations_total)
+    if context is not None:
+        try:
+            show_in_viewports(context, uprops.get(scene))
+        except (TypeError, AttributeError, RuntimeError) as exc:
+            notes.append(f"could not switch the viewport to attribute colours: {exc}")
+    return parent, notes
+
+
+def summary_text(report):
+    s = report["summary"]
+    worst = s["worst_sigma_total_mm"]
+    w = f"{worst:.4g} mm" if worst is not None and math.isfinite(worst) else "inf"
+    return (f"{len(report['cameras'])} cameras, global fitness {report['fitness']['global']:.4g}, "
+            f"worst sigma {w}, coverage {100 * s['coverage']:.1f}%")

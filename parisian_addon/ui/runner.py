@@ -1,0 +1,527 @@
+"""The planning run: a slice of work at a time from ``bpy.app.timers``, or all at once.
+
+``PlanRun`` steps ``planner.prepare_steps`` (the visibility database, a chunk of directions per
+step) and then ``engine.step()`` (one generation) while its time budget lasts, so each timer tick
+takes about ``SLICE_S`` and the UI handles events between ticks.  One run is active at a time
+(module-level ``_ACTIVE``).  A cancel keeps the best network found so far and builds it; an abort
+(the object deleted, another file loaded, the add-on disabled, an error) builds nothing.  While it
+runs, the current best network is drawn in the 3D viewports as camera frustums by a draw handler:
+nothing is added to the file until the run ends, so nothing can be left half-built.
+
+Under ``blender -b`` and in the ``bpy`` wheel timers never fire: ``PlanRun.run_to_end`` does the
+same work in a loop.
+"""
+from __future__ import annotations
+
+import time
+
+import bpy
+import numpy as np
+from bpy.app.handlers import persistent
+
+from ..core import covariance as cov
+from ..core import planner
+
+SLICE_S = 0.03            # work per timer tick (seconds)
+TICK_INTERVAL_S = 0.001   # pause between ticks: the event loop runs in between
+# Redraws are cheap on a GPU but cost a few tenths of a second with software OpenGL, so their
+# rate adapts: the cost of each kind is measured (the pause before the next tick) and the interval
+# is chosen so that it takes about its share of the time, within the bounds.
+REDRAW_EVERY_S = (0.2, 1.0)    # the sidebar's progress bar
+REDRAW_SHARE = 0.15
+PREVIEW_EVERY_S = (0.25, 2.0)  # the viewport's preview of the best network (and the sidebar)
+PREVIEW_SHARE = 0.2
+
+_ACTIVE = None            # the running PlanRun, or None
+_LAST = None              # the last finished run (its status and message stay on show)
+
+
+class PlanRun:
+    """One run for one object. ``finish(run, problem, report)`` builds the result (a callable so
+    that the UI's scene building stays in ops)."""
+
+    def __init__(self, *, scene_name, object_name, settings, mesh, finish, units_to_mm=1000.0,
+                 seed_angles=None, slice_s=SLICE_S):
+        self.scene_name = scene_name
+        self.object_name = object_name
+        self.settings = settings
+        self.finish_cb = finish
+        self.units_to_mm = units_to_mm
+        self.seed_angles = seed_angles
+        self.slice_s = slice_s
+        self.steps = planner.prepare_steps(mesh, settings)
+        self.phase = "prepare"          # prepare -> optimise -> done
+        self.status = "RUNNING"         # RUNNING, FINISHED, CANCELLED, ABORTED, FAILED
+        self.message = "building the visibility database"
+        self.notes = []
+        self.db_fraction = 0.0
+        self.problem = None
+        self.engine = None
+        self.report = None
+        self.best_fitness = None
+        self.worst_sigma_mm = None
+        self._best_key = None
+        self.preview_lines = []          # [(subnetwork, (2k, 3) segment end points)]
+        self.preview_version = 0
+        self.t_start = time.perf_counter()
+        self.t_prepare = None
+        self.t_optimise_start = None
+        self.t_end = None
+        self.ticks = 0
+        self.slice_times = []
+        self.gaps = []                   # time the UI had between two slices
+        self.redraw_cost = {"ui": 0.0, "view": 0.0}  # measured cost of a redraw (seconds)
+        self._last_tick_end = None
+        self._tagged = None
+        self.step_times = []
+        self.cancel_requested = False
+        self._last_preview = 0.0
+        self._last_redraw = 0.0
+        self._preview_due = False
+
+    # ------------------------------------------------------------ progress for the panel
+    @property
+    def running(self):
+        return self.status == "RUNNING"
+
+    @property
+    def generation(self):
+        return self.engine.generation if self.engine is not None else 0
+
+    @property
+    def total_generations(self):
+        return self.engine.total_generations if self.engine is not None else self.settings.generations
+
+    @property
+    def progress(self):
+        """Overall fraction done: the database counts for its share of the time."""
+        if self.phase == "prepare":
+            return 0.3 * self.db_fraction
+        if self.phase == "optimise":
+            return 0.3 + 0.7 * self.generation / max(self.total_generations, 1)
+        return 1.0
+
+    @property
+    def history(self):
+        return self.engine.history if self.engine is not None else []
+
+    def generations_per_second(self):
+        if not self.step_times:
+            return 0.0
+        return len(self.step_times) / max(sum(self.step_times), 1e-12)
+
+    def stats(self):
+        st = np.array(self.slice_times) if self.slice_times else np.zeros(1)
+        gp = np.array(self.gaps) if self.gaps else np.zeros(1)
+        return {"ticks": self.ticks, "slice_mean_s": float(st.mean()),
+                "slice_median_s": float(np.median(st)), "slice_max_s": float(st.max()),
+                "gap_median_s": float(np.median(gp)), "gap_p95_s": float(np.percentile(gp, 95)),
+                "sidebar_redraw_s": float(self.redraw_cost["ui"]),
+                "viewport_redraw_s": float(self.redraw_cost["view"]),
+                "generations": self.generation,
+                "optimise_generations_per_s_engine": self.generations_per_second(),
+                "wall_s": (self.t_end or time.perf_counter()) - self.t_start,
+                "prepare_s": self.t_prepare,
+                "optimise_wall_s": ((self.t_end or time.perf_counter()) - self.t_optimise_start
+                                    if self.t_optimise_start else None)}
+
+    # ------------------------------------------------------------ work
+    def _object_gone(self):
+        scene = bpy.data.scenes.get(self.scene_name)
+        if scene is None:
+            return f"scene {self.scene_name!r} was deleted"
+        obj = scene.objects.get(self.object_name)
+        if obj is None:
+            return f"object {self.object_name!r} was deleted (or renamed)"
+        return None
+
+    def _one_step(self):
+        if self.phase == "prepare":
+            try:
+                self.db_fraction = next(self.steps)
+                self.message = f"visibility database {100 * self.db_fraction:.0f}%"
+            except StopIteration as stop:
+                self.problem = stop.value
+                self.t_prepare = time.perf_counter() - self.t_start
+                self.engine = planner.make_engine(self.problem, self.seed_angles)
+                self.phase = "optimise"
+                self.t_optimise_start = time.perf_counter()
+                self.message = f"optimising ({self.settings.method})"
+        elif self.phase == "optimise":
+            t0 = time.perf_counter()
+            more = self.engine.step()
+            self.step_times.append(time.perf_counter() - t0)
+            self._update_best()
+            if not more:
+                self._finish(cancelled=False)
+
+    def _update_best(self):
+        best = self.engine.result()
+        if best is None:
+            return
+        key = (float(best.fitness), tuple(np.round(best.azimuth_deg, 6)),
+               tuple(np.round(best.elevation_deg, 6)))
+        if key == self._best_key:
+            return
+        self._best_key = key
+        self.best_fitness = float(best.fitness)
+        try:  # progress display only: never let it stop a run
+            self.worst_sigma_mm = worst_sigma(self.problem, best) * self.units_to_mm
+        except Exception:
+            self.worst_sigma_mm = None
+        self._preview_due = True
+
+    def tick(self, budget=None):
+        """Work for about ``budget`` seconds (``slice_s``); False once the run has ended."""
+        if not self.running:
+            return False
+        t0 = time.perf_counter()
+        if self._last_tick_end is not None and budget is None:
+            gap = t0 - self._last_tick_end
+            self.gaps.append(gap)
+            if self._tagged:  # the pause after a redraw was asked for: what it cost
+                old = self.redraw_cost[self._tagged]
+                self.redraw_cost[self._tagged] = gap if not old else 0.5 * (old + gap)
+                self._tagged = None
+        budget = self.slice_s if budget is None else budget
+        try:
+            gone = self._object_gone()
+            if gone:
+                self.abort(f"{gone}: plan stopped, nothing was created")
+                return False
+            if self.cancel_requested:
+                self._finish(cancelled=True)
+                return False
+            estimate = 0.0
+            while self.running:
+                s0 = time.perf_counter()
+                self._one_step()
+                estimate = max(estimate * 0.5, time.perf_counter() - s0)
+                if time.perf_counter() - t0 + estimate > budget:
+                    break
+        except Exception as exc:  # a timer must never raise: report and clean up
+            self.fail(exc)
+        finally:
+            self.ticks += 1
+            self._last_tick_end = time.perf_counter()
+            self.slice_times.append(self._last_tick_end - t0)
+        return self.running
+
+    def preview_interval(self):
+        lo, hi = PREVIEW_EVERY_S
+        return min(hi, max(lo, self.redraw_cost["view"] / PREVIEW_SHARE))
+
+    def redraw_interval(self):
+        lo, hi = REDRAW_EVERY_S
+        return min(hi, max(lo, self.redraw_cost["ui"] / REDRAW_SHARE))
+
+    def run_to_end(self):
+        """The blocking path (``blender -b``, the ``bpy`` wheel, redo)."""
+        while self.tick(budget=float("inf")):
+            pass
+        return self.status
+
+    # ------------------------------------------------------------ ending
+    def request_cancel(self):
+        """Stop and keep the best network so far (built at once when there is one)."""
+        if not self.running:
+            return
+        self.cancel_requested = True
+        try:
+            self._finish(cancelled=True)
+        except Exception as exc:
+            self.fail(exc)
+
+    def _finish(self, cancelled):
+        if self.engine is None or self.engine.result() is None:
+            self._end("CANCELLED", "cancelled before the first generation: nothing was created")
+            return
+        self.t_end = time.perf_counter()
+        t_opt = self.t_end - (self.t_optimise_start or self.t_start)
+        cameras = planner.cameras_from_network(self.problem, self.engine.result())
+        report = planner.build_report(self.problem, cameras, self.engine.history,
+                                      {"visibility_s": self.t_prepare or 0.0, "optimise_s": t_opt},
+                                      units_to_mm=self.units_to_mm)
+        report["timing"]["total_s"] = time.perf_counter() - self.t_start
+        report["timing"]["ui"] = {k: v for k, v in self.stats().items()
+                                  if k not in ("wall_s", "optimise_wall_s")}
+        report["cancelled"] = bool(cancelled)
+        self.notes = list(self.finish_cb(self, self.problem, report) or [])
+        self.report = report  # only once the result is built (a failure there builds nothing)
+        g = self.generation
+        if cancelled:
+            self._end("CANCELLED", f"cancelled at generation {g}/{self.total_generations}: kept the "
+                      f"best network so far ({len(cameras)} cameras)")
+        else:
+            self._end("FINISHED", f"finished {g} generations: {len(cameras)} cameras")
+
+    def abort(self, message):
+        """Stop without building anything."""
+        if self.running:
+            self._end("ABORTED", message)
+
+    def fail(self, exc):
+        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        if not isinstance(exc, planner.PlanError):
+            import traceback
+            traceback.print_exc()
+            msg = f"{type(exc).__name__}: {msg}"
+        self._end("FAILED", msg)
+
+    def _end(self, status, message):
+        self.t_end = self.t_end or time.perf_counter()
+        self.status = status
+        self.message = message
+        self.phase = "done"
+        self.steps.close()
+
+
+def worst_sigma(problem, network):
+    """Grid estimate of the worst target sigma (sqrt trace, scene units) of a network, from the
+    visibility database (nearest grid direction of each camera); inf when a target that is not
+    excluded is not reconstructable."""
+    db = problem.database
+    dirs = db.grid.nearest(np.asarray(network.azimuth_deg), np.asarray(network.elevation_deg))
+    keep = ~np.asarray(problem.excluded, bool)
+    sums = db.terms[dirs][:, keep].astype(np.float64).sum(axis=0)        # (T, k)
+    counts = db.visible[dirs][:, keep].astype(np.int64).sum(axis=0)      # (T,)
+    if sums.shape[0] == 0:
+        return float("inf")
+    diag = np.asarray(cov.covariance_diagonal(sums, counts, db.model)) / db.term_scale
+    with np.errstate(invalid="ignore", over="ignore"):
+        st = np.sqrt(diag.sum(axis=-1))
+    return float(np.max(st))
+
+
+# ---------------------------------------------------------------- the active run
+
+def active():
+    return _ACTIVE
+
+
+def last():
+    return _LAST
+
+
+def is_running():
+    return _ACTIVE is not None and _ACTIVE.running
+
+
+def start(run, use_timer=True):
+    """Make ``run`` the active run; with ``use_timer`` drive it from ``bpy.app.timers``."""
+    global _ACTIVE, _LAST
+    if is_running():
+        raise RuntimeError("a plan is already running")
+    _ACTIVE, _LAST = run, None
+    if use_timer:
+        _add_draw_handler()
+        if not bpy.app.timers.is_registered(_timer):
+            bpy.app.timers.register(_timer, first_interval=0.0)
+    return run
+
+
+def tick():
+    """One slice of the active run (the timer's body; tests call it directly)."""
+    global _ACTIVE, _LAST
+    run = _ACTIVE
+    if run is None:
+        return False
+    more = run.tick()
+    now = time.perf_counter()
+    redraw_due = (now - run._last_redraw > run.redraw_interval()
+                  or (run._preview_due and now - run._last_preview > run.preview_interval()))
+    if more and redraw_due and not bpy.app.background:
+        from . import panel
+        panel.update_live_plot(run)
+    if more and run._preview_due and now - run._last_preview > run.preview_interval():
+        _update_preview(run)
+        run._last_preview = run._last_redraw = now
+        _redraw(viewport=True)
+        run._tagged = "view"
+    elif not more or now - run._last_redraw > run.redraw_interval():
+        _redraw(viewport=not more)
+        run._last_redraw = now
+        run._tagged = "ui"
+    if not more:
+        _ACTIVE, _LAST = None, run
+        _remove_draw_handler()
+    return more
+
+
+def _timer():
+    try:
+        return TICK_INTERVAL_S if tick() else None
+    except Exception:  # never let the timer raise
+        import traceback
+        traceback.print_exc()
+        stop("internal error: plan stopped")
+        return None
+
+
+def cancel():
+    """Cancel from the UI (button, Esc): keep the best network so far."""
+    global _ACTIVE, _LAST
+    run = _ACTIVE
+    if run is None:
+        return None
+    run.request_cancel()
+    _ACTIVE, _LAST = None, run
+    _remove_draw_handler()
+    _redraw(viewport=True)
+    return run
+
+
+def stop(message):
+    """Abort the active run without building anything (file load, disable, errors)."""
+    global _ACTIVE, _LAST
+    run = _ACTIVE
+    if run is not None:
+        run.abort(message)
+        _ACTIVE, _LAST = None, run
+    if bpy.app.timers.is_registered(_timer):
+        bpy.app.timers.unregister(_timer)
+    _remove_draw_handler()
+    return run
+
+
+def forget():
+    """Drop the last run's status (a new file)."""
+    global _LAST
+    _LAST = None
+
+
+def set_last(run):
+    """Show a run that ran outside the timer (the blocking path) as the last one."""
+    global _LAST
+    _LAST = run
+
+
+_WATCH = None  # (window manager, event timer) of the Plan Cameras modal operator
+
+
+def set_watch_timer(wm, timer):
+    global _WATCH
+    _WATCH = (wm, timer) if timer is not None else None
+
+
+def _drop_watch_timer():
+    global _WATCH
+    if _WATCH is not None:
+        wm, timer = _WATCH
+        try:
+            wm.event_timer_remove(timer)
+        except (ReferenceError, RuntimeError, ValueError):
+            pass
+        _WATCH = None
+
+
+# ---------------------------------------------------------------- preview and redraw
+
+_DRAW_HANDLE = None
+_BATCHES = None   # (version, [(rgba, batch)])
+
+
+def _update_preview(run):
+    """Camera frustums (apex + image corners) of the current best network."""
+    run._preview_due = False
+    best = run.engine.result() if run.engine is not None else None
+    if best is None:
+        return
+    problem = run.problem
+    intr = problem.intrinsics
+    K = intr.K()
+    Mw, _ = problem.sphere.cameras(best.azimuth_deg, best.elevation_deg, K)
+    depth = 0.25 * problem.sphere.radius
+    u = np.array([0.0, intr.width, intr.width, 0.0])
+    v = np.array([0.0, 0.0, intr.height, intr.height])
+    x = (u - K[0, 2]) / K[0, 0] * depth
+    y = (v - K[1, 2]) / K[1, 1] * depth
+    # OpenCV (x right, y down, z forward) -> Blender camera (x right, y up, -z forward)
+    corners = np.stack([x, -y, np.full(4, -depth), np.ones(4)], axis=1)
+    lines = {}
+    for i, M in enumerate(Mw):
+        c = (M @ corners.T).T[:, :3]
+        apex = M[:3, 3]
+        seg = []
+        for k in range(4):
+            seg += [apex, c[k], c[k], c[(k + 1) % 4]]
+        seg += [apex, problem.sphere.center]  # a thin line to the centre: where it looks
+        lines.setdefault(int(best.subnetwork[i]), []).extend(seg)
+    run.preview_lines = [(s, np.asarray(p, np.float32)) for s, p in sorted(lines.items())]
+    run.preview_version += 1
+
+
+def _draw_preview():
+    global _BATCHES
+    run = _ACTIVE
+    if run is None or not run.preview_lines:
+        return
+    try:
+        import gpu
+        from gpu_extras.batch import batch_for_shader
+    except ImportError:
+        return
+    from ..blender.scene import SUBNET_RGBA
+    shader = gpu.shader.from_builtin('UNIFORM_COLOR')
+    if _BATCHES is None or _BATCHES[0] != (id(run), run.preview_version):
+        _BATCHES = ((id(run), run.preview_version),
+                    [(SUBNET_RGBA[s % len(SUBNET_RGBA)],
+                      batch_for_shader(shader, 'LINES', {"pos": p.tolist()}))
+                     for s, p in run.preview_lines])
+    gpu.state.line_width_set(2.0)
+    gpu.state.depth_test_set('NONE')
+    shader.bind()
+    for rgba, batch in _BATCHES[1]:
+        shader.uniform_float("color", rgba)
+        batch.draw(shader)
+    gpu.state.line_width_set(1.0)
+
+
+def _add_draw_handler():
+    global _DRAW_HANDLE
+    if _DRAW_HANDLE is None and not bpy.app.background:
+        _DRAW_HANDLE = bpy.types.SpaceView3D.draw_handler_add(_draw_preview, (), 'WINDOW',
+                                                              'POST_VIEW')
+
+
+def _remove_draw_handler():
+    global _DRAW_HANDLE, _BATCHES
+    if _DRAW_HANDLE is not None:
+        bpy.types.SpaceView3D.draw_handler_remove(_DRAW_HANDLE, 'WINDOW')
+        _DRAW_HANDLE = None
+    _BATCHES = None
+
+
+def _redraw(viewport=True):
+    """Tag the 3D views' sidebars (and with ``viewport`` their main regions) for redraw: only
+    what changed, since a redraw can cost far more than a slice of work (software OpenGL)."""
+    wm = getattr(bpy.context, "window_manager", None)
+    if wm is None:
+        return
+    for win in wm.windows:
+        for area in win.screen.areas:
+            if area.type == 'VIEW_3D':
+                for region in area.regions:
+                    if region.type == 'UI' or (viewport and region.type == 'WINDOW'):
+                        region.tag_redraw()
+
+
+# ---------------------------------------------------------------- handlers
+
+@persistent
+def _on_load_pre(*_args):
+    stop("another file was loaded: plan stopped, nothing was created")
+    forget()
+
+
+def register():
+    if _on_load_pre not in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.append(_on_load_pre)
+
+
+def unregister():
+    stop("the add-on was disabled: plan stopped, nothing was created")
+    _drop_watch_timer()
+    forget()
+    while _on_load_pre in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.remove(_on_load_pre)

@@ -1,0 +1,462 @@
+"""The real-Blender GUI test: run inside Blender (4.2+) with its GUI under Xvfb.
+
+    xvfb-run -a -s "-screen 0 1600x900x24" blender --enable-event-simulate scene.blend \
+        --python tests/gui/gui_test.py -- EXTENSION.zip OUT_DIR SCENE.blend
+
+(``scripts/run_gui_test.sh`` does all of it.)  A coroutine driven by ``bpy.app.timers``:
+installs the extension zip, opens the sidebar's "Camera Planner" tab, selects the mesh with a
+simulated click in the viewport, presses Plan Cameras with simulated mouse events (the button is
+found on a screenshot: it is the sidebar's highlighted button), lets the timer-driven run finish
+while a separate timer counts its own ticks (the UI stays responsive), checks the collections and
+cameras, undo and redo, re-plans and cancels with the Cancel button and with Esc, loads the file
+mid-run, deletes the object mid-run and disables the add-on mid-run.  Screenshots of the screen
+(ImageMagick ``import -window root``) before, during and after the run; ``verdict.json`` lists
+every check.  Blender quits at the end with status 0 when everything passed.
+"""
+import json
+import os
+import subprocess
+import sys
+import time
+import traceback
+
+import bpy
+import numpy as np
+
+argv = sys.argv[sys.argv.index("--") + 1:]
+ZIP, OUT, SCENE = argv[0], argv[1], argv[2]
+OBJECT = "ParisianTestObject"
+TAB = "Camera Planner"
+checks, timing, shots = [], {}, []
+T0 = time.perf_counter()
+
+
+def log(*a):
+    print(f"[gui_test {time.perf_counter() - T0:6.2f}s]", *a, flush=True)
+
+
+def check(name, ok, detail=""):
+    checks.append({"name": name, "ok": bool(ok), "detail": str(detail)})
+    log("CHECK", "ok  " if ok else "FAIL", name, detail)
+    return ok
+
+
+# ---------------------------------------------------------------- helpers
+
+def win():
+    return bpy.context.window_manager.windows[0]
+
+
+def view3d():
+    for area in win().screen.areas:
+        if area.type == 'VIEW_3D':
+            return area
+    raise RuntimeError("no 3D viewport")
+
+
+def region(area, kind):
+    return next(r for r in area.regions if r.type == kind)
+
+
+def runner():
+    name = next((k for k in sys.modules if k.endswith(".parisian_addon.ui.runner")), None)
+    return sys.modules[name] if name else None
+
+
+def plan_parents():
+    return [c for c in bpy.data.collections if c.get("parisian_plan_for") == OBJECT]
+
+
+def plan_cameras():
+    return [o for c in plan_parents() for ch in c.children_recursive for o in ch.objects
+            if o.type == 'CAMERA']
+
+
+def screenshot(name):
+    path = os.path.join(OUT, name)
+    subprocess.run(["import", "-window", "root", path], check=True, timeout=30)
+    shots.append(path)
+    log("screenshot", path)
+    return path
+
+
+def grab():
+    """The screen as an (H, W, 3) uint8 array (top row first)."""
+    path = "/tmp/parisian_gui_grab.ppm"
+    subprocess.run(["import", "-window", "root", "-depth", "8", f"ppm:{path}"], check=True,
+                   timeout=30)
+    with open(path, "rb") as f:
+        data = f.read()
+    parts, pos = [], 0
+    while len(parts) < 4:  # P6, width, height, maxval (no comments written by ImageMagick)
+        while data[pos:pos + 1].isspace():
+            pos += 1
+        end = pos
+        while not data[end:end + 1].isspace():
+            end += 1
+        parts.append(data[pos:end])
+        pos = end
+    w, h = int(parts[1]), int(parts[2])
+    return np.frombuffer(data[pos + 1:pos + 1 + w * h * 3], np.uint8).reshape(h, w, 3)
+
+
+def find_highlighted_button():
+    """Window coordinates of the centre of the topmost highlighted (blue) button in the sidebar
+    (Plan Cameras, drawn with depress=True), or None."""
+    img = grab().astype(int)
+    H = img.shape[0]
+    ui = region(view3d(), 'UI')
+    x0, x1 = ui.x, ui.x + ui.width - 30           # leave out the tab strip at the right edge
+    top, bottom = H - (ui.y + ui.height), H - ui.y  # screen rows (top row first)
+    sub = img[top:bottom, x0:x1]
+    r, g, b = sub[..., 0], sub[..., 1], sub[..., 2]
+    mask = (b > 150) & (b - r > 70) & (np.abs(g - 114) < 30)
+    rows = np.nonzero(mask.sum(axis=1) > 40)[0]
+    if len(rows) == 0:
+        return None
+    breaks = np.nonzero(np.diff(rows) > 1)[0]
+    first = rows[: breaks[0] + 1] if len(breaks) else rows
+    cols = np.nonzero(mask[first].any(axis=0))[0]
+    cy = top + int(first.mean())
+    cx = x0 + int(cols.mean())
+    return cx, H - cy  # window coordinates: origin bottom-left
+
+
+def click(x, y):
+    """A left click at window coordinates (a generator: yield from it)."""
+    w = win()
+    w.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
+    yield 0.25
+    w.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y)
+    yield 0.05
+    w.event_simulate('LEFTMOUSE', 'RELEASE', x=x, y=y)
+    yield 0.25
+
+
+def key(kind, x, y, **mods):
+    w = win()
+    w.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
+    yield 0.1
+    w.event_simulate(kind, 'PRESS', x=x, y=y, **mods)
+    yield 0.05
+    w.event_simulate(kind, 'RELEASE', x=x, y=y, **mods)
+    yield 0.4
+
+
+def viewport_point():
+    area = view3d()
+    wr = region(area, 'WINDOW')
+    return wr.x + wr.width // 3, wr.y + wr.height // 2
+
+
+def wait_until(cond, timeout, step=0.05):
+    t = time.perf_counter()
+    while not cond():
+        if time.perf_counter() - t > timeout:
+            return False
+        yield step
+    return True
+
+
+# an independent timer: its ticks keep coming while the plan runs if the UI stays responsive
+TICKS = {"on": False, "times": []}
+
+
+def tick_counter():
+    if TICKS["on"]:
+        TICKS["times"].append(time.perf_counter())
+    return 0.02
+
+
+def tick_stats(times):
+    t = np.array(times)
+    if len(t) < 2:
+        return {"ticks": len(t)}
+    gaps = np.diff(t)
+    return {"ticks": int(len(t)), "span_s": round(float(t[-1] - t[0]), 3),
+            "gap_median_s": round(float(np.median(gaps)), 4),
+            "gap_p95_s": round(float(np.percentile(gaps, 95)), 4),
+            "gap_max_s": round(float(gaps.max()), 4)}
+
+
+def start_run_by_click(button, move_away=True):
+    yield from click(*button)
+    ok = yield from wait_until(lambda: runner().active() is not None, 3.0)
+    if move_away:  # like a user who looks at the viewport: no tooltip over the Cancel button
+        win().event_simulate('MOUSEMOVE', 'NOTHING', x=viewport_point()[0], y=viewport_point()[1])
+    return ok
+
+
+# ---------------------------------------------------------------- the test
+
+def script():
+    yield 0.5
+    w = win()
+    # --- install the zip built by Blender's own builder
+    with bpy.context.temp_override(window=w):
+        res = bpy.ops.extensions.package_install_files(filepath=ZIP, repo="user_default",
+                                                       enable_on_install=True)
+    module = next((k for k in bpy.context.preferences.addons.keys()
+                   if k.endswith("parisian_camera_planner")), None)
+    if not check("extension installed and enabled", res == {'FINISHED'} and module
+                 and hasattr(bpy.types.Scene, "parisian_planner"), f"{res} {module}"):
+        return
+    timing["blender"] = bpy.app.version_string
+    # Software OpenGL (llvmpipe) takes a few tenths of a second per viewport redraw, and the
+    # viewport's anti-aliasing redraws it several times after every change: turn that off, so
+    # that the timings measure the planner rather than the software renderer (GUI_TEST_AA=1
+    # keeps Blender's default).
+    timing["viewport_aa_default"] = bpy.context.preferences.system.viewport_aa
+    if os.environ.get("GUI_TEST_AA") != "1":
+        bpy.context.preferences.system.viewport_aa = 'OFF'
+    timing["viewport_aa"] = bpy.context.preferences.system.viewport_aa
+
+    # --- the sidebar's tab
+    area = view3d()
+    area.spaces.active.show_region_ui = True
+    yield 1.0
+    ui = region(area, 'UI')
+    ui.active_panel_category = TAB
+    area.tag_redraw()
+    yield 0.5
+    ui = region(view3d(), 'UI')
+    log("sidebar width", ui.width)
+    check("sidebar tab shown", ui.active_panel_category == TAB, ui.active_panel_category)
+
+    # --- select the mesh with a click in the viewport
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+    area = view3d()
+    wr = region(area, 'WINDOW')
+    obj = bpy.data.objects[OBJECT]
+    centre = sum((obj.matrix_world @ __import__("mathutils").Vector(c) for c in obj.bound_box),
+                 __import__("mathutils").Vector()) / 8
+    p = location_3d_to_region_2d(wr, area.spaces.active.region_3d, centre)
+    if p is not None:
+        # the front face of the test object, a little below the centre
+        yield from click(int(wr.x + p.x), int(wr.y + p.y - 10))
+    active = bpy.context.view_layer.objects.active
+    if not check("mesh selected by a click in the viewport", active is not None
+                 and active.name == OBJECT, active):
+        obj.select_set(True)
+        bpy.context.view_layer.objects.active = obj
+    yield 0.5
+    screenshot("1_before.png")
+
+    user_cam = bpy.context.scene.camera
+    user_cam_matrix = [list(r) for r in user_cam.matrix_world]
+    user_colls = sorted(c.name for c in bpy.data.collections)
+
+    # --- the test timer's ticks when the UI is idle (the baseline)
+    TICKS["times"].clear()
+    TICKS["on"] = True
+    yield 2.0
+    TICKS["on"] = False
+    timing["test_timer_idle"] = tick_stats(TICKS["times"])
+
+    # --- run 1: Plan Cameras, to the end
+    button = find_highlighted_button()
+    if not check("Plan Cameras button found on screen", button is not None, button):
+        return
+    TICKS["times"].clear()
+    TICKS["on"] = True
+    started = yield from start_run_by_click(button)
+    if not check("Plan Cameras started by a click", started):
+        return
+    run = runner().active()
+    during_taken = False
+    t_run = time.perf_counter()
+    while runner().active() is run and time.perf_counter() - t_run < 120:
+        if not during_taken and run.generation >= 0.4 * run.total_generations:
+            screenshot("2_during.png")
+            during_taken = True
+        yield 0.05
+    TICKS["on"] = False
+    yield from wait_until(lambda: len(plan_parents()) == 1, 3.0)
+    yield 0.5
+    screenshot("3_after.png")
+    # the rest of the results panel (plot, subnetworks): scroll the sidebar, then back
+    ui = region(view3d(), 'UI')
+    sx, sy = ui.x + ui.width // 2, ui.y + ui.height // 2
+    w.event_simulate('MOUSEMOVE', 'NOTHING', x=sx, y=sy)
+    yield 0.1
+    for _ in range(12):
+        w.event_simulate('WHEELDOWNMOUSE', 'PRESS', x=sx, y=sy)
+        yield 0.03
+    yield 0.6
+    screenshot("3b_after_results.png")
+    for _ in range(20):
+        w.event_simulate('WHEELUPMOUSE', 'PRESS', x=sx, y=sy)
+        yield 0.03
+    yield 0.4
+    stats = run.stats()
+    ts = tick_stats(TICKS["times"])
+    check("run 1 finished", run.status == "FINISHED", f"{run.status}: {run.message}")
+    parents = plan_parents()
+    children = parents[0].children if parents else []
+    cams = plan_cameras()
+    check("one parent collection with a child per subnetwork", len(parents) == 1
+          and len(children) == 3 and all(len(ch.objects) == 3 for ch in children),
+          f"{[p.name for p in parents]} {[ch.name for ch in children]}")
+    check("9 camera objects", len(cams) == 9, [c.name for c in cams])
+    p = bpy.context.scene.parisian_planner
+    entry = next((r for r in p.results if r.object_name == OBJECT and r.kind == 'PLAN'), None)
+    check("results entry with fitness and sigma", entry is not None and entry.global_fitness > 1
+          and entry.worst_sigma_mm > 0 and entry.generations_run == 100,
+          entry and (entry.global_fitness, entry.worst_sigma_mm, entry.generations_run))
+    check("user camera, collections and scene camera untouched",
+          bpy.context.scene.camera == user_cam
+          and [list(r) for r in user_cam.matrix_world] == user_cam_matrix
+          and all(n in bpy.data.collections for n in user_colls),
+          bpy.context.scene.camera)
+    check("precision colour attribute on the mesh",
+          obj.data.color_attributes.get("parisian_sigma") is not None,
+          [a.name for a in obj.data.color_attributes])
+    # the test's timer asks for a tick every 20 ms; with software OpenGL on a busy 2-core
+    # machine a redraw alone can take a few tenths of a second, hence the bounds
+    check("UI responsive: the test's own timer kept ticking during the run",
+          ts.get("ticks", 0) >= 20 and ts.get("gap_median_s", 9) < 0.1
+          and ts.get("gap_max_s", 9) < 1.0, ts)
+    opt_wall = stats.get("optimise_wall_s") or 0.0
+    timing["ui_run"] = {k: (round(v, 4) if isinstance(v, float) else v) for k, v in stats.items()}
+    timing["ui_generations_per_s_wall"] = round(run.generation / opt_wall, 1) if opt_wall else None
+    timing["test_timer_during_run"] = ts
+
+    # --- undo and redo of the plan
+    vx, vy = viewport_point()
+    yield from key('Z', vx, vy, ctrl=True)
+    yield from wait_until(lambda: len(plan_parents()) == 0, 3.0)
+    undone = len(plan_parents()) == 0 and len([o for o in bpy.data.objects if o.type == 'CAMERA']) == 1
+    check("undo removes the whole plan in one step", undone,
+          f"{len(plan_parents())} parents, cameras {[o.name for o in bpy.data.objects if o.type == 'CAMERA']}")
+    yield from key('Z', vx, vy, ctrl=True, shift=True)
+    yield from wait_until(lambda: len(plan_parents()) == 1, 3.0)
+    check("redo brings it back", len(plan_parents()) == 1 and len(plan_cameras()) == 9,
+          f"{len(plan_parents())} parents, {len(plan_cameras())} cameras")
+
+    # --- run 2: re-plan, then the Cancel button (it takes the Plan button's place)
+    # (more generations, so that the run is still going when the click lands)
+    bpy.context.scene.parisian_planner.seed = 1
+    bpy.context.scene.parisian_planner.generations = 1000
+    yield 0.3
+    button = find_highlighted_button() or button
+    started = yield from start_run_by_click(button)
+    check("re-plan started", started)
+    run = runner().active()
+    yield from wait_until(lambda: run.generation >= 15 or not run.running, 30.0)
+    yield from click(*button)
+    yield from wait_until(lambda: runner().active() is None, 3.0)
+    yield 0.3
+    entry = next((r for r in bpy.context.scene.parisian_planner.results
+                  if r.object_name == OBJECT and r.kind == 'PLAN'), None)
+    check("Cancel button stops the run and keeps the best network",
+          run.status == "CANCELLED" and len(plan_parents()) == 1 and len(plan_cameras()) == 9
+          and entry is not None and entry.cancelled and 15 <= entry.generations_run < 1000,
+          f"{run.status}: {run.message}; {len(plan_parents())} parents, "
+          f"{entry and entry.generations_run} generations")
+    screenshot("4_after_cancel.png")
+
+    # --- run 3: Esc
+    button = find_highlighted_button() or button
+    started = yield from start_run_by_click(button)
+    run = runner().active()
+    yield from wait_until(lambda: run is None or run.generation >= 10 or not run.running, 30.0)
+    yield from key('ESC', vx, vy)
+    yield from wait_until(lambda: runner().active() is None, 3.0)
+    check("Esc stops the run and keeps the best network",
+          started and run.status == "CANCELLED" and len(plan_parents()) == 1
+          and len(plan_cameras()) == 9, f"{run and run.status}: {run and run.message}")
+
+    # --- the blocking path in the same session, for the timing comparison
+    with bpy.context.temp_override(window=w, area=view3d(), region=region(view3d(), 'WINDOW')):
+        bpy.context.scene.parisian_planner.seed = 0
+        bpy.context.scene.parisian_planner.generations = 100
+        t = time.perf_counter()
+        res = bpy.ops.parisian.plan_cameras(mode='BLOCKING')
+        blocking = runner().last()
+    check("blocking plan inside the GUI", res == {'FINISHED'} and blocking.status == "FINISHED",
+          res)
+    bst = blocking.stats()
+    timing["blocking_in_gui"] = {"generations": blocking.generation,
+                                 "optimise_wall_s": round(bst["optimise_wall_s"], 4),
+                                 "generations_per_s": round(blocking.generation / bst["optimise_wall_s"], 1),
+                                 "total_s": round(time.perf_counter() - t, 3)}
+
+    # --- run 4: another file loaded mid-run
+    def invoke_plan():
+        area = view3d()  # windows, areas and regions are looked up afresh after a file load
+        with bpy.context.temp_override(window=win(), area=area, region=region(area, 'UI')):
+            return bpy.ops.parisian.plan_cameras('INVOKE_DEFAULT')
+
+    res = invoke_plan()
+    run = runner().active()
+    yield from wait_until(lambda: run.generation >= 5 or not run.running, 30.0)
+    bpy.ops.wm.open_mainfile(filepath=SCENE)
+    yield 1.0
+    check("loading a file mid-run stops it, nothing built",
+          res == {'RUNNING_MODAL'} and run.status == "ABORTED" and runner().active() is None
+          and len(plan_parents()) == 0, f"{res} {run.status}: {run.message}")
+    obj = bpy.data.objects[OBJECT]
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+
+    # --- run 5: the object deleted mid-run
+    res = invoke_plan()
+    run = runner().active()
+    yield from wait_until(lambda: run.generation >= 5 or not run.running, 30.0)
+    bpy.data.objects.remove(bpy.data.objects[OBJECT])
+    yield from wait_until(lambda: runner().active() is None, 3.0)
+    yield 0.3
+    check("deleting the object mid-run stops it, nothing built",
+          run.status == "ABORTED" and len(plan_parents()) == 0
+          and not [o for o in bpy.data.objects if o.get("parisian_subnetwork") is not None],
+          f"{run.status}: {run.message}")
+    screenshot("5_object_deleted.png")
+
+    # --- run 6: the add-on disabled mid-run
+    bpy.ops.wm.open_mainfile(filepath=SCENE)
+    yield 1.0
+    obj = bpy.data.objects[OBJECT]
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    res = invoke_plan()
+    rmod = runner()
+    run = rmod.active()
+    yield from wait_until(lambda: run.generation >= 5 or not run.running, 30.0)
+    bpy.ops.preferences.addon_disable(module=module)
+    yield 1.0
+    check("disabling the add-on mid-run stops it, nothing built, unregistered",
+          run.status == "ABORTED" and len(plan_parents()) == 0
+          and not hasattr(bpy.types.Scene, "parisian_planner")
+          and not bpy.app.timers.is_registered(rmod._timer),
+          f"{run.status}: {run.message}")
+
+
+def finish():
+    passed = bool(checks) and all(c["ok"] for c in checks)
+    with open(os.path.join(OUT, "verdict.json"), "w") as f:
+        json.dump({"passed": passed, "checks": checks, "timing": timing, "screenshots": shots,
+                   "session_s": round(time.perf_counter() - T0, 1)}, f, indent=1)
+    log("VERDICT", "PASS" if passed else "FAIL")
+    sys.stdout.flush()
+    os._exit(0 if passed else 1)  # quit_blender would return 0 whatever happened
+
+
+CORO = script()
+
+
+def drive():
+    try:
+        wait = next(CORO)
+        return max(0.0, float(wait))
+    except StopIteration:
+        finish()
+    except Exception:
+        check("no exception in the test script", False, traceback.format_exc())
+        finish()
+    return None
+
+
+bpy.app.timers.register(tick_counter, first_interval=0.0, persistent=True)
+bpy.app.timers.register(drive, first_interval=1.0, persistent=True)
