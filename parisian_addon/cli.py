@@ -163,31 +163,6 @@ class _Outputs:
         self.pending = []
 
 
-def _json_default(o):
-    import numpy as np
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(type(o).__name__)
-
-
-def _finite(obj):
-    """JSON has no inf/NaN: write them as null."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
-
-
-def write_json(path, data):
-    with open(path, "w") as f:
-        json.dump(_finite(data), f, default=_json_default, indent=1)
-
-
 def summary_lines(report):
     s, o, f = report["summary"], report["object"], report["fitness"]
     mm = lambda v: "inf" if v is None or not math.isfinite(v) else f"{v:.4f} mm"
@@ -299,7 +274,7 @@ def run(argv):
             from .blender import precision
             precision.write_sigma_colors(obj, report)
         if args.out:
-            write_json(outputs.temp_for(args.out), report)
+            export.write_report(outputs.temp_for(args.out), report)
         if args.save_blend:
             tmp = outputs.temp_for(args.save_blend)
             bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True)

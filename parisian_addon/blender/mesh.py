@@ -117,20 +117,31 @@ def region_color(index):
     return tuple(min(1.0, c + 0.12 * k) for c in base)
 
 
-def write_face_colors(obj, name, face_rgb):
-    """A face-domain colour attribute (RGBA floats) shown in the viewport's attribute colour mode."""
+def remove_attribute(me, name):
+    """Remove every attribute called ``name`` (any domain or type)."""
+    old = me.attributes.get(name)
+    while old is not None:
+        me.attributes.remove(old)
+        old = me.attributes.get(name)
+
+
+def write_face_colors(obj, name, face_rgb, active=True):
+    """One colour per face (linear RGB) as a FLOAT_COLOR attribute on the face corners: Blender's
+    viewport shows colour attributes of the point and corner domains only. Returns False (and
+    writes nothing) when the face count differs from the mesh's."""
     me = obj.data
-    if len(me.polygons) != len(face_rgb):
+    F = len(me.polygons)
+    if len(face_rgb) != F:
         return False
-    attr = me.color_attributes.get(name)
-    if attr is not None and attr.domain != 'FACE':
-        me.color_attributes.remove(attr)
-        attr = None
-    if attr is None:
-        attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'FACE')
-    rgba = np.ones((len(face_rgb), 4), np.float32)
+    loop_total = np.empty(F, np.int64)
+    me.polygons.foreach_get("loop_total", loop_total)
+    rgba = np.ones((F, 4), np.float32)
     rgba[:, :3] = face_rgb
-    attr.data.foreach_set("color", rgba.ravel())
+    remove_attribute(me, name)
+    attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'CORNER')
+    attr.data.foreach_set("color", np.repeat(rgba, loop_total, axis=0).ravel())
+    if active:
+        me.color_attributes.active_color = attr
     me.update()
     return True
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import summary_plot as sp
+from . import mesh as bmesh
 
 ATTRIBUTE = "parisian_sigma"
 
@@ -41,13 +42,6 @@ def face_sigma_colors(face_centers, report):
     return sp.srgb_to_linear(target_rgb[face_target]), rng
 
 
-def _fresh_attribute(me, name):
-    old = me.attributes.get(name)
-    while old is not None:  # any domain or type (also a face-domain one from earlier versions)
-        me.attributes.remove(old)
-        old = me.attributes.get(name)
-
-
 def write_sigma_colors(obj, report, name=ATTRIBUTE, units_to_mm=None):
     """Colour the object's own mesh by target sigma (see the module text).
 
@@ -68,21 +62,13 @@ def write_sigma_colors(obj, report, name=ATTRIBUTE, units_to_mm=None):
     centers = centers @ M[:3, :3].T + M[:3, 3]
     rgb, rng = face_sigma_colors(centers, report)
     mm = units_to_mm or sp._mm_per_unit(report)
-    loop_total = np.empty(F, np.int64)
-    me.polygons.foreach_get("loop_total", loop_total)
-    rgba = np.ones((F, 4), np.float32)
-    rgba[:, :3] = rgb
-    corner_rgba = np.repeat(rgba, loop_total, axis=0)
-    _fresh_attribute(me, name)
-    attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'CORNER')
-    attr.data.foreach_set("color", corner_rgba.ravel())
-    me.color_attributes.active_color = attr
+    bmesh.write_face_colors(obj, name, rgb)
     face_mm = np.full(F, np.nan, np.float32)
     for t in report.get("targets") or []:
         f = int(t.get("face", -1))
         if 0 <= f < F and t.get("covariance") is not None and "sigma_total" in t:
             face_mm[f] = t["sigma_total"] * mm
-    _fresh_attribute(me, name + "_mm")
+    bmesh.remove_attribute(me, name + "_mm")
     me.attributes.new(name + "_mm", 'FLOAT', 'FACE').data.foreach_set("value", face_mm)
     me.update()
     if rng is not None:

@@ -245,6 +245,27 @@ def write_nerf(report, path, image_dir=None):
 
 # ---------------------------------------------------------------- plan JSON back in
 
+def plain(obj):
+    """A report made JSON-ready: numpy arrays and scalars to Python, inf and NaN to None."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return plain(obj.tolist())
+    if isinstance(obj, np.generic):
+        return plain(obj.item())
+    return obj
+
+
+def write_report(path, report):
+    """The plan JSON of DESIGN 4 (``--out``)."""
+    with open(path, "w") as f:
+        json.dump(plain(report), f, indent=1)
+
+
 def load_plan(path):
     """Read and check a plan JSON (``--out``). Returns the report dict with what scene building
     needs; raises ValueError with a one-line message naming the problem."""

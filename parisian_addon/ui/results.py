@@ -12,14 +12,13 @@ import numpy as np
 
 from ..blender import mesh as bmesh
 from ..blender import scene as bscene
+from ..core import export
 from ..core.regions import REGION_ATTRIBUTE
 from . import props as uprops
 
 REGION_COLOR_ATTRIBUTE = "parisian_region_color"
 PRECISION_COLOR_ATTRIBUTE = "parisian_sigma"     # the names blender/precision.py writes
 SIGMA_ATTRIBUTE = "parisian_sigma_mm"
-NO_TARGET_RGB = (0.45, 0.45, 0.45)      # faces left out of the target sample
-UNRECONSTRUCTED_RGB = (0.85, 0.0, 0.85)  # targets seen by fewer than two cameras
 
 
 # ---------------------------------------------------------------- targets
@@ -69,16 +68,6 @@ def checked_target(context):
 
 # ---------------------------------------------------------------- colours on the mesh
 
-def _colormap(t):
-    """Blue (best) -> cyan -> green -> yellow -> red (worst) for t in [0, 1]."""
-    stops = np.array([(0.10, 0.20, 0.90), (0.10, 0.75, 0.90), (0.20, 0.85, 0.25),
-                      (0.95, 0.85, 0.10), (0.90, 0.10, 0.10)])
-    t = np.clip(np.asarray(t, float), 0.0, 1.0) * (len(stops) - 1)
-    i = np.minimum(t.astype(int), len(stops) - 2)
-    f = (t - i)[..., None]
-    return stops[i] * (1 - f) + stops[i + 1] * f
-
-
 def show_in_viewports(context, props):
     """Solid viewports show attribute colours (only in the GUI, only when asked)."""
     if bpy.app.background or not props.show_colors:
@@ -112,30 +101,9 @@ def set_active_color(obj, name):
     return True
 
 
-def write_corner_colors(obj, name, face_rgb):
-    """A colour attribute with one colour per face, stored on the face corners (the viewport
-    shows colour attributes of the point and corner domains only). Returns True if written."""
-    me = obj.data
-    F = len(me.polygons)
-    if len(face_rgb) != F:
-        return False
-    loop_total = np.empty(F, np.int64)
-    me.polygons.foreach_get("loop_total", loop_total)
-    rgba = np.ones((F, 4), np.float32)
-    rgba[:, :3] = face_rgb
-    old = me.color_attributes.get(name)
-    while old is not None:
-        me.color_attributes.remove(old)
-        old = me.color_attributes.get(name)
-    attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'CORNER')
-    attr.data.foreach_set("color", np.repeat(rgba, loop_total, axis=0).ravel())
-    me.update()
-    return True
-
-
 def write_region_colors(obj, face_region):
     rgb = np.array([bmesh.region_color(int(r)) for r in range(int(np.max(face_region)) + 1)])
-    ok = write_corner_colors(obj, REGION_COLOR_ATTRIBUTE, rgb[np.asarray(face_region, int)])
+    ok = bmesh.write_face_colors(obj, REGION_COLOR_ATTRIBUTE, rgb[np.asarray(face_region, int)])
     if ok:
         set_active_color(obj, REGION_COLOR_ATTRIBUTE)
     return ok
@@ -172,57 +140,20 @@ def base_faces(obj):
 
 
 def write_precision(obj, report, units_to_mm):
-    """Per-face sigma on the mesh: ``blender.precision.write_sigma_colors`` when it is there, else
-    a plain blue-to-red colour attribute of the same name. Only when the report's faces are the
-    mesh's own (no topology-changing modifier). Returns True if written."""
-    me = obj.data
-    nf = len(me.polygons)
-    if report["object"]["n_faces"] != nf:
+    """Per-face sigma on the mesh (``blender.precision.write_sigma_colors``), only when the
+    report's faces are the mesh's own (no topology-changing modifier). Returns True if written."""
+    from ..blender import precision
+    if report["object"]["n_faces"] != len(obj.data.polygons):
         return False
-    try:
-        from ..blender import precision
-    except ImportError:
-        precision = None
-    if precision is not None:
-        ok = precision.write_sigma_colors(obj, report, PRECISION_COLOR_ATTRIBUTE,
-                                          units_to_mm=units_to_mm)
-        if ok:
-            set_active_color(obj, PRECISION_COLOR_ATTRIBUTE)
-        return ok
-    sigma = np.full(nf, np.nan)
-    seen = np.zeros(nf, bool)
-    for t in report["targets"]:
-        f = t.get("face")
-        if f is None or not 0 <= f < nf:
-            continue
-        seen[f] = True
-        st = t.get("sigma_total")
-        if st is not None and math.isfinite(st):
-            sigma[f] = st * units_to_mm
-    good = np.isfinite(sigma)
-    rgb = np.tile(NO_TARGET_RGB, (nf, 1))
-    rgb[seen & ~good] = UNRECONSTRUCTED_RGB
-    if good.any():
-        lo, hi = float(sigma[good].min()), float(sigma[good].max())
-        rgb[good] = _colormap((sigma[good] - lo) / (hi - lo) if hi > lo else np.zeros(good.sum()))
-    attr = me.attributes.get(SIGMA_ATTRIBUTE)
-    if attr is not None:
-        me.attributes.remove(attr)
-    me.attributes.new(SIGMA_ATTRIBUTE, 'FLOAT', 'FACE').data.foreach_set(
-        "value", sigma.astype(np.float32))
-    ok = write_corner_colors(obj, PRECISION_COLOR_ATTRIBUTE, rgb)
+    ok = precision.write_sigma_colors(obj, report, PRECISION_COLOR_ATTRIBUTE, units_to_mm=units_to_mm)
     if ok:
         set_active_color(obj, PRECISION_COLOR_ATTRIBUTE)
     return ok
 
 
 def clear_precision(obj):
-    me = obj.data
     for name in (PRECISION_COLOR_ATTRIBUTE, SIGMA_ATTRIBUTE):
-        attr = me.attributes.get(name)
-        while attr is not None:
-            me.attributes.remove(attr)
-            attr = me.attributes.get(name)
+        bmesh.remove_attribute(obj.data, name)
     if "parisian_sigma_range_mm" in obj:
         del obj["parisian_sigma_range_mm"]
     set_active_color(obj, REGION_COLOR_ATTRIBUTE)
@@ -230,24 +161,10 @@ def clear_precision(obj):
 
 # ---------------------------------------------------------------- reports
 
-def _plain(o):
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _plain(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_plain(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _plain(o.tolist())
-    if isinstance(o, np.generic):
-        return _plain(o.item())
-    return o
-
-
 def report_json(report):
     """The report as JSON text (inf and NaN as null, like the command line's --out). Indented:
     Blender's text datablocks are slow with very long lines (seconds for one 400 kB line)."""
-    return json.dumps(_plain(report), indent=1)
+    return json.dumps(export.plain(report), indent=1)
 
 
 def text_name(object_name, kind):
