@@ -141,3 +141,11 @@ def test_redistribution_hand_case():
     # members: f + 1.0 * f * 0.5; 2 covers a missed region: 4 + 0.5 * (10 - 4); 3 unchanged;
     # 0 is a member, so it is not boosted as well
     np.testing.assert_allclose(out, [15.0, 9.0, 7.0, 2.0])
+
+
+def test_best_network_ties_go_to_more_captured_targets():
+    from parisian_addon.core.fitness import Evaluation
+    ev = lambda f, n: Evaluation(np.array(f, float), None, None, np.array(n))
+    assert engines._best_index(ev([1.0, 1.0, 5.0, 1.0], [10, 50, 3, 20])) == 2
+    # every network incomplete (fitness 1): the one capturing the most targets
+    assert engines._best_index(ev([1.0, 1.0, 1.0], [10, 50, 20])) == 1

@@ -68,6 +68,7 @@ class Network:
 class _Record:
     history: list = field(default_factory=list)
     best: Network | None = None
+    best_key: tuple = ()
 
 
 class _Engine:
@@ -116,11 +117,14 @@ class _Engine:
         """Grid directions (K, n) of individuals' genes (K, 2n)."""
         return self.grid.nearest(genes[:, 0::2], genes[:, 1::2])
 
-    def _keep(self, genes, subnetwork, fitness):
+    def _keep(self, genes, subnetwork, fitness, n_captured):
         """Keep the network if it is the best so far, at its grid directions: the cameras are
-        placed where the criterion was evaluated, so the exact report agrees with the search."""
+        placed where the criterion was evaluated, so the exact report agrees with the search.
+        Ties (every incomplete network scores 1) go to the one capturing more targets."""
         best = self.record.best
-        if best is None or fitness > best.fitness:
+        key = (float(fitness), int(n_captured))
+        if best is None or key > self.record.best_key:
+            self.record.best_key = key
             az, el = self.grid_angles
             d = self.grid.nearest(genes[0::2], genes[1::2])
             self.record.best = Network(az[d], el[d], np.asarray(subnetwork, int), float(fitness))
@@ -156,6 +160,11 @@ class _Engine:
             if callback is not None and callback(self) is False:
                 break
         return self.result()
+
+
+def _best_index(evaluation):
+    """The best network of a batch: highest fitness, then most targets in captured regions."""
+    return int(np.lexsort((evaluation.n_visible, evaluation.fitness))[-1])
 
 
 def hausdorff(points):
@@ -235,7 +244,8 @@ class ParisianEngine(_Engine):
         helps = (local.captured & missing[None, :]).any(axis=1)
         adjusted = redistribute(f_loc, members, helps, ratio, s.lambda1, s.lambda2)
         shared = adjusted / sharing_divisor(distances, s.sharing_radius)
-        self._keep(pop[members].ravel(), np.repeat(np.arange(self.J), s.subnet_size), f_global)
+        self._keep(pop[members].ravel(), np.repeat(np.arange(self.J), s.subnet_size), f_global,
+                   glob.n_visible[0])
         self.previous_global = f_global
         self._log(f_loc, f_global)
         children = ops.reproduce(pop, shared, self.limits, self.rng, s.crossover_probability,
@@ -260,9 +270,10 @@ class CanonicalGA(_Engine):
     def _generation(self):
         s = self.settings
         pop = self.population
-        f = self.evaluator.evaluate(self.directions(pop), penalise_incomplete=True).fitness
-        best = int(np.argmax(f))
-        self._keep(pop[best], np.arange(s.cameras) // s.subnet_size, f[best])
+        ev = self.evaluator.evaluate(self.directions(pop), penalise_incomplete=True)
+        f = ev.fitness
+        best = _best_index(ev)
+        self._keep(pop[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best])
         self._log(f, f[best])
         children = ops.reproduce(pop, f, self.limits, self.rng, s.crossover_probability,
                                  s.mutation_probability, s.sbx_eta, s.mutation_eta)
@@ -278,9 +289,10 @@ class RandomSearch(_Engine):
         s = self.settings
         az, el = self.random_angles((s.population, s.cameras))
         genes = self.interleave(az, el)
-        f = self.evaluator.evaluate(self.directions(genes), penalise_incomplete=True).fitness
-        best = int(np.argmax(f))
-        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best])
+        ev = self.evaluator.evaluate(self.directions(genes), penalise_incomplete=True)
+        f = ev.fitness
+        best = _best_index(ev)
+        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best])
         self._log(f, self.record.best.fitness)
 
 
@@ -320,9 +332,10 @@ class RingHeuristic(_Engine):
         if len(els) == 0:
             els = np.array([0.5 * (lo + hi)])
         genes = ring_networks(s.cameras, els, self.limits)
-        f = self.evaluator.evaluate(self.directions(genes), penalise_incomplete=True).fitness
-        best = int(np.argmax(f))
-        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best])
+        ev = self.evaluator.evaluate(self.directions(genes), penalise_incomplete=True)
+        f = ev.fitness
+        best = _best_index(ev)
+        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best])
         self._log(f, f[best])
 
 

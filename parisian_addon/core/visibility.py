@@ -117,9 +117,10 @@ class VisibilityDatabase:
 
 def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X,
                          n, max_incidence_deg, blocked: RayBlocked, offset, model=cov.LINEAR,
-                         noise=None, sigma_scale=1.0, chunk=32):
-    """Build the database a chunk of directions at a time: yields the fraction done, returns the
-    ``VisibilityDatabase`` (so a UI timer can drive it; ``build_database`` runs it through)."""
+                         noise=None, sigma_scale=1.0, pairs_per_step=25000):
+    """Build the database a few directions at a time (about ``pairs_per_step`` point-camera pairs,
+    some tens of milliseconds): yields the fraction done, returns the ``VisibilityDatabase`` (so a
+    UI timer can drive it; ``build_database`` runs it through)."""
     import time
 
     t0 = time.perf_counter()
@@ -137,6 +138,7 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
     incidence = np.zeros((D, T), np.float32)
     terms = np.zeros((D, T, k), np.float32)
     rays = 0
+    chunk = max(1, pairs_per_step // max(T, 1))
     for s in range(0, D, chunk):
         sl = slice(s, min(D, s + chunk))
         mask, inc, nr = observe(P[sl], C[sl], X, n, intr.width, intr.height, max_incidence_deg,
