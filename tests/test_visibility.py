@@ -51,9 +51,11 @@ def test_database_agrees_with_brute_force_visibility():
     s = planner.PlanSettings(grid_step=20.0)
     problem = planner.prepare(md, s)
     db = problem.database
-    brute = vis.BruteForceRayCaster(md.vertices, _tris(md))
+    tris, tri_faces = vis.triangulate(md.polygons)
+    brute = vis.BruteForceRayCaster(md.vertices, tris, tri_faces)
     ref = vis.build_database(db.grid, problem.sphere, problem.intrinsics, problem.X, problem.n,
-                             s.max_incidence, brute, problem.offset)
+                             s.max_incidence, brute, problem.offset,
+                             target_faces=problem.target_faces)
     assert db.visible.sum() > 0.15 * db.visible.size
     assert np.count_nonzero(db.visible != ref.visible) <= 2
     # culling happened before ray casting: fewer rays than pairs
@@ -85,6 +87,31 @@ def test_occluded_target_is_not_observed():
     assert list(mask[0]) == [False, True, True]   # behind the wall: hidden; elsewhere: seen
     assert rays == 3
     np.testing.assert_allclose(inc[0], 45.0, atol=1e-9)
+
+
+def test_a_non_planar_face_does_not_hide_its_own_target():
+    # a warped quad: its centroid lies below the lifted corner, so rays towards that side start
+    # under the face itself; a wall at x = 3 is a real occluder for comparison
+    quad = [(0, 0, 0), (1, 0, 0), (1, 1, 0.6), (0, 1, 0)]
+    wall = [(3, -5, -1), (3, 5, -1), (3, 5, 5), (3, -5, 5)]
+    ob = _object_from(quad + wall, [(0, 1, 2, 3), (4, 5, 6, 7)])
+    md = bm.mesh_data(ob)
+    tris, tri_faces = vis.triangulate(md.polygons)
+    brute = vis.BruteForceRayCaster(md.vertices, tris, tri_faces)
+    rng = np.random.default_rng(2)
+    d = rng.normal(size=(400, 3))
+    d[:, 2] = np.abs(d[:, 2]) + 0.05
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.repeat(md.centroids[:1] + 1e-6 * md.normals[:1], 400, axis=0)
+    dist = np.full(400, 20.0)
+    own = np.zeros(400, int)
+    naive = md.blocked(o, d, dist)
+    fixed = md.blocked(o, d, dist, own)
+    assert naive.sum() > fixed.sum() + 10              # the face itself blocked some rays
+    np.testing.assert_array_equal(fixed, brute(o, d, dist, own))
+    towards_wall = (d[:, 0] > 0) & (np.abs(o[:, 1] + d[:, 1] * (3 - o[:, 0]) / np.maximum(d[:, 0], 1e-9)) < 5) \
+        & ((o[:, 2] + d[:, 2] * (3 - o[:, 0]) / np.maximum(d[:, 0], 1e-9)) < 5)
+    np.testing.assert_array_equal(fixed, towards_wall)  # only the wall blocks
 
 
 def test_evaluated_world_space_mesh_with_modifier_rotation_and_scale():

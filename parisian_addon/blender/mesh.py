@@ -18,17 +18,40 @@ class BVHRayCaster:
     def __init__(self, vertices, polygons):
         self.tree = BVHTree.FromPolygons([tuple(v) for v in vertices], polygons, all_triangles=False)
 
-    def __call__(self, origins, directions, distances):
+    def __call__(self, origins, directions, distances, own_faces=None):
         # map() calls ray_cast from C; the collector would rescan the many result tuples
         collecting = gc.isenabled()
         gc.disable()
         try:
-            hits = list(map(self.tree.ray_cast, np.asarray(origins).tolist(),
-                            np.asarray(directions).tolist(), np.asarray(distances).tolist()))
+            origins = np.asarray(origins, float)
+            directions = np.asarray(directions, float)
+            distances = np.asarray(distances, float)
+            hits = list(map(self.tree.ray_cast, origins.tolist(), directions.tolist(),
+                            distances.tolist()))
+            blocked = np.array([h[0] is not None for h in hits], dtype=bool)
+            if own_faces is not None:
+                # a hit on the ray's own face (non-planar faces rise above their centroid) does not
+                # count: cast again from just past it, a few times at most
+                own = np.asarray(own_faces)
+                start, remaining = origins.copy(), distances.copy()
+                for _ in range(3):
+                    again = np.array([i for i in np.nonzero(blocked)[0] if hits[i][2] == own[i]],
+                                     dtype=np.int64)
+                    if not len(again):
+                        break
+                    step = np.array([hits[i][3] for i in again]) + 1e-7
+                    start[again] += step[:, None] * directions[again]
+                    remaining[again] -= step
+                    new = list(map(self.tree.ray_cast, start[again].tolist(),
+                                   directions[again].tolist(),
+                                   np.maximum(remaining[again], 0.0).tolist()))
+                    for k, i in enumerate(again):
+                        hits[i] = new[k]
+                        blocked[i] = new[k][0] is not None and remaining[i] > 0
         finally:
             if collecting:
                 gc.enable()
-        return np.array([h[0] is not None for h in hits], dtype=bool)
+        return blocked
 
 
 def check_object(obj):

@@ -219,7 +219,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     if db is None:
         db = yield from vis.build_database_steps(grid, sphere, intr, X, n, s.max_incidence,
                                                  mesh.blocked, offset, s.covariance, s.noise(),
-                                                 s.sigma_scale)
+                                                 s.sigma_scale, target_faces=target_faces)
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
         _DATABASE_CACHE[key] = db
     excluded = db.visible.sum(axis=0) < 2
@@ -291,7 +291,8 @@ def evaluate_cameras(problem: Problem, cameras):
     P = np.stack([cam.projection_matrix(K, m) for m in Mw])
     C = Mw[:, :3, 3]
     mask, incidence, rays = vis.observe(P, C, problem.X, problem.n, intr.width, intr.height,
-                                        s.max_incidence, problem.mesh.blocked, problem.offset)
+                                        s.max_incidence, problem.mesh.blocked, problem.offset,
+                                        problem.target_faces)
     sigma = cov.sigma_incidence(np.where(mask, incidence, 0.0), scale=s.sigma_scale, **s.noise())
     G, w = cov.observation_terms(P, problem.X)
     terms = cov.model_terms(G, w, sigma, s.covariance)

@@ -2,7 +2,8 @@
 
 An observation of target X (normal n) by a camera at C exists when X is in front of the camera and
 projects inside the image, the incidence angle between n and C - X is below the limit, and the
-segment from X (offset slightly along n) to C is not blocked by the mesh. Back-facing and
+segment from X (offset slightly along n) to C is not blocked by the mesh (hits on the target's own
+face are ignored: a non-planar face can rise above its centroid). Back-facing and
 over-incidence pairs are culled in numpy before any ray is cast; the rays themselves are cast by a
 ``RayBlocked`` callable (Blender's BVH tree in the add-on, a numpy brute force in tests).
 """
@@ -16,7 +17,8 @@ import numpy as np
 from . import camera as cam
 from . import covariance as cov
 
-# blocked(origins (n,3), unit directions (n,3), distances (n,)) -> bool (n,): True when hit
+# blocked(origins (n,3), unit directions (n,3), distances (n,), own_faces (n,) or None) -> bool (n,):
+# True when the segment hits the mesh, hits on each ray's own face ignored
 RayBlocked = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
@@ -80,10 +82,12 @@ def candidate_pairs(P, C, X, n, width, height, max_incidence_deg):
     return mask, incidence
 
 
-def observe(P, C, X, n, width, height, max_incidence_deg, blocked: RayBlocked, offset):
+def observe(P, C, X, n, width, height, max_incidence_deg, blocked: RayBlocked, offset,
+            target_faces=None):
     """Exact observations of targets X (T,3) with normals n by cameras P/C, occlusion included.
 
-    ``offset``: how far along n the ray starts (scene units), so a target does not hit its own face.
+    ``offset``: how far along n the ray starts (scene units); ``target_faces``: the face of each
+    target, whose hits are ignored.
     Returns (mask (T, C) bool, incidence_deg (T, C)); also the number of rays cast.
     """
     mask, incidence = candidate_pairs(P, C, X, n, width, height, max_incidence_deg)
@@ -92,7 +96,8 @@ def observe(P, C, X, n, width, height, max_incidence_deg, blocked: RayBlocked, o
         origins = X[ti] + offset * n[ti]
         seg = C[ci] - origins
         dist = np.linalg.norm(seg, axis=1)
-        hit = np.asarray(blocked(origins, seg / dist[:, None], dist), dtype=bool)
+        own = None if target_faces is None else np.asarray(target_faces)[ti]
+        hit = np.asarray(blocked(origins, seg / dist[:, None], dist, own), dtype=bool)
         mask[ti[hit], ci[hit]] = False
     return mask, incidence, len(ti)
 
@@ -117,7 +122,7 @@ class VisibilityDatabase:
 
 def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X,
                          n, max_incidence_deg, blocked: RayBlocked, offset, model=cov.LINEAR,
-                         noise=None, sigma_scale=1.0, pairs_per_step=25000):
+                         noise=None, sigma_scale=1.0, pairs_per_step=25000, target_faces=None):
     """Build the database a few directions at a time (about ``pairs_per_step`` point-camera pairs,
     some tens of milliseconds): yields the fraction done, returns the ``VisibilityDatabase`` (so a
     UI timer can drive it; ``build_database`` runs it through)."""
@@ -142,7 +147,7 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
     for s in range(0, D, chunk):
         sl = slice(s, min(D, s + chunk))
         mask, inc, nr = observe(P[sl], C[sl], X, n, intr.width, intr.height, max_incidence_deg,
-                                blocked, offset)
+                                blocked, offset, target_faces)
         rays += nr
         visible[sl] = mask.T
         incidence[sl] = inc.T
@@ -171,16 +176,18 @@ def build_database(*args, **kwargs) -> VisibilityDatabase:
 
 
 class BruteForceRayCaster:
-    """Möller-Trumbore against every triangle, in numpy: an independent check of the BVH."""
+    """Möller-Trumbore against every triangle, in numpy: an independent check of the BVH.
+    ``triangle_faces``: the polygon of each triangle (for ignoring a ray's own face)."""
 
-    def __init__(self, vertices, triangles, eps=1e-12):
+    def __init__(self, vertices, triangles, triangle_faces=None, eps=1e-12):
+        self.triangle_faces = None if triangle_faces is None else np.asarray(triangle_faces)
         tri = np.asarray(vertices, float)[np.asarray(triangles)]
         self.v0 = tri[:, 0]
         self.e1 = tri[:, 1] - tri[:, 0]
         self.e2 = tri[:, 2] - tri[:, 0]
         self.eps = eps
 
-    def __call__(self, origins, directions, distances, chunk=2048):
+    def __call__(self, origins, directions, distances, own_faces=None, chunk=2048):
         out = np.zeros(len(origins), bool)
         for s in range(0, len(origins), chunk):
             o = origins[s:s + chunk, None, :]
@@ -195,6 +202,8 @@ class BruteForceRayCaster:
             v = np.einsum("rtj,rtj->rt", d, qvec) * inv
             t = np.einsum("tj,rtj->rt", self.e2, qvec) * inv
             hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < distances[s:s + chunk, None])
+            if own_faces is not None and self.triangle_faces is not None:
+                hit &= self.triangle_faces[None, :] != np.asarray(own_faces)[s:s + chunk, None]
             out[s:s + chunk] = hit.any(axis=1)
         return out
 
