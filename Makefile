@@ -27,7 +27,7 @@ test-gui:
 	scripts/run_gui_test.sh results/gui
 
 demo: $(STAMP)
-	$(PY) scripts/plan_cameras.py --out results/demo/plan.json --save-blend results/demo/plan.blend
+	$(PY) scripts/plan_cameras.py --seed 3 --out results/demo/plan.json --save-blend results/demo/plan.blend --summary-png
 
 validate: $(STAMP)
 	$(PY) $(BLENDER_EXT) validate .
