@@ -65,6 +65,8 @@ def build_parser():
     a("--lambda2", type=float, default=d.lambda2)
     a("--sharing-radius", type=float, default=d.sharing_radius, help="sigma_sh on the unit sphere")
     a("--max-incidence", type=float, default=d.max_incidence, help="degrees")
+    a("--capture-fraction", type=float, default=d.capture_fraction,
+      help="share of a region's targets that must be reconstructable (paper: 1.0)")
     a("--radius", type=float, default=None, help="viewing sphere radius, scene units")
     a("--center", type=_center, default=None, help="viewing sphere centre x,y,z")
     a("--elevation-min", type=float, default=d.elevation_min, help="degrees")
@@ -100,7 +102,8 @@ def settings_from_args(args) -> PlanSettings:
         method=args.method, cameras=args.cameras, subnet_size=args.subnet_size,
         regions=args.regions, population=args.population, generations=args.generations,
         seed=args.seed, lambda1=args.lambda1, lambda2=args.lambda2,
-        sharing_radius=args.sharing_radius, max_incidence=args.max_incidence, radius=args.radius,
+        sharing_radius=args.sharing_radius, max_incidence=args.max_incidence,
+        capture_fraction=args.capture_fraction, radius=args.radius,
         center=args.center, elevation_min=args.elevation_min, elevation_max=args.elevation_max,
         grid_step=args.grid_step, covariance=args.covariance, lens=args.lens,
         sensor_width=args.sensor_width, resolution=args.resolution, max_targets=args.max_targets,

@@ -136,3 +136,28 @@ def test_noise_model_values():
     assert cov.sigma_incidence(-40.0) == pytest.approx(cov.sigma_incidence(40.0))
     s = cov.sigma_incidence(np.arange(0, 89, 1.0))
     assert np.all(np.diff(s) > 0)
+
+
+def test_relaxed_capture_fraction_on_a_hand_built_database():
+    from parisian_addon.core.fitness import NetworkEvaluator
+    P, _ = _cameras([0.0, 90.0, 200.0], [10.0, 20.0, 30.0])
+    X = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.05], [0.05, 0.05, 0.05]])
+    visible = np.ones((3, 4), bool)
+    visible[1, 3] = False                     # target 3 is seen by direction 0 only
+    sigma = 0.2
+    G, w = cov.observation_terms(P, X)        # (T, D, 6)
+    terms = cov.model_terms(G, w, np.full(w.shape, sigma)).transpose(1, 0, 2).copy()
+    terms[~visible] = 0.0
+    region = np.zeros(4, int)
+    strict = NetworkEvaluator(terms, visible, region, 1, "linear", 1.0)
+    relaxed = NetworkEvaluator(terms, visible, region, 1, "linear", 1.0, capture_fraction=0.75)
+    net = np.array([[0, 1]])
+    worst = max(np.diag(cov.point_covariance(P[:2], X[i], [sigma, sigma])).max() for i in range(3))
+    assert strict.evaluate(net).fitness[0] == 0.0 and not strict.evaluate(net).captured[0, 0]
+    ev = relaxed.evaluate(net)
+    assert ev.captured[0, 0] and ev.n_visible[0] == 3
+    assert ev.fitness[0] == pytest.approx(3 / worst, rel=1e-5)
+    # with all three directions every target is reconstructable: both rules agree
+    full = np.array([[0, 1, 2]])
+    assert strict.evaluate(full).fitness[0] == pytest.approx(relaxed.evaluate(full).fitness[0])
+    assert strict.evaluate(full, penalise_incomplete=True).fitness[0] > 1.0

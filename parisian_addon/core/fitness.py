@@ -6,8 +6,10 @@ target's f1 is computed in closed form (``covariance``). Targets are stored sort
 that per-region reductions are ``reduceat`` calls.
 
 A region is captured when each of its targets is reconstructable (observed by at least two of the
-network's cameras with non-parallel rays). ``fitness = #V / max f1`` over the captured regions,
-where #V counts the targets of the captured regions; 0 when none is captured. The global fitness
+network's cameras with non-parallel rays), or at least ``capture_fraction`` of them (a relaxed
+rule, default 1.0: the paper's). ``fitness = #V / max f1`` over the captured regions, where #V
+counts the reconstructable targets of the captured regions and f1 is taken over those targets;
+0 when none is captured. The global fitness
 is the same expression for a whole network, and exactly 1 when it misses a region.
 """
 from __future__ import annotations
@@ -34,7 +36,8 @@ class NetworkEvaluator:
     index of each target (any order; the evaluator sorts); n_regions: R; term_scale: see database.
     """
 
-    def __init__(self, terms, visible, target_region, n_regions, model, term_scale):
+    def __init__(self, terms, visible, target_region, n_regions, model, term_scale,
+                 capture_fraction=1.0):
         order = np.argsort(target_region, kind="stable")
         self.order = order
         # (D, k, T): each term is a contiguous row over the targets
@@ -48,6 +51,9 @@ class NetworkEvaluator:
         self.starts = np.concatenate([[0], np.cumsum(self.region_sizes)[:-1]])[self.required]
         self.model = model
         self.term_scale = term_scale
+        # reconstructable targets a region needs to count as captured
+        self.needed = np.ceil(capture_fraction * self.region_sizes - 1e-9).astype(np.int64)
+        self.needed = np.maximum(self.needed, 1)
         self.pairs_evaluated = 0
 
     @property
@@ -72,10 +78,14 @@ class NetworkEvaluator:
         f1 = self.target_f1(networks)
         B, R = len(f1), self.n_regions
         region_f1 = np.full((B, R), np.inf)
+        n_ok = np.zeros((B, R), np.int64)
         if len(self.starts):
-            region_f1[:, self.required] = np.maximum.reduceat(f1, self.starts, axis=1)
-        captured = np.isfinite(region_f1)
-        n_visible = (captured * self.region_sizes[None, :]).sum(axis=1)
+            ok = np.isfinite(f1)
+            n_ok[:, self.required] = np.add.reduceat(ok, self.starts, axis=1)
+            region_f1[:, self.required] = np.maximum.reduceat(np.where(ok, f1, 0.0), self.starts, axis=1)
+        captured = (n_ok >= self.needed[None, :]) & self.required[None, :]
+        region_f1 = np.where(captured, region_f1, np.inf)
+        n_visible = (captured * n_ok).sum(axis=1)
         worst = np.where(captured, region_f1, 0.0).max(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             fitness = np.where(n_visible > 0, n_visible / worst, 0.0)

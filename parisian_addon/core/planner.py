@@ -44,6 +44,7 @@ class PlanSettings:
     mutation_eta: float = EngineSettings.mutation_eta
     elitism: bool = EngineSettings.elitism
     max_incidence: float = 65.0
+    capture_fraction: float = 1.0      # share of a region's targets that must be reconstructable
     radius: float | None = None
     center: tuple | None = None
     elevation_min: float = 0.0
@@ -74,6 +75,8 @@ class PlanSettings:
             self.engine_settings().validate()
         if self.regions < 1:
             raise ValueError("the number of regions must be at least 1")
+        if not 0 < self.capture_fraction <= 1:
+            raise ValueError("the capture fraction must be in (0, 1]")
         if not 0 < self.max_incidence < 90:
             raise ValueError("max incidence must be between 0 and 90 degrees")
         if not -90 <= self.elevation_min <= self.elevation_max <= 90:
@@ -226,7 +229,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     target_region = face_region[target_faces]
     keep = ~excluded
     evaluator = NetworkEvaluator(db.terms[:, keep], db.visible[:, keep], target_region[keep],
-                                 s.regions, s.covariance, db.term_scale)
+                                 s.regions, s.covariance, db.term_scale, s.capture_fraction)
     return Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                    intr, db, evaluator, offset, source)
 
@@ -304,21 +307,25 @@ def evaluate_cameras(problem: Problem, cameras):
 
 
 def region_fitness(problem: Problem, f1):
-    """Per-region capture and f1, and the global fitness, from exact per-target f1."""
+    """Per-region capture and f1, and the global fitness, from exact per-target f1 (the rule of
+    ``fitness.NetworkEvaluator``, with the capture fraction)."""
     R = problem.n_regions
     valid = ~problem.excluded
+    fraction = problem.settings.capture_fraction
     regions = []
     for r in range(R):
         m = valid & (problem.target_region == r)
         nt = int(m.sum())
-        worst = float(f1[m].max()) if nt else float("inf")
-        captured = bool(nt and np.isfinite(worst))
+        ok = m & np.isfinite(f1)
+        n_ok = int(ok.sum())
+        captured = bool(nt and n_ok >= max(1, int(np.ceil(fraction * nt - 1e-9))))
         regions.append({"index": r, "n_targets": nt, "captured": captured,
-                        "f1": worst if captured else None})
+                        "n_reconstructable": n_ok,
+                        "f1": float(f1[ok].max()) if captured else None})
     required = [g for g in regions if g["n_targets"] > 0]
     captured = [g for g in required if g["captured"]]
     if required and len(captured) == len(required):
-        glob = sum(g["n_targets"] for g in captured) / max(g["f1"] for g in captured)
+        glob = sum(g["n_reconstructable"] for g in captured) / max(g["f1"] for g in captured)
     else:
         glob = 1.0
     return regions, float(glob)
