@@ -213,6 +213,7 @@ class PARISIAN_PT_sphere(_Panel, bpy.types.Panel):
         col = layout.column()
         col.prop(props, "grid_step")
         col.prop(props, "max_incidence")
+        col.prop(props, "capture_fraction")
         col = layout.column(heading="Camera")
         col.prop(props, "lens")
         sub = col.column(align=True)

@@ -156,6 +156,10 @@ class ParisianPlannerSettings(bpy.types.PropertyGroup):
         description="Largest angle between a target's normal and its view ray that still counts "
         "as an observation (degrees); the paper's noise model grows steeply above about 70. "
         "Default 65")
+    capture_fraction: FloatProperty(
+        name="Capture fraction", default=_D.capture_fraction, min=0.05, max=1.0,
+        subtype='FACTOR', description="Share of a region's targets that must be reconstructable "
+        "(seen by two cameras) for the region to count as captured. The paper: 1.0 (all)")
     lens: FloatProperty(
         name="Focal length", default=_D.lens, min=1.0, soft_max=300.0, subtype='DISTANCE_CAMERA',
         unit='CAMERA', description="Camera focal length, millimetres. Default 50")
@@ -284,7 +288,7 @@ _PLAIN = ("method", "cameras", "subnet_size", "regions", "population", "generati
           "lambda1", "lambda2", "sharing_radius", "crossover_probability", "mutation_probability",
           "sbx_eta", "mutation_eta", "elitism", "covariance", "lens", "sensor_width",
           "sensor_height", "sensor_fit", "shift_x", "shift_y", "max_targets", "noise_a", "noise_b",
-          "noise_g", "sigma_scale", "retag_regions")
+          "noise_g", "sigma_scale", "retag_regions", "capture_fraction")
 _ANGLES = ("max_incidence", "elevation_min", "elevation_max", "grid_step")
 
 
