@@ -125,7 +125,7 @@ def summarise(runs):
     f = np.array([r["final_exact"] for r in runs])
     return {"runs": len(runs), "best_final": float(f.max()), "mean_final": float(f.mean()),
             "std_final": float(f.std()), "complete_fraction": float(np.mean([r["complete"] for r in runs])),
-            "mean_worst_sigma_mm": float(np.mean([r["worst_sigma_mm"] for r in runs])),
+            "median_worst_sigma_mm": float(np.median([r["worst_sigma_mm"] for r in runs])),
             "mean_wall_s": float(np.mean([r["wall_s"] for r in runs])),
             "mean_pairs": float(np.mean([r["pairs"] for r in runs]))}
 
@@ -299,12 +299,12 @@ def markdown(out, args, runs, gens):
          "![fig4](fig4_convergence.png)",
          ""]
     t9 = out["time_to_quality"]["methods"]
-    L += ["| method | best final | mean final | all regions captured | mean worst sigma (mm) | mean wall (s) | pairs evaluated |",
+    L += ["| method | best final | mean final | all regions captured | median worst sigma (mm) | mean wall (s) | pairs evaluated |",
           "|---|---|---|---|---|---|---|"]
     for k, v in t9.items():
         s = v["summary"]
         L.append(f"| {k} | {fmt(s['best_final'])} | {fmt(s['mean_final'])} | {s['complete_fraction'] * 100:.0f} % | "
-                 f"{s['mean_worst_sigma_mm']:.4f} | {s['mean_wall_s']:.3f} | {s['mean_pairs']:.3g} |")
+                 f"{s['median_worst_sigma_mm']:.4f} | {s['mean_wall_s']:.3f} | {s['mean_pairs']:.3g} |")
     L += ["", "## Table 1: M = 12, population 50", "",
           "| N | best final | mean final | speed-up (wall) | speed-up (pairs) | time to canonical mean (s, runs reaching) | paper best | paper speed-up |",
           "|---|---|---|---|---|---|---|---|"]

@@ -56,4 +56,4 @@ def test_curves_and_tables_are_consistent(results):
     methods = data["time_to_quality"]["methods"]
     assert set(methods) == {"Parisian N=3", "canonical GA", "random search", "ring heuristic"}
     ring = methods["ring heuristic"]["summary"]
-    assert ring["runs"] == 1 and ring["complete_fraction"] == 1.0 and ring["mean_worst_sigma_mm"] > 0
+    assert ring["runs"] == 1 and ring["complete_fraction"] == 1.0 and ring["median_worst_sigma_mm"] > 0
