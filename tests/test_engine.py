@@ -77,3 +77,30 @@ def test_baselines_run_and_report(mesh, method):
     assert len(report["cameras"]) == 9
     assert report["settings"]["method"] == method
     assert len(report["history"]) == (1 if method == "ring" else 5)
+
+
+def test_optimiser_criterion_agrees_with_the_exact_report(mesh):
+    """The float32 table lookup the optimisers use against fresh ray casts and float64 algebra
+    at the same (grid) camera positions."""
+    s = planner.PlanSettings(seed=5)
+    problem = planner.prepare(mesh, s)
+    az, el = problem.database.grid.angles()
+    rng = np.random.default_rng(0)
+    ev = problem.evaluator
+    keep = ~problem.excluded
+    for _ in range(5):
+        d = rng.choice(len(az), 9, replace=False)
+        fast = ev.target_f1(d[None])[0]
+        cams = planner.cameras_from_network(problem, Network(az[d], el[d], np.zeros(9, int), 0.0))
+        exact = planner.evaluate_cameras(problem, cams)["f1"][keep][ev.order]
+        finite = np.isfinite(exact)
+        np.testing.assert_array_equal(np.isfinite(fast), finite)
+        np.testing.assert_allclose(fast[finite], exact[finite], rtol=2e-3)
+
+
+def test_visibility_database_is_cached_for_the_same_mesh_and_settings(mesh):
+    a = planner.prepare(mesh, planner.PlanSettings(seed=1))
+    b = planner.prepare(mesh, planner.PlanSettings(seed=2, population=10))   # optimiser-only change
+    assert b.database is a.database
+    c = planner.prepare(mesh, planner.PlanSettings(max_incidence=60.0))
+    assert c.database is not a.database and c.database.visible.sum() < a.database.visible.sum()
