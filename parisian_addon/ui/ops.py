@@ -3,8 +3,10 @@ core (``core.planner``) and the Blender layer (``blender.mesh``, ``blender.scene
 
 Every ``poll()`` says why an operator is disabled (``poll_message_set``: the button's tooltip);
 operators that change data are undoable.  Plan Cameras runs a slice at a time from a timer when
-invoked from the UI (Esc or Cancel stops it and keeps the best network so far), and to completion
-inside ``execute()`` under ``blender -b``, in the ``bpy`` wheel, and from scripts.
+invoked from the UI (Esc or Cancel stops it and keeps the best network so far), and Render Images
+one image per timer tick (Esc or Cancel stops it after the image in hand and keeps the images
+done); both run to completion inside ``execute()`` under ``blender -b``, in the ``bpy`` wheel,
+and from scripts.  One job (plan or render) at a time: the other operators wait.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import time
 
 import bpy
 import numpy as np
-from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, IntProperty, IntVectorProperty, StringProperty
 
 from ..blender import mesh as bmesh
 from ..blender import scene as bscene
@@ -35,8 +37,9 @@ def _fail(cls, message):
 def _poll_idle(cls, context):
     if context.scene is None or not hasattr(context.scene, "parisian_planner"):
         return _fail(cls, "no scene")
-    if runner.is_running():
-        return _fail(cls, "a plan is running: wait for it, or Cancel (Esc)")
+    job = runner.active()
+    if job is not None and job.running:
+        return _fail(cls, job.busy_text())
     return True
 
 
@@ -202,7 +205,74 @@ def _finish_plan(run, problem, report):
     return notes
 
 
-class PARISIAN_OT_plan_cameras(bpy.types.Operator):
+_MODE = EnumProperty(
+    name="Mode", options={'HIDDEN', 'SKIP_SAVE'}, default="AUTO",
+    items=[("AUTO", "Auto", "Timer-driven when invoked from the UI, else blocking"),
+           ("BLOCKING", "Blocking", "Run to completion inside the operator"),
+           ("TIMER", "Timer", "Start the timer-driven job and return at once")])
+
+
+class _JobOperator:
+    """Invoke, modal and cancel of the operators that start a runner job from the UI: the job
+    runs from ``bpy.app.timers``; the operator stays modal only to catch Esc (everything else
+    passes through) and to report the end.  Subclasses give ``_make_run`` and ``_report_end``."""
+
+    _run = None
+    _timer = None
+
+    def execute(self, context):
+        run = self._make_run(context)
+        if run is None:
+            return {'CANCELLED'}
+        if self.mode == 'TIMER':
+            runner.start(run, use_timer=True)
+            return {'FINISHED'}
+        run.run_to_end()
+        runner.set_last(run)
+        return self._report_end(run)
+
+    def invoke(self, context, event):
+        if bpy.app.background or self.mode != 'AUTO' or context.window is None:
+            return self.execute(context)
+        run = self._make_run(context)
+        if run is None:
+            return {'CANCELLED'}
+        runner.start(run, use_timer=True)
+        self._run = run
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        runner.set_watch_timer(wm, self._timer)
+        wm.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def modal(self, context, event):
+        run = self._run
+        if run is None:
+            return self._end(context, {'CANCELLED'})
+        if run.running and runner.active() is run:
+            if event.type == 'ESC' and event.value == 'PRESS':
+                runner.cancel()
+            else:
+                return {'PASS_THROUGH'}
+        # the job has ended (finished, cancelled, aborted or failed)
+        return self._end(context, self._report_end(run))
+
+    def _end(self, context, result):
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            runner.set_watch_timer(None, None)
+            self._timer = None
+        self._run = None
+        return result
+
+    def cancel(self, context):
+        # the window manager ends the operator (another file loaded, window closed)
+        if self._run is not None and runner.active() is self._run:
+            runner.stop("interrupted")
+        self._end(context, {'CANCELLED'})
+
+
+class PARISIAN_OT_plan_cameras(_JobOperator, bpy.types.Operator):
     """Plan a camera network for the target mesh: build the visibility database, run the optimiser
     and create one collection per subnetwork. From the UI it runs in the background of the UI a
     slice at a time; Esc or Cancel stops it and keeps the best network found so far"""
@@ -211,14 +281,7 @@ class PARISIAN_OT_plan_cameras(bpy.types.Operator):
     bl_label = "Plan Cameras"
     bl_options = {'REGISTER', 'UNDO'}
 
-    mode: EnumProperty(
-        name="Mode", options={'HIDDEN', 'SKIP_SAVE'}, default="AUTO",
-        items=[("AUTO", "Auto", "Timer-driven when invoked from the UI, else blocking"),
-               ("BLOCKING", "Blocking", "Run to completion inside the operator"),
-               ("TIMER", "Timer", "Start the timer-driven run and return at once")])
-
-    _run = None
-    _timer = None
+    mode: _MODE
 
     @classmethod
     def poll(cls, context):
@@ -257,57 +320,6 @@ class PARISIAN_OT_plan_cameras(bpy.types.Operator):
             self.report({'ERROR'}, run.message)
         return {'FINISHED'} if run.report is not None else {'CANCELLED'}
 
-    def execute(self, context):
-        run = self._make_run(context)
-        if run is None:
-            return {'CANCELLED'}
-        if self.mode == 'TIMER':
-            runner.start(run, use_timer=True)
-            return {'FINISHED'}
-        run.run_to_end()
-        runner.set_last(run)
-        return self._report_end(run)
-
-    def invoke(self, context, event):
-        if bpy.app.background or self.mode != 'AUTO' or context.window is None:
-            return self.execute(context)
-        run = self._make_run(context)
-        if run is None:
-            return {'CANCELLED'}
-        runner.start(run, use_timer=True)
-        self._run = run
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        runner.set_watch_timer(wm, self._timer)
-        wm.modal_handler_add(self)
-        return {'RUNNING_MODAL'}
-
-    def modal(self, context, event):
-        run = self._run
-        if run is None:
-            return self._end(context, {'CANCELLED'})
-        if run.running and runner.active() is run:
-            if event.type == 'ESC' and event.value == 'PRESS':
-                runner.cancel()
-            else:
-                return {'PASS_THROUGH'}
-        # the run has ended (finished, cancelled with its best network, or aborted)
-        return self._end(context, self._report_end(run))
-
-    def _end(self, context, result):
-        if self._timer is not None:
-            context.window_manager.event_timer_remove(self._timer)
-            runner.set_watch_timer(None, None)
-            self._timer = None
-        self._run = None
-        return result
-
-    def cancel(self, context):
-        # the window manager ends the operator (another file loaded, window closed)
-        if self._run is not None and runner.active() is self._run:
-            runner.stop("the plan was interrupted: nothing was created")
-        self._end(context, {'CANCELLED'})
-
 
 class PARISIAN_OT_cancel_plan(bpy.types.Operator):
     """Stop the running plan and keep the best network found so far (Esc does the same)"""
@@ -317,8 +329,29 @@ class PARISIAN_OT_cancel_plan(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if not runner.is_running():
+        if not runner.is_running("plan"):
             return _fail(cls, "no plan is running")
+        return True
+
+    def execute(self, context):
+        run = runner.cancel()
+        if run is not None:
+            self.report({'WARNING'}, run.message)
+        return {'FINISHED'}
+
+
+class PARISIAN_OT_cancel_render(bpy.types.Operator):
+    """Stop rendering after the image in hand: the images done stay, cameras.json lists them
+    (marked cancelled) and the scene's camera and render settings are restored (Esc does the
+    same)"""
+
+    bl_idname = "parisian.cancel_render"
+    bl_label = "Cancel"
+
+    @classmethod
+    def poll(cls, context):
+        if not runner.is_running("render"):
+            return _fail(cls, "no render is running")
         return True
 
     def execute(self, context):
@@ -524,8 +557,34 @@ class _PlanFileOperator:
             return None
 
 
-class PARISIAN_OT_render_plan(_PlanFileOperator, bpy.types.Operator):
-    """Render one image from every planned camera into the render folder"""
+RENDER_ENGINES = [("CYCLES", "Cycles", "Cycles on the CPU"),
+                  ("EEVEE", "EEVEE", "EEVEE"),
+                  ("BLENDER_WORKBENCH", "Workbench", "Workbench (solid shading, fastest)")]
+
+
+def _engine_id(engine):
+    if engine != "EEVEE":
+        return engine
+    # EEVEE Next is BLENDER_EEVEE_NEXT in Blender 4.2 to 4.x and BLENDER_EEVEE again from 5.0
+    return "BLENDER_EEVEE_NEXT" if bpy.app.version < (5, 0, 0) else "BLENDER_EEVEE"
+
+
+def _cannot_denoise(scene, engine):
+    """True where the scene asks Cycles to denoise and this Blender cannot (builds without
+    OpenImageDenoise, such as some Linux distributions' packages): the render would fail."""
+    if engine != "CYCLES" or not getattr(getattr(scene, "cycles", None), "use_denoising", False):
+        return False
+    try:
+        import _cycles
+    except ImportError:
+        return False
+    return not getattr(_cycles, "with_openimagedenoise", True)
+
+
+class PARISIAN_OT_render_plan(_JobOperator, _PlanFileOperator, bpy.types.Operator):
+    """Render one image from every planned camera into the render folder, with cameras.json
+    (intrinsics and poses). From the UI one image per timer tick with a progress bar; Esc or
+    Cancel stops after the image in hand and keeps the images done"""
 
     bl_idname = "parisian.render_plan"
     bl_label = "Render Images"
@@ -534,24 +593,49 @@ class PARISIAN_OT_render_plan(_PlanFileOperator, bpy.types.Operator):
 
     directory: StringProperty(name="Folder", subtype='DIR_PATH', options={'SKIP_SAVE'},
                               description="Output folder; empty: the Render folder setting")
+    engine: EnumProperty(name="Engine", items=RENDER_ENGINES, default="CYCLES",
+                         options={'SKIP_SAVE'}, description="Render engine")
+    resolution: IntVectorProperty(
+        name="Resolution", size=2, default=(0, 0), min=0, options={'SKIP_SAVE'}, subtype='NONE',
+        description="Image size in pixels; 0, 0: the plan's resolution (the intrinsics in "
+        "cameras.json follow the size rendered)")
+    mode: _MODE
 
-    def execute(self, context):
+    def _make_run(self, context):
         mod = self._import()
         name, report = self._report_dict(context)
         if mod is None or report is None:
-            return {'CANCELLED'}
-        props = uprops.get(context.scene)
+            return None
+        scene = context.scene
+        props = uprops.get(scene)
         out, reason = _abs_path(self.directory or props.render_dir)
         if reason:
             self.report({'ERROR'}, reason)
-            return {'CANCELLED'}
-        try:
-            mod.render_plan(context.scene, name, report, out, samples=props.render_samples)
-        except (ValueError, OSError, RuntimeError) as exc:
-            self.report({'ERROR'}, f"render failed: {exc}")
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"rendered {len(report['cameras'])} images into {out}")
-        return {'FINISHED'}
+            return None
+        resolution = tuple(self.resolution) if min(self.resolution) > 0 else None
+        cams = bscene.result_cameras(name)
+        names = [c.name for c in cams] if len(cams) == len(report["cameras"]) else []
+        engine = _engine_id(self.engine)
+        no_denoise = _cannot_denoise(scene, engine)
+        steps = mod.render_steps(scene, name, report, out, samples=props.render_samples,
+                                 engine=engine, resolution=resolution,
+                                 denoise=False if no_denoise else None)
+        job = runner.RenderJob(scene_name=scene.name, object_name=name, steps=steps,
+                               total=len(report["cameras"]), out_dir=out, camera_names=names)
+        if no_denoise:
+            job.notes.append("rendered without denoising (no OpenImageDenoise in this Blender)")
+        return job
+
+    def _report_end(self, run):
+        for note in run.notes:
+            self.report({'WARNING'}, note)
+        if run.status == "FINISHED":
+            self.report({'INFO'}, run.message)
+        elif run.status == "CANCELLED":
+            self.report({'WARNING'}, run.message)
+        else:
+            self.report({'ERROR'}, run.message)
+        return {'FINISHED'} if run.status in ("FINISHED", "CANCELLED") else {'CANCELLED'}
 
 
 class PARISIAN_OT_export_colmap(_PlanFileOperator, bpy.types.Operator):
@@ -682,6 +766,6 @@ class PARISIAN_OT_import_plan(bpy.types.Operator):
 
 
 CLASSES = (PARISIAN_OT_tag_regions, PARISIAN_OT_show_colors, PARISIAN_OT_plan_cameras,
-           PARISIAN_OT_cancel_plan, PARISIAN_OT_evaluate_cameras, PARISIAN_OT_clear_plan,
-           PARISIAN_OT_select_cameras, PARISIAN_OT_reset_settings, PARISIAN_OT_render_plan,
+           PARISIAN_OT_cancel_plan, PARISIAN_OT_cancel_render, PARISIAN_OT_evaluate_cameras,
+           PARISIAN_OT_clear_plan, PARISIAN_OT_select_cameras, PARISIAN_OT_reset_settings, PARISIAN_OT_render_plan,
            PARISIAN_OT_export_colmap, PARISIAN_OT_export_nerf, PARISIAN_OT_import_plan)

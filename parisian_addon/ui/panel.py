@@ -297,7 +297,7 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        run = runner.active()
+        run = runner.active("plan")
         col = layout.column()
         row = col.row()
         row.scale_y = 1.6
@@ -317,13 +317,7 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
             draw_plot(col, live_key(run), live_history(run), live=True)
             return
         row.operator("parisian.plan_cameras", icon='OUTLINER_OB_CAMERA', depress=True)
-        last = runner.last()
-        if last is not None:
-            icon = {'FINISHED': 'CHECKMARK', 'CANCELLED': 'CANCEL'}.get(last.status, 'ERROR')
-            wrapped_label(col, context, last.message, icon=icon,
-                          alert=last.status in ("FAILED", "ABORTED"))
-            for note in last.notes:
-                wrapped_label(col, context, note, icon='INFO')
+        _draw_last(col, context, runner.last("plan"))
         props = uprops.get(context.scene)
         box = layout.box()
         box.label(text="Evaluate your own cameras", icon='CAMERA_DATA')
@@ -334,6 +328,17 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
             box.prop(props, "eval_collection")
         box.prop(props, "eval_use_camera_lens")
         box.operator("parisian.evaluate_cameras", icon='VIEWZOOM')
+
+
+def _draw_last(layout, context, last):
+    """The outcome of the last job of a kind (finished, cancelled, aborted, failed)."""
+    if last is None:
+        return
+    icon = {'FINISHED': 'CHECKMARK', 'CANCELLED': 'CANCEL'}.get(last.status, 'ERROR')
+    wrapped_label(layout, context, last.message, icon=icon,
+                  alert=last.status in ("FAILED", "ABORTED"))
+    for note in last.notes:
+        wrapped_label(layout, context, note, icon='INFO')
 
 
 def _draw_summary(layout, entry):
@@ -416,7 +421,17 @@ class PARISIAN_PT_export(_Panel, bpy.types.Panel):
         col = layout.column()
         col.prop(props, "render_dir")
         col.prop(props, "render_samples")
-        col.operator("parisian.render_plan", icon='RENDER_STILL')
+        job = runner.active("render")
+        if job is not None and job.running:
+            # the Cancel button takes the Render button's place while the images are rendered
+            col.operator("parisian.cancel_render", text="Cancel (Esc)", icon='CANCEL',
+                         depress=True)
+            col.progress(factor=job.progress, type='BAR',
+                         text=f"Rendering {job.done}/{job.total}")
+            wrapped_label(col, context, job.message, icon='RENDER_STILL')
+        else:
+            col.operator("parisian.render_plan", icon='RENDER_STILL')
+            _draw_last(col, context, runner.last("render"))
         col = layout.column()
         col.prop(props, "colmap_dir")
         col.operator("parisian.export_colmap", icon='EXPORT')

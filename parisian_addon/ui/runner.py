@@ -1,18 +1,28 @@
-"""The planning run: a slice of work at a time from ``bpy.app.timers``, or all at once.
+"""The jobs of the UI: a slice of work at a time from ``bpy.app.timers``, or all at once.
 
-``PlanRun`` steps ``planner.prepare_steps`` (the visibility database, a chunk of directions per
-step) and then ``engine.step()`` (one generation) while its time budget lasts, so each timer tick
-takes about ``SLICE_S`` and the UI handles events between ticks.  One run is active at a time
-(module-level ``_ACTIVE``).  A cancel keeps the best network found so far and builds it; an abort
-(the object deleted, another file loaded, the add-on disabled, an error) builds nothing.  While it
-runs, the current best network is drawn in the 3D viewports as camera frustums by a draw handler:
-nothing is added to the file until the run ends, so nothing can be left half-built.
+Two kinds of job share the machinery of this module (one active job at a time, module-level
+``_ACTIVE``; the timer; cancel; the ``load_pre`` handler and ``unregister`` that stop it; the
+sidebar redraws):
 
-Under ``blender -b`` and in the ``bpy`` wheel timers never fire: ``PlanRun.run_to_end`` does the
-same work in a loop.
+- ``PlanRun`` steps ``planner.prepare_steps`` (the visibility database, a chunk of directions per
+  step) and then ``engine.step()`` (one generation) while its time budget lasts, so each timer
+  tick takes about ``SLICE_S`` and the UI handles events between ticks.  A cancel keeps the best
+  network found so far and builds it; an abort (the object deleted, another file loaded, the
+  add-on disabled, an error) builds nothing.  While it runs, the current best network is drawn in
+  the 3D viewports as camera frustums by a draw handler: nothing is added to the file until the
+  run ends, so nothing can be left half-built.
+- ``RenderJob`` renders one image per tick from ``blender.render.render_steps`` (a generator).
+  A cancel or an abort closes the generator after the image in hand: the images done stay on
+  disk, ``cameras.json`` lists them and says cancelled, and the scene's render settings and
+  camera are restored.  Saving the file or an undo step also stops it first (so that neither
+  sees the render's temporary settings).
+
+Under ``blender -b`` and in the ``bpy`` wheel timers never fire: ``run_to_end`` does the same
+work in a loop.
 """
 from __future__ import annotations
 
+import os
 import time
 
 import bpy
@@ -32,18 +42,91 @@ REDRAW_SHARE = 0.15
 PREVIEW_EVERY_S = (0.25, 2.0)  # the viewport's preview of the best network (and the sidebar)
 PREVIEW_SHARE = 0.2
 
-_ACTIVE = None            # the running PlanRun, or None
-_LAST = None              # the last finished run (its status and message stay on show)
+_ACTIVE = None            # the running job (PlanRun or RenderJob), or None
+_LAST = {}                # kind -> the last finished job of that kind (its message stays on show)
 
 
-class PlanRun:
+class Job:
+    """What the runner needs of a job: ``tick()`` (False once it has ended), ``request_cancel``,
+    ``abort(reason)``, ``after_tick(more)`` (redraws), a status and a message."""
+
+    kind = "job"            # PlanRun: "plan", RenderJob: "render"
+    label = "a job"         # poll messages: "<label> is running: ..."
+    expected_errors = ()    # reported without a traceback
+
+    def __init__(self, scene_name, object_name):
+        self.scene_name = scene_name
+        self.object_name = object_name
+        self.status = "RUNNING"         # RUNNING, FINISHED, CANCELLED, ABORTED, FAILED
+        self.message = ""
+        self.notes = []
+        self.cancel_requested = False
+        self.t_start = time.perf_counter()
+        self.t_end = None
+        self.ticks = 0
+        self.slice_times = []
+        self._last_redraw = 0.0
+
+    @property
+    def running(self):
+        return self.status == "RUNNING"
+
+    def busy_text(self):
+        """Why the other operators wait (their poll message)."""
+        return f"{self.label} is running: wait for it, or Cancel (Esc)"
+
+    def stopped_text(self):
+        """What an abort leaves (after its reason)."""
+        return "stopped"
+
+    def abort(self, reason):
+        """Stop at once (another file, the add-on disabled, something it needs deleted)."""
+        if self.running:
+            self._end("ABORTED", f"{reason}: {self.stopped_text()}")
+
+    def fail(self, exc):
+        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        if not isinstance(exc, self.expected_errors):
+            import traceback
+            traceback.print_exc()
+            msg = f"{type(exc).__name__}: {msg}"
+        self._end("FAILED", self.failed_text(msg))
+
+    def failed_text(self, msg):
+        return msg
+
+    def _end(self, status, message):
+        self.t_end = self.t_end or time.perf_counter()
+        self.status = status
+        self.message = message
+        self._close()
+
+    def _close(self):
+        """Release what the job holds (called once, whatever the ending)."""
+
+    def after_tick(self, more):
+        """Redraws after a tick (the timer's, not the blocking loop's)."""
+        _redraw(viewport=not more)
+        self._last_redraw = time.perf_counter()
+
+    def run_to_end(self):
+        """The blocking path (``blender -b``, the ``bpy`` wheel, scripts)."""
+        while self.tick():
+            pass
+        return self.status
+
+
+class PlanRun(Job):
     """One run for one object. ``finish(run, problem, report)`` builds the result (a callable so
     that the UI's scene building stays in ops)."""
 
+    kind = "plan"
+    label = "a plan"
+    expected_errors = (planner.PlanError,)
+
     def __init__(self, *, scene_name, object_name, settings, mesh, finish, units_to_mm=1000.0,
                  seed_angles=None, slice_s=SLICE_S):
-        self.scene_name = scene_name
-        self.object_name = object_name
+        super().__init__(scene_name, object_name)
         self.settings = settings
         self.finish_cb = finish
         self.units_to_mm = units_to_mm
@@ -51,9 +134,7 @@ class PlanRun:
         self.slice_s = slice_s
         self.steps = planner.prepare_steps(mesh, settings)
         self.phase = "prepare"          # prepare -> optimise -> done
-        self.status = "RUNNING"         # RUNNING, FINISHED, CANCELLED, ABORTED, FAILED
         self.message = "building the visibility database"
-        self.notes = []
         self.db_fraction = 0.0
         self.problem = None
         self.engine = None
@@ -63,27 +144,17 @@ class PlanRun:
         self._best_key = None
         self.preview_lines = []          # [(subnetwork, (2k, 3) segment end points)]
         self.preview_version = 0
-        self.t_start = time.perf_counter()
         self.t_prepare = None
         self.t_optimise_start = None
-        self.t_end = None
-        self.ticks = 0
-        self.slice_times = []
         self.gaps = []                   # time the UI had between two slices
         self.redraw_cost = {"ui": 0.0, "view": 0.0}  # measured cost of a redraw (seconds)
         self._last_tick_end = None
         self._tagged = None
         self.step_times = []
-        self.cancel_requested = False
         self._last_preview = 0.0
-        self._last_redraw = 0.0
         self._preview_due = False
 
     # ------------------------------------------------------------ progress for the panel
-    @property
-    def running(self):
-        return self.status == "RUNNING"
-
     @property
     def generation(self):
         return self.engine.generation if self.engine is not None else 0
@@ -187,7 +258,7 @@ class PlanRun:
         try:
             gone = self._object_gone()
             if gone:
-                self.abort(f"{gone}: plan stopped, nothing was created")
+                self.abort(gone)
                 return False
             if self.cancel_requested:
                 self._finish(cancelled=True)
@@ -255,25 +326,156 @@ class PlanRun:
         else:
             self._end("FINISHED", f"finished {g} generations: {len(cameras)} cameras")
 
-    def abort(self, message):
-        """Stop without building anything."""
-        if self.running:
-            self._end("ABORTED", message)
+    def stopped_text(self):
+        return "plan stopped, nothing was created"  # an abort builds nothing
 
-    def fail(self, exc):
-        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-        if not isinstance(exc, planner.PlanError):
-            import traceback
-            traceback.print_exc()
-            msg = f"{type(exc).__name__}: {msg}"
-        self._end("FAILED", msg)
-
-    def _end(self, status, message):
-        self.t_end = self.t_end or time.perf_counter()
-        self.status = status
-        self.message = message
+    def _close(self):
         self.phase = "done"
         self.steps.close()
+
+    def after_tick(self, more):
+        """The sidebar (and the live plot) at an adaptive rate, the viewport's preview when the
+        best network changed."""
+        now = time.perf_counter()
+        redraw_due = (now - self._last_redraw > self.redraw_interval()
+                      or (self._preview_due and now - self._last_preview > self.preview_interval()))
+        if more and redraw_due and not bpy.app.background:
+            from . import panel
+            panel.update_live_plot(self)
+        if more and self._preview_due and now - self._last_preview > self.preview_interval():
+            _update_preview(self)
+            self._last_preview = self._last_redraw = now
+            _redraw(viewport=True)
+            self._tagged = "view"
+        elif not more or now - self._last_redraw > self.redraw_interval():
+            _redraw(viewport=not more)
+            self._last_redraw = now
+            self._tagged = "ui"
+
+
+class RenderJob(Job):
+    """Renders a plan's images, one per tick, from ``steps``: a ``render.render_steps``
+    generator (yields (done, total, path); returns the result dict).  ``camera_names``: the
+    planned camera objects it renders (checked by name every tick; empty when it renders
+    temporary cameras of its own)."""
+
+    kind = "render"
+    label = "a render"
+    expected_errors = (ValueError, OSError, RuntimeError)
+
+    def __init__(self, *, scene_name, object_name, steps, total, out_dir, camera_names=()):
+        super().__init__(scene_name, object_name)
+        self.steps = steps
+        self.total = int(total)
+        self.out_dir = out_dir
+        self.camera_names = list(camera_names)
+        self.done = 0
+        self.images = []                # paths written so far
+        self.image_times = []           # seconds per image (the tick that rendered it)
+        self.image_done_at = []         # perf_counter when each image was written
+        self.result = None              # render_steps' dict once finished
+        self.started = False            # the generator has run (set the scene up)
+        self.message = f"rendering {self.total} images"
+
+    @property
+    def progress(self):
+        return self.done / max(self.total, 1)
+
+    def busy_text(self):
+        return (f"a render is running ({self.done}/{self.total} images): wait for it, or "
+                f"Cancel (Esc)")
+
+    def seconds_per_image(self):
+        return float(np.mean(self.image_times)) if self.image_times else None
+
+    def stats(self):
+        """Render time per image (the tick's work; the first one sets the scene up as well) and
+        the wall-clock time from one image to the next (the tick plus what the UI does between
+        ticks: events and redraws)."""
+        gaps = np.diff(self.image_done_at) if len(self.image_done_at) > 1 else None
+        return {"ticks": self.ticks, "images": self.done, "total": self.total,
+                "image_mean_s": self.seconds_per_image(),
+                "image_median_s": (float(np.median(self.image_times)) if self.image_times
+                                   else None),
+                "first_image_s": self.image_times[0] if self.image_times else None,
+                "image_to_image_wall_median_s": (float(np.median(gaps)) if gaps is not None
+                                                 else None),
+                "wall_s": (self.t_end or time.perf_counter()) - self.t_start}
+
+    def _kept(self):
+        if not self.started:
+            return "before the first image: nothing was rendered"
+        return (f"after {self.done}/{self.total} images: kept them in {self.out_dir} "
+                f"(cameras.json says cancelled)")
+
+    def stopped_text(self):
+        return f"render stopped {self._kept()}"
+
+    def failed_text(self, msg):
+        return f"render failed after {self.done}/{self.total} images: {msg}"
+
+    def _gone(self):
+        scene = bpy.data.scenes.get(self.scene_name)
+        if scene is None:
+            return f"scene {self.scene_name!r} was deleted"
+        missing = [n for n in self.camera_names if bpy.data.objects.get(n) is None]
+        if missing:
+            return f"planned camera {missing[0]!r} was deleted (or renamed)"
+        return None
+
+    def tick(self, budget=None):
+        """Render one image; False once the job has ended (``budget`` is not used: an image
+        cannot be split)."""
+        if not self.running:
+            return False
+        t0 = time.perf_counter()
+        try:
+            gone = self._gone()
+            if gone:
+                self.abort(gone)
+                return False
+            if self.cancel_requested:
+                self.request_cancel()
+                return False
+            self.started = True
+            try:
+                self.done, self.total, path = next(self.steps)
+                self.images.append(path)
+                self.image_done_at.append(time.perf_counter())
+                self.image_times.append(self.image_done_at[-1] - t0)
+                self.message = f"last image: {os.path.basename(path)}"
+                if self.done >= self.total:
+                    next(self.steps)  # the last one: writes cameras.json, restores the scene
+            except StopIteration as stop:
+                self.result = stop.value
+                self.t_end = time.perf_counter()
+                self._end("FINISHED", f"rendered {len(self.result['images'])} images into "
+                          f"{self.out_dir} in {self.t_end - self.t_start:.1f} s")
+        except Exception as exc:  # a timer must never raise: report and clean up
+            self.fail(exc)
+        finally:
+            self.ticks += 1
+            self.slice_times.append(time.perf_counter() - t0)
+        return self.running
+
+    def request_cancel(self):
+        """Stop after the image in hand (between ticks there is none): keep the images done."""
+        if not self.running:
+            return
+        self.cancel_requested = True
+        try:
+            self.steps.close()  # cameras.json (cancelled), the scene restored
+        except Exception as exc:
+            self.fail(exc)
+            return
+        self._end("CANCELLED", f"cancelled {self._kept()}")
+
+    def _close(self):
+        try:
+            self.steps.close()
+        except Exception:  # the scene went away: nothing left to restore
+            import traceback
+            traceback.print_exc()
 
 
 def worst_sigma(problem, network):
@@ -295,55 +497,55 @@ def worst_sigma(problem, network):
 
 # ---------------------------------------------------------------- the active run
 
-def active():
+def active(kind=None):
+    """The active job (of ``kind``: "plan", "render"; None: any), or None."""
+    if _ACTIVE is not None and kind is not None and _ACTIVE.kind != kind:
+        return None
     return _ACTIVE
 
 
-def last():
-    return _LAST
+def last(kind="plan"):
+    """The last finished job of ``kind`` (its status stays on show), or None."""
+    return _LAST.get(kind)
 
 
-def is_running():
-    return _ACTIVE is not None and _ACTIVE.running
+def is_running(kind=None):
+    run = active(kind)
+    return run is not None and run.running
+
+
+def _retire(run):
+    global _ACTIVE
+    if _ACTIVE is run:
+        _ACTIVE = None
+    _LAST[run.kind] = run
 
 
 def start(run, use_timer=True):
-    """Make ``run`` the active run; with ``use_timer`` drive it from ``bpy.app.timers``."""
-    global _ACTIVE, _LAST
+    """Make ``run`` (a PlanRun or a RenderJob) the active job; with ``use_timer`` drive it from
+    ``bpy.app.timers``.  One job at a time."""
+    global _ACTIVE
     if is_running():
-        raise RuntimeError("a plan is already running")
-    _ACTIVE, _LAST = run, None
+        raise RuntimeError(f"{_ACTIVE.label} is already running")
+    _ACTIVE = run
+    _LAST.pop(run.kind, None)
     if use_timer:
-        _add_draw_handler()
+        if isinstance(run, PlanRun):
+            _add_draw_handler()
         if not bpy.app.timers.is_registered(_timer):
             bpy.app.timers.register(_timer, first_interval=0.0)
     return run
 
 
 def tick():
-    """One slice of the active run (the timer's body; tests call it directly)."""
-    global _ACTIVE, _LAST
+    """One slice of the active job (the timer's body; tests call it directly)."""
     run = _ACTIVE
     if run is None:
         return False
     more = run.tick()
-    now = time.perf_counter()
-    redraw_due = (now - run._last_redraw > run.redraw_interval()
-                  or (run._preview_due and now - run._last_preview > run.preview_interval()))
-    if more and redraw_due and not bpy.app.background:
-        from . import panel
-        panel.update_live_plot(run)
-    if more and run._preview_due and now - run._last_preview > run.preview_interval():
-        _update_preview(run)
-        run._last_preview = run._last_redraw = now
-        _redraw(viewport=True)
-        run._tagged = "view"
-    elif not more or now - run._last_redraw > run.redraw_interval():
-        _redraw(viewport=not more)
-        run._last_redraw = now
-        run._tagged = "ui"
+    run.after_tick(more)
     if not more:
-        _ACTIVE, _LAST = None, run
+        _retire(run)
         _remove_draw_handler()
     return more
 
@@ -354,30 +556,30 @@ def _timer():
     except Exception:  # never let the timer raise
         import traceback
         traceback.print_exc()
-        stop("internal error: plan stopped")
+        stop("internal error")
         return None
 
 
 def cancel():
-    """Cancel from the UI (button, Esc): keep the best network so far."""
-    global _ACTIVE, _LAST
+    """Cancel from the UI (button, Esc): a plan keeps the best network so far, a render the
+    images done."""
     run = _ACTIVE
     if run is None:
         return None
     run.request_cancel()
-    _ACTIVE, _LAST = None, run
+    _retire(run)
     _remove_draw_handler()
     _redraw(viewport=True)
     return run
 
 
-def stop(message):
-    """Abort the active run without building anything (file load, disable, errors)."""
-    global _ACTIVE, _LAST
+def stop(reason):
+    """Abort the active job (file load, disable, errors): a plan builds nothing, a render keeps
+    the images done and restores the scene.  The job's message is "<reason>: <what it left>"."""
     run = _ACTIVE
     if run is not None:
-        run.abort(message)
-        _ACTIVE, _LAST = None, run
+        run.abort(reason)
+        _retire(run)
     if bpy.app.timers.is_registered(_timer):
         bpy.app.timers.unregister(_timer)
     _remove_draw_handler()
@@ -385,15 +587,13 @@ def stop(message):
 
 
 def forget():
-    """Drop the last run's status (a new file)."""
-    global _LAST
-    _LAST = None
+    """Drop the last jobs' status (a new file)."""
+    _LAST.clear()
 
 
 def set_last(run):
-    """Show a run that ran outside the timer (the blocking path) as the last one."""
-    global _LAST
-    _LAST = run
+    """Show a job that ran outside the timer (the blocking path) as the last one."""
+    _LAST[run.kind] = run
 
 
 _WATCH = None  # (window manager, event timer) of the Plan Cameras modal operator
@@ -454,7 +654,7 @@ def _update_preview(run):
 def _draw_preview():
     global _BATCHES
     run = _ACTIVE
-    if run is None or not run.preview_lines:
+    if run is None or not getattr(run, "preview_lines", None):
         return
     try:
         import gpu
@@ -510,18 +710,41 @@ def _redraw(viewport=True):
 
 @persistent
 def _on_load_pre(*_args):
-    stop("another file was loaded: plan stopped, nothing was created")
+    stop("another file was loaded")
     forget()
+
+
+@persistent
+def _on_save_pre(*_args):
+    # a render changes the scene's camera and render settings while it runs: restore them
+    # before they are written (a plan changes nothing until it ends)
+    if is_running("render"):
+        stop("the file was saved")
+
+
+@persistent
+def _on_undo_pre(*_args):
+    # undo and redo replace the data the render's generator holds: close it first
+    if is_running("render"):
+        stop("undo")
+
+
+_HANDLERS = (("load_pre", _on_load_pre), ("save_pre", _on_save_pre),
+             ("undo_pre", _on_undo_pre), ("redo_pre", _on_undo_pre))
 
 
 def register():
-    if _on_load_pre not in bpy.app.handlers.load_pre:
-        bpy.app.handlers.load_pre.append(_on_load_pre)
+    for name, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        if fn not in handlers:
+            handlers.append(fn)
 
 
 def unregister():
-    stop("the add-on was disabled: plan stopped, nothing was created")
+    stop("the add-on was disabled")
     _drop_watch_timer()
     forget()
-    while _on_load_pre in bpy.app.handlers.load_pre:
-        bpy.app.handlers.load_pre.remove(_on_load_pre)
+    for name, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        while fn in handlers:
+            handlers.remove(fn)

@@ -9,7 +9,10 @@ simulated click in the viewport, presses Plan Cameras with simulated mouse event
 found on a screenshot: it is the sidebar's highlighted button), lets the timer-driven run finish
 while a separate timer counts its own ticks (the UI stays responsive), checks the collections and
 cameras, undo and redo, re-plans and cancels with the Cancel button and with Esc, loads the file
-mid-run, deletes the object mid-run and disables the add-on mid-run.  Screenshots of the screen
+mid-run, deletes the object mid-run and disables the add-on mid-run.  Then Render Images (a tiny
+resolution) from the Render and Export panel: the progress advances one image per timer tick, Esc,
+the Cancel button and an undo stop it after at least one image, keep the images done and restore
+the scene.  Screenshots of the screen
 (ImageMagick ``import -window root``) before, during and after the run; ``verdict.json`` lists
 every check.  Blender quits at the end with status 0 when everything passed.
 """
@@ -100,10 +103,10 @@ def grab():
     return np.frombuffer(data[pos + 1:pos + 1 + w * h * 3], np.uint8).reshape(h, w, 3)
 
 
-def find_highlighted_button():
+def find_highlighted_button(img=None):
     """Window coordinates of the centre of the topmost highlighted (blue) button in the sidebar
     (Plan Cameras, drawn with depress=True), or None."""
-    img = grab().astype(int)
+    img = (grab() if img is None else img).astype(int)
     H = img.shape[0]
     ui = region(view3d(), 'UI')
     x0, x1 = ui.x, ui.x + ui.width - 30           # leave out the tab strip at the right edge
@@ -122,15 +125,50 @@ def find_highlighted_button():
     return cx, H - cy  # window coordinates: origin bottom-left
 
 
-def click(x, y):
+def click(x, y, **mods):
     """A left click at window coordinates (a generator: yield from it)."""
     w = win()
     w.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
     yield 0.25
-    w.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y)
+    w.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y, **mods)
     yield 0.05
-    w.event_simulate('LEFTMOUSE', 'RELEASE', x=x, y=y)
+    w.event_simulate('LEFTMOUSE', 'RELEASE', x=x, y=y, **mods)
     yield 0.25
+
+
+def sidebar_text_rows(img=None):
+    """(x, y) window coordinates of each line of bright text in the sidebar, top line first."""
+    img = (grab() if img is None else img).astype(int)
+    H = img.shape[0]
+    ui = region(view3d(), 'UI')
+    x0, x1 = ui.x + 4, ui.x + ui.width - 30            # not the tab strip at the right edge
+    top, bottom = H - (ui.y + ui.height), H - ui.y
+    bright = img[top:bottom, x0:x1].max(axis=2) > 150
+    rows = np.nonzero(bright.sum(axis=1) >= 3)[0]
+    if len(rows) == 0:
+        return []
+    lines = np.split(rows, np.nonzero(np.diff(rows) > 2)[0] + 1)
+    out = []
+    for line in lines:
+        cols = np.nonzero(bright[line].any(axis=0))[0]
+        out.append((x0 + int(np.median(cols)), H - (top + int(line.mean()))))
+    return out
+
+
+def open_only_the_last_panel():
+    """Ctrl+click on the sidebar's first panel header (the others close), then Ctrl+click on the
+    last one (Render and Export: its header is then the lowest line of text)."""
+    rows = sidebar_text_rows()
+    if not rows:
+        return False
+    yield from click(*rows[0], ctrl=True)
+    yield 0.5
+    rows = sidebar_text_rows()
+    if not rows:
+        return False
+    yield from click(*rows[-1], ctrl=True)
+    yield 0.6
+    return True
 
 
 def key(kind, x, y, **mods):
@@ -383,6 +421,9 @@ def script():
                                  "generations_per_s": round(blocking.generation / bst["optimise_wall_s"], 1),
                                  "total_s": round(time.perf_counter() - t, 3)}
 
+    # --- Render Images: progress one image per timer tick; Esc, Cancel and undo mid-render
+    yield from render_steps(w)
+
     # --- run 4: another file loaded mid-run
     def invoke_plan():
         area = view3d()  # windows, areas and regions are looked up afresh after a file load
@@ -433,6 +474,126 @@ def script():
           and not hasattr(bpy.types.Scene, "parisian_planner")
           and not bpy.app.timers.is_registered(rmod._timer),
           f"{run.status}: {run.message}")
+
+
+def render_state():
+    scene = bpy.context.scene
+    r = scene.render
+    return (scene.camera.name if scene.camera else None, r.engine, r.resolution_x,
+            r.resolution_y, r.resolution_percentage, r.filepath, r.film_transparent)
+
+
+def pngs(folder):
+    if not os.path.isdir(folder):
+        return []
+    return sorted(f for f in os.listdir(folder) if f.endswith(".png"))
+
+
+def render_steps(w):
+    p = bpy.context.scene.parisian_planner
+    p.render_samples = int(os.environ.get("GUI_TEST_RENDER_SAMPLES", "1"))
+    size = (32, 18)
+    opened = yield from open_only_the_last_panel()
+    check("Render and Export panel opened (Ctrl+click on its header)", opened)
+    before = render_state()
+    vx, vy = viewport_point()
+
+    def invoke_render(folder):
+        import shutil
+        shutil.rmtree(folder, ignore_errors=True)
+        area = view3d()
+        with bpy.context.temp_override(window=win(), area=area, region=region(area, 'UI')):
+            return bpy.ops.parisian.render_plan('INVOKE_DEFAULT', directory=folder,
+                                                resolution=size)
+
+    def cameras_json(folder):
+        try:
+            with open(os.path.join(folder, "cameras.json")) as f:
+                return json.load(f)
+        except (OSError, ValueError):
+            return None
+
+    def stopped_cleanly(job, folder, how, restored=True):
+        data = cameras_json(folder)
+        files = pngs(folder)
+        temps = [o.name for o in bpy.data.objects if o.get("parisian_render_temp")]
+        return check(f"{how} stops the render after >= 1 image, keeps the images done, "
+                     f"restores the scene",
+                     job.status in ("CANCELLED", "ABORTED") and runner().active() is None
+                     and 1 <= job.done < job.total and len(files) == job.done
+                     and data is not None and data["cancelled"]
+                     and [i["file"] for i in data["images"]] == files
+                     and (render_state() == before or not restored) and not temps,
+                     f"{job.status}: {job.message}; {len(files)} images on disk of {job.total}; "
+                     f"cameras.json {data and (data['cancelled'], len(data['images']))}; "
+                     f"scene {render_state()} (before {before}); temporary objects {temps}")
+
+    # --- render 1: progress across timer ticks, a screenshot of the bar, Esc
+    folder = "/tmp/parisian_gui_renders/esc"
+    TICKS["times"].clear()
+    TICKS["on"] = True
+    res = invoke_render(folder)
+    job = runner().active()
+    if not check("Render Images started from the panel's context (timer-driven)",
+                 res == {'RUNNING_MODAL'} and job is not None and job.kind == "render",
+                 f"{res} {job}"):
+        return
+    seen = []
+    t = time.perf_counter()
+    while job.running and job.done < 2 and time.perf_counter() - t < 60:
+        seen.append((round(time.perf_counter() - t, 3), job.ticks, job.done))
+        yield 0.01
+    seen.append((round(time.perf_counter() - t, 3), job.ticks, job.done))
+    img = grab()   # the progress bar and the Cancel button that took the Render button's place
+    subprocess.run(["convert", "ppm:/tmp/parisian_gui_grab.ppm",
+                    os.path.join(OUT, "6_rendering.png")], check=True, timeout=30)
+    shots.append(os.path.join(OUT, "6_rendering.png"))
+    cancel_button = find_highlighted_button(img)
+    yield from key('ESC', vx, vy)
+    yield from wait_until(lambda: runner().active() is None, 30.0)
+    TICKS["on"] = False
+    dones = [d for _, _, d in seen]
+    check("render progress advances one image per timer tick while the UI keeps running",
+          len(set(dones)) >= 2 and dones[-1] >= 2 and dones == sorted(dones)
+          and all(tk == d for _, tk, d in seen) and len(TICKS["times"]) >= 2,
+          f"(s, ticks, done): {seen if len(seen) < 12 else seen[:5] + ['...'] + seen[-5:]}; "
+          f"test timer ticks {tick_stats(TICKS['times'])}")
+    check("Cancel button shown in the Render and Export panel while rendering",
+          cancel_button is not None, cancel_button)
+    stopped_cleanly(job, folder, "Esc")
+    timing["render_gui"] = {"size": list(size), "samples": p.render_samples,
+                            "engine": "CYCLES", **{k: (round(v, 4) if isinstance(v, float) else v)
+                                                   for k, v in job.stats().items()},
+                            "image_s": [round(v, 3) for v in job.image_times],
+                            "image_done_at_s": [round(v - job.t_start, 3)
+                                                for v in job.image_done_at],
+                            "test_timer_during_render": tick_stats(TICKS["times"])}
+    yield 0.5
+    screenshot("7_render_cancelled.png")
+
+    # --- render 2: the Cancel button (found on the screenshot above)
+    folder = "/tmp/parisian_gui_renders/button"
+    res = invoke_render(folder)
+    job = runner().active()
+    yield from wait_until(lambda: job.done >= 1 or not job.running, 30.0)
+    if cancel_button is not None:
+        yield from click(*cancel_button)
+    yield from wait_until(lambda: runner().active() is None, 30.0)
+    stopped_cleanly(job, folder, "the Cancel button")
+
+    # --- render 3: an undo (Ctrl+Z) mid-render stops it before the undo step is loaded
+    folder = "/tmp/parisian_gui_renders/undo"
+    res = invoke_render(folder)
+    job = runner().active()
+    yield from wait_until(lambda: job.done >= 1 or not job.running, 30.0)
+    yield from key('Z', vx, vy, ctrl=True)
+    yield from wait_until(lambda: runner().active() is None, 30.0)
+    stopped_cleanly(job, folder, "an undo", restored=False)
+    check("the undo stopped the render (not the end of it)", job.status == "ABORTED"
+          and "undo" in job.message, f"{job.status}: {job.message}")
+    # the undo loaded the file as it was before the last plan: the user's settings again
+    check("after the undo the scene has the user's render settings", render_state() == before,
+          f"{render_state()} (before {before})")
 
 
 def finish():
