@@ -337,6 +337,7 @@ def analysis(out):
     par, can = t9["Parisian N=3"], t9["canonical GA"]
     rows = {r["N"]: r for r in out["table1"]}
     tp, tc = par["time_to_canonical_mean"], can["time_to_canonical_mean"]
+    share = [round(rows[n]["mean_final"] / rows[12]["mean_final"] * 100) for n in (2, 3, 4, 6)]
     if tp["mean_s"] and tc["mean_s"]:
         ratio = f"{tc['mean_s'] / tp['mean_s']:.2f} times the canonical GA's speed on the runs that get there"
     else:
@@ -349,8 +350,7 @@ def analysis(out):
         f"reach the canonical GA's final mean fitness ({tc['reached']} of {tc['runs']} canonical runs do), "
         f"which is {ratio}. The Parisian final mean is "
         f"{par['summary']['mean_final'] / can['summary']['mean_final'] * 100:.0f} % of the canonical one "
-        f"for M = 9, and {rows[2]['mean_final'] / rows[12]['mean_final'] * 100:.0f} % (N = 2) to "
-        f"{max(rows[n]['mean_final'] for n in (2, 3, 4, 6)) / rows[12]['mean_final'] * 100:.0f} % (best N) for M = 12.",
+        f"for M = 9, and {min(share)} % to {max(share)} % (over N = 2, 3, 4, 6) for M = 12.",
         "",
         "Why:",
         "",
