@@ -2,7 +2,6 @@
 independent computations from the plan's P matrices."""
 import json
 import math
-import os
 
 import numpy as np
 import pytest

@@ -15,7 +15,6 @@ Image = pytest.importorskip("PIL.Image")
 from parisian_addon import cli  # noqa: E402
 from parisian_addon.blender import scene as bscene  # noqa: E402
 from parisian_addon.core import export  # noqa: E402
-from parisian_addon.core import summary_plot as sp  # noqa: E402
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "plan_cameras.py"
 FAST = ["--generations", "4", "--population", "12", "--max-targets", "400"]

@@ -2,7 +2,6 @@
 import bpy
 import numpy as np
 import pytest
-from mathutils import Matrix
 
 from parisian_addon.blender import mesh as bm
 from parisian_addon.core import camera as cam

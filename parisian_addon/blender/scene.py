@@ -4,7 +4,6 @@ from __future__ import annotations
 import os
 
 import bpy
-import numpy as np
 from mathutils import Matrix
 
 PLAN_PROPERTY = "parisian_plan_for"      # on a result's parent collection: the object's name
@@ -141,7 +140,3 @@ def pick_object(scene, name=None):
     if not meshes:
         raise ValueError("the scene has no mesh object")
     raise ValueError(f"the scene has {len(meshes)} meshes and none is active: pass --object NAME")
-
-
-def np_matrix(m):
-    return np.array([list(r) for r in m])

@@ -14,8 +14,6 @@ says otherwise):
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 # viridis at 9 stops (sRGB): dark blue = small sigma, yellow = large sigma (the weak spots)
