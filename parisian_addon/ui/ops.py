@@ -321,16 +321,15 @@ class PARISIAN_OT_plan_cameras(_JobOperator, bpy.types.Operator):
         return {'FINISHED'} if run.report is not None else {'CANCELLED'}
 
 
-class PARISIAN_OT_cancel_plan(bpy.types.Operator):
-    """Stop the running plan and keep the best network found so far (Esc does the same)"""
+class _CancelJob:
+    """Shared by the Cancel buttons: stop the running job of ``kind``."""
 
-    bl_idname = "parisian.cancel_plan"
-    bl_label = "Cancel"
+    kind = ""
 
     @classmethod
     def poll(cls, context):
-        if not runner.is_running("plan"):
-            return _fail(cls, "no plan is running")
+        if not runner.is_running(cls.kind):
+            return _fail(cls, f"no {cls.kind} is running")
         return True
 
     def execute(self, context):
@@ -340,25 +339,22 @@ class PARISIAN_OT_cancel_plan(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class PARISIAN_OT_cancel_render(bpy.types.Operator):
+class PARISIAN_OT_cancel_plan(_CancelJob, bpy.types.Operator):
+    """Stop the running plan and keep the best network found so far (Esc does the same)"""
+
+    bl_idname = "parisian.cancel_plan"
+    bl_label = "Cancel"
+    kind = "plan"
+
+
+class PARISIAN_OT_cancel_render(_CancelJob, bpy.types.Operator):
     """Stop rendering after the image in hand: the images done stay, cameras.json lists them
     (marked cancelled) and the scene's camera and render settings are restored (Esc does the
     same)"""
 
     bl_idname = "parisian.cancel_render"
     bl_label = "Cancel"
-
-    @classmethod
-    def poll(cls, context):
-        if not runner.is_running("render"):
-            return _fail(cls, "no render is running")
-        return True
-
-    def execute(self, context):
-        run = runner.cancel()
-        if run is not None:
-            self.report({'WARNING'}, run.message)
-        return {'FINISHED'}
+    kind = "render"
 
 
 class PARISIAN_OT_evaluate_cameras(bpy.types.Operator):
