@@ -7,7 +7,6 @@ line on stderr and exit status 2; no output file is left behind by a failed run.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -126,13 +125,8 @@ def _check_output_targets(args):
 
 
 def _read_cameras(path):
-    try:
-        with open(path) as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise UsageError(f"cameras file not found: {path}") from None
-    except (OSError, ValueError) as exc:
-        raise UsageError(f"cannot read cameras from {path}: {exc}") from None
+    from .core.export import read_json
+    data = read_json(path, "cameras")
     cams = data.get("cameras") if isinstance(data, dict) else None
     if not isinstance(cams, list) or not cams:
         raise UsageError(f"{path} has no 'cameras' list")

@@ -173,17 +173,11 @@ def criterion(sums, count, model=LINEAR, axis=-1):
     return f1[0] if np.ndim(sums) == 1 else f1
 
 
-def _singular(S6):
-    adj, det = _adjugate(*np.moveaxis(S6, -1, 0))
-    tr = (S6[..., 0] + S6[..., 1] + S6[..., 2]) / 3.0
-    return ~(det > DEGENERATE_REL_DET * tr ** 3)
-
-
 def covariance_matrix(sums, count, model=LINEAR):
     """Full Lambda_X (3, 3) for one point from its summed terms, or None if not reconstructable."""
     sums = np.asarray(sums, dtype=np.float64)
     S = full3(sums[:6])
-    if count < 2 or _singular(sums[:6]):
+    if _diagonal(sums, count, model, -1)[1][0]:  # the criterion's own test: < 2 rays or parallel
         return None
     if model == LINEAR:
         Sinv = np.linalg.inv(S)

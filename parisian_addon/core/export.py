@@ -266,18 +266,25 @@ def write_report(path, report):
         json.dump(plain(report), f, indent=1)
 
 
+def read_json(path, what):
+    """Parse a JSON file; ValueError with one line saying what is wrong (``what`` names the file's
+    role in the message, e.g. "plan")."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise ValueError(f"{what} file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read {what} {path}: {exc}") from None
+    except ValueError as exc:
+        raise ValueError(f"cannot read {what} {path}: not valid JSON: "
+                         f"{str(exc).splitlines()[0]}") from None
+
+
 def load_plan(path):
     """Read and check a plan JSON (``--out``). Returns the report dict with what scene building
     needs; raises ValueError with a one-line message naming the problem."""
-    try:
-        with open(path) as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise ValueError(f"plan file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read plan {path}: {exc}") from None
-    except ValueError as exc:
-        raise ValueError(f"{path} is not valid JSON: {str(exc).splitlines()[0]}") from None
+    data = read_json(path, "plan")
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ValueError(f"{path} is not a Parisian camera plan (format must be {FORMAT!r})")
     if data.get("version") not in SUPPORTED_VERSIONS:
