@@ -1,4 +1,4 @@
-"""The command line of ``scripts/plan_cameras.py`` (DESIGN 4).
+"""The command line of ``scripts/plan_cameras.py`` (docs/design.md, "Command line").
 
 Runs with the ``bpy`` wheel (``python scripts/plan_cameras.py ARGS``) and inside Blender
 (``blender -b [file.blend] --python scripts/plan_cameras.py -- ARGS``). Bad input ends with one
@@ -7,13 +7,15 @@ line on stderr and exit status 2; no output file is left behind by a failed run.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import uuid
 import time
 
-from .core.planner import METHODS, PlanError, PlanSettings
+from .core import settings
+from .core.planner import PlanError
+from .core.report import summary_lines
+from .core.settings import PlanSettings
 
 PROG = "plan_cameras"
 
@@ -45,37 +47,41 @@ def _center(text):
     return tuple(v)
 
 
+_TYPES = {"resolution": _resolution, "center": _center}
+
+
+def _add_setting(group, f):
+    """One command-line option for a settings field, from its schema metadata."""
+    m = f.metadata
+    flag = m["cli"] if isinstance(m["cli"], str) else "--" + f.name.replace("_", "-")
+    unit = {"deg": "degrees", "scene": "scene units", "mm": "mm", "px": "pixels"}.get(m["unit"])
+    text = m["help"] + (f" [{unit}]" if unit and unit not in m["help"] else "")
+    if f.type == "bool":
+        if f.default:
+            group.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction,
+                               default=True, help=text)
+        else:
+            group.add_argument(flag, dest=f.name, action="store_true", help=text)
+        return
+    kind = _TYPES.get(f.name) or {"int": int, "str": str}.get(f.type.split(" ")[0], float)
+    choices = [v for v, _, _ in m["items"]] if m["items"] else None
+    group.add_argument(flag, dest=f.name, type=kind, default=f.default, choices=choices,
+                       help=text.replace("%", "%%"))
+
+
 def build_parser():
-    d = PlanSettings()
+    """The options: every field of the settings schema, then inputs and outputs."""
     p = _Parser(prog=PROG, description="Plan a photogrammetric camera network (Parisian evolution).")
     a = p.add_argument
     a("--mesh", help=".obj .ply .stl .glb/.gltf or .blend; none: the built-in test object")
     a("--object", help="the mesh object to plan for (default: the only or active mesh)")
-    a("--cameras", type=int, default=d.cameras, help="M, cameras in the network (paper: 9)")
-    a("--subnet-size", type=int, default=d.subnet_size, help="N, cameras per subnetwork (paper: 3)")
-    a("--regions", type=int, default=d.regions, help="R, object regions (paper: 6)")
-    a("--retag", action="store_true", help="re-tag regions automatically even if painted")
-    a("--population", type=int, default=d.population, help="individuals (paper: 30)")
-    a("--generations", type=int, default=d.generations, help="generations (paper: 100)")
-    a("--seed", type=int, default=d.seed)
-    a("--method", choices=METHODS, default=d.method)
     a("--cameras-from", help="plan JSON whose cameras are evaluated (--method none) or seed the run")
-    a("--lambda1", type=float, default=d.lambda1)
-    a("--lambda2", type=float, default=d.lambda2)
-    a("--sharing-radius", type=float, default=d.sharing_radius, help="sigma_sh on the unit sphere")
-    a("--max-incidence", type=float, default=d.max_incidence, help="degrees")
-    a("--capture-fraction", type=float, default=d.capture_fraction,
-      help="share of a region's targets that must be reconstructable (paper: 1.0)")
-    a("--radius", type=float, default=None, help="viewing sphere radius, scene units")
-    a("--center", type=_center, default=None, help="viewing sphere centre x,y,z")
-    a("--elevation-min", type=float, default=d.elevation_min, help="degrees")
-    a("--elevation-max", type=float, default=d.elevation_max, help="degrees")
-    a("--grid-step", type=float, default=d.grid_step, help="visibility database step, degrees")
-    a("--covariance", choices=("linear", "ml"), default=d.covariance)
-    a("--lens", type=float, default=d.lens, help="focal length, mm")
-    a("--sensor-width", type=float, default=d.sensor_width, help="mm")
-    a("--resolution", type=_resolution, default=d.resolution, help="WxH pixels")
-    a("--max-targets", type=int, default=d.max_targets)
+    groups = {g: p.add_argument_group(f"{g} settings") for g in settings.GROUPS}
+    for f in settings.schema():
+        if f.metadata["cli"]:
+            _add_setting(groups[f.metadata["group"]], f)
+    out = p.add_argument_group("outputs")
+    a = out.add_argument
     a("--out", help="write the plan report JSON here")
     a("--save-blend", help="save the scene with the camera collections")
     a("--render", help="render one image per camera into this folder")
@@ -97,16 +103,9 @@ def build_parser():
 
 
 def settings_from_args(args) -> PlanSettings:
-    s = PlanSettings(
-        method=args.method, cameras=args.cameras, subnet_size=args.subnet_size,
-        regions=args.regions, population=args.population, generations=args.generations,
-        seed=args.seed, lambda1=args.lambda1, lambda2=args.lambda2,
-        sharing_radius=args.sharing_radius, max_incidence=args.max_incidence,
-        capture_fraction=args.capture_fraction, radius=args.radius,
-        center=args.center, elevation_min=args.elevation_min, elevation_max=args.elevation_max,
-        grid_step=args.grid_step, covariance=args.covariance, lens=args.lens,
-        sensor_width=args.sensor_width, resolution=args.resolution, max_targets=args.max_targets,
-        retag_regions=args.retag)
+    """The validated settings of parsed arguments."""
+    s = PlanSettings(**{f.name: getattr(args, f.name) for f in settings.schema()
+                        if f.metadata["cli"]})
     s.validate()
     return s
 
@@ -160,38 +159,6 @@ class _Outputs:
         self.pending = []
 
 
-def summary_lines(report):
-    s, o, f = report["summary"], report["object"], report["fitness"]
-    mm = lambda v: "inf" if v is None or not math.isfinite(v) else f"{v:.4f} mm"
-    lines = [
-        f"object {o['name']}: {o['n_faces']} faces, {o['n_targets']} targets "
-        f"({o['n_excluded']} excluded: no two allowed views), {o['n_regions']} regions "
-        f"({o['regions_source']}), sphere radius {o['sphere_radius']:.3f}",
-        f"method {report['settings']['method']}: {len(report['cameras'])} cameras, "
-        f"global fitness {f['global']:.6g} ({f['covariance_model']})",
-        f"coverage {s['coverage'] * 100:.1f}% of targets reconstructable, all regions captured: "
-        f"{s['all_regions_captured']}",
-        f"target sigma (sqrt trace): worst {mm(s['worst_sigma_total_mm'])}, "
-        f"RMS {mm(s['rms_sigma_total_mm'])}, relative precision 1:{s['relative_precision']:.0f}",
-    ]
-    per_region = {g["index"]: g for g in s.get("precision", {}).get("regions", [])}
-    unit_mm = s.get("precision", {}).get("mm_per_unit", 1000.0)
-    for r in report["regions"]:
-        f1 = r["f1"]
-        g = per_region.get(r["index"])
-        extra = (f", sigma worst {mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}"
-                 if g else "")
-        lines.append(f"  region {r['index']}: {r['n_targets']} targets, captured {r['captured']}"
-                     f"{extra}, worst coordinate sigma {mm(math.sqrt(f1) * unit_mm if f1 else None)}")
-    if "precision" in s:
-        from .core.summary_plot import precision_lines
-        lines.extend(precision_lines(report))
-    t = report["timing"]
-    lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
-                 f"total {t['total_s']:.2f} s")
-    return lines
-
-
 def run(argv):
     import bpy
 
@@ -215,12 +182,11 @@ def run(argv):
         bpy.ops.wm.read_factory_settings(use_empty=True)
         obj = bmesh.create_default_object(bpy.context)
     mesh = bmesh.mesh_data(obj)
-    problem, report = planner.plan(mesh, settings, seed_cameras)
+    _, report = planner.plan(mesh, settings, seed_cameras,
+                             mm_per_unit=bmesh.mm_per_unit(bpy.context.scene))
     report["timing"]["total_s"] = time.perf_counter() - t0
     outputs = _Outputs()
-    from .core import export
-    from .core import summary_plot
-    summary_plot.add_precision_summary(report)
+    from .core import export, summary_png
     folders = []  # folder outputs: staged in hidden sibling folders, moved into place at the end
     try:
         if args.summary_png is not None and not (args.summary_png or args.out):
@@ -263,13 +229,13 @@ def run(argv):
             except OSError as exc:
                 raise UsageError(f"cannot write {png}: {exc.strerror or exc}") from None
             try:
-                summary_plot.write_summary_png(report, tmp)
-            except summary_plot.MatplotlibMissing as exc:
+                summary_png.write_summary_png(report, tmp)
+            except summary_png.MatplotlibMissing as exc:
                 outputs.pending.remove((tmp, os.path.abspath(png)))
                 print(f"note: summary PNG {png} skipped: {exc}")
         if args.save_blend:
-            from .blender import precision
-            precision.write_sigma_colors(obj, report)
+            from .blender import attributes
+            attributes.write_sigma_colors(obj, report)
         if args.out:
             export.write_report(outputs.temp_for(args.out), report)
         if args.save_blend:

@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 from mathutils import Matrix  # noqa: E402
 
 from parisian_addon import cli  # noqa: E402
-from parisian_addon.blender import precision  # noqa: E402
+from parisian_addon.blender import attributes  # noqa: E402
 from parisian_addon.blender import scene as bscene  # noqa: E402
 from parisian_addon.core import camera as cam  # noqa: E402
 
@@ -65,7 +65,7 @@ def main():
     scene = bpy.context.scene
     obj = scene.objects[report["object"]["name"]]
     bscene.build_result(scene, obj.name, report)
-    precision.write_sigma_colors(obj, report)
+    attributes.write_sigma_colors(obj, report)
     lo_mm, hi_mm = obj["parisian_sigma_range_mm"]
     tmp = tempfile.mkdtemp()
     views = [os.path.join(tmp, f"view{i}.png") for i in range(2)]

@@ -42,11 +42,11 @@ def setup_problem():
 def exact(problem, network):
     """Exact global fitness and worst target sigma (mm) of a network."""
     from parisian_addon.core import covariance as cov
-    from parisian_addon.core import planner
+    from parisian_addon.core import planner, report
     cams = planner.cameras_from_network(problem, network)
-    ev = planner.evaluate_cameras(problem, cams)
+    ev = report.evaluate_cameras(problem, cams)
     f1 = np.where(problem.excluded, np.inf, ev["f1"])
-    regions, glob = planner.region_fitness(problem, f1)
+    regions, glob = report.region_fitness(problem, f1)
     diag = cov.covariance_diagonal(ev["sums"], ev["counts"], problem.settings.covariance)
     valid = ~problem.excluded
     sigma = np.sqrt(diag[valid].sum(axis=1))

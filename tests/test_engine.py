@@ -5,6 +5,7 @@ import pytest
 
 from parisian_addon.blender import mesh as bm
 from parisian_addon.core import planner
+from parisian_addon.core import report
 from parisian_addon.core.engines import Network
 
 
@@ -16,8 +17,8 @@ def mesh():
 
 def _exact_fitness(problem, az, el, sub):
     cams = planner.cameras_from_network(problem, Network(np.asarray(az), np.asarray(el), np.asarray(sub), 0.0))
-    ev = planner.evaluate_cameras(problem, cams)
-    return planner.region_fitness(problem, np.where(problem.excluded, np.inf, ev["f1"]))
+    ev = report.evaluate_cameras(problem, cams)
+    return report.region_fitness(problem, np.where(problem.excluded, np.inf, ev["f1"]))
 
 
 def test_engine_is_steppable_and_deterministic(mesh):
@@ -92,7 +93,7 @@ def test_optimiser_criterion_agrees_with_the_exact_report(mesh):
         d = rng.choice(len(az), 9, replace=False)
         fast = ev.target_f1(d[None])[0]
         cams = planner.cameras_from_network(problem, Network(az[d], el[d], np.zeros(9, int), 0.0))
-        exact = planner.evaluate_cameras(problem, cams)["f1"][keep][ev.order]
+        exact = report.evaluate_cameras(problem, cams)["f1"][keep][ev.order]
         finite = np.isfinite(exact)
         np.testing.assert_array_equal(np.isfinite(fast), finite)
         np.testing.assert_allclose(fast[finite], exact[finite], rtol=2e-3)

@@ -106,7 +106,7 @@ def _plan_scene(object_name):
         coll = ob.users_collection[0]
         parents = [p.name for p in bpy.data.collections if coll.name in p.children]
         cams[ob.name] = {"matrix": np.array([list(r) for r in ob.matrix_world]),
-                         "sub": ob[bscene.SUBNET_PROPERTY], "collection": coll.name,
+                         "sub": ob["parisian_subnetwork"], "collection": coll.name,
                          "parent": parents, "color_tag": coll.color_tag, "lens": ob.data.lens,
                          "sensor": (ob.data.sensor_width, ob.data.sensor_fit)}
     return cams

@@ -18,8 +18,8 @@ bpy = pytest.importorskip("bpy")
 import parisian_addon  # noqa: E402
 from parisian_addon.blender import mesh as bmesh  # noqa: E402
 from parisian_addon.blender import scene as bscene  # noqa: E402
-from parisian_addon.core.planner import PlanSettings  # noqa: E402
-from parisian_addon.core.regions import REGION_ATTRIBUTE  # noqa: E402
+from parisian_addon.blender import attributes as battr  # noqa: E402
+from parisian_addon.core.settings import PlanSettings  # noqa: E402
 
 OBJ = "ParisianTestObject"
 
@@ -151,8 +151,8 @@ def test_plan_cameras_builds_collections_and_results():
     assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
     parents = bscene.result_collections(OBJ)
     assert len(parents) == 1
-    children = sorted(parents[0].children, key=lambda c: c[bscene.SUBNET_PROPERTY])
-    assert [c[bscene.SUBNET_PROPERTY] for c in children] == [0, 1, 2]
+    children = sorted(parents[0].children, key=lambda c: c[battr.SUBNETWORK])
+    assert [c[battr.SUBNETWORK] for c in children] == [0, 1, 2]
     assert len({c.color_tag for c in children}) == 3
     assert all(len(c.objects) == 3 and all(o.type == 'CAMERA' for o in c.objects) for c in children)
     r = result(OBJ)
@@ -320,7 +320,7 @@ def test_bad_settings_are_reported_and_nothing_is_built():
     fast(cameras=9, subnet_size=3, regions=6)
     with pytest.raises(RuntimeError, match="6 regions asked for"):
         bpy.ops.parisian.plan_cameras()
-    assert not [c for c in bpy.data.collections if c.get(bscene.PLAN_PROPERTY)]
+    assert not [c for c in bpy.data.collections if c.get(battr.PLAN_FOR)]
     assert len(props().results) == 0
 
 
@@ -384,8 +384,8 @@ def test_deleting_the_object_mid_run_stops_cleanly():
     bpy.data.objects.remove(bpy.data.objects[OBJ])
     assert runner.tick() is False
     assert run.status == "ABORTED" and "deleted" in run.message and runner.active() is None
-    assert not [c for c in bpy.data.collections if c.get(bscene.PLAN_PROPERTY)]
-    assert not [o for o in bpy.data.objects if o.get(bscene.SUBNET_PROPERTY) is not None]
+    assert not [c for c in bpy.data.collections if c.get(battr.PLAN_FOR)]
+    assert not [o for o in bpy.data.objects if o.get(battr.SUBNETWORK) is not None]
     assert len(props().results) == 0
 
 
@@ -395,7 +395,7 @@ def test_loading_a_file_mid_run_stops_cleanly():
     bpy.ops.wm.read_homefile(app_template="")
     assert run.status == "ABORTED" and runner.active() is None
     assert not bpy.app.timers.is_registered(runner._timer)
-    assert not [c for c in bpy.data.collections if c.get(bscene.PLAN_PROPERTY)]
+    assert not [c for c in bpy.data.collections if c.get(battr.PLAN_FOR)]
 
 
 def test_disabling_the_addon_mid_run_stops_cleanly():
@@ -405,7 +405,7 @@ def test_disabling_the_addon_mid_run_stops_cleanly():
     try:
         assert run.status == "ABORTED" and runner.active() is None
         assert not bpy.app.timers.is_registered(runner._timer)
-        assert not [c for c in bpy.data.collections if c.get(bscene.PLAN_PROPERTY)]
+        assert not [c for c in bpy.data.collections if c.get(battr.PLAN_FOR)]
     finally:
         parisian_addon.register()
 
@@ -414,7 +414,7 @@ def test_disabling_the_addon_mid_run_stops_cleanly():
 
 def _plain_default_object():
     obj = default_object()
-    obj.data.attributes.remove(obj.data.attributes[REGION_ATTRIBUTE])
+    obj.data.attributes.remove(obj.data.attributes[battr.REGION])
     return obj
 
 
@@ -423,30 +423,30 @@ def test_tag_regions_partitions_and_colours():
     props().regions = 4
     assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
     from parisian_addon.ui import results
-    labels = results.stored_regions(obj)
+    labels = battr.read_regions(obj.data)
     assert sorted(np.unique(labels)) == [0, 1, 2, 3]
-    colors = obj.data.color_attributes.get(results.REGION_COLOR_ATTRIBUTE)
+    colors = obj.data.color_attributes.get(battr.REGION_COLOR)
     assert colors is not None and colors.domain == 'CORNER'
-    assert obj.data.color_attributes.active_color.name == results.REGION_COLOR_ATTRIBUTE
+    assert obj.data.color_attributes.active_color.name == battr.REGION_COLOR
 
 
 def test_painted_regions_are_kept_when_asked():
     from parisian_addon.ui import results
     obj = _plain_default_object()
     painted = np.where(np.arange(len(obj.data.polygons)) % 2 == 0, 7, 9)
-    attr = obj.data.attributes.new(REGION_ATTRIBUTE, 'INT', 'FACE')
+    attr = obj.data.attributes.new(battr.REGION, 'INT', 'FACE')
     attr.data.foreach_set("value", painted.astype(np.int32))
     props().regions = 2
     assert bpy.ops.parisian.tag_regions() == {'FINISHED'}  # keep painted is on by default
-    assert np.array_equal(results.stored_regions(obj), painted)
+    assert np.array_equal(battr.read_regions(obj.data), painted)
     fast(regions=2, cameras=4, subnet_size=2)
     bpy.ops.parisian.plan_cameras()
     assert report_of(OBJ)["object"]["regions_source"] == "attribute"
-    assert np.array_equal(results.stored_regions(obj), painted)  # the plan leaves them alone
+    assert np.array_equal(battr.read_regions(obj.data), painted)  # the plan leaves them alone
     props().keep_painted = False
     props().regions = 3
     assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
-    assert sorted(np.unique(results.stored_regions(obj))) == [0, 1, 2]
+    assert sorted(np.unique(battr.read_regions(obj.data))) == [0, 1, 2]
 
 
 def test_plan_stores_automatic_regions_on_an_untagged_mesh():
@@ -455,7 +455,7 @@ def test_plan_stores_automatic_regions_on_an_untagged_mesh():
     fast()
     bpy.ops.parisian.plan_cameras()
     assert report_of(OBJ)["object"]["regions_source"] == "automatic"
-    assert sorted(np.unique(results.stored_regions(obj))) == list(range(6))
+    assert sorted(np.unique(battr.read_regions(obj.data))) == list(range(6))
 
 
 # ---------------------------------------------------------------- evaluation, clearing, display
@@ -518,7 +518,7 @@ def test_clear_plan_removes_only_the_plan():
     assert not bscene.result_collections(OBJ) and result(OBJ) is None
     assert text not in bpy.data.texts
     assert obj.data.color_attributes.get("parisian_sigma") is None
-    assert obj.data.attributes.get(REGION_ATTRIBUTE) is not None  # regions stay
+    assert obj.data.attributes.get(battr.REGION) is not None  # regions stay
     assert bpy.data.objects.get("Camera") is not None and bpy.context.scene.camera.name == "Camera"
     assert "no plan or evaluation" in poll_message(bpy.ops.parisian.clear_plan)
 
@@ -535,7 +535,7 @@ def test_show_colors_and_select_cameras():
     assert obj.data.color_attributes.active_color.name == "parisian_sigma"
     assert bpy.ops.parisian.select_cameras(object_name=OBJ, subnetwork=1) == {'FINISHED'}
     sel = bpy.context.selected_objects
-    assert len(sel) == 3 and all(o[bscene.SUBNET_PROPERTY] == 1 for o in sel)
+    assert len(sel) == 3 and all(o[battr.SUBNETWORK] == 1 for o in sel)
 
 
 def test_reset_settings_to_paper_defaults():
@@ -547,7 +547,7 @@ def test_reset_settings_to_paper_defaults():
 
 
 def test_convergence_plot_pixels():
-    from parisian_addon.ui.panel import PLOT_SIZE, plot_pixels
+    from parisian_addon.ui.plot import PLOT_SIZE, plot_pixels
     w, h = PLOT_SIZE
     assert plot_pixels([]).shape == (h, w, 4)
     img = plot_pixels([[1e9, 1.0], [2e9, 1.5e9], [3e9, 3e9]])

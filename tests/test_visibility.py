@@ -3,6 +3,7 @@ import bpy
 import numpy as np
 import pytest
 
+from parisian_addon.blender import attributes
 from parisian_addon.blender import mesh as bm
 from parisian_addon.core import camera as cam
 from parisian_addon.core import default_object, planner, regions
@@ -167,10 +168,10 @@ def test_automatic_regions_on_a_subdivided_cube_are_its_sides():
 
 def test_hand_painted_regions_are_respected_and_stored_as_face_attribute():
     ob = bm.create_default_object()
-    attr = ob.data.attributes[regions.REGION_ATTRIBUTE]
+    attr = ob.data.attributes["parisian_region"]
     assert attr.domain == 'FACE' and attr.data_type == 'INT'
     painted = (np.arange(len(ob.data.polygons)) % 3) * 10 + 5    # values 5, 15, 25
-    bm.write_regions(ob, painted)
+    attributes.write_regions(ob, painted)
     md = bm.mesh_data(ob)
     problem = planner.prepare(md, planner.PlanSettings(regions=3, generations=1))
     assert problem.regions_source == "attribute"

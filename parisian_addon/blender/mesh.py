@@ -1,4 +1,5 @@
-"""Mesh objects to world-space numpy arrays, the region face attribute, BVH ray casting."""
+"""Mesh objects to world-space numpy arrays (``core.planner.MeshData``), BVH ray casting, the
+scene's unit scale and the built-in test object."""
 from __future__ import annotations
 
 import gc
@@ -9,7 +10,7 @@ from mathutils.bvhtree import BVHTree
 
 from ..core import default_object
 from ..core.planner import MeshData, PlanError
-from ..core.regions import REGION_ATTRIBUTE
+from . import attributes
 
 
 class BVHRayCaster:
@@ -88,85 +89,23 @@ def mesh_data(obj, depsgraph=None) -> MeshData:
             raise PlanError(f"mesh {obj.name!r} has no faces after its modifiers")
         co = np.empty(nv * 3)
         me.vertices.foreach_get("co", co)
-        centers, normals, areas = np.empty(nf * 3), np.empty(nf * 3), np.empty(nf)
-        me.polygons.foreach_get("center", centers)
-        me.polygons.foreach_get("normal", normals)
-        me.polygons.foreach_get("area", areas)
+        centers, normals, areas = attributes.face_geometry(me, np.eye(4))
         loop_total = np.empty(nf, np.int64)
         me.polygons.foreach_get("loop_total", loop_total)
         corner_verts = np.empty(len(me.loops), np.int64)
         me.loops.foreach_get("vertex_index", corner_verts)
         starts = np.concatenate([[0], np.cumsum(loop_total)[:-1]])
         polygons = [corner_verts[s:s + t].tolist() for s, t in zip(starts, loop_total)]
-        region = None
-        attr = me.attributes.get(REGION_ATTRIBUTE)
-        if attr is not None and attr.domain == 'FACE' and len(attr.data) == nf:
-            region = np.empty(nf, np.int64) if attr.data_type == 'INT' else np.empty(nf)
-            attr.data.foreach_get("value", region)
-            region = region.astype(np.int64)
         vertices = co.reshape(-1, 3)
-        return MeshData(obj.name, vertices, polygons, centers.reshape(-1, 3),
-                        normals.reshape(-1, 3), areas, region, BVHRayCaster(vertices, polygons))
+        return MeshData(obj.name, vertices, polygons, centers, normals, areas,
+                        attributes.read_regions(me), BVHRayCaster(vertices, polygons))
     finally:
         bpy.data.meshes.remove(me)
 
 
-def write_regions(obj, face_region):
-    """Store face regions as the integer face attribute on the object's own mesh (when its face
-    count matches; topology-changing modifiers keep the regions in memory only). Returns True if
-    written."""
-    me = obj.data
-    if len(me.polygons) != len(face_region):
-        return False
-    attr = me.attributes.get(REGION_ATTRIBUTE)
-    if attr is not None and (attr.domain != 'FACE' or attr.data_type != 'INT'):
-        me.attributes.remove(attr)
-        attr = None
-    if attr is None:
-        attr = me.attributes.new(REGION_ATTRIBUTE, 'INT', 'FACE')
-    attr.data.foreach_set("value", np.asarray(face_region, np.int32))
-    me.update()
-    return True
-
-
-REGION_COLORS = [(0.90, 0.30, 0.25), (0.25, 0.60, 0.90), (0.35, 0.80, 0.35), (0.95, 0.75, 0.20),
-                 (0.70, 0.40, 0.85), (0.30, 0.85, 0.80), (0.95, 0.50, 0.70), (0.60, 0.55, 0.35)]
-
-
-def region_color(index):
-    """A distinct RGB colour per region (cycles after eight, lighter each cycle)."""
-    base = REGION_COLORS[index % len(REGION_COLORS)]
-    k = index // len(REGION_COLORS)
-    return tuple(min(1.0, c + 0.12 * k) for c in base)
-
-
-def remove_attribute(me, name):
-    """Remove every attribute called ``name`` (any domain or type)."""
-    old = me.attributes.get(name)
-    while old is not None:
-        me.attributes.remove(old)
-        old = me.attributes.get(name)
-
-
-def write_face_colors(obj, name, face_rgb, active=True):
-    """One colour per face (linear RGB) as a FLOAT_COLOR attribute on the face corners: Blender's
-    viewport shows colour attributes of the point and corner domains only. Returns False (and
-    writes nothing) when the face count differs from the mesh's."""
-    me = obj.data
-    F = len(me.polygons)
-    if len(face_rgb) != F:
-        return False
-    loop_total = np.empty(F, np.int64)
-    me.polygons.foreach_get("loop_total", loop_total)
-    rgba = np.ones((F, 4), np.float32)
-    rgba[:, :3] = face_rgb
-    remove_attribute(me, name)
-    attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'CORNER')
-    attr.data.foreach_set("color", np.repeat(rgba, loop_total, axis=0).ravel())
-    if active:
-        me.color_attributes.active_color = attr
-    me.update()
-    return True
+def mm_per_unit(scene):
+    """Millimetres per scene unit (the scene's unit scale: 1 unit = scale_length metres)."""
+    return float(scene.unit_settings.scale_length) * 1000.0
 
 
 def create_default_object(context=None, name=default_object.NAME):
@@ -178,5 +117,5 @@ def create_default_object(context=None, name=default_object.NAME):
     me.update()
     obj = bpy.data.objects.new(name, me)
     context.scene.collection.objects.link(obj)
-    write_regions(obj, regions)
+    attributes.write_regions(obj, regions)
     return obj

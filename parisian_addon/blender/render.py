@@ -32,9 +32,9 @@ from mathutils import Euler, Matrix
 from ..core import camera as cam
 from ..core import export
 from . import scene as bscene
+from .attributes import RENDER_TEMP
 
 ENGINES = ("CYCLES", "BLENDER_EEVEE", "BLENDER_EEVEE_NEXT", "BLENDER_WORKBENCH")
-TEMP_TAG = "parisian_render_temp"
 CAMERAS_JSON = "cameras.json"
 
 
@@ -112,7 +112,7 @@ def _stdout_silenced(active=True):
 
 def _temp_world():
     w = bpy.data.worlds.new("Parisian render world")
-    w[TEMP_TAG] = True
+    w[RENDER_TEMP] = True
     w.color = (0.8, 0.8, 0.8)
     if w.node_tree is None:
         w.use_nodes = True
@@ -127,7 +127,7 @@ def _temp_sun(scene):
     data = bpy.data.lights.new("Parisian render sun", 'SUN')
     data.energy = 3.0
     ob = bpy.data.objects.new("Parisian render sun", data)
-    ob[TEMP_TAG] = True
+    ob[RENDER_TEMP] = True
     ob.rotation_euler = Euler((math.radians(40), 0.0, math.radians(30)))
     scene.collection.objects.link(ob)
     return ob
@@ -141,7 +141,7 @@ def _temp_cameras(scene, report):
         data = bpy.data.cameras.new(f"parisian_tmp_{c['name']}")
         bscene.set_camera_data(data, settings)
         ob = bpy.data.objects.new(f"parisian_tmp_{c['name']}", data)
-        ob[TEMP_TAG] = True
+        ob[RENDER_TEMP] = True
         ob.matrix_world = Matrix(c["matrix_world"])
         scene.collection.objects.link(ob)
         obs.append(ob)
@@ -241,7 +241,7 @@ def render_steps(scene, object_name, report, out_dir, samples=16, engine="CYCLES
     finally:
         state.restore()
         _remove_objects(temps)
-        for w in [w for w in bpy.data.worlds if w.get(TEMP_TAG) and w.users == 0]:
+        for w in [w for w in bpy.data.worlds if w.get(RENDER_TEMP) and w.users == 0]:
             bpy.data.worlds.remove(w)
     path = _write_cameras_json(out_dir, images, engine, samples, transparent, cancelled=False)
     return {"images": images, "cameras_json": path, "cancelled": False,
@@ -285,3 +285,23 @@ def render_plan(scene, object_name, report, out_dir, samples=16, engine="CYCLES"
                 images = json.load(f)["images"]
             return {"images": images, "cameras_json": os.path.join(out_dir, CAMERAS_JSON),
                     "cancelled": True, "seconds": time.perf_counter() - t0}
+
+
+def engine_id(engine):
+    """The engine identifier of this Blender for a UI choice: "EEVEE" is BLENDER_EEVEE_NEXT in
+    Blender 4.2 to 4.x and BLENDER_EEVEE again from 5.0; the others are unchanged."""
+    if engine != "EEVEE":
+        return engine
+    return "BLENDER_EEVEE_NEXT" if bpy.app.version < (5, 0, 0) else "BLENDER_EEVEE"
+
+
+def cannot_denoise(scene, engine):
+    """True where the scene asks Cycles to denoise and this Blender cannot (builds without
+    OpenImageDenoise, such as some Linux distributions' packages): the render would fail."""
+    if engine != "CYCLES" or not getattr(getattr(scene, "cycles", None), "use_denoising", False):
+        return False
+    try:
+        import _cycles
+    except ImportError:
+        return False
+    return not getattr(_cycles, "with_openimagedenoise", True)

@@ -6,15 +6,15 @@ import os
 import bpy
 from mathutils import Matrix
 
-PLAN_PROPERTY = "parisian_plan_for"      # on a result's parent collection: the object's name
-SUBNET_PROPERTY = "parisian_subnetwork"  # on camera objects and child collections
+from .attributes import CAMERA_INDEX, PLAN_FOR, RESOLUTION, SUBNETWORK
+
 COLOR_TAGS = [f"COLOR_0{i}" for i in range(1, 9)]
 SUBNET_RGBA = [(0.9, 0.25, 0.2, 1), (0.95, 0.6, 0.1, 1), (0.95, 0.9, 0.2, 1), (0.3, 0.8, 0.3, 1),
                (0.25, 0.55, 0.95, 1), (0.6, 0.35, 0.85, 1), (0.85, 0.45, 0.65, 1), (0.5, 0.4, 0.3, 1)]
 
 
 def result_collections(object_name):
-    return [c for c in bpy.data.collections if c.get(PLAN_PROPERTY) == object_name]
+    return [c for c in bpy.data.collections if c.get(PLAN_FOR) == object_name]
 
 
 def clear_result(object_name):
@@ -23,14 +23,14 @@ def clear_result(object_name):
     for parent in result_collections(object_name):
         for coll in [parent, *parent.children_recursive]:
             for ob in list(coll.objects):
-                if ob.get(SUBNET_PROPERTY) is not None and ob.type == 'CAMERA':
+                if ob.get(SUBNETWORK) is not None and ob.type == 'CAMERA':
                     data = ob.data
                     bpy.data.objects.remove(ob)
                     if data.users == 0:
                         bpy.data.cameras.remove(data)
                     removed += 1
         for coll in list(parent.children_recursive) + [parent]:
-            if coll.get(PLAN_PROPERTY) == object_name or coll.get(SUBNET_PROPERTY) is not None:
+            if coll.get(PLAN_FOR) == object_name or coll.get(SUBNETWORK) is not None:
                 if len(coll.objects) == 0 and len(coll.children) == 0:
                     bpy.data.collections.remove(coll)
     return removed
@@ -58,8 +58,8 @@ def build_result(scene, object_name, report):
     settings = dict(report["settings"])
     settings["_sphere_radius"] = report["object"]["sphere_radius"]
     parent = bpy.data.collections.new(f"Camera plan: {object_name}")
-    parent[PLAN_PROPERTY] = object_name
-    parent["parisian_resolution"] = list(settings["resolution"])
+    parent[PLAN_FOR] = object_name
+    parent[RESOLUTION] = list(settings["resolution"])
     scene.collection.children.link(parent)
     children = {}
     for i, c in enumerate(report["cameras"]):
@@ -67,7 +67,7 @@ def build_result(scene, object_name, report):
         if sub not in children:
             label = f"subnetwork {sub}" if sub >= 0 else "given cameras"
             child = bpy.data.collections.new(f"{object_name}: {label}")
-            child[SUBNET_PROPERTY] = sub
+            child[SUBNETWORK] = sub
             child.color_tag = COLOR_TAGS[sub % 8] if sub >= 0 else 'NONE'
             parent.children.link(child)
             children[sub] = child
@@ -75,8 +75,8 @@ def build_result(scene, object_name, report):
         set_camera_data(data, settings)
         ob = bpy.data.objects.new(c["name"], data)
         ob.matrix_world = Matrix(c["matrix_world"])
-        ob[SUBNET_PROPERTY] = sub
-        ob["parisian_index"] = i
+        ob[SUBNETWORK] = sub
+        ob[CAMERA_INDEX] = i
         ob.color = SUBNET_RGBA[sub % 8] if sub >= 0 else (0.8, 0.8, 0.8, 1)
         children[sub].objects.link(ob)
         c["name"] = ob.name
@@ -88,8 +88,8 @@ def result_cameras(object_name):
     cams = []
     for parent in result_collections(object_name):
         for coll in parent.children_recursive:
-            cams.extend(o for o in coll.objects if o.type == 'CAMERA' and o.get(SUBNET_PROPERTY) is not None)
-    return sorted(cams, key=lambda o: o.get("parisian_index", 0))
+            cams.extend(o for o in coll.objects if o.type == 'CAMERA' and o.get(SUBNETWORK) is not None)
+    return sorted(cams, key=lambda o: o.get(CAMERA_INDEX, 0))
 
 
 IMPORTERS = {

@@ -160,3 +160,22 @@ def angles_from_location(location, center):
     az = float(np.degrees(np.arctan2(d[1], d[0])) % 360.0)
     el = float(np.degrees(np.arcsin(np.clip(d[2] / r, -1.0, 1.0)))) if r > 0 else 0.0
     return az, el, r
+
+
+def frustum_segments(matrix_world, K, width, height, depth):
+    """Line segments drawing camera frustums: (C, 16, 3) end points, pairs (apex, corner) x 4 then
+    the 4 edges of the image rectangle, at ``depth`` (scene units) in front of each camera.
+    ``matrix_world``: (C, 4, 4) Blender camera-to-world (looking down -Z, +Y up)."""
+    u = np.array([0.0, width, width, 0.0])
+    v = np.array([0.0, 0.0, height, height])
+    x = (u - K[0, 2]) / K[0, 0] * depth
+    y = (v - K[1, 2]) / K[1, 1] * depth
+    # OpenCV (x right, y down, z forward) -> Blender camera (x right, y up, -z forward)
+    corners = np.stack([x, -y, np.full(4, -depth), np.ones(4)], axis=1)
+    Mw = np.asarray(matrix_world, float)
+    world = np.einsum("cij,kj->cki", Mw, corners)[..., :3]        # (C, 4, 3)
+    apex = np.broadcast_to(Mw[:, None, :3, 3], world.shape)
+    nxt = np.roll(world, -1, axis=1)
+    sides = np.stack([apex, world], axis=2).reshape(len(Mw), 8, 3)
+    edges = np.stack([world, nxt], axis=2).reshape(len(Mw), 8, 3)
+    return np.concatenate([sides, edges], axis=1)

@@ -1,4 +1,5 @@
-"""Optimisers of camera networks, steppable one generation at a time (DESIGN 3).
+"""Optimisers of camera networks, steppable one generation at a time (docs/design.md,
+"Engines").
 
 - ``ParisianEngine``: a population of N-camera subnetworks, J = M / N of them aggregated;
 - ``CanonicalGA``: each individual is a whole network of M cameras, fitness f_global;
@@ -17,40 +18,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import operators as ops
+from . import variation
 from .camera import sphere_positions
 from .fitness import NetworkEvaluator
+from .settings import EngineSettings
 from .visibility import DirectionGrid
-
-
-@dataclass
-class EngineSettings:
-    """Optimiser settings; the defaults are the paper's where it gives one."""
-
-    cameras: int = 9                  # M
-    subnet_size: int = 3              # N (Parisian only)
-    population: int = 30
-    generations: int = 100
-    lambda1: float = 1.0              # reward/punishment of the aggregate's members (eq. 7)
-    lambda2: float = 1.0              # boost of individuals covering what the aggregate misses
-    sharing_radius: float = 0.75      # sigma_sh, Hausdorff distance on the unit sphere
-    crossover_probability: float = 0.95
-    mutation_probability: float = 0.05  # per gene
-    sbx_eta: float = ops.SBX_ETA
-    mutation_eta: float = ops.MUTATION_ETA
-    elitism: bool = True              # carry the best network's genes into the next generation
-    seed: int = 0
-
-    def validate(self):
-        if self.cameras < 2:
-            raise ValueError("at least 2 cameras are needed to triangulate")
-        if self.subnet_size < 2 or self.cameras % self.subnet_size:
-            raise ValueError(f"the number of cameras M={self.cameras} must be a multiple of the "
-                             f"subnetwork size N={self.subnet_size} (N >= 2)")
-        if self.population < 2 or self.generations < 1:
-            raise ValueError("population must be >= 2 and generations >= 1")
-        if self.sharing_radius <= 0:
-            raise ValueError("the sharing radius must be positive")
 
 
 @dataclass
@@ -75,7 +47,6 @@ class _Engine:
     """Shared bookkeeping: generation counter, timing, history and best network."""
 
     def __init__(self, evaluator: NetworkEvaluator, grid: DirectionGrid, settings: EngineSettings):
-        settings.validate()
         self.evaluator = evaluator
         self.grid = grid
         self.settings = settings
@@ -248,7 +219,7 @@ class ParisianEngine(_Engine):
                    glob.n_visible[0])
         self.previous_global = f_global
         self._log(f_loc, f_global)
-        children = ops.reproduce(pop, shared, self.limits, self.rng, s.crossover_probability,
+        children = variation.reproduce(pop, shared, self.limits, self.rng, s.crossover_probability,
                                  s.mutation_probability, s.sbx_eta, s.mutation_eta)
         best = self.record.best
         elite = self.interleave(best.azimuth_deg, best.elevation_deg).reshape(self.J, -1)
@@ -275,7 +246,7 @@ class CanonicalGA(_Engine):
         best = _best_index(ev)
         self._keep(pop[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best])
         self._log(f, f[best])
-        children = ops.reproduce(pop, f, self.limits, self.rng, s.crossover_probability,
+        children = variation.reproduce(pop, f, self.limits, self.rng, s.crossover_probability,
                                  s.mutation_probability, s.sbx_eta, s.mutation_eta)
         best = self.record.best
         elite = self.interleave(best.azimuth_deg, best.elevation_deg)[None]

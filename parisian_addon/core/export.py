@@ -1,6 +1,6 @@
-"""Exports of a plan report (DESIGN 4) to the formats other tools read, and reading a plan back.
+"""Exports of a plan report (docs/design.md, "Reports") to the formats other tools read, and reading a plan back.
 
-Pure numpy and json: every function takes the report dict that ``planner.build_report`` returns
+Pure numpy and json: every function takes the report dict that ``report.build_report`` returns
 (or that ``load_plan`` reads back from a plan JSON). See ``docs/exports.md`` for the conventions.
 
 - COLMAP text model (``write_colmap``): ``cameras.txt`` (PINHOLE fx fy cx cy, one camera per
@@ -25,7 +25,9 @@ import uuid
 
 import numpy as np
 
-FORMAT = "parisian-camera-plan"
+from .precision import precision_colors
+from .report import FORMAT
+
 SUPPORTED_VERSIONS = (1,)
 IMAGE_EXT = ".png"
 DEFAULT_IMAGE_DIR = "images"  # where transforms.json points when no render folder is given
@@ -116,7 +118,6 @@ def colmap_model(report):
     observation that projects outside its image, possible only after ``with_render_cameras``
     with another aspect ratio, is left out.)
     """
-    from .summary_plot import precision_colors
 
     cams = report["cameras"]
     cameras, cam_ids, images = {}, [], []
@@ -261,7 +262,7 @@ def plain(obj):
 
 
 def write_report(path, report):
-    """The plan JSON of DESIGN 4 (``--out``)."""
+    """The plan JSON (``--out``)."""
     with open(path, "w") as f:
         json.dump(plain(report), f, indent=1)
 

@@ -1,120 +1,25 @@
-"""The planning pipeline without Blender: settings, problem set-up, optimisation, exact report.
+"""The planning pipeline without Blender: prepare -> optimise -> report (docs/design.md,
+"Pipeline").
 
 The Blender layer turns a mesh object into a ``MeshData`` (world-space faces and a ray caster);
-everything else happens here, so the command line, the UI and the tests share one code path.
+``PlanPipeline`` does the rest one slice of work per ``step()``, so the command line (a loop), the
+UI (a timer), Evaluate and the tests share one code path and one report builder.
 """
 from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import camera as cam
-from . import covariance as cov
 from . import regions as reg
 from . import visibility as vis
-from .engines import ENGINES, EngineSettings, Network
+from .engines import ENGINES, Network
 from .fitness import NetworkEvaluator
-
-METHODS = ("parisian", "canonical", "ring", "random", "none")
-FORMAT = "parisian-camera-plan"
-
-
-@dataclass
-class PlanSettings:
-    """Every parameter of a run. Angles in degrees, lengths in scene units, lens and sensor in mm,
-    noise in pixels. ``radius = None`` picks the default that fits the object in the view;
-    ``center = None`` is the bounding-box centre."""
-
-    method: str = "parisian"
-    cameras: int = 9
-    subnet_size: int = 3
-    regions: int = 6
-    population: int = 30
-    generations: int = 100
-    seed: int = 0
-    lambda1: float = 1.0
-    lambda2: float = 1.0
-    sharing_radius: float = 0.75
-    crossover_probability: float = 0.95
-    mutation_probability: float = 0.05
-    sbx_eta: float = EngineSettings.sbx_eta
-    mutation_eta: float = EngineSettings.mutation_eta
-    elitism: bool = EngineSettings.elitism
-    max_incidence: float = 65.0
-    capture_fraction: float = 1.0      # share of a region's targets that must be reconstructable
-    radius: float | None = None
-    center: tuple | None = None
-    elevation_min: float = 0.0
-    elevation_max: float = 80.0
-    grid_step: float = 5.0
-    covariance: str = cov.LINEAR
-    lens: float = 50.0
-    sensor_width: float = 36.0
-    sensor_height: float = 24.0
-    sensor_fit: str = "AUTO"
-    resolution: tuple = (1920, 1080)
-    shift_x: float = 0.0
-    shift_y: float = 0.0
-    max_targets: int = 2000
-    noise_a: float = cov.PAPER_NOISE["a"]
-    noise_b: float = cov.PAPER_NOISE["b"]
-    noise_g: float = cov.PAPER_NOISE["g"]
-    sigma_scale: float = 1.0
-    retag_regions: bool = False
-
-    def validate(self):
-        """Raise ValueError naming the first impossible setting."""
-        if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r} (one of {', '.join(METHODS)})")
-        if self.covariance not in (cov.LINEAR, cov.ML):
-            raise ValueError(f"unknown covariance model {self.covariance!r} (linear or ml)")
-        if self.method != "none":
-            self.engine_settings().validate()
-        if self.regions < 1:
-            raise ValueError("the number of regions must be at least 1")
-        if not 0 < self.capture_fraction <= 1:
-            raise ValueError("the capture fraction must be in (0, 1]")
-        if not 0 < self.max_incidence < 90:
-            raise ValueError("max incidence must be between 0 and 90 degrees")
-        if not -90 <= self.elevation_min <= self.elevation_max <= 90:
-            raise ValueError("elevation limits must satisfy -90 <= min <= max <= 90")
-        if self.grid_step <= 0 or self.grid_step > 90:
-            raise ValueError("grid step must be in (0, 90] degrees")
-        if self.lens <= 0 or self.sensor_width <= 0 or self.sensor_height <= 0:
-            raise ValueError("lens and sensor sizes must be positive")
-        w, h = self.resolution
-        if int(w) < 1 or int(h) < 1:
-            raise ValueError("resolution must be at least 1x1 pixels")
-        if self.sensor_fit not in ("AUTO", "HORIZONTAL", "VERTICAL"):
-            raise ValueError("sensor fit must be AUTO, HORIZONTAL or VERTICAL")
-        if self.max_targets < 1:
-            raise ValueError("max targets must be at least 1")
-        if self.radius is not None and self.radius <= 0:
-            raise ValueError("the sphere radius must be positive")
-        if self.sigma_scale <= 0:
-            raise ValueError("the noise scale must be positive")
-
-    def engine_settings(self) -> EngineSettings:
-        names = {f.name for f in fields(EngineSettings)}
-        return EngineSettings(**{k: v for k, v in asdict(self).items() if k in names})
-
-    def intrinsics(self) -> cam.Intrinsics:
-        return cam.Intrinsics(self.lens, self.sensor_width, self.sensor_height, self.sensor_fit,
-                              int(self.resolution[0]), int(self.resolution[1]), self.shift_x,
-                              self.shift_y)
-
-    def noise(self):
-        return {"a": self.noise_a, "b": self.noise_b, "g": self.noise_g}
-
-    def to_dict(self):
-        d = asdict(self)
-        d["resolution"] = [int(v) for v in self.resolution]
-        d["center"] = None if self.center is None else [float(v) for v in self.center]
-        return d
-
+from .report import build_report
+from .settings import PlanSettings
 
 @dataclass
 class MeshData:
@@ -285,147 +190,142 @@ def cameras_from_entries(problem: Problem, entries):
     return out
 
 
-def evaluate_cameras(problem: Problem, cameras):
-    """Exact observations and covariances of every target for cameras (fresh ray casts)."""
-    s = problem.settings
-    intr = problem.intrinsics
-    K = intr.K()
-    Mw = np.stack([c["matrix_world"] for c in cameras])
-    P = np.stack([cam.projection_matrix(K, m) for m in Mw])
-    C = Mw[:, :3, 3]
-    mask, incidence, rays = vis.observe(P, C, problem.X, problem.n, intr.width, intr.height,
-                                        s.max_incidence, problem.mesh.blocked, problem.offset,
-                                        problem.target_faces)
-    sigma = cov.sigma_incidence(np.where(mask, incidence, 0.0), scale=s.sigma_scale, **s.noise())
-    G, w = cov.observation_terms(P, problem.X)
-    terms = cov.model_terms(G, w, sigma, s.covariance)
-    terms = np.where(mask[..., None], terms, 0.0)
-    sums, counts = terms.sum(axis=1), mask.sum(axis=1)
-    f1 = cov.criterion(sums, counts, s.covariance)
-    return {"P": P, "K": K, "mask": mask, "incidence": incidence, "sigma": sigma, "sums": sums,
-            "counts": counts, "f1": f1, "rays": rays}
+# ---------------------------------------------------------------- the steppable pipeline
 
+class PlanPipeline:
+    """One plan, a slice of work per ``step()``: ``prepare`` (the visibility database, a chunk of
+    directions per step), ``optimise`` (one generation per step; skipped by method "none", which
+    evaluates ``seed_cameras``), ``report`` (the exact report). ``seed_cameras``: camera entries
+    of a plan JSON, evaluated with method "none" or seeding the optimiser; ``mm_per_unit``:
+    millimetres per scene unit. ``cancel()`` keeps the best network so far and reports it.
+    Bad input raises ``PlanError`` (or ValueError) from the constructor or the first step."""
 
-def region_fitness(problem: Problem, f1):
-    """Per-region capture and f1, and the global fitness, from exact per-target f1 (the rule of
-    ``fitness.NetworkEvaluator``, with the capture fraction)."""
-    R = problem.n_regions
-    valid = ~problem.excluded
-    fraction = problem.settings.capture_fraction
-    regions = []
-    for r in range(R):
-        m = valid & (problem.target_region == r)
-        nt = int(m.sum())
-        ok = m & np.isfinite(f1)
-        n_ok = int(ok.sum())
-        captured = bool(nt and n_ok >= max(1, int(np.ceil(fraction * nt - 1e-9))))
-        regions.append({"index": r, "n_targets": nt, "captured": captured,
-                        "n_reconstructable": n_ok,
-                        "f1": float(f1[ok].max()) if captured else None})
-    required = [g for g in regions if g["n_targets"] > 0]
-    captured = [g for g in required if g["captured"]]
-    if required and len(captured) == len(required):
-        glob = sum(g["n_reconstructable"] for g in captured) / max(g["f1"] for g in captured)
-    else:
-        glob = 1.0
-    return regions, float(glob)
-
-
-def build_report(problem: Problem, cameras, history=(), timing=None, units_to_mm=1000.0):
-    """The report JSON of DESIGN 4 (a dict of plain Python values)."""
-    s = problem.settings
-    ev = evaluate_cameras(problem, cameras)
-    intr = problem.intrinsics
-    cams = []
-    for i, c in enumerate(cameras):
-        cams.append({"name": c["name"], "subnetwork": int(c["subnetwork"]),
-                     "azimuth_deg": float(c["azimuth_deg"]), "elevation_deg": float(c["elevation_deg"]),
-                     "location": [float(v) for v in c["matrix_world"][:3, 3]],
-                     "matrix_world": np.asarray(c["matrix_world"]).tolist(),
-                     "K": ev["K"].tolist(), "width": intr.width, "height": intr.height,
-                     "P": ev["P"][i].tolist()})
-    targets = []
-    sig_total = []
-    for t in range(len(problem.X)):
-        obs_idx = np.nonzero(ev["mask"][t])[0]
-        covm = None if problem.excluded[t] else cov.covariance_matrix(ev["sums"][t], len(obs_idx), s.covariance)
-        entry = {"face": int(problem.target_faces[t]),
-                 "position": problem.X[t].tolist(), "normal": problem.n[t].tolist(),
-                 "region": int(problem.target_region[t]), "excluded": bool(problem.excluded[t]),
-                 "observations": [{"camera": int(j), "incidence_deg": float(ev["incidence"][t, j]),
-                                   "sigma_px": float(ev["sigma"][t, j])} for j in obs_idx],
-                 "covariance": None if covm is None else covm.tolist()}
-        if covm is not None:
-            entry["sigma_total"] = float(np.sqrt(np.trace(covm)))
-            entry["semi_axes"] = cov.ellipsoid_semi_axes(covm).tolist()
-            sig_total.append(entry["sigma_total"])
-        targets.append(entry)
-    f1_exact = np.where(problem.excluded, np.inf, ev["f1"])
-    regions, glob = region_fitness(problem, f1_exact)
-    valid = ~problem.excluded
-    n_recon = int(np.sum(np.isfinite(f1_exact) & valid))
-    size = float(np.linalg.norm(problem.mesh.vertices.max(0) - problem.mesh.vertices.min(0)))
-    st = np.array(sig_total) if sig_total else np.array([np.inf])
-    # a valid target that is not reconstructable makes the worst sigma infinite (null in JSON)
-    worst = float(st.max()) if n_recon == int(valid.sum()) else float("inf")
-    rms = float(np.sqrt(np.mean(st ** 2)))
-    summary = {"n_reconstructable": n_recon, "n_valid_targets": int(valid.sum()),
-               "coverage": n_recon / max(int(valid.sum()), 1),
-               "all_regions_captured": all(g["captured"] for g in regions if g["n_targets"]),
-               "worst_sigma_total": worst, "rms_sigma_total": rms,
-               "worst_sigma_total_mm": worst * units_to_mm, "rms_sigma_total_mm": rms * units_to_mm,
-               "worst_sigma_reconstructed_mm": float(st.max() * units_to_mm),
-               "mm_per_unit": units_to_mm,
-               "worst_f1": float(np.max(f1_exact[valid])) if valid.any() else None,
-               "relative_precision": float(size / worst) if np.isfinite(worst) else 0.0,
-               "mean_rays_per_target": float(ev["counts"][valid].mean()) if valid.any() else 0.0,
-               "rays_cast_for_report": int(ev["rays"])}
-    mesh = problem.mesh
-    return {
-        "format": FORMAT, "version": 1,
-        "settings": s.to_dict(),
-        "object": {"name": mesh.name, "center": list(problem.sphere.center),
-                   "sphere_radius": problem.sphere.radius, "n_faces": len(mesh.polygons),
-                   "n_targets": int(len(problem.X)), "n_excluded": int(problem.excluded.sum()),
-                   "n_regions": problem.n_regions, "regions_source": problem.regions_source,
-                   "size": size},
-        "cameras": cams,
-        "targets": targets,
-        "regions": regions,
-        "fitness": {"global": glob, "criterion": "max_diagonal_covariance",
-                    "covariance_model": s.covariance},
-        "summary": summary,
-        "visibility": {"grid_step_deg": s.grid_step, "directions": int(problem.database.visible.shape[0]),
-                       "rays": int(problem.database.rays), "build_s": problem.database.build_s},
-        "history": list(history),
-        "timing": dict(timing or {}),
-    }
-
-
-def plan(mesh: MeshData, s: PlanSettings, seed_cameras=None, progress=None):
-    """Prepare, optimise and report in one call (the headless path). ``seed_cameras``: camera
-    entries (plan JSON) evaluated with method 'none' or seeding the optimiser; ``progress``:
-    called with the engine after every generation, returning False cancels."""
-    t0 = time.perf_counter()
-    problem = prepare(mesh, s)
-    t_vis = time.perf_counter() - t0
-    history = []
-    t1 = time.perf_counter()
-    if s.method == "none":
-        if not seed_cameras:
+    def __init__(self, mesh: MeshData, settings: PlanSettings, seed_cameras=None,
+                 mm_per_unit=1000.0):
+        settings.validate()
+        if settings.method == "none" and not seed_cameras:
             raise PlanError("method 'none' needs cameras to evaluate (--cameras-from)")
-        cameras = cameras_from_entries(problem, seed_cameras)
-    else:
+        self.settings = settings
+        self.seed_cameras = seed_cameras
+        self.mm_per_unit = float(mm_per_unit)
+        self.phase = "prepare"
+        self.db_fraction = 0.0
+        self.problem = None
+        self.engine = None
+        self.cameras = None          # camera dicts once chosen (method none: at once)
+        self.report = None
+        self.cancelled = False
+        self.timing = {"visibility_s": 0.0, "optimise_s": 0.0}
+        self._steps = prepare_steps(mesh, settings)
+
+    @property
+    def done(self):
+        return self.phase == "done"
+
+    @property
+    def generation(self):
+        return self.engine.generation if self.engine is not None else 0
+
+    @property
+    def total_generations(self):
+        return self.engine.total_generations if self.engine is not None else self.settings.generations
+
+    @property
+    def history(self):
+        return self.engine.history if self.engine is not None else []
+
+    @property
+    def progress(self):
+        """Fraction of the work done: the database counts for 30 %, the generations for 70 %."""
+        if self.phase == "prepare":
+            return 0.3 * self.db_fraction
+        if self.phase == "optimise":
+            return 0.3 + 0.7 * self.generation / max(self.total_generations, 1)
+        return 1.0
+
+    def best_network(self) -> Network | None:
+        return self.engine.result() if self.engine is not None else None
+
+    def step(self) -> bool:
+        """Do one slice of work; False once the report is built."""
+        t0 = time.perf_counter()
+        if self.phase == "prepare":
+            try:
+                self.db_fraction = next(self._steps)
+            except StopIteration as stop:
+                self.problem = stop.value
+                self._start_optimise()
+            self.timing["visibility_s"] += time.perf_counter() - t0
+        elif self.phase == "optimise":
+            if not self.engine.step():
+                self.phase = "report"
+            self.timing["optimise_s"] += time.perf_counter() - t0
+        elif self.phase == "report":
+            self._build_report()
+        return not self.done
+
+    def _start_optimise(self):
+        s = self.settings
+        if s.method == "none":
+            self.cameras = cameras_from_entries(self.problem, self.seed_cameras)
+            self.phase = "report"
+            return
         seed_angles = None
-        if seed_cameras:
-            given = cameras_from_entries(problem, seed_cameras)
+        if self.seed_cameras:
+            given = cameras_from_entries(self.problem, self.seed_cameras)
             seed_angles = [(c["azimuth_deg"], c["elevation_deg"]) for c in given]
-        engine = make_engine(problem, seed_angles)
-        engine.run(progress)
-        history = engine.history
-        cameras = cameras_from_network(problem, engine.result())
-    t_opt = time.perf_counter() - t1
-    report = build_report(problem, cameras, history,
-                          {"visibility_s": t_vis, "optimise_s": t_opt})
-    report["timing"]["total_s"] = time.perf_counter() - t0
-    return problem, report
+        self.engine = make_engine(self.problem, seed_angles)
+        self.phase = "optimise"
+
+    def _build_report(self):
+        if self.cameras is None:
+            self.cameras = cameras_from_network(self.problem, self.engine.result())
+        t0 = time.perf_counter()
+        report = build_report(self.problem, self.cameras, self.history, dict(self.timing),
+                              mm_per_unit=self.mm_per_unit)
+        report["timing"]["report_s"] = time.perf_counter() - t0
+        report["timing"]["total_s"] = sum(report["timing"].values())
+        report["cancelled"] = self.cancelled
+        self.report = report
+        self.phase = "done"
+        self._steps.close()
+
+    def can_keep_result(self):
+        """True when a cancel now would still give a network (after the first generation)."""
+        return self.cameras is not None or self.best_network() is not None
+
+    def cancel(self):
+        """Stop the search: report the best network so far (``report`` is then set) and return
+        True, or return False when there is none yet (before the first generation)."""
+        if self.done:
+            return True
+        self._steps.close()
+        if not self.can_keep_result():
+            self.phase = "done"
+            return False
+        self.cancelled = True
+        self._build_report()
+        return True
+
+    def close(self):
+        """Release the database build (an aborted plan)."""
+        self._steps.close()
+        if not self.done:
+            self.phase = "done"
+
+    def run(self, callback=None):
+        """Run to the end (the headless path); ``callback(pipeline)`` after every step, returning
+        False cancels. Returns the report (None when cancelled before the first generation)."""
+        while self.step():
+            if callback is not None and callback(self) is False:
+                self.cancel()
+                break
+        return self.report
+
+
+def plan(mesh: MeshData, s: PlanSettings, seed_cameras=None, progress=None, mm_per_unit=1000.0):
+    """Prepare, optimise and report in one call; returns (problem, report). ``progress``: called
+    with the pipeline after every step, returning False cancels."""
+    pipeline = PlanPipeline(mesh, s, seed_cameras, mm_per_unit)
+    pipeline.run(progress)
+    return pipeline.problem, pipeline.report

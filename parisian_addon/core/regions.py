@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-REGION_ATTRIBUTE = "parisian_region"
 NORMAL_WEIGHT = 1.0
 POSITION_WEIGHT = 1.0
 

@@ -5,7 +5,7 @@ Registration comes from the per-module class lists (``props.CLASSES``, ``ops.CLA
 """
 import bpy
 
-from . import ops, panel, props, runner
+from . import ops, panel, plot, props, runner
 
 MODULES = (props, ops, panel)
 
@@ -20,7 +20,7 @@ def register():
 
 def unregister():
     runner.unregister()
-    panel.free_previews()
+    plot.free_previews()
     props.unregister_properties()
     for module in reversed(MODULES):
         for cls in reversed(module.CLASSES):

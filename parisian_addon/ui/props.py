@@ -1,10 +1,12 @@
 """Settings of the planner, stored on the scene (``scene.parisian_planner``).
 
-Every field of ``core.planner.PlanSettings`` has a property here (angles with the ANGLE subtype, so
-they are stored in radians and shown in degrees; lengths with the LENGTH unit); ``plan_settings``
-turns them back into a ``PlanSettings``.  Results of finished plans and evaluations are kept in
-``scene.parisian_planner.results`` (a summary per object, the full report in a text datablock),
-so they are saved in the .blend and follow undo.
+The plan's settings are generated from the one settings schema (``core.settings``): every field
+of ``PlanSettings`` becomes a property with its label, help, default and bounds (angles with the
+ANGLE subtype, so they are stored in radians and shown in degrees; lengths with the LENGTH unit);
+``plan_settings`` turns them back into a ``PlanSettings``. The UI's own choices (target, render
+and export paths, evaluation source) are declared here. Results of finished plans and
+evaluations are kept in ``scene.parisian_planner.results`` (a summary per object, the full report
+in a text datablock), so they are saved in the .blend and follow undo.
 """
 from __future__ import annotations
 
@@ -15,31 +17,12 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        FloatVectorProperty, IntProperty, PointerProperty, StringProperty)
 
-from ..core import operators as gaops
-from ..core.planner import PlanSettings
+from ..core import settings
+from ..core.settings import PlanSettings
 
-_D = PlanSettings()
-
-METHOD_ITEMS = [
-    ("parisian", "Parisian", "Parisian evolution: a population of N-camera subnetworks, J = M / N "
-     "of them aggregated into the network (the paper's method)"),
-    ("canonical", "Canonical GA", "Canonical genetic algorithm: each individual is a whole network "
-     "of M cameras (the paper's baseline)"),
-    ("ring", "Ring heuristic", "M cameras evenly spaced on one or two rings, the best over a grid "
-     "of elevations (what people place by hand)"),
-    ("random", "Random search", "Uniform random networks with the GA's evaluation budget"),
-]
-COVARIANCE_ITEMS = [
-    ("linear", "Linear (paper)", "First-order propagation through linear least-squares "
-     "triangulation, the paper's model"),
-    ("ml", "Maximum likelihood", "Bundle-style covariance (J^T Lambda^-1 J)^-1; never larger than "
-     "the linear one"),
-]
-FIT_ITEMS = [("AUTO", "Auto", "Fit to the larger image side (Blender's default)"),
-             ("HORIZONTAL", "Horizontal", "Sensor width fits the image width"),
-             ("VERTICAL", "Vertical", "Sensor height fits the image height")]
 EVAL_SOURCE_ITEMS = [("SELECTED", "Selected cameras", "The selected camera objects"),
                      ("COLLECTION", "Collection", "Every camera in a collection")]
+_SPECIAL = ("radius", "center", "resolution")   # fields with a switch or two properties
 
 
 def _is_mesh(_self, obj):
@@ -49,10 +32,6 @@ def _is_mesh(_self, obj):
 def _short(v):
     """A float property's value without float32 noise (0.949999988 -> 0.95)."""
     return float(f"{v:.7g}")
-
-
-def _deg(v):
-    return round(math.degrees(v), 4)
 
 
 class ParisianResult(bpy.types.PropertyGroup):
@@ -94,23 +73,83 @@ class ParisianResult(bpy.types.PropertyGroup):
             return []
 
 
+def _label(f):
+    return f.metadata["label"] or f.name.replace("_", " ").capitalize()
+
+
+def _bounds(f, convert=float):
+    """Hard min/max keyword arguments of a property from the schema (``ui_min`` where the
+    schema's bound is open)."""
+    m, kw = f.metadata, {}
+    lo = m["ui_min"] if m["ui_min"] is not None else m["min"]
+    hi = m["ui_max"] if m["ui_max"] is not None else m["max"]
+    if lo is not None:
+        kw["min"] = convert(lo)
+    if hi is not None:
+        kw["max"] = convert(hi)
+    if m["soft_max"] is not None:
+        kw["soft_max"] = convert(m["soft_max"])
+    return kw
+
+
+def _setting_properties():
+    """Blender properties for every settings field (``core.settings``): angles in radians with
+    the ANGLE subtype (shown in degrees), lengths with the LENGTH unit, camera sizes in mm; the
+    optional radius and centre get a switch (``auto_radius``, ``use_center``), the resolution
+    two integers."""
+    props = {}
+    for f in settings.schema():
+        m, name, d, text = f.metadata, _label(f), f.default, f.metadata["help"]
+        if f.name == "radius":
+            props["auto_radius"] = BoolProperty(
+                name="Automatic radius", default=True,
+                description="Pick the sphere radius so that the whole object fits the camera's "
+                "field of view with a 15% margin")
+            props["radius"] = FloatProperty(name=name, default=3.0, subtype='DISTANCE',
+                                            unit='LENGTH', description=text, **_bounds(f))
+        elif f.name == "center":
+            props["use_center"] = BoolProperty(
+                name="Custom centre", default=False,
+                description="Use the centre below instead of the object's bounding-box centre")
+            props["center"] = FloatVectorProperty(name=name, size=3, subtype='XYZ',
+                                                  unit='LENGTH', description=text)
+        elif f.name == "resolution":
+            for axis, value in zip("xy", d):
+                props[f"resolution_{axis}"] = IntProperty(
+                    name=f"Resolution {axis.upper()}", default=int(value), min=1,
+                    soft_max=8192, subtype='PIXEL', description=f"Image {'width' if axis == 'x' else 'height'}, pixels. Default {value}")
+        elif m["items"]:
+            # Evaluate Cameras is the UI's method "none"
+            items = [i for i in m["items"] if not (f.name == "method" and i[0] == "none")]
+            props[f.name] = EnumProperty(name=name, items=items, default=d, description=text)
+        elif f.type == "bool":
+            props[f.name] = BoolProperty(name=name, default=d, description=text)
+        elif f.type == "int":
+            props[f.name] = IntProperty(name=name, default=d, description=text,
+                                        **_bounds(f, int))
+        elif m["unit"] == "deg":
+            kw = {k: math.radians(v) for k, v in _bounds(f).items()}
+            props[f.name] = FloatProperty(name=name, default=math.radians(d), subtype='ANGLE',
+                                          unit='ROTATION', description=text, **kw)
+        else:
+            kw = _bounds(f)
+            if m["unit"] == "mm":
+                kw.update(subtype='DISTANCE_CAMERA', unit='CAMERA')
+            elif m["min"] == 0.0 and m["max"] == 1.0:
+                kw["subtype"] = 'FACTOR'
+            if m["digits"]:
+                kw.update(precision=m["digits"], step=0.01)
+            props[f.name] = FloatProperty(name=name, default=d, description=text, **kw)
+    return props
+
+
 class ParisianPlannerSettings(bpy.types.PropertyGroup):
-    # ------------------------------------------------------------- targets and regions
+    """The scene's planner settings: the schema's fields (added by ``_setting_properties``) and
+    the UI's own."""
+
     target: PointerProperty(
         name="Target", type=bpy.types.Object, poll=_is_mesh,
         description="Mesh object to plan cameras for; empty: the active object")
-    regions: IntProperty(
-        name="Regions (R)", default=_D.regions, min=1, soft_max=32,
-        description="Number of regions R the faces are partitioned into; a network must capture "
-        "every region (each target seen by two cameras). Paper: 6")
-    max_targets: IntProperty(
-        name="Max targets", default=_D.max_targets, min=1, soft_max=20000,
-        description="Largest number of target points (face centroids); above it an area-weighted "
-        "sample of faces is taken with the seed. Default 2000")
-    retag_regions: BoolProperty(
-        name="Re-tag on plan", default=_D.retag_regions,
-        description="Tag regions automatically for every plan, even when the mesh carries "
-        "(hand-painted) regions in its parisian_region face attribute")
     keep_painted: BoolProperty(
         name="Keep painted", default=True,
         description="Tag Regions keeps an existing parisian_region face attribute (for example "
@@ -119,140 +158,6 @@ class ParisianPlannerSettings(bpy.types.PropertyGroup):
         name="Show colours", default=True,
         description="Switch solid viewports to attribute colours when regions or precision are "
         "written to the mesh")
-
-    # ------------------------------------------------------------- viewing sphere and camera
-    auto_radius: BoolProperty(
-        name="Automatic radius", default=True,
-        description="Pick the sphere radius so that the whole object fits the camera's field of "
-        "view with a 15% margin")
-    radius: FloatProperty(
-        name="Radius", default=3.0, min=1e-4, soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
-        description="Radius of the viewing sphere the cameras sit on (scene units); must be "
-        "outside the object")
-    use_center: BoolProperty(
-        name="Custom centre", default=False,
-        description="Use the centre below instead of the object's bounding-box centre")
-    center: FloatVectorProperty(
-        name="Centre", size=3, subtype='XYZ', unit='LENGTH',
-        description="Centre of the viewing sphere, world space (scene units); every camera "
-        "looks at it")
-    elevation_min: FloatProperty(
-        name="Elevation min", default=math.radians(_D.elevation_min), min=-math.pi / 2,
-        max=math.pi / 2, subtype='ANGLE', unit='ROTATION',
-        description="Lowest camera elevation above the sphere's equator (degrees; workspace "
-        "limit). Default 0")
-    elevation_max: FloatProperty(
-        name="Elevation max", default=math.radians(_D.elevation_max), min=-math.pi / 2,
-        max=math.pi / 2, subtype='ANGLE', unit='ROTATION',
-        description="Highest camera elevation (degrees; workspace limit). Default 80")
-    grid_step: FloatProperty(
-        name="Grid step", default=math.radians(_D.grid_step), min=math.radians(0.5),
-        max=math.pi / 2, subtype='ANGLE', unit='ROTATION',
-        description="Step of the azimuth x elevation grid of the visibility database (degrees). "
-        "Default 5")
-    max_incidence: FloatProperty(
-        name="Max incidence", default=math.radians(_D.max_incidence), min=math.radians(1.0),
-        max=math.radians(89.0), subtype='ANGLE', unit='ROTATION',
-        description="Largest angle between a target's normal and its view ray that still counts "
-        "as an observation (degrees); the paper's noise model grows steeply above about 70. "
-        "Default 65")
-    capture_fraction: FloatProperty(
-        name="Capture fraction", default=_D.capture_fraction, min=0.05, max=1.0,
-        subtype='FACTOR', description="Share of a region's targets that must be reconstructable "
-        "(seen by two cameras) for the region to count as captured. The paper: 1.0 (all)")
-    lens: FloatProperty(
-        name="Focal length", default=_D.lens, min=1.0, soft_max=300.0, subtype='DISTANCE_CAMERA',
-        unit='CAMERA', description="Camera focal length, millimetres. Default 50")
-    sensor_width: FloatProperty(
-        name="Sensor width", default=_D.sensor_width, min=1.0, soft_max=100.0,
-        subtype='DISTANCE_CAMERA', unit='CAMERA',
-        description="Sensor width, millimetres (Blender's default 36)")
-    sensor_height: FloatProperty(
-        name="Sensor height", default=_D.sensor_height, min=1.0, soft_max=100.0,
-        subtype='DISTANCE_CAMERA', unit='CAMERA',
-        description="Sensor height, millimetres (used with vertical fit). Default 24")
-    sensor_fit: EnumProperty(
-        name="Sensor fit", items=FIT_ITEMS, default=_D.sensor_fit,
-        description="Which image side the sensor size fits (Blender's meaning)")
-    resolution_x: IntProperty(
-        name="Resolution X", default=int(_D.resolution[0]), min=1, soft_max=8192, subtype='PIXEL',
-        description="Image width, pixels. Default 1920")
-    resolution_y: IntProperty(
-        name="Resolution Y", default=int(_D.resolution[1]), min=1, soft_max=8192, subtype='PIXEL',
-        description="Image height, pixels. Default 1080")
-    shift_x: FloatProperty(
-        name="Shift X", default=_D.shift_x, soft_min=-1.0, soft_max=1.0,
-        description="Lens shift, in units of the larger image side (Blender's meaning). Default 0")
-    shift_y: FloatProperty(
-        name="Shift Y", default=_D.shift_y, soft_min=-1.0, soft_max=1.0,
-        description="Lens shift, in units of the larger image side (Blender's meaning). Default 0")
-    covariance: EnumProperty(
-        name="Covariance", items=COVARIANCE_ITEMS, default=_D.covariance,
-        description="Reconstruction covariance model of the criterion. Paper: linear")
-    noise_a: FloatProperty(
-        name="Noise a", default=_D.noise_a, min=0.0, precision=3,
-        description="a of the image-noise model sigma(x) = b (exp(a/(90-x)) + exp(a/(90+x))) + g, "
-        "degrees. Paper: 79.74")
-    noise_b: FloatProperty(
-        name="Noise b", default=_D.noise_b, min=0.0, precision=6, step=0.01,
-        description="b of the image-noise model, pixels. Paper: 1.31e-3")
-    noise_g: FloatProperty(
-        name="Noise g", default=_D.noise_g, min=0.0, precision=5, step=0.01,
-        description="g of the image-noise model, pixels. Paper: 8e-3")
-    sigma_scale: FloatProperty(
-        name="Noise scale", default=_D.sigma_scale, min=1e-6, soft_max=100.0,
-        description="Global factor on the image noise sigma(x) (pixels). Default 1")
-
-    # ------------------------------------------------------------- optimiser
-    method: EnumProperty(name="Method", items=METHOD_ITEMS, default=_D.method,
-                         description="Optimiser. Paper: Parisian, against the canonical GA")
-    cameras: IntProperty(
-        name="Cameras (M)", default=_D.cameras, min=2, soft_max=60,
-        description="M, cameras in the network; a multiple of N. Paper: 9 (and 12)")
-    subnet_size: IntProperty(
-        name="Subnetwork size (N)", default=_D.subnet_size, min=2, soft_max=30,
-        description="N, cameras per subnetwork (Parisian individual); J = M / N subnetworks form "
-        "the network. Paper: 3 (and 2, 4, 6 for M = 12)")
-    population: IntProperty(
-        name="Population", default=_D.population, min=2, soft_max=500,
-        description="Individuals per generation. Paper: 30 (50 for M = 12)")
-    generations: IntProperty(
-        name="Generations", default=_D.generations, min=1, soft_max=2000,
-        description="Generations to run. Paper: 100")
-    lambda1: FloatProperty(
-        name="Lambda 1", default=_D.lambda1, min=0.0, soft_max=5.0,
-        description="Reward/punishment of the aggregate's members by the change of the global "
-        "fitness (paper eq. 7, dimensionless). Paper: 1.0")
-    lambda2: FloatProperty(
-        name="Lambda 2", default=_D.lambda2, min=0.0, soft_max=5.0,
-        description="Boost of individuals that capture a region the aggregate misses "
-        "(dimensionless). Paper: 1.0")
-    sharing_radius: FloatProperty(
-        name="Sharing radius", default=_D.sharing_radius, min=1e-3, soft_max=2.0,
-        description="sigma_sh of fitness sharing and aggregation: Hausdorff distance between "
-        "subnetworks on the unit sphere (0..2). Paper: 0.75")
-    crossover_probability: FloatProperty(
-        name="Crossover probability", default=_D.crossover_probability, min=0.0, max=1.0,
-        subtype='FACTOR', description="Probability that a pair of parents is crossed (SBX). "
-        "Paper: 0.95")
-    mutation_probability: FloatProperty(
-        name="Mutation probability", default=_D.mutation_probability, min=0.0, max=1.0,
-        subtype='FACTOR', description="Probability that a gene is mutated (polynomial "
-        "mutation). Paper: 0.05")
-    sbx_eta: FloatProperty(
-        name="SBX eta", default=_D.sbx_eta, min=0.0, soft_max=100.0,
-        description=f"Distribution index of SBX crossover (dimensionless; larger keeps children "
-        f"closer to their parents). Default {gaops.SBX_ETA:g} (pymoo)")
-    mutation_eta: FloatProperty(
-        name="Mutation eta", default=_D.mutation_eta, min=0.0, soft_max=100.0,
-        description=f"Distribution index of polynomial mutation (dimensionless). Default "
-        f"{gaops.MUTATION_ETA:g} (pymoo)")
-    elitism: BoolProperty(
-        name="Elitism", default=_D.elitism,
-        description="Carry the best network found so far into the next generation (the paper's "
-        "heuristic provisions). Default on")
-    seed: IntProperty(name="Seed", default=_D.seed, min=0,
-                      description="Random seed: the same seed and settings give the same plan")
 
     # ------------------------------------------------------------- evaluation
     eval_source: EnumProperty(name="Cameras", items=EVAL_SOURCE_ITEMS, default="SELECTED",
@@ -281,25 +186,21 @@ class ParisianPlannerSettings(bpy.types.PropertyGroup):
     results: CollectionProperty(type=ParisianResult)
 
 
-CLASSES = (ParisianResult, ParisianPlannerSettings)
+ParisianPlannerSettings.__annotations__.update(_setting_properties())
 
-# PlanSettings fields that have a property of the same name and need no conversion.
-_PLAIN = ("method", "cameras", "subnet_size", "regions", "population", "generations", "seed",
-          "lambda1", "lambda2", "sharing_radius", "crossover_probability", "mutation_probability",
-          "sbx_eta", "mutation_eta", "elitism", "covariance", "lens", "sensor_width",
-          "sensor_height", "sensor_fit", "shift_x", "shift_y", "max_targets", "noise_a", "noise_b",
-          "noise_g", "sigma_scale", "retag_regions", "capture_fraction")
-_ANGLES = ("max_incidence", "elevation_min", "elevation_max", "grid_step")
+CLASSES = (ParisianResult, ParisianPlannerSettings)
 
 
 def settings_dict(props) -> dict:
     """The properties as a plain dict of PlanSettings fields (degrees, scene units)."""
     d = {}
-    for name in _PLAIN:
-        v = getattr(props, name)
-        d[name] = _short(v) if isinstance(v, float) else v
-    for name in _ANGLES:
-        d[name] = _deg(getattr(props, name))
+    for f in settings.schema():
+        if f.name in _SPECIAL:
+            continue
+        v = getattr(props, f.name)
+        if f.metadata["unit"] == "deg":
+            v = round(math.degrees(v), 4)
+        d[f.name] = _short(v) if isinstance(v, float) else v
     d["radius"] = None if props.auto_radius else _short(props.radius)
     d["center"] = tuple(_short(v) for v in props.center) if props.use_center else None
     d["resolution"] = (int(props.resolution_x), int(props.resolution_y))
@@ -315,12 +216,11 @@ def plan_settings(props, **overrides) -> PlanSettings:
 
 def apply_settings(props, d):
     """Set the properties from a report's settings dict (the inverse of ``settings_dict``)."""
-    for name in _PLAIN:
-        if name in d and d[name] is not None:
-            setattr(props, name, d[name])
-    for name in _ANGLES:
-        if d.get(name) is not None:
-            setattr(props, name, math.radians(d[name]))
+    for f in settings.schema():
+        v = d.get(f.name)
+        if f.name in _SPECIAL or v is None or (f.name == "method" and v == "none"):
+            continue
+        setattr(props, f.name, math.radians(v) if f.metadata["unit"] == "deg" else v)
     if "radius" in d:
         props.auto_radius = d["radius"] is None
         if d["radius"] is not None:

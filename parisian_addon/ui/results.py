@@ -1,6 +1,7 @@
 """What a finished plan or evaluation leaves in the file: camera collections (``blender.scene``),
 the report JSON in a text datablock, a summary in ``scene.parisian_planner.results``, the region
-and per-face precision colour attributes on the mesh.  Also the target checks the operators share.
+and per-face precision colour attributes on the mesh (``blender.attributes``).  Also the target
+checks the operators share.
 """
 from __future__ import annotations
 
@@ -10,15 +11,11 @@ import math
 import bpy
 import numpy as np
 
+from ..blender import attributes as battr
 from ..blender import mesh as bmesh
 from ..blender import scene as bscene
 from ..core import export
-from ..core.regions import REGION_ATTRIBUTE
 from . import props as uprops
-
-REGION_COLOR_ATTRIBUTE = "parisian_region_color"
-PRECISION_COLOR_ATTRIBUTE = "parisian_sigma"     # the names blender/precision.py writes
-SIGMA_ATTRIBUTE = "parisian_sigma_mm"
 
 
 # ---------------------------------------------------------------- targets
@@ -85,78 +82,6 @@ def show_in_viewports(context, props):
                     if mode in items:
                         space.shading.color_type = mode
             area.tag_redraw()
-
-
-def set_active_color(obj, name):
-    me = obj.data
-    attr = me.color_attributes.get(name)
-    if attr is None:
-        return False
-    me.color_attributes.active_color = attr
-    try:
-        me.color_attributes.render_color_index = list(me.color_attributes).index(attr)
-    except (ValueError, AttributeError, TypeError):
-        pass
-    me.update()
-    return True
-
-
-def write_region_colors(obj, face_region):
-    rgb = np.array([bmesh.region_color(int(r)) for r in range(int(np.max(face_region)) + 1)])
-    ok = bmesh.write_face_colors(obj, REGION_COLOR_ATTRIBUTE, rgb[np.asarray(face_region, int)])
-    if ok:
-        set_active_color(obj, REGION_COLOR_ATTRIBUTE)
-    return ok
-
-
-def stored_regions(obj):
-    """The mesh's own region attribute (F,) or None."""
-    me = obj.data
-    attr = me.attributes.get(REGION_ATTRIBUTE)
-    if attr is None or attr.domain != 'FACE' or len(attr.data) != len(me.polygons):
-        return None
-    values = np.empty(len(me.polygons), np.int64 if attr.data_type == 'INT' else np.float64)
-    attr.data.foreach_get("value", values)
-    return values.astype(np.int64)
-
-
-def base_faces(obj):
-    """World-space centroids, unit normals and areas of the object's own faces (no modifiers)."""
-    me = obj.data
-    nf = len(me.polygons)
-    c, n, a = np.empty(nf * 3), np.empty(nf * 3), np.empty(nf)
-    me.polygons.foreach_get("center", c)
-    me.polygons.foreach_get("normal", n)
-    me.polygons.foreach_get("area", a)
-    M = np.array([list(r) for r in obj.matrix_world])
-    L = M[:3, :3]
-    c = c.reshape(-1, 3) @ L.T + M[:3, 3]
-    nt = n.reshape(-1, 3) @ np.linalg.inv(L)  # normals transform with the inverse transpose
-    if np.linalg.det(L) < 0:
-        nt = -nt
-    nt /= np.maximum(np.linalg.norm(nt, axis=1, keepdims=True), 1e-300)
-    scale = abs(np.linalg.det(L)) ** (2.0 / 3.0)  # areas: exact for uniform scale, else approx.
-    return c, nt, a * scale
-
-
-def write_precision(obj, report, units_to_mm):
-    """Per-face sigma on the mesh (``blender.precision.write_sigma_colors``), only when the
-    report's faces are the mesh's own (no topology-changing modifier). Returns True if written."""
-    from ..blender import precision
-    if report["object"]["n_faces"] != len(obj.data.polygons):
-        return False
-    ok = precision.write_sigma_colors(obj, report, PRECISION_COLOR_ATTRIBUTE, units_to_mm=units_to_mm)
-    if ok:
-        set_active_color(obj, PRECISION_COLOR_ATTRIBUTE)
-    return ok
-
-
-def clear_precision(obj):
-    for name in (PRECISION_COLOR_ATTRIBUTE, SIGMA_ATTRIBUTE):
-        bmesh.remove_attribute(obj.data, name)
-    if "parisian_sigma_range_mm" in obj:
-        del obj["parisian_sigma_range_mm"]
-    set_active_color(obj, REGION_COLOR_ATTRIBUTE)
 
 
 # ---------------------------------------------------------------- reports
@@ -241,26 +166,25 @@ def remove_result(scene, object_name, kind=None):
     return removed
 
 
-def finish_plan(scene, obj, problem, report, *, cancelled=False, generations_total=0,
-                units_to_mm=1000.0, context=None):
+def finish_plan(scene, obj, problem, report, *, generations_total=0, context=None):
     """Build the camera collections and store the plan; returns (parent collection, notes)."""
     notes = []
     # The active scene camera stays what it was; if it was one of this object's planned cameras
     # (about to be replaced), the new camera with the same index takes its place.
     keep_index = None
     if scene.camera is not None and scene.camera in bscene.result_cameras(obj.name):
-        keep_index = scene.camera.get("parisian_index")
+        keep_index = scene.camera.get(battr.CAMERA_INDEX)
     parent = bscene.build_result(scene, obj.name, report)
     if keep_index is not None:
         for cam in bscene.result_cameras(obj.name):
-            if cam.get("parisian_index") == keep_index:
+            if cam.get(battr.CAMERA_INDEX) == keep_index:
                 scene.camera = cam
     s = problem.settings
-    painted = stored_regions(obj)
+    painted = battr.read_regions(obj.data)
     if problem.regions_source == "automatic":
         if painted is None or s.retag_regions:
-            if bmesh.write_regions(obj, problem.face_region):
-                write_region_colors(obj, problem.face_region)
+            if battr.write_regions(obj, problem.face_region):
+                battr.write_region_colors(obj, problem.face_region)
             else:
                 notes.append("modifiers change the face count: the automatic regions are not "
                              "stored on the mesh")
@@ -268,10 +192,10 @@ def finish_plan(scene, obj, problem, report, *, cancelled=False, generations_tot
             notes.append(f"the painted regions have {len(np.unique(painted))} values, not R = "
                          f"{s.regions}: tagged automatically for this plan (the painted ones "
                          f"are kept on the mesh)")
-    if not write_precision(obj, report, units_to_mm):
+    if not battr.write_sigma_colors(obj, report, report["summary"]["mm_per_unit"]):
         notes.append("modifiers change the face count: per-face precision is not shown on the "
                      "mesh")
-    store_result(scene, obj.name, report, "PLAN", cancelled=cancelled,
+    store_result(scene, obj.name, report, "PLAN", cancelled=report.get("cancelled", False),
                  generations_total=generations_total)
     if context is not None:
         try:
@@ -279,11 +203,3 @@ def finish_plan(scene, obj, problem, report, *, cancelled=False, generations_tot
         except (TypeError, AttributeError, RuntimeError) as exc:
             notes.append(f"could not switch the viewport to attribute colours: {exc}")
     return parent, notes
-
-
-def summary_text(report):
-    s = report["summary"]
-    worst = s["worst_sigma_total_mm"]
-    w = f"{worst:.4g} mm" if worst is not None and math.isfinite(worst) else "inf"
-    return (f"{len(report['cameras'])} cameras, global fitness {report['fitness']['global']:.4g}, "
-            f"worst sigma {w}, coverage {100 * s['coverage']:.1f}%")

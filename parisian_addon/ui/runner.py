@@ -4,12 +4,12 @@ Two kinds of job share the machinery of this module (one active job at a time, m
 ``_ACTIVE``; the timer; cancel; the ``load_pre`` handler and ``unregister`` that stop it; the
 sidebar redraws):
 
-- ``PlanRun`` steps ``planner.prepare_steps`` (the visibility database, a chunk of directions per
-  step) and then ``engine.step()`` (one generation) while its time budget lasts, so each timer
+- ``PlanRun`` steps ``planner.PlanPipeline`` (the visibility database, a chunk of directions per
+  step, then one generation per step, then the report) while its time budget lasts, so each timer
   tick takes about ``SLICE_S`` and the UI handles events between ticks.  A cancel keeps the best
   network found so far and builds it; an abort (the object deleted, another file loaded, the
   add-on disabled, an error) builds nothing.  While it runs, the current best network is drawn in
-  the 3D viewports as camera frustums by a draw handler: nothing is added to the file until the
+  the 3D viewports as camera frustums (``blender.draw``): nothing is added to the file until the
   run ends, so nothing can be left half-built.
 - ``RenderJob`` renders one image per tick from ``blender.render.render_steps`` (a generator).
   A cancel or an abort closes the generator after the image in hand: the images done stay on
@@ -29,8 +29,12 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from ..core import covariance as cov
+from ..blender import draw
+from ..blender import scene as bscene
+from ..core import camera as cam
 from ..core import planner
+from ..core import report as report_mod
+from . import plot, results
 
 SLICE_S = 0.03            # work per timer tick (seconds)
 TICK_INTERVAL_S = 0.001   # pause between ticks: the event loop runs in between
@@ -106,7 +110,7 @@ class Job:
 
     def after_tick(self, more):
         """Redraws after a tick (the timer's, not the blocking loop's)."""
-        _redraw(viewport=not more)
+        draw.redraw(viewport=not more)
         self._last_redraw = time.perf_counter()
 
     def run_to_end(self):
@@ -117,33 +121,26 @@ class Job:
 
 
 class PlanRun(Job):
-    """One run for one object. ``finish(run, problem, report)`` builds the result (a callable so
-    that the UI's scene building stays in ops)."""
+    """One plan for one object: steps a ``core.planner.PlanPipeline`` (database chunks, then one
+    generation per step, then the report) while the slice's time lasts, and builds the result
+    with ``results.finish_plan`` when it ends. Bad settings or mesh raise from the constructor
+    (``PlanError``, ValueError)."""
 
     kind = "plan"
     label = "a plan"
     expected_errors = (planner.PlanError,)
 
-    def __init__(self, *, scene_name, object_name, settings, mesh, finish, units_to_mm=1000.0,
-                 seed_angles=None, slice_s=SLICE_S):
+    def __init__(self, *, scene_name, object_name, settings, mesh, mm_per_unit=1000.0,
+                 slice_s=SLICE_S):
         super().__init__(scene_name, object_name)
+        self.pipeline = planner.PlanPipeline(mesh, settings, mm_per_unit=mm_per_unit)
         self.settings = settings
-        self.finish_cb = finish
-        self.units_to_mm = units_to_mm
-        self.seed_angles = seed_angles
         self.slice_s = slice_s
-        self.steps = planner.prepare_steps(mesh, settings)
-        self.phase = "prepare"          # prepare -> optimise -> done
         self.message = "building the visibility database"
-        self.db_fraction = 0.0
-        self.problem = None
-        self.engine = None
         self.report = None
         self.best_fitness = None
         self.worst_sigma_mm = None
         self._best_key = None
-        self.preview_lines = []          # [(subnetwork, (2k, 3) segment end points)]
-        self.preview_version = 0
         self.t_prepare = None
         self.t_optimise_start = None
         self.gaps = []                   # time the UI had between two slices
@@ -157,24 +154,19 @@ class PlanRun(Job):
     # ------------------------------------------------------------ progress for the panel
     @property
     def generation(self):
-        return self.engine.generation if self.engine is not None else 0
+        return self.pipeline.generation
 
     @property
     def total_generations(self):
-        return self.engine.total_generations if self.engine is not None else self.settings.generations
+        return self.pipeline.total_generations
 
     @property
     def progress(self):
-        """Overall fraction done: the database counts for its share of the time."""
-        if self.phase == "prepare":
-            return 0.3 * self.db_fraction
-        if self.phase == "optimise":
-            return 0.3 + 0.7 * self.generation / max(self.total_generations, 1)
-        return 1.0
+        return self.pipeline.progress
 
     @property
     def history(self):
-        return self.engine.history if self.engine is not None else []
+        return self.pipeline.history
 
     def generations_per_second(self):
         if not self.step_times:
@@ -207,27 +199,24 @@ class PlanRun(Job):
         return None
 
     def _one_step(self):
-        if self.phase == "prepare":
-            try:
-                self.db_fraction = next(self.steps)
-                self.message = f"visibility database {100 * self.db_fraction:.0f}%"
-            except StopIteration as stop:
-                self.problem = stop.value
+        pipe = self.pipeline
+        phase = pipe.phase
+        t0 = time.perf_counter()
+        pipe.step()
+        if phase == "prepare":
+            self.message = f"visibility database {100 * pipe.db_fraction:.0f}%"
+            if pipe.phase != "prepare":
                 self.t_prepare = time.perf_counter() - self.t_start
-                self.engine = planner.make_engine(self.problem, self.seed_angles)
-                self.phase = "optimise"
                 self.t_optimise_start = time.perf_counter()
                 self.message = f"optimising ({self.settings.method})"
-        elif self.phase == "optimise":
-            t0 = time.perf_counter()
-            more = self.engine.step()
+        elif phase == "optimise":
             self.step_times.append(time.perf_counter() - t0)
             self._update_best()
-            if not more:
-                self._finish(cancelled=False)
+        if pipe.done:
+            self._finish()
 
     def _update_best(self):
-        best = self.engine.result()
+        best = self.pipeline.best_network()
         if best is None:
             return
         key = (float(best.fitness), tuple(np.round(best.azimuth_deg, 6)),
@@ -236,10 +225,8 @@ class PlanRun(Job):
             return
         self._best_key = key
         self.best_fitness = float(best.fitness)
-        try:  # progress display only: never let it stop a run
-            self.worst_sigma_mm = worst_sigma(self.problem, best) * self.units_to_mm
-        except Exception:
-            self.worst_sigma_mm = None
+        self.worst_sigma_mm = (report_mod.estimated_worst_sigma(self.pipeline.problem, best)
+                               * self.pipeline.mm_per_unit)
         self._preview_due = True
 
     def tick(self, budget=None):
@@ -261,7 +248,7 @@ class PlanRun(Job):
                 self.abort(gone)
                 return False
             if self.cancel_requested:
-                self._finish(cancelled=True)
+                self.request_cancel()
                 return False
             estimate = 0.0
             while self.running:
@@ -299,39 +286,48 @@ class PlanRun(Job):
             return
         self.cancel_requested = True
         try:
-            self._finish(cancelled=True)
+            if not self.pipeline.cancel():
+                self._end("CANCELLED", "cancelled before the first generation: nothing was "
+                          "created")
+                return
+            self._finish()
         except Exception as exc:
             self.fail(exc)
 
-    def _finish(self, cancelled):
-        if self.engine is None or self.engine.result() is None:
-            self._end("CANCELLED", "cancelled before the first generation: nothing was created")
-            return
+    def _finish(self):
+        """Build the finished (or cancelled) pipeline's report into the scene."""
         self.t_end = time.perf_counter()
-        t_opt = self.t_end - (self.t_optimise_start or self.t_start)
-        cameras = planner.cameras_from_network(self.problem, self.engine.result())
-        report = planner.build_report(self.problem, cameras, self.engine.history,
-                                      {"visibility_s": self.t_prepare or 0.0, "optimise_s": t_opt},
-                                      units_to_mm=self.units_to_mm)
-        report["timing"]["total_s"] = time.perf_counter() - self.t_start
+        report = self.pipeline.report
         report["timing"]["ui"] = {k: v for k, v in self.stats().items()
                                   if k not in ("wall_s", "optimise_wall_s")}
-        report["cancelled"] = bool(cancelled)
-        self.notes = list(self.finish_cb(self, self.problem, report) or [])
+        scene = bpy.data.scenes.get(self.scene_name)
+        obj = scene.objects.get(self.object_name) if scene else None
+        if obj is None:
+            raise planner.PlanError(f"object {self.object_name!r} disappeared before its plan "
+                                    f"was built")
+        try:
+            _, notes = results.finish_plan(scene, obj, self.pipeline.problem, report,
+                                           generations_total=self.total_generations,
+                                           context=bpy.context)
+        except Exception:
+            # nothing half-built: take away what this plan had made so far
+            bscene.clear_result(self.object_name)
+            results.remove_result(scene, self.object_name, "PLAN")
+            raise
+        self.notes = list(notes)
         self.report = report  # only once the result is built (a failure there builds nothing)
-        g = self.generation
-        if cancelled:
+        g, n = self.generation, len(report["cameras"])
+        if report["cancelled"]:
             self._end("CANCELLED", f"cancelled at generation {g}/{self.total_generations}: kept the "
-                      f"best network so far ({len(cameras)} cameras)")
+                      f"best network so far ({n} cameras)")
         else:
-            self._end("FINISHED", f"finished {g} generations: {len(cameras)} cameras")
+            self._end("FINISHED", f"finished {g} generations: {n} cameras")
 
     def stopped_text(self):
         return "plan stopped, nothing was created"  # an abort builds nothing
 
     def _close(self):
-        self.phase = "done"
-        self.steps.close()
+        self.pipeline.close()
 
     def after_tick(self, more):
         """The sidebar (and the live plot) at an adaptive rate, the viewport's preview when the
@@ -340,17 +336,32 @@ class PlanRun(Job):
         redraw_due = (now - self._last_redraw > self.redraw_interval()
                       or (self._preview_due and now - self._last_preview > self.preview_interval()))
         if more and redraw_due and not bpy.app.background:
-            from . import panel
-            panel.update_live_plot(self)
+            plot.update_live_plot(self)
         if more and self._preview_due and now - self._last_preview > self.preview_interval():
-            _update_preview(self)
+            self._preview_due = False
+            draw.set_preview(preview_lines(self.pipeline.problem, self.pipeline.best_network()))
             self._last_preview = self._last_redraw = now
-            _redraw(viewport=True)
+            draw.redraw(viewport=True)
             self._tagged = "view"
         elif not more or now - self._last_redraw > self.redraw_interval():
-            _redraw(viewport=not more)
+            draw.redraw(viewport=not more)
             self._last_redraw = now
             self._tagged = "ui"
+
+
+def preview_lines(problem, network):
+    """[(subnetwork, (2k, 3) float32 segment end points)] of a network's camera frustums (a
+    quarter of the sphere radius deep) and a line from each camera to the centre."""
+    intr = problem.intrinsics
+    K = intr.K()
+    Mw, _ = problem.sphere.cameras(network.azimuth_deg, network.elevation_deg, K)
+    seg = cam.frustum_segments(Mw, K, intr.width, intr.height, 0.25 * problem.sphere.radius)
+    centre = np.broadcast_to(np.asarray(problem.sphere.center, float), (len(Mw), 1, 3))
+    seg = np.concatenate([seg, Mw[:, None, :3, 3], centre], axis=1)
+    lines = {}
+    for i in range(len(Mw)):
+        lines.setdefault(int(network.subnetwork[i]), []).append(seg[i])
+    return [(s, np.concatenate(p).astype(np.float32)) for s, p in sorted(lines.items())]
 
 
 class RenderJob(Job):
@@ -478,23 +489,6 @@ class RenderJob(Job):
             traceback.print_exc()
 
 
-def worst_sigma(problem, network):
-    """Grid estimate of the worst target sigma (sqrt trace, scene units) of a network, from the
-    visibility database (nearest grid direction of each camera); inf when a target that is not
-    excluded is not reconstructable."""
-    db = problem.database
-    dirs = db.grid.nearest(np.asarray(network.azimuth_deg), np.asarray(network.elevation_deg))
-    keep = ~np.asarray(problem.excluded, bool)
-    sums = db.terms[dirs][:, keep].astype(np.float64).sum(axis=0)        # (T, k)
-    counts = db.visible[dirs][:, keep].astype(np.int64).sum(axis=0)      # (T,)
-    if sums.shape[0] == 0:
-        return float("inf")
-    diag = np.asarray(cov.covariance_diagonal(sums, counts, db.model)) / db.term_scale
-    with np.errstate(invalid="ignore", over="ignore"):
-        st = np.sqrt(diag.sum(axis=-1))
-    return float(np.max(st))
-
-
 # ---------------------------------------------------------------- the active run
 
 def active(kind=None):
@@ -530,8 +524,6 @@ def start(run, use_timer=True):
     _ACTIVE = run
     _LAST.pop(run.kind, None)
     if use_timer:
-        if isinstance(run, PlanRun):
-            _add_draw_handler()
         if not bpy.app.timers.is_registered(_timer):
             bpy.app.timers.register(_timer, first_interval=0.0)
     return run
@@ -546,7 +538,7 @@ def tick():
     run.after_tick(more)
     if not more:
         _retire(run)
-        _remove_draw_handler()
+        draw.remove_handler()
     return more
 
 
@@ -568,8 +560,8 @@ def cancel():
         return None
     run.request_cancel()
     _retire(run)
-    _remove_draw_handler()
-    _redraw(viewport=True)
+    draw.remove_handler()
+    draw.redraw(viewport=True)
     return run
 
 
@@ -582,7 +574,7 @@ def stop(reason):
         _retire(run)
     if bpy.app.timers.is_registered(_timer):
         bpy.app.timers.unregister(_timer)
-    _remove_draw_handler()
+    draw.remove_handler()
     return run
 
 
@@ -613,97 +605,6 @@ def _drop_watch_timer():
         except (ReferenceError, RuntimeError, ValueError):
             pass
         _WATCH = None
-
-
-# ---------------------------------------------------------------- preview and redraw
-
-_DRAW_HANDLE = None
-_BATCHES = None   # (version, [(rgba, batch)])
-
-
-def _update_preview(run):
-    """Camera frustums (apex + image corners) of the current best network."""
-    run._preview_due = False
-    best = run.engine.result() if run.engine is not None else None
-    if best is None:
-        return
-    problem = run.problem
-    intr = problem.intrinsics
-    K = intr.K()
-    Mw, _ = problem.sphere.cameras(best.azimuth_deg, best.elevation_deg, K)
-    depth = 0.25 * problem.sphere.radius
-    u = np.array([0.0, intr.width, intr.width, 0.0])
-    v = np.array([0.0, 0.0, intr.height, intr.height])
-    x = (u - K[0, 2]) / K[0, 0] * depth
-    y = (v - K[1, 2]) / K[1, 1] * depth
-    # OpenCV (x right, y down, z forward) -> Blender camera (x right, y up, -z forward)
-    corners = np.stack([x, -y, np.full(4, -depth), np.ones(4)], axis=1)
-    lines = {}
-    for i, M in enumerate(Mw):
-        c = (M @ corners.T).T[:, :3]
-        apex = M[:3, 3]
-        seg = []
-        for k in range(4):
-            seg += [apex, c[k], c[k], c[(k + 1) % 4]]
-        seg += [apex, problem.sphere.center]  # a thin line to the centre: where it looks
-        lines.setdefault(int(best.subnetwork[i]), []).extend(seg)
-    run.preview_lines = [(s, np.asarray(p, np.float32)) for s, p in sorted(lines.items())]
-    run.preview_version += 1
-
-
-def _draw_preview():
-    global _BATCHES
-    run = _ACTIVE
-    if run is None or not getattr(run, "preview_lines", None):
-        return
-    try:
-        import gpu
-        from gpu_extras.batch import batch_for_shader
-    except ImportError:
-        return
-    from ..blender.scene import SUBNET_RGBA
-    shader = gpu.shader.from_builtin('UNIFORM_COLOR')
-    if _BATCHES is None or _BATCHES[0] != (id(run), run.preview_version):
-        _BATCHES = ((id(run), run.preview_version),
-                    [(SUBNET_RGBA[s % len(SUBNET_RGBA)],
-                      batch_for_shader(shader, 'LINES', {"pos": p.tolist()}))
-                     for s, p in run.preview_lines])
-    gpu.state.line_width_set(2.0)
-    gpu.state.depth_test_set('NONE')
-    shader.bind()
-    for rgba, batch in _BATCHES[1]:
-        shader.uniform_float("color", rgba)
-        batch.draw(shader)
-    gpu.state.line_width_set(1.0)
-
-
-def _add_draw_handler():
-    global _DRAW_HANDLE
-    if _DRAW_HANDLE is None and not bpy.app.background:
-        _DRAW_HANDLE = bpy.types.SpaceView3D.draw_handler_add(_draw_preview, (), 'WINDOW',
-                                                              'POST_VIEW')
-
-
-def _remove_draw_handler():
-    global _DRAW_HANDLE, _BATCHES
-    if _DRAW_HANDLE is not None:
-        bpy.types.SpaceView3D.draw_handler_remove(_DRAW_HANDLE, 'WINDOW')
-        _DRAW_HANDLE = None
-    _BATCHES = None
-
-
-def _redraw(viewport=True):
-    """Tag the 3D views' sidebars (and with ``viewport`` their main regions) for redraw: only
-    what changed, since a redraw can cost far more than a slice of work (software OpenGL)."""
-    wm = getattr(bpy.context, "window_manager", None)
-    if wm is None:
-        return
-    for win in wm.windows:
-        for area in win.screen.areas:
-            if area.type == 'VIEW_3D':
-                for region in area.regions:
-                    if region.type == 'UI' or (viewport and region.type == 'WINDOW'):
-                        region.tag_redraw()
 
 
 # ---------------------------------------------------------------- handlers

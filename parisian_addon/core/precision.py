@@ -1,7 +1,4 @@
-"""The precision report for people: summary figures, a colour scale for sigma, a PNG summary.
-
-numpy only at import; matplotlib is imported lazily by ``write_summary_png`` (a real Blender has
-no matplotlib: the caller then skips the PNG, see ``MatplotlibMissing``).
+"""Precision statistics for people and the colour scale of sigma (docs/design.md, "Reports").
 
 Figures (all over the targets that are not excluded; sigma = sqrt(trace of the covariance), the
 radius of the 1-sigma error sphere, in millimetres assuming 1 scene unit = 1 m unless the report
@@ -24,10 +21,6 @@ _STOPS = np.array([
 _STOPS = np.vstack([_STOPS, [(0.741, 0.873, 0.150), (0.993, 0.906, 0.144)]])
 NO_DATA_RGB = (0.5, 0.5, 0.5)          # faces or targets without information
 NOT_RECONSTRUCTED_RGB = (0.85, 0.0, 0.85)  # targets seen by fewer than two cameras
-
-
-class MatplotlibMissing(RuntimeError):
-    """matplotlib cannot be imported (for instance inside a real Blender)."""
 
 
 def sigma_range(values):
@@ -63,7 +56,7 @@ def srgb_to_linear(rgb):
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
-def _mm_per_unit(report):
+def mm_per_unit(report):
     return (report.get("summary") or {}).get("mm_per_unit", 1000.0)
 
 
@@ -94,11 +87,10 @@ def intersection_angles(report):
 
 def precision_summary(report):
     """The figures for people (see the module text) as a dict of plain values."""
-    mm = _mm_per_unit(report)
+    mm = mm_per_unit(report)
     targets = report["targets"]
     excluded = np.array([bool(t.get("excluded", False)) for t in targets], bool)
-    sig = np.array([t["sigma_total"] if t.get("covariance") is not None and "sigma_total" in t
-                    else np.nan for t in targets], float)
+    sig = target_sigmas(report)
     rays = np.array([len(t["observations"]) for t in targets], int)
     region = np.array([int(t["region"]) for t in targets], int)
     angles = intersection_angles(report)
@@ -154,78 +146,35 @@ def precision_lines(report):
             f"seen by fewer than two cameras: {p['n_seen_fewer_than_twice']}"]
 
 
-def write_summary_png(report, path, dpi=100):
-    """A one-page PNG: worst and RMS sigma per region (mm), the convergence curve, and the
-    histograms of sigma and of intersection angles. Raises ``MatplotlibMissing`` without
-    matplotlib. Uses no pyplot state (safe inside Blender and in threads)."""
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError as exc:
-        raise MatplotlibMissing(f"matplotlib is not available ({exc})") from None
-    p = (report.get("summary") or {}).get("precision") or precision_summary(report)
-    fig = Figure(figsize=(11, 7.5), dpi=dpi)
-    FigureCanvasAgg(fig)
-    axs = fig.subplots(2, 2)
-    o = report.get("object", {})
-    fig.suptitle(f"{o.get('name', '?')}: {len(report['cameras'])} cameras "
-                 f"({report.get('settings', {}).get('method', '?')}), worst sigma "
-                 f"{_fmt(p['worst_sigma_mm'])} mm, RMS {_fmt(p['rms_sigma_mm'])} mm, 1:"
-                 f"{_fmt(p['relative_precision'], '.0f')}")
-    ax = axs[0, 0]
-    regs = p["regions"]
-    x = np.arange(len(regs))
-    worst = [r["worst_sigma_mm"] or 0.0 for r in regs]
-    rms = [r["rms_sigma_mm"] or 0.0 for r in regs]
-    ax.bar(x - 0.2, worst, 0.4, label="worst", color="#d95f02")
-    ax.bar(x + 0.2, rms, 0.4, label="RMS", color="#1b9e77")
-    for xi, r in zip(x, regs):
-        if not r["captured"]:
-            ax.annotate("not captured", (xi, 0), ha="center", va="bottom", rotation=90, fontsize=8)
-    ax.set_xticks(x, [str(r["index"]) for r in regs])
-    ax.set_xlabel("region")
-    ax.set_ylabel("target sigma (mm)")
-    ax.set_title("precision per region")
-    ax.legend()
-    ax = axs[0, 1]
-    hist = report.get("history") or []
-    if hist:
-        g = [h["generation"] for h in hist]
-        for key, lab in (("best_local", "best local"), ("mean_local", "mean local"),
-                         ("aggregate_global", "aggregate global")):
-            y = [h.get(key) for h in hist]
-            y = [v if v is not None and v > 0 else np.nan for v in y]
-            if np.isfinite(y).any():
-                ax.plot(g, y, label=lab)
-        ax.set_yscale("log")
-        ax.legend()
-    else:
-        ax.text(0.5, 0.5, "no optimisation history", ha="center", va="center",
-                transform=ax.transAxes)
-    ax.set_xlabel("generation")
-    ax.set_ylabel("fitness")
-    ax.set_title("convergence")
-    ax = axs[1, 0]
-    sig = np.array([t["sigma_total"] for t in report["targets"]
-                    if t.get("covariance") is not None and "sigma_total" in t], float)
-    sig = sig[np.isfinite(sig)] * p["mm_per_unit"]
-    if len(sig):
-        ax.hist(sig, bins=40, color="#7570b3")
-    ax.set_xlabel("target sigma (mm)")
-    ax.set_ylabel("targets")
-    ax.set_title(f"{p['n_reconstructed']} reconstructed, {p['n_excluded']} excluded")
-    ax = axs[1, 1]
-    ang = intersection_angles(report)
-    ang = ang[np.isfinite(ang)]
-    if len(ang):
-        ax.hist(ang, bins=36, range=(0, 180), color="#e7298a")
-    ax.set_xlabel("largest intersection angle (deg)")
-    ax.set_ylabel("targets")
-    ax.set_title("ray intersection angles")
-    fig.tight_layout()
-    fig.savefig(path, format="png")
-    return path
+def face_sigma_colors(face_centers, report):
+    """Linear RGB (F, 3) per face and the sigma range (scene units) from the report's targets:
+    each face that carries a target gets the colour of that target's sigma on the log scale of
+    ``precision_colors``; a target seen by fewer than two cameras is magenta; a face without a
+    target takes the colour of the nearest target (``face_centers`` (F, 3), world space); grey
+    when the plan has no targets (the range is then None)."""
+    F = len(face_centers)
+    targets = report.get("targets") or []
+    if not targets:
+        return np.tile(srgb_to_linear(NO_DATA_RGB), (F, 1)), None
+    sig = target_sigmas(report)
+    rng = sigma_range(sig)
+    target_rgb = precision_colors(sig, rng)
+    faces = np.array([int(t.get("face", -1)) for t in targets])
+    face_target = np.full(F, -1)
+    inside = (faces >= 0) & (faces < F)
+    face_target[faces[inside]] = np.nonzero(inside)[0]
+    missing = np.nonzero(face_target < 0)[0]
+    if len(missing):
+        X = np.array([t["position"] for t in targets], float)
+        XX = (X ** 2).sum(1)
+        for s in range(0, len(missing), 1024):
+            chunk = missing[s:s + 1024]
+            d = XX[None, :] - 2.0 * face_centers[chunk] @ X.T  # + |c|^2, the same per row
+            face_target[chunk] = np.argmin(d, axis=1)
+    return srgb_to_linear(target_rgb[face_target]), rng
 
 
-def _fmt(v, spec=".4f"):
-    return "-" if v is None else format(v, spec)
+def target_sigmas(report):
+    """sigma_total (scene units) of every report target; NaN where it has no covariance."""
+    return np.array([t["sigma_total"] if t.get("covariance") is not None and "sigma_total" in t
+                     else np.nan for t in report.get("targets") or []], float)

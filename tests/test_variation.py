@@ -1,4 +1,4 @@
-"""GA operators against their definitions: DEAP's reference formulas, counting, hand cases."""
+"""GA variation operators against their definitions: DEAP's reference formulas, counting, hand cases."""
 import random
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from deap import tools
 
 from parisian_addon.core import engines
-from parisian_addon.core import operators as ops
+from parisian_addon.core import variation as ops
 
 N = 20000
 

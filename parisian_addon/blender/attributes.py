@@ -1,0 +1,188 @@
+"""What the planner stores on the user's data: the names, and reading and writing them.
+
+Every name the add-on gives to a mesh attribute or a custom property is a constant here. Mesh
+attributes: the region of every face (``REGION``, INT on faces, may be painted by hand), its
+colours (``REGION_COLOR``) and the per-face precision (``SIGMA_COLOR`` colours, ``SIGMA_MM`` the
+sigma in millimetres). Custom properties: the sigma range of the colours on the object
+(``SIGMA_RANGE``), on the result collections and cameras (``PLAN_FOR``, ``SUBNETWORK``,
+``CAMERA_INDEX``, ``RESOLUTION``), on temporary render objects (``RENDER_TEMP``).
+
+Colour attributes are FLOAT_COLOR on the face corners, one colour per face: Blender's viewport
+shows colour attributes of the point and corner domains only.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..core import precision
+
+REGION = "parisian_region"
+REGION_COLOR = "parisian_region_color"
+SIGMA_COLOR = "parisian_sigma"
+SIGMA_MM = "parisian_sigma_mm"
+SIGMA_RANGE = "parisian_sigma_range_mm"      # object: [lo, hi] of the colour scale, mm
+PLAN_FOR = "parisian_plan_for"               # parent collection of a plan: the object's name
+SUBNETWORK = "parisian_subnetwork"           # cameras and child collections
+CAMERA_INDEX = "parisian_index"              # cameras: index in the report's cameras
+RESOLUTION = "parisian_resolution"           # parent collection: the plan's image size
+RENDER_TEMP = "parisian_render_temp"         # objects a render adds for itself
+
+REGION_COLORS = [(0.90, 0.30, 0.25), (0.25, 0.60, 0.90), (0.35, 0.80, 0.35), (0.95, 0.75, 0.20),
+                 (0.70, 0.40, 0.85), (0.30, 0.85, 0.80), (0.95, 0.50, 0.70), (0.60, 0.55, 0.35)]
+
+
+def region_color(index):
+    """A distinct RGB colour per region (cycles after eight, lighter each cycle)."""
+    base = REGION_COLORS[index % len(REGION_COLORS)]
+    k = index // len(REGION_COLORS)
+    return tuple(min(1.0, c + 0.12 * k) for c in base)
+
+
+# ---------------------------------------------------------------- faces
+
+def face_geometry(me, matrix_world):
+    """World-space centroids (F, 3), unit normals (F, 3) and areas (F,) of a mesh's faces under
+    ``matrix_world`` (a 4x4 array). Normals transform with the inverse transpose and flip with a
+    mirroring matrix; areas are exact for a uniform scale."""
+    nf = len(me.polygons)
+    c, n, a = np.empty(nf * 3), np.empty(nf * 3), np.empty(nf)
+    me.polygons.foreach_get("center", c)
+    me.polygons.foreach_get("normal", n)
+    me.polygons.foreach_get("area", a)
+    M = np.asarray(matrix_world, float)
+    L = M[:3, :3]
+    c = c.reshape(-1, 3) @ L.T + M[:3, 3]
+    nt = n.reshape(-1, 3) @ np.linalg.inv(L)
+    if np.linalg.det(L) < 0:
+        nt = -nt
+    nt /= np.maximum(np.linalg.norm(nt, axis=1, keepdims=True), 1e-300)
+    return c, nt, a * abs(np.linalg.det(L)) ** (2.0 / 3.0)
+
+
+def object_faces(obj):
+    """``face_geometry`` of the object's own mesh (no modifiers)."""
+    return face_geometry(obj.data, [list(r) for r in obj.matrix_world])
+
+
+# ---------------------------------------------------------------- regions
+
+def read_regions(me):
+    """The mesh's region face attribute (F,) as integers, or None."""
+    attr = me.attributes.get(REGION)
+    if attr is None or attr.domain != 'FACE' or len(attr.data) != len(me.polygons):
+        return None
+    values = np.empty(len(me.polygons), np.int64 if attr.data_type == 'INT' else np.float64)
+    attr.data.foreach_get("value", values)
+    return values.astype(np.int64)
+
+
+def write_regions(obj, face_region):
+    """Store face regions as the integer face attribute on the object's own mesh (when its face
+    count matches; topology-changing modifiers keep the regions in memory only). Returns True if
+    written."""
+    me = obj.data
+    if len(me.polygons) != len(face_region):
+        return False
+    attr = me.attributes.get(REGION)
+    if attr is not None and (attr.domain != 'FACE' or attr.data_type != 'INT'):
+        me.attributes.remove(attr)
+        attr = None
+    if attr is None:
+        attr = me.attributes.new(REGION, 'INT', 'FACE')
+    attr.data.foreach_set("value", np.asarray(face_region, np.int32))
+    me.update()
+    return True
+
+
+def write_region_colors(obj, face_region):
+    """Region colours on the faces, made the active colour attribute. Returns True if written."""
+    rgb = np.array([region_color(int(r)) for r in range(int(np.max(face_region)) + 1)])
+    ok = write_face_colors(obj, REGION_COLOR, rgb[np.asarray(face_region, int)])
+    if ok:
+        set_active_color(obj, REGION_COLOR)
+    return ok
+
+
+# ---------------------------------------------------------------- colours and attributes
+
+def remove_attribute(me, name):
+    """Remove every attribute called ``name`` (any domain or type)."""
+    old = me.attributes.get(name)
+    while old is not None:
+        me.attributes.remove(old)
+        old = me.attributes.get(name)
+
+
+def write_face_colors(obj, name, face_rgb, active=True):
+    """One colour per face (linear RGB) as a FLOAT_COLOR attribute on the face corners. Returns
+    False (and writes nothing) when the face count differs from the mesh's."""
+    me = obj.data
+    F = len(me.polygons)
+    if len(face_rgb) != F:
+        return False
+    loop_total = np.empty(F, np.int64)
+    me.polygons.foreach_get("loop_total", loop_total)
+    rgba = np.ones((F, 4), np.float32)
+    rgba[:, :3] = face_rgb
+    remove_attribute(me, name)
+    attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'CORNER')
+    attr.data.foreach_set("color", np.repeat(rgba, loop_total, axis=0).ravel())
+    if active:
+        me.color_attributes.active_color = attr
+    me.update()
+    return True
+
+
+def set_active_color(obj, name):
+    """Make a colour attribute the active (and rendered) one; False when it does not exist."""
+    me = obj.data
+    attr = me.color_attributes.get(name)
+    if attr is None:
+        return False
+    me.color_attributes.active_color = attr
+    try:
+        me.color_attributes.render_color_index = list(me.color_attributes).index(attr)
+    except (ValueError, AttributeError, TypeError):
+        pass
+    me.update()
+    return True
+
+
+# ---------------------------------------------------------------- precision on the mesh
+
+def write_sigma_colors(obj, report, mm_per_unit=None):
+    """Colour the object's own mesh by target sigma (``precision.face_sigma_colors``: viridis on
+    a log scale, magenta where a target is not reconstructed) as ``SIGMA_COLOR``, made active;
+    ``SIGMA_MM`` a FACE float attribute with the sigma of each face's target in mm (NaN: no
+    target on that face, or not reconstructed); the range in mm as the object's ``SIGMA_RANGE``.
+    Returns False (and writes nothing) when the mesh's face count differs from the plan's (a
+    topology-changing modifier)."""
+    me = obj.data
+    F = len(me.polygons)
+    if F != int(report["object"]["n_faces"]):
+        return False
+    centers, _, _ = object_faces(obj)
+    rgb, rng = precision.face_sigma_colors(centers, report)
+    mm = mm_per_unit or precision.mm_per_unit(report)
+    write_face_colors(obj, SIGMA_COLOR, rgb)
+    face_mm = np.full(F, np.nan, np.float32)
+    for t in report.get("targets") or []:
+        f = int(t.get("face", -1))
+        if 0 <= f < F and t.get("covariance") is not None and "sigma_total" in t:
+            face_mm[f] = t["sigma_total"] * mm
+    remove_attribute(me, SIGMA_MM)
+    me.attributes.new(SIGMA_MM, 'FLOAT', 'FACE').data.foreach_set("value", face_mm)
+    me.update()
+    if rng is not None:
+        obj[SIGMA_RANGE] = [rng[0] * mm, rng[1] * mm]
+    set_active_color(obj, SIGMA_COLOR)
+    return True
+
+
+def clear_sigma_colors(obj):
+    """Remove the precision attributes and range; the region colours become active again."""
+    for name in (SIGMA_COLOR, SIGMA_MM):
+        remove_attribute(obj.data, name)
+    if SIGMA_RANGE in obj:
+        del obj[SIGMA_RANGE]
+    set_active_color(obj, REGION_COLOR)

@@ -1,0 +1,199 @@
+"""The plan report: one builder for the command line, Plan and Evaluate in the UI
+(docs/design.md, "Reports"), and its lines for people.
+
+``build_report`` decides every observation, incidence angle and covariance exactly at the final
+cameras (fresh ray casts, ``evaluate_cameras``); ``summary`` holds the headline figures in
+millimetres (``mm_per_unit``: the scene's unit scale) and ``summary.precision`` the statistics of
+``precision.precision_summary``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import camera as cam
+from . import covariance as cov
+from . import visibility as vis
+from .precision import add_precision_summary, precision_lines
+
+FORMAT = "parisian-camera-plan"
+
+
+def evaluate_cameras(problem, cameras):
+    """Exact observations and covariances of every target for cameras (fresh ray casts)."""
+    s = problem.settings
+    intr = problem.intrinsics
+    K = intr.K()
+    Mw = np.stack([c["matrix_world"] for c in cameras])
+    P = np.stack([cam.projection_matrix(K, m) for m in Mw])
+    C = Mw[:, :3, 3]
+    mask, incidence, rays = vis.observe(P, C, problem.X, problem.n, intr.width, intr.height,
+                                        s.max_incidence, problem.mesh.blocked, problem.offset,
+                                        problem.target_faces)
+    sigma = cov.sigma_incidence(np.where(mask, incidence, 0.0), scale=s.sigma_scale, **s.noise())
+    G, w = cov.observation_terms(P, problem.X)
+    terms = cov.model_terms(G, w, sigma, s.covariance)
+    terms = np.where(mask[..., None], terms, 0.0)
+    sums, counts = terms.sum(axis=1), mask.sum(axis=1)
+    f1 = cov.criterion(sums, counts, s.covariance)
+    return {"P": P, "K": K, "mask": mask, "incidence": incidence, "sigma": sigma, "sums": sums,
+            "counts": counts, "f1": f1, "rays": rays}
+
+
+def region_fitness(problem, f1):
+    """Per-region capture and f1, and the global fitness, from exact per-target f1 (the rule of
+    ``fitness.NetworkEvaluator``, with the capture fraction)."""
+    R = problem.n_regions
+    valid = ~problem.excluded
+    fraction = problem.settings.capture_fraction
+    regions = []
+    for r in range(R):
+        m = valid & (problem.target_region == r)
+        nt = int(m.sum())
+        ok = m & np.isfinite(f1)
+        n_ok = int(ok.sum())
+        captured = bool(nt and n_ok >= max(1, int(np.ceil(fraction * nt - 1e-9))))
+        regions.append({"index": r, "n_targets": nt, "captured": captured,
+                        "n_reconstructable": n_ok,
+                        "f1": float(f1[ok].max()) if captured else None})
+    required = [g for g in regions if g["n_targets"] > 0]
+    captured = [g for g in required if g["captured"]]
+    if required and len(captured) == len(required):
+        glob = sum(g["n_reconstructable"] for g in captured) / max(g["f1"] for g in captured)
+    else:
+        glob = 1.0
+    return regions, float(glob)
+
+
+def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
+    """The report JSON (docs/design.md, "Reports"; the fields of DESIGN.md section 4) of cameras
+    for a ``planner.Problem``, with exact observations and the precision summary. ``cameras``:
+    dicts with name, subnetwork, azimuth_deg, elevation_deg, matrix_world; ``mm_per_unit``:
+    millimetres per scene unit (the scene's unit scale)."""
+    s = problem.settings
+    ev = evaluate_cameras(problem, cameras)
+    intr = problem.intrinsics
+    cams = []
+    for i, c in enumerate(cameras):
+        cams.append({"name": c["name"], "subnetwork": int(c["subnetwork"]),
+                     "azimuth_deg": float(c["azimuth_deg"]), "elevation_deg": float(c["elevation_deg"]),
+                     "location": [float(v) for v in c["matrix_world"][:3, 3]],
+                     "matrix_world": np.asarray(c["matrix_world"]).tolist(),
+                     "K": ev["K"].tolist(), "width": intr.width, "height": intr.height,
+                     "P": ev["P"][i].tolist()})
+    targets = []
+    sig_total = []
+    for t in range(len(problem.X)):
+        obs_idx = np.nonzero(ev["mask"][t])[0]
+        covm = None if problem.excluded[t] else cov.covariance_matrix(ev["sums"][t], len(obs_idx), s.covariance)
+        entry = {"face": int(problem.target_faces[t]),
+                 "position": problem.X[t].tolist(), "normal": problem.n[t].tolist(),
+                 "region": int(problem.target_region[t]), "excluded": bool(problem.excluded[t]),
+                 "observations": [{"camera": int(j), "incidence_deg": float(ev["incidence"][t, j]),
+                                   "sigma_px": float(ev["sigma"][t, j])} for j in obs_idx],
+                 "covariance": None if covm is None else covm.tolist()}
+        if covm is not None:
+            entry["sigma_total"] = float(np.sqrt(np.trace(covm)))
+            entry["semi_axes"] = cov.ellipsoid_semi_axes(covm).tolist()
+            sig_total.append(entry["sigma_total"])
+        targets.append(entry)
+    f1_exact = np.where(problem.excluded, np.inf, ev["f1"])
+    regions, glob = region_fitness(problem, f1_exact)
+    valid = ~problem.excluded
+    n_recon = int(np.sum(np.isfinite(f1_exact) & valid))
+    size = float(np.linalg.norm(problem.mesh.vertices.max(0) - problem.mesh.vertices.min(0)))
+    st = np.array(sig_total) if sig_total else np.array([np.inf])
+    # a valid target that is not reconstructable makes the worst sigma infinite (null in JSON)
+    worst = float(st.max()) if n_recon == int(valid.sum()) else float("inf")
+    rms = float(np.sqrt(np.mean(st ** 2)))
+    summary = {"n_reconstructable": n_recon, "n_valid_targets": int(valid.sum()),
+               "coverage": n_recon / max(int(valid.sum()), 1),
+               "all_regions_captured": all(g["captured"] for g in regions if g["n_targets"]),
+               "worst_sigma_total": worst, "rms_sigma_total": rms,
+               "worst_sigma_total_mm": worst * mm_per_unit, "rms_sigma_total_mm": rms * mm_per_unit,
+               "worst_sigma_reconstructed_mm": float(st.max() * mm_per_unit),
+               "mm_per_unit": mm_per_unit,
+               "worst_f1": float(np.max(f1_exact[valid])) if valid.any() else None,
+               "relative_precision": float(size / worst) if np.isfinite(worst) else 0.0,
+               "mean_rays_per_target": float(ev["counts"][valid].mean()) if valid.any() else 0.0,
+               "rays_cast_for_report": int(ev["rays"])}
+    mesh = problem.mesh
+    report = {
+        "format": FORMAT, "version": 1,
+        "settings": s.to_dict(),
+        "object": {"name": mesh.name, "center": list(problem.sphere.center),
+                   "sphere_radius": problem.sphere.radius, "n_faces": len(mesh.polygons),
+                   "n_targets": int(len(problem.X)), "n_excluded": int(problem.excluded.sum()),
+                   "n_regions": problem.n_regions, "regions_source": problem.regions_source,
+                   "size": size},
+        "cameras": cams,
+        "targets": targets,
+        "regions": regions,
+        "fitness": {"global": glob, "criterion": "max_diagonal_covariance",
+                    "covariance_model": s.covariance},
+        "summary": summary,
+        "visibility": {"grid_step_deg": s.grid_step, "directions": int(problem.database.visible.shape[0]),
+                       "rays": int(problem.database.rays), "build_s": problem.database.build_s},
+        "history": list(history),
+        "timing": dict(timing or {}),
+    }
+    add_precision_summary(report)
+    return report
+
+
+def summary_lines(report):
+    """The printed summary of a report: object, method, coverage, sigma, regions, timing."""
+    s, o, f = report["summary"], report["object"], report["fitness"]
+    mm = lambda v: "inf" if v is None or not math.isfinite(v) else f"{v:.4f} mm"
+    lines = [
+        f"object {o['name']}: {o['n_faces']} faces, {o['n_targets']} targets "
+        f"({o['n_excluded']} excluded: no two allowed views), {o['n_regions']} regions "
+        f"({o['regions_source']}), sphere radius {o['sphere_radius']:.3f}",
+        f"method {report['settings']['method']}: {len(report['cameras'])} cameras, "
+        f"global fitness {f['global']:.6g} ({f['covariance_model']})",
+        f"coverage {s['coverage'] * 100:.1f}% of targets reconstructable, all regions captured: "
+        f"{s['all_regions_captured']}",
+        f"target sigma (sqrt trace): worst {mm(s['worst_sigma_total_mm'])}, "
+        f"RMS {mm(s['rms_sigma_total_mm'])}, relative precision 1:{s['relative_precision']:.0f}",
+    ]
+    per_region = {g["index"]: g for g in s["precision"]["regions"]}
+    unit_mm = s["mm_per_unit"]
+    for r in report["regions"]:
+        f1 = r["f1"]
+        g = per_region.get(r["index"])
+        extra = (f", sigma worst {mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}"
+                 if g else "")
+        lines.append(f"  region {r['index']}: {r['n_targets']} targets, captured {r['captured']}"
+                     f"{extra}, worst coordinate sigma {mm(math.sqrt(f1) * unit_mm if f1 else None)}")
+    lines.extend(precision_lines(report))
+    t = report["timing"]
+    lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
+                 f"total {t['total_s']:.2f} s")
+    return lines
+
+
+def summary_text(report):
+    """One line for the status bar."""
+    s = report["summary"]
+    worst = s["worst_sigma_total_mm"]
+    w = f"{worst:.4g} mm" if worst is not None and math.isfinite(worst) else "inf"
+    return (f"{len(report['cameras'])} cameras, global fitness {report['fitness']['global']:.4g}, "
+            f"worst sigma {w}, coverage {100 * s['coverage']:.1f}%")
+
+
+def estimated_worst_sigma(problem, network):
+    """Grid estimate of the worst target sigma (sqrt trace, scene units) of a network, from the
+    visibility database (nearest grid direction of each camera), for progress displays; inf when
+    a target that is not excluded is not reconstructable."""
+    db = problem.database
+    dirs = db.grid.nearest(np.asarray(network.azimuth_deg), np.asarray(network.elevation_deg))
+    keep = ~np.asarray(problem.excluded, bool)
+    sums = db.terms[dirs][:, keep].astype(np.float64).sum(axis=0)        # (T, k)
+    counts = db.visible[dirs][:, keep].astype(np.int64).sum(axis=0)      # (T,)
+    if sums.shape[0] == 0:
+        return float("inf")
+    diag = np.asarray(cov.covariance_diagonal(sums, counts, db.model)) / db.term_scale
+    with np.errstate(invalid="ignore", over="ignore"):
+        st = np.sqrt(diag.sum(axis=-1))
+    return float(np.max(st))

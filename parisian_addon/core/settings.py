@@ -1,0 +1,258 @@
+"""The one settings schema of a plan (docs/design.md, "Settings").
+
+Every parameter is a dataclass field declared once, with its metadata: the group it belongs to,
+its unit, its range, its help text and (for choices) its items. The command line's options
+(``cli.build_parser``) and the Blender properties (``ui.props``) are generated from these fields,
+and ``PlanSettings.validate`` is the only place the values are checked.
+
+``EngineSettings`` holds what the optimisers read; ``PlanSettings`` extends it with the targets,
+the viewing sphere, the camera and the precision model, so every field is reached flat
+(``s.cameras``, ``s.lens``) and defined in one place.
+
+Units (``unit`` metadata): ``deg`` degrees, ``scene`` scene units, ``mm`` millimetres (lens and
+sensor), ``px`` pixels, ``None`` dimensionless.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+from . import covariance as cov
+from . import variation
+from .camera import Intrinsics
+
+METHOD_ITEMS = (
+    ("parisian", "Parisian", "Parisian evolution: a population of N-camera subnetworks, J = M / N "
+     "of them aggregated into the network (the paper's method)"),
+    ("canonical", "Canonical GA", "Canonical genetic algorithm: each individual is a whole network "
+     "of M cameras (the paper's baseline)"),
+    ("ring", "Ring heuristic", "M cameras evenly spaced on one or two rings, the best over a grid "
+     "of elevations (what people place by hand)"),
+    ("random", "Random search", "Uniform random networks with the GA's evaluation budget"),
+    ("none", "None", "No optimiser: evaluate given cameras"),
+)
+METHODS = tuple(m for m, _, _ in METHOD_ITEMS)
+COVARIANCE_ITEMS = (
+    (cov.LINEAR, "Linear (paper)", "First-order propagation through linear least-squares "
+     "triangulation, the paper's model"),
+    (cov.ML, "Maximum likelihood", "Bundle-style covariance (J^T Lambda^-1 J)^-1; never larger "
+     "than the linear one"),
+)
+SENSOR_FIT_ITEMS = (("AUTO", "Auto", "Fit to the larger image side (Blender's default)"),
+                    ("HORIZONTAL", "Horizontal", "Sensor width fits the image width"),
+                    ("VERTICAL", "Vertical", "Sensor height fits the image height"))
+
+# groups, in the order the command line's help lists them
+GROUPS = ("engine", "targets", "sphere", "camera", "precision")
+
+
+def setting(default, help, *, group, label=None, unit=None, min=None, max=None, soft_max=None,
+            items=None, cli=True, exclusive_min=False, exclusive_max=False, ui_min=None,
+            ui_max=None, digits=None):
+    """A settings field. ``min``/``max`` are inclusive bounds checked by ``validate`` (with
+    ``exclusive_min``/``exclusive_max`` that bound is excluded); ``soft_max`` only guides UI sliders; ``items``
+    are (value, label, description) choices; ``cli``: the option's name when it is not the field's
+    ("--retag"), False to keep the field off the command line; ``ui_min``/``ui_max``: the Blender
+    property's hard bounds where an open bound needs a closed one; ``digits``: decimals shown."""
+    meta = {"help": help, "group": group, "label": label, "unit": unit, "min": min, "max": max,
+            "soft_max": soft_max, "items": items, "cli": cli, "exclusive_min": exclusive_min,
+            "exclusive_max": exclusive_max, "ui_min": ui_min, "ui_max": ui_max, "digits": digits}
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class EngineSettings:
+    """What the optimisers read; the defaults are the paper's where it gives one."""
+
+    cameras: int = setting(9, "M, cameras in the network; a multiple of N. Paper: 9 (and 12)",
+                           group="engine", label="Cameras (M)", min=2, soft_max=60)
+    subnet_size: int = setting(
+        3, "N, cameras per subnetwork (Parisian individual); J = M / N subnetworks form the "
+        "network. Paper: 3 (and 2, 4, 6 for M = 12)", group="engine", label="Subnetwork size (N)",
+        min=2, soft_max=30)
+    population: int = setting(30, "Individuals per generation. Paper: 30 (50 for M = 12)",
+                              group="engine", min=2, soft_max=500)
+    generations: int = setting(100, "Generations to run. Paper: 100", group="engine", min=1,
+                               soft_max=2000)
+    lambda1: float = setting(
+        1.0, "Reward/punishment of the aggregate's members by the change of the global fitness "
+        "(paper eq. 7, dimensionless). Paper: 1.0", group="engine", label="Lambda 1", min=0.0,
+        soft_max=5.0)
+    lambda2: float = setting(
+        1.0, "Boost of individuals that capture a region the aggregate misses (dimensionless). "
+        "Paper: 1.0", group="engine", label="Lambda 2", min=0.0, soft_max=5.0)
+    sharing_radius: float = setting(
+        0.75, "sigma_sh of fitness sharing and aggregation: Hausdorff distance between "
+        "subnetworks on the unit sphere (0..2). Paper: 0.75", group="engine", min=0.0,
+        exclusive_min=True, soft_max=2.0, ui_min=1e-3)
+    crossover_probability: float = setting(
+        0.95, "Probability that a pair of parents is crossed (SBX). Paper: 0.95", group="engine",
+        min=0.0, max=1.0)
+    mutation_probability: float = setting(
+        0.05, "Probability that a gene is mutated (polynomial mutation). Paper: 0.05",
+        group="engine", min=0.0, max=1.0)
+    sbx_eta: float = setting(
+        variation.SBX_ETA, f"Distribution index of SBX crossover (dimensionless; larger keeps "
+        f"children closer to their parents). Default {variation.SBX_ETA:g} (pymoo)",
+        group="engine", label="SBX eta", min=0.0, soft_max=100.0)
+    mutation_eta: float = setting(
+        variation.MUTATION_ETA, f"Distribution index of polynomial mutation (dimensionless). "
+        f"Default {variation.MUTATION_ETA:g} (pymoo)", group="engine", min=0.0, soft_max=100.0)
+    elitism: bool = setting(
+        True, "Carry the best network found so far into the next generation (the paper's "
+        "heuristic provisions). Default on", group="engine")
+    seed: int = setting(0, "Random seed: the same seed and settings give the same plan",
+                        group="engine", min=0)
+
+    def engine_settings(self) -> "EngineSettings":
+        """The optimiser's part of these settings."""
+        return EngineSettings(**{f.name: getattr(self, f.name) for f in fields(EngineSettings)})
+
+
+@dataclass
+class PlanSettings(EngineSettings):
+    """Every parameter of a run (see the module text for units). ``radius = None`` picks the
+    default that fits the object in the view; ``center = None`` is the bounding-box centre."""
+
+    method: str = setting("parisian", "Optimiser (none: evaluate --cameras-from). Paper: "
+                          "Parisian, against the canonical GA", group="engine", items=METHOD_ITEMS)
+    # ------------------------------------------------------------ targets and regions
+    regions: int = setting(
+        6, "Number of regions R the faces are partitioned into; a network must capture every "
+        "region (each target seen by two cameras). Paper: 6", group="targets",
+        label="Regions (R)", min=1, soft_max=32)
+    max_targets: int = setting(
+        2000, "Largest number of target points (face centroids); above it an area-weighted "
+        "sample of faces is taken with the seed. Default 2000", group="targets", min=1,
+        soft_max=20000)
+    retag_regions: bool = setting(
+        False, "Tag regions automatically for every plan, even when the mesh carries "
+        "(hand-painted) regions in its parisian_region face attribute", group="targets",
+        label="Re-tag on plan", cli="--retag")
+    max_incidence: float = setting(
+        65.0, "Largest angle between a target's normal and its view ray that still counts as an "
+        "observation (degrees); the paper's noise model grows steeply above about 70. Default 65",
+        group="targets", unit="deg", min=0.0, max=90.0, exclusive_min=True, exclusive_max=True,
+        ui_min=1.0, ui_max=89.0)
+    capture_fraction: float = setting(
+        1.0, "Share of a region's targets that must be reconstructable (seen by two cameras) for "
+        "the region to count as captured. The paper: 1.0 (all)", group="targets", min=0.0,
+        max=1.0, exclusive_min=True, ui_min=0.05)
+    # ------------------------------------------------------------ viewing sphere
+    radius: float | None = setting(
+        None, "Radius of the viewing sphere the cameras sit on (scene units); must be outside "
+        "the object. Default: the whole object fits the field of view with a 15% margin",
+        group="sphere", unit="scene", min=0.0, exclusive_min=True, soft_max=100.0, ui_min=1e-4)
+    center: tuple | None = setting(
+        None, "Centre of the viewing sphere x,y,z, world space (scene units); every camera "
+        "looks at it. Default: the object's bounding-box centre", group="sphere", unit="scene")
+    elevation_min: float = setting(
+        0.0, "Lowest camera elevation above the sphere's equator (degrees; workspace limit). "
+        "Default 0", group="sphere", unit="deg", min=-90.0, max=90.0)
+    elevation_max: float = setting(
+        80.0, "Highest camera elevation (degrees; workspace limit). Default 80", group="sphere",
+        unit="deg", min=-90.0, max=90.0)
+    grid_step: float = setting(
+        5.0, "Step of the azimuth x elevation grid of the visibility database (degrees). "
+        "Default 5", group="sphere", unit="deg", min=0.0, max=90.0, exclusive_min=True,
+        ui_min=0.5)
+    # ------------------------------------------------------------ camera
+    lens: float = setting(50.0, "Camera focal length, millimetres. Default 50", group="camera",
+                          label="Focal length", unit="mm", min=0.0, exclusive_min=True,
+                          soft_max=300.0, ui_min=1.0)
+    sensor_width: float = setting(36.0, "Sensor width, millimetres (Blender's default 36)",
+                                  group="camera", unit="mm", min=0.0, exclusive_min=True,
+                                  soft_max=100.0, ui_min=1.0)
+    sensor_height: float = setting(
+        24.0, "Sensor height, millimetres (used with vertical fit). Default 24", group="camera",
+        unit="mm", min=0.0, exclusive_min=True, soft_max=100.0, ui_min=1.0)
+    sensor_fit: str = setting("AUTO", "Which image side the sensor size fits (Blender's meaning)",
+                              group="camera", items=SENSOR_FIT_ITEMS)
+    resolution: tuple = setting((1920, 1080), "Image size WxH, pixels. Default 1920x1080",
+                                group="camera", unit="px")
+    shift_x: float = setting(0.0, "Lens shift, in units of the larger image side (Blender's "
+                             "meaning). Default 0", group="camera", label="Shift X")
+    shift_y: float = setting(0.0, "Lens shift, in units of the larger image side (Blender's "
+                             "meaning). Default 0", group="camera", label="Shift Y")
+    # ------------------------------------------------------------ precision model
+    covariance: str = setting(cov.LINEAR, "Reconstruction covariance model of the criterion. "
+                              "Paper: linear", group="precision", items=COVARIANCE_ITEMS)
+    noise_a: float = setting(
+        cov.PAPER_NOISE["a"], "a of the image-noise model sigma(x) = b (exp(a/(90-x)) + "
+        "exp(a/(90+x))) + g, degrees. Paper: 79.74", group="precision", label="Noise a", min=0.0,
+        digits=3)
+    noise_b: float = setting(cov.PAPER_NOISE["b"], "b of the image-noise model, pixels. Paper: "
+                             "1.31e-3", group="precision", label="Noise b", unit="px", min=0.0,
+                             digits=6)
+    noise_g: float = setting(cov.PAPER_NOISE["g"], "g of the image-noise model, pixels. Paper: "
+                             "8e-3", group="precision", label="Noise g", unit="px", min=0.0,
+                             digits=5)
+    sigma_scale: float = setting(1.0, "Global factor on the image noise sigma(x) "
+                                 "(dimensionless). Default 1", group="precision",
+                                 label="Noise scale", min=0.0, exclusive_min=True,
+                                 soft_max=100.0, ui_min=1e-6)
+
+    # ------------------------------------------------------------ checks and views
+    def validate(self):
+        """Raise ValueError naming the first impossible setting (ranges from the schema, then
+        the rules that tie fields together)."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            meta = f.metadata
+            if meta.get("items") and value not in [v for v, _, _ in meta["items"]]:
+                names = ", ".join(v for v, _, _ in meta["items"])
+                raise ValueError(f"unknown {f.name.replace('_', ' ')} {value!r} (one of {names})")
+            if value is None or not isinstance(value, (int, float)) or isinstance(value, bool):
+                continue
+            lo, hi = meta.get("min"), meta.get("max")
+            low = lo is not None and (value <= lo if meta.get("exclusive_min") else value < lo)
+            high = hi is not None and (value >= hi if meta.get("exclusive_max") else value > hi)
+            if low or high:
+                raise ValueError(f"{describe(f.name)} must be {range_text(f)}, not {value:g}")
+        if self.subnet_size < 2 or self.cameras % self.subnet_size:
+            raise ValueError(f"the number of cameras M={self.cameras} must be a multiple of the "
+                             f"subnetwork size N={self.subnet_size} (N >= 2)")
+        if self.elevation_min > self.elevation_max:
+            raise ValueError("elevation limits must satisfy -90 <= min <= max <= 90")
+        w, h = self.resolution
+        if int(w) < 1 or int(h) < 1:
+            raise ValueError("resolution must be at least 1x1 pixels")
+        if self.center is not None and len(self.center) != 3:
+            raise ValueError("the sphere centre must have 3 coordinates")
+
+    def intrinsics(self) -> Intrinsics:
+        return Intrinsics(self.lens, self.sensor_width, self.sensor_height, self.sensor_fit,
+                          int(self.resolution[0]), int(self.resolution[1]), self.shift_x,
+                          self.shift_y)
+
+    def noise(self):
+        return {"a": self.noise_a, "b": self.noise_b, "g": self.noise_g}
+
+    def to_dict(self):
+        d = asdict(self)
+        d["resolution"] = [int(v) for v in self.resolution]
+        d["center"] = None if self.center is None else [float(v) for v in self.center]
+        return d
+
+
+def schema():
+    """The fields of ``PlanSettings`` in declaration order."""
+    return fields(PlanSettings)
+
+
+def describe(name):
+    """A field's name as words, for messages ("max_incidence" -> "max incidence")."""
+    return name.replace("_", " ")
+
+
+def range_text(f):
+    """The allowed range of a field in words ("in (0, 90]", "at least 2")."""
+    m = f.metadata
+    lo, hi = m.get("min"), m.get("max")
+    open_lo, open_hi = m.get("exclusive_min"), m.get("exclusive_max")
+    unit = {"deg": " degrees", "px": " pixels", "mm": " mm", "scene": " scene units"}.get(
+        m.get("unit"), "")
+    if lo is not None and hi is not None:
+        return f"in {'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}{unit}"
+    if lo is not None:
+        return (f"above {lo:g}{unit}" if open_lo else f"at least {lo:g}{unit}")
+    return f"at most {hi:g}{unit}"
