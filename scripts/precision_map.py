@@ -4,7 +4,7 @@ planned cameras, rendered with Workbench from two sides.
     python scripts/precision_map.py [--seed 3] [--out docs/precision_map.png] [PLAN ARGS...]
 
 Plans for the built-in object (or ``--mesh``) with ``scripts/plan_cameras.py``'s options, writes
-the per-face sigma colours (``blender/precision.py``) and renders them; the colour scale (log,
+the per-face sigma colours (``blender/attributes.py``) and renders them; the colour scale (log,
 viridis: dark = precise, yellow = weakest) and its range in millimetres are in the title.
 """
 import os

@@ -19,7 +19,7 @@ def _project(P, X):
 
 
 def _triangulate_linear(P, uv):
-    """Linear least squares of DESIGN 2: rows u p3 - p1, v p3 - p2."""
+    """Linear least squares: rows u p3 - p1, v p3 - p2."""
     rows = []
     for Pj, (u, v) in zip(P, uv):
         rows.append(u * Pj[2] - Pj[0])

@@ -1,6 +1,6 @@
 """Cameras on the viewing sphere.
 
-Conventions (see DESIGN 2):
+Conventions (docs/design.md, "Conventions"):
 - angles in degrees; a camera at azimuth a, elevation b sits at
   ``C = c + r (cos b cos a, cos b sin a, sin b)`` and looks at the centre c with world +Z up;
 - Blender frame: ``matrix_world`` is camera-to-world, the camera looks down its local -Z, +Y up;

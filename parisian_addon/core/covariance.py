@@ -5,7 +5,7 @@ point (u, v) and depth w = p3 . (X, 1), let a1 = u p3 - p1 and a2 = v p3 - p2 (f
 entries) and ``G = a1 a1^T + a2 a2^T`` (pixels squared per scene unit squared). With image noise
 sigma (pixels, the same on u and v):
 
-- linear triangulation (the paper's model, DESIGN 2):
+- linear triangulation (the paper's model, docs/design.md):
   ``Lambda = S^-1 T S^-1`` with ``S = sum G_j`` and ``T = sum w_j^2 sigma_j^2 G_j``;
 - maximum likelihood: ``Lambda = (sum G_j / (w_j^2 sigma_j^2))^-1``.
 

@@ -183,7 +183,7 @@ def redistribute(local, members, misses_uncovered, ratio, lambda1, lambda2):
 
 
 class ParisianEngine(_Engine):
-    """The Parisian optimiser of DESIGN 3."""
+    """The Parisian optimiser (docs/design.md, "Decisions where the paper leaves room")."""
 
     def __init__(self, evaluator, grid, settings: EngineSettings, seed_angles=None):
         super().__init__(evaluator, grid, settings)

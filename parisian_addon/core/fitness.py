@@ -1,4 +1,4 @@
-"""Region capture, f1 and the paper's fitness (eq. 5-6, DESIGN 2 "Fitness"), batched.
+"""Region capture, f1 and the paper's fitness (eq. 5-6; docs/design.md), batched.
 
 A network is a set of grid directions from the visibility database. For a batch of networks
 (B, n) the per-target terms of their cameras are summed in one gather per camera slot, then each

@@ -1,4 +1,4 @@
-"""Which targets each camera position observes (DESIGN 2 "Observations").
+"""Which targets each camera position observes (docs/design.md).
 
 An observation of target X (normal n) by a camera at C exists when X is in front of the camera and
 projects inside the image, the incidence angle between n and C - X is below the limit, and the
