@@ -38,7 +38,12 @@ def test_engine_is_steppable_and_deterministic(mesh):
     # the history is complete and counts the evaluation work
     h = a.history
     assert [e["generation"] for e in h] == list(range(6))
-    assert all(e["worst_local"] <= e["mean_local"] <= e["best_local"] for e in h)
+    first = planner.make_engine(problem)
+    local = problem.evaluator.evaluate(first.directions(first.population.copy())).fitness
+    first.step()
+    e = first.history[0]
+    assert (e["best_local"], e["worst_local"]) == (pytest.approx(local.max()), pytest.approx(local.min()))
+    assert e["mean_local"] == pytest.approx(local.mean())
     assert np.all(np.diff([e["evaluations"] for e in h]) > 0)
     # membership: J = 3 subnetworks of N = 3 cameras
     assert sorted(a.result().subnetwork.tolist()) == [0, 0, 0, 1, 1, 1, 2, 2, 2]

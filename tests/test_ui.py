@@ -109,7 +109,12 @@ def test_register_unregister_is_clean():
     finally:
         parisian_addon.register()
     assert all(c.is_registered for c in classes)
-    assert bpy.ops.parisian.plan_cameras.poll() in (True, False)
+    bpy.context.view_layer.objects.active = None
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    assert not bpy.ops.parisian.plan_cameras.poll()        # no mesh to plan for...
+    bpy.context.view_layer.objects.active = bpy.data.objects["Cube"]
+    assert bpy.ops.parisian.plan_cameras.poll()            # ...until the cube is active
 
 
 def test_package_imports_without_registering():

@@ -149,3 +149,18 @@ def test_best_network_ties_go_to_more_captured_targets():
     assert engines._best_index(ev([1.0, 1.0, 5.0, 1.0], [10, 50, 3, 20])) == 2
     # every network incomplete (fitness 1): the one capturing the most targets
     assert engines._best_index(ev([1.0, 1.0, 1.0], [10, 50, 20])) == 1
+
+
+@pytest.mark.parametrize("pc", [0.95, 0.3])
+def test_crossover_probability_is_the_share_of_pairs_crossed(pc):
+    # equal fitness, no mutation: a pair is unchanged unless it is crossed and at least one of its
+    # 6 genes is crossed (probability 1 - 0.5^6), so the share of children that are not copies of
+    # a parent is pc (1 - 1/64)
+    rng = np.random.default_rng(4)
+    K = 4000
+    pop = np.column_stack([rng.uniform(0, 360, K), rng.uniform(5, 75, K)] * 3)
+    children = ops.reproduce(pop, np.ones(K), (0.0, 80.0), rng, crossover_probability=pc,
+                             mutation_probability=0.0)
+    copies = {tuple(r) for r in pop}
+    new = np.mean([tuple(r) not in copies for r in children])
+    assert new == pytest.approx(pc * (1 - 0.5 ** 6), abs=0.03)
