@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
-pycolmap = pytest.importorskip("pycolmap")
+import bpy  # noqa: E402
+import pycolmap  # noqa: E402
 
 from parisian_addon.blender import mesh as bmesh  # noqa: E402
 from parisian_addon.core import covariance as cov  # noqa: E402

@@ -9,8 +9,8 @@ import os
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
-Image = pytest.importorskip("PIL.Image")
+import bpy  # noqa: E402
+from PIL import Image  # noqa: E402
 from PIL import ImageDraw  # noqa: E402
 
 from parisian_addon.blender import mesh as bmesh  # noqa: E402

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
-Image = pytest.importorskip("PIL.Image")
+import bpy  # noqa: E402
+from PIL import Image  # noqa: E402
 
 from parisian_addon import cli  # noqa: E402
 from parisian_addon.blender import scene as bscene  # noqa: E402

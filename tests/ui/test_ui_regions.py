@@ -1,0 +1,154 @@
+"""The Blender UI with the ``bpy`` wheel: Regions, Evaluate Cameras, Clear Plan, colours and selection, the convergence plot."""
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+from parisian_addon.blender import attributes as battr
+from parisian_addon.blender import scene as bscene
+
+from ui_helpers import OBJ, default_object, fast, matrices, poll_message, props, report_of, result, select_only
+
+
+# ---------------------------------------------------------------- regions
+
+def _plain_default_object():
+    obj = default_object()
+    obj.data.attributes.remove(obj.data.attributes[battr.REGION])
+    return obj
+
+
+def test_tag_regions_partitions_and_colours():
+    obj = _plain_default_object()
+    props().regions = 4
+    assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
+    labels = battr.read_regions(obj.data)
+    assert sorted(np.unique(labels)) == [0, 1, 2, 3]
+    colors = obj.data.color_attributes.get(battr.REGION_COLOR)
+    assert colors is not None and colors.domain == 'CORNER'
+    assert obj.data.color_attributes.active_color.name == battr.REGION_COLOR
+
+
+def test_painted_regions_are_kept_when_asked():
+    obj = _plain_default_object()
+    painted = np.where(np.arange(len(obj.data.polygons)) % 2 == 0, 7, 9)
+    attr = obj.data.attributes.new(battr.REGION, 'INT', 'FACE')
+    attr.data.foreach_set("value", painted.astype(np.int32))
+    props().regions = 2
+    assert bpy.ops.parisian.tag_regions() == {'FINISHED'}  # keep painted is on by default
+    assert np.array_equal(battr.read_regions(obj.data), painted)
+    fast(regions=2, cameras=4, subnet_size=2)
+    bpy.ops.parisian.plan_cameras()
+    assert report_of(OBJ)["object"]["regions_source"] == "attribute"
+    assert np.array_equal(battr.read_regions(obj.data), painted)  # the plan leaves them alone
+    props().keep_painted = False
+    props().regions = 3
+    assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
+    assert sorted(np.unique(battr.read_regions(obj.data))) == [0, 1, 2]
+
+
+def test_plan_stores_automatic_regions_on_an_untagged_mesh():
+    obj = _plain_default_object()
+    fast()
+    bpy.ops.parisian.plan_cameras()
+    assert report_of(OBJ)["object"]["regions_source"] == "automatic"
+    assert sorted(np.unique(battr.read_regions(obj.data))) == list(range(6))
+
+
+# ---------------------------------------------------------------- evaluation, clearing, display
+
+def _user_cameras(obj, n=8):
+    from mathutils import Vector
+    centre = sum((obj.matrix_world @ Vector(c) for c in obj.bound_box), Vector()) / 8
+    cams = []
+    for i in range(n):
+        a = 2 * math.pi * i / n
+        data = bpy.data.cameras.new(f"MyCam{i}")
+        cam = bpy.data.objects.new(f"MyCam{i}", data)
+        cam.location = centre + Vector((3 * math.cos(a), 3 * math.sin(a), 2.5))
+        cam.rotation_euler = (centre - cam.location).to_track_quat('-Z', 'Y').to_euler()
+        bpy.context.scene.collection.objects.link(cam)
+        cams.append(cam)
+    bpy.context.view_layer.update()
+    return cams
+
+
+def test_evaluate_selected_cameras():
+    obj = default_object()
+    cams = _user_cameras(obj)
+    before = matrices(cams)
+    props().target = obj
+    select_only(*cams)
+    assert bpy.ops.parisian.evaluate_cameras() == {'FINISHED'}
+    r = result(OBJ, "EVALUATION")
+    assert r.n_cameras == 8 and r.coverage > 0.5
+    rep = report_of(OBJ, "EVALUATION")
+    assert [c["name"] for c in rep["cameras"]] == [c.name for c in cams]
+    assert all(c["subnetwork"] == -1 for c in rep["cameras"])
+    assert all(np.allclose(x, y) for x, y in zip(before, matrices(cams)))
+    assert not bscene.result_collections(OBJ)
+    select_only(obj)
+    assert "select the cameras" in poll_message(bpy.ops.parisian.evaluate_cameras)
+
+
+def test_evaluate_a_collection():
+    obj = default_object()
+    cams = _user_cameras(obj, 3)
+    coll = bpy.data.collections.new("MyRig")
+    bpy.context.scene.collection.children.link(coll)
+    for c in cams:
+        coll.objects.link(c)
+    p = props()
+    p.eval_source = 'COLLECTION'
+    assert "collection that holds cameras" in poll_message(bpy.ops.parisian.evaluate_cameras)
+    p.eval_collection = coll
+    assert bpy.ops.parisian.evaluate_cameras() == {'FINISHED'}
+    assert result(OBJ, "EVALUATION").n_cameras == 3
+
+
+def test_clear_plan_removes_only_the_plan():
+    obj = default_object()
+    fast()
+    bpy.ops.parisian.plan_cameras()
+    text = result(OBJ).text_name
+    assert bpy.ops.parisian.clear_plan() == {'FINISHED'}
+    assert not bscene.result_collections(OBJ) and result(OBJ) is None
+    assert text not in bpy.data.texts
+    assert obj.data.color_attributes.get("parisian_sigma") is None
+    assert obj.data.attributes.get(battr.REGION) is not None  # regions stay
+    assert bpy.data.objects.get("Camera") is not None and bpy.context.scene.camera.name == "Camera"
+    assert "no plan or evaluation" in poll_message(bpy.ops.parisian.clear_plan)
+
+
+def test_show_colors_and_select_cameras():
+    obj = default_object()
+    assert "no precision colours" in str(pytest.raises(
+        RuntimeError, bpy.ops.parisian.show_colors, mode='PRECISION').value)
+    fast()
+    bpy.ops.parisian.plan_cameras()
+    assert bpy.ops.parisian.show_colors(mode='REGIONS') == {'FINISHED'}
+    assert obj.data.color_attributes.active_color.name == "parisian_region_color"
+    assert bpy.ops.parisian.show_colors(mode='PRECISION') == {'FINISHED'}
+    assert obj.data.color_attributes.active_color.name == "parisian_sigma"
+    assert bpy.ops.parisian.select_cameras(object_name=OBJ, subnetwork=1) == {'FINISHED'}
+    sel = bpy.context.selected_objects
+    assert len(sel) == 3 and all(o[battr.SUBNETWORK] == 1 for o in sel)
+
+
+def test_reset_settings_to_paper_defaults():
+    p = props()
+    p.population, p.lambda1, p.max_incidence, p.auto_radius = 7, 0.2, 0.5, False
+    assert bpy.ops.parisian.reset_settings() == {'FINISHED'}
+    assert p.population == 30 and p.lambda1 == 1.0 and p.auto_radius
+    assert math.degrees(p.max_incidence) == pytest.approx(65.0, abs=1e-4)
+
+
+def test_convergence_plot_pixels():
+    from parisian_addon.ui.plot import PLOT_SIZE, plot_pixels
+    w, h = PLOT_SIZE
+    assert plot_pixels([]).shape == (h, w, 4)
+    img = plot_pixels([[1e9, 1.0], [2e9, 1.5e9], [3e9, 3e9]])
+    assert img.shape == (h, w, 4) and np.isfinite(img).all()
+    assert (np.abs(img[..., :3] - (0.95, 0.55, 0.15)).sum(-1) < 1e-6).sum() > 20  # the line
+    assert plot_pixels([[5.0, 5.0]] * 4).shape == (h, w, 4)  # constant history

@@ -1,0 +1,57 @@
+"""Helpers of the UI tests: the built-in object, selection, poll messages, stored results."""
+import json
+
+import bpy
+import numpy as np
+import pytest
+
+from parisian_addon.blender import mesh as bmesh
+
+OBJ = "ParisianTestObject"
+
+
+def props():
+    return bpy.context.scene.parisian_planner
+
+
+def fast(**kw):
+    p = props()
+    p.population, p.generations = 10, 5
+    for k, v in kw.items():
+        setattr(p, k, v)
+    return p
+
+
+def select_only(*objs):
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    for o in objs:
+        o.select_set(True)
+    bpy.context.view_layer.objects.active = objs[0] if objs else None
+
+
+def default_object(name=OBJ, select=True):
+    obj = bmesh.create_default_object(bpy.context, name)
+    if select:
+        select_only(obj)
+    return obj
+
+
+def poll_message(op):
+    """The message of a refused operator (its poll() failed)."""
+    with pytest.raises(RuntimeError) as err:
+        op()
+    return str(err.value)
+
+
+def result(name, kind="PLAN"):
+    return next((r for r in props().results if r.object_name == name and r.kind == kind), None)
+
+
+def report_of(name, kind="PLAN"):
+    r = result(name, kind)
+    return json.loads(bpy.data.texts[r.text_name].as_string())
+
+
+def matrices(objs):
+    return [np.array([list(r) for r in o.matrix_world]) for o in objs]
