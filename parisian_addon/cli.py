@@ -14,7 +14,7 @@ import time
 
 from .core import settings
 from .core.planner import PlanError
-from .core.report import summary_lines
+from .core.report import UNIT_MM, summary_lines
 from .core.settings import PlanSettings
 
 PROG = "plan_cameras"
@@ -76,6 +76,8 @@ def build_parser():
     a("--mesh", help=".obj .ply .stl .glb/.gltf or .blend; none: the built-in test object")
     a("--object", help="the mesh object to plan for (default: the only or active mesh)")
     a("--cameras-from", help="plan JSON whose cameras are evaluated (--method none) or seed the run")
+    a("--unit", choices=tuple(UNIT_MM), help="the length unit of an .obj .ply .stl file (and of "
+      "the built-in object); default m. A .blend keeps its own unit scale, glTF is metres")
     groups = {g: p.add_argument_group(f"{g} settings") for g in settings.GROUPS}
     for f in settings.schema():
         if f.metadata["cli"]:
@@ -98,7 +100,7 @@ def build_parser():
                             "an 'images' folder next to it)")
     a("--summary-png", nargs="?", const="", default=None, metavar="FILE",
       help="write a PNG precision summary; without FILE: <out>_summary.png next to --out")
-    a("--quiet", action="store_true", help="print only the summary line")
+    a("--quiet", action="store_true", help="print only the headline figures")
     return p
 
 
@@ -159,6 +161,58 @@ class _Outputs:
         self.pending = []
 
 
+def _load_object(args):
+    """Load the input and return the object to plan for; ``--unit`` sets the unit of OBJ, PLY
+    and STL files (and of the built-in object); a .blend keeps its own unit scale, glTF is in
+    metres by its specification."""
+    import bpy
+
+    from .blender import mesh as bmesh
+    from .blender import scene as bscene
+    ext = os.path.splitext(args.mesh)[1].lower() if args.mesh else None
+    if args.unit and ext in (".blend", ".glb", ".gltf"):
+        raise UsageError(f"--unit applies to .obj .ply .stl files and the built-in object: "
+                         f"{'a .blend keeps its own unit scale' if ext == '.blend' else 'glTF is in metres by its specification'}")
+    if args.mesh:
+        bscene.load_mesh_file(args.mesh)
+    elif not args.object:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        obj = bmesh.create_default_object(bpy.context)
+    if args.mesh or args.object:
+        obj, note = bscene.pick_object(bpy.context.scene, args.object)
+        if note and not args.quiet:
+            print(note)
+    if args.unit:
+        units = bpy.context.scene.unit_settings
+        units.system = 'IMPERIAL' if args.unit == "in" else 'METRIC'
+        units.scale_length = UNIT_MM[args.unit] / 1000.0
+    return obj
+
+
+class _Progress:
+    """One updating line on stderr (a terminal only): the database, then the generations."""
+
+    def __init__(self):
+        self.last = 0.0
+
+    def __call__(self, pipeline):
+        now = time.perf_counter()
+        if now - self.last < 0.2:
+            return True
+        self.last = now
+        if pipeline.phase == "prepare":
+            text = f"visibility database {100 * pipeline.db_fraction:3.0f}%"
+        else:
+            text = f"generation {pipeline.generation}/{pipeline.total_generations}"
+        sys.stderr.write(f"\r{PROG}: {text}   ")
+        sys.stderr.flush()
+        return True
+
+    def close(self):
+        sys.stderr.write("\r" + " " * 60 + "\r")
+        sys.stderr.flush()
+
+
 def run(argv):
     import bpy
 
@@ -173,17 +227,15 @@ def run(argv):
     seed_cameras = _read_cameras(args.cameras_from) if args.cameras_from else None
     if settings.method == "none" and not seed_cameras:
         raise UsageError("--method none needs --cameras-from FILE")
-    if args.mesh:
-        bscene.load_mesh_file(args.mesh)
-        obj = bscene.pick_object(bpy.context.scene, args.object)
-    elif args.object:
-        obj = bscene.pick_object(bpy.context.scene, args.object)
-    else:
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-        obj = bmesh.create_default_object(bpy.context)
-    mesh = bmesh.mesh_data(obj)
-    _, report = planner.plan(mesh, settings, seed_cameras,
-                             mm_per_unit=bmesh.mm_per_unit(bpy.context.scene))
+    obj = _load_object(args)
+    scene = bpy.context.scene
+    occluders = bmesh.scene_occluders(scene, obj, settings.occluders)
+    mesh = bmesh.mesh_data(obj, occluders=occluders)
+    progress = _Progress() if sys.stderr.isatty() and not args.quiet else None
+    _, report = planner.plan(mesh, settings, seed_cameras, progress,
+                             mm_per_unit=bmesh.mm_per_unit(scene))
+    if progress is not None:
+        progress.close()
     report["timing"]["total_s"] = time.perf_counter() - t0
     outputs = _Outputs()
     from .core import export, summary_png
@@ -240,7 +292,9 @@ def run(argv):
             export.write_report(outputs.temp_for(args.out), report)
         if args.save_blend:
             tmp = outputs.temp_for(args.save_blend)
-            bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True)
+            from .blender.render import stdout_silenced
+            with stdout_silenced():
+                bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True)
         for folder in folders:
             folder.commit()
         outputs.commit()

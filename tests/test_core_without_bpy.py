@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from parisian_addon.core.settings import PlanSettings
+
 REPO = Path(__file__).resolve().parent.parent
 
 SCRIPT = r"""
@@ -47,6 +49,6 @@ def test_core_imports_and_plans_without_bpy():
     assert not out["bpy_loaded"]
     assert {"planner", "report", "settings", "engines", "fitness", "visibility"} <= set(out["modules"])
     assert out["n_cameras"] == 9 and out["generations"] == 4
-    assert out["n_targets"] == len(__import__("parisian_addon.core.default_object", fromlist=["x"])
-                                   .build(cell=0.125)[1])
+    # 148 faces, fewer than min_targets: 500 points spread over the surface
+    assert out["n_targets"] == PlanSettings().min_targets == 500
     assert 0.3 < out["coverage"] <= 1.0

@@ -53,9 +53,10 @@ def test_database_agrees_with_brute_force_visibility():
     db = problem.database
     tris, tri_faces = vis.triangulate(md.polygons)
     brute = vis.BruteForceRayCaster(md.vertices, tris, tri_faces)
+    assert problem.two_sided   # the default object is open at the bottom
     ref = vis.build_database(db.grid, problem.sphere, problem.intrinsics, problem.X, problem.n,
                              s.max_incidence, brute, problem.offset,
-                             target_faces=problem.target_faces)
+                             target_faces=problem.target_faces, two_sided=True)
     assert db.visible.sum() > 0.15 * db.visible.size
     assert np.count_nonzero(db.visible != ref.visible) <= 2
     # culling happened before ray casting: fewer rays than pairs
@@ -65,7 +66,7 @@ def test_database_agrees_with_brute_force_visibility():
     i = 7
     C = problem.sphere.positions(az[i], el[i])
     to_c = C - problem.X
-    inc = np.degrees(np.arccos(np.sum(to_c * problem.n, 1) / np.linalg.norm(to_c, axis=1)))
+    inc = np.degrees(np.arccos(np.abs(np.sum(to_c * problem.n, 1)) / np.linalg.norm(to_c, axis=1)))
     assert not np.any(db.visible[i] & (inc >= s.max_incidence))
     np.testing.assert_allclose(db.incidence_deg[i], inc, atol=1e-3)
 
@@ -183,13 +184,14 @@ def test_hand_painted_regions_are_respected_and_stored_as_face_attribute():
 
 def test_unobservable_targets_are_excluded_and_counted():
     verts, faces, _ = default_object.build(cell=0.1)
-    # a face under the object, facing down: no camera above the horizon can see it
+    # a face inside the hollow block (open only at the bottom), facing down: no camera above the
+    # horizon can see either of its sides
     n0 = len(verts)
-    verts = np.vstack([verts, [(-0.1, -0.1, -0.2), (-0.1, 0.1, -0.2), (0.1, 0.1, -0.2), (0.1, -0.1, -0.2)]])
+    verts = np.vstack([verts, [(-0.1, -0.1, 0.1), (-0.1, 0.1, 0.1), (0.1, 0.1, 0.1), (0.1, -0.1, 0.1)]])
     ob = _object_from(verts, [*faces.tolist(), (n0, n0 + 1, n0 + 2, n0 + 3)])
     md = bm.mesh_data(ob)
     assert md.normals[-1][2] < -0.99
-    problem = planner.prepare(md, planner.PlanSettings(regions=6, retag_regions=True))
+    problem = planner.prepare(md, planner.PlanSettings(regions=6, retag_regions=True, min_targets=1))
     assert problem.excluded.sum() == 1
     assert problem.excluded[-1]
     assert problem.evaluator.n_targets == len(problem.X) - 1

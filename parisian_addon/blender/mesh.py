@@ -3,6 +3,8 @@ scene's unit scale and the built-in test object."""
 from __future__ import annotations
 
 import gc
+import hashlib
+import itertools
 
 import bpy
 import numpy as np
@@ -68,8 +70,9 @@ def check_object(obj):
     return None
 
 
-def mesh_data(obj, depsgraph=None) -> MeshData:
-    """World-space faces of the evaluated object (modifiers, scale and rotation applied)."""
+def mesh_data(obj, depsgraph=None, occluders=()) -> MeshData:
+    """World-space faces of the evaluated object (modifiers, scale and rotation applied); rays
+    are blocked by the object and by the ``occluders`` (mesh objects, see ``scene_occluders``)."""
     reason = check_object(obj)
     if reason:
         raise PlanError(reason)
@@ -97,10 +100,73 @@ def mesh_data(obj, depsgraph=None) -> MeshData:
         starts = np.concatenate([[0], np.cumsum(loop_total)[:-1]])
         polygons = [corner_verts[s:s + t].tolist() for s, t in zip(starts, loop_total)]
         vertices = co.reshape(-1, 3)
+        blocker_v, blocker_p = _with_occluders(vertices, polygons, occluders, depsgraph)
         return MeshData(obj.name, vertices, polygons, centers, normals, areas,
-                        attributes.read_regions(me), BVHRayCaster(vertices, polygons))
+                        attributes.read_regions(me), BVHRayCaster(blocker_v, blocker_p),
+                        occluders=[o.name for o in occluders],
+                        geometry_key=_geometry_key(blocker_v, blocker_p))
     finally:
         bpy.data.meshes.remove(me)
+
+
+def scene_occluders(scene, target, spec="all"):
+    """The mesh objects that block rays besides ``target``: "all" every other mesh visible in the
+    view layer, "none" nothing, else the meshes of the collection of that name. Raises ValueError
+    for an unknown collection."""
+    if spec == "none":
+        return []
+    if spec == "all":
+        objs = [o for o in scene.objects if o.visible_get()]
+    else:
+        coll = bpy.data.collections.get(spec)
+        if coll is None:
+            names = ", ".join(sorted(c.name for c in bpy.data.collections)) or "none"
+            raise ValueError(f"no collection named {spec!r} for --occluders (all, none or one "
+                             f"of: {names})")
+        objs = list(coll.all_objects)
+    return [o for o in objs if o.type == 'MESH' and o is not target and len(o.data.polygons)
+            and not o.get(attributes.RENDER_TEMP)]
+
+
+def _world_polygons(obj, depsgraph):
+    """World-space vertices (V, 3) and polygons (vertex index lists) of an evaluated object."""
+    ev = obj.evaluated_get(depsgraph)
+    me = ev.to_mesh()
+    try:
+        co = np.empty(len(me.vertices) * 3)
+        me.vertices.foreach_get("co", co)
+        M = np.array([list(r) for r in obj.matrix_world], float)
+        v = co.reshape(-1, 3) @ M[:3, :3].T + M[:3, 3]
+        loop_total = np.empty(len(me.polygons), np.int64)
+        me.polygons.foreach_get("loop_total", loop_total)
+        corners = np.empty(len(me.loops), np.int64)
+        me.loops.foreach_get("vertex_index", corners)
+        starts = np.concatenate([[0], np.cumsum(loop_total)[:-1]]).astype(np.int64)
+        return v, [corners[s:s + t].tolist() for s, t in zip(starts, loop_total)]
+    finally:
+        ev.to_mesh_clear()
+
+
+def _with_occluders(vertices, polygons, occluders, depsgraph):
+    """The target's faces first (so a hit's face index below len(polygons) is the target's), then
+    every occluder's."""
+    if not occluders:
+        return vertices, polygons
+    vs, ps, base = [vertices], list(polygons), len(vertices)
+    for o in occluders:
+        v, p = _world_polygons(o, depsgraph)
+        vs.append(v)
+        ps.extend([[i + base for i in f] for f in p])
+        base += len(v)
+    return np.concatenate(vs), ps
+
+
+def _geometry_key(vertices, polygons):
+    """A digest of the ray-blocking geometry (keys the visibility database cache)."""
+    h = hashlib.sha1(np.ascontiguousarray(vertices, np.float64).tobytes())
+    h.update(np.asarray([len(f) for f in polygons], np.int64).tobytes())
+    h.update(np.fromiter(itertools.chain.from_iterable(polygons), np.int64).tobytes())
+    return h.hexdigest()
 
 
 def mm_per_unit(scene):

@@ -89,8 +89,9 @@ class _SceneState:
 
 
 @contextlib.contextmanager
-def _stdout_silenced(active=True):
-    """Hide what Blender's C code prints on stdout (its "Saved: ..." line per render)."""
+def stdout_silenced(active=True):
+    """Hide what Blender's C code prints on stdout (its "Saved: ..." line per render, "Info:
+    Saved copy as ..." of a save)."""
     if not active:
         yield
         return
@@ -221,7 +222,7 @@ def render_steps(scene, object_name, report, out_dir, samples=16, engine="CYCLES
             scene.camera = ob
             scene.render.filepath = path
             t = time.perf_counter()
-            with _stdout_silenced(quiet):
+            with stdout_silenced(quiet):
                 bpy.ops.render.render(write_still=True, scene=scene.name)
             if not os.path.isfile(path):
                 raise RuntimeError(f"Blender did not write {path}")

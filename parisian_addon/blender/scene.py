@@ -125,18 +125,23 @@ def load_mesh_file(path):
 
 
 def pick_object(scene, name=None):
-    """The object to plan for: by name, else the only mesh, else the active mesh."""
+    """The object to plan for and a note saying which one was taken among several meshes (or
+    None): by name, else the only mesh, else the active mesh. Raises ValueError naming the
+    meshes there are."""
+    meshes = sorted(o.name for o in scene.objects if o.type == 'MESH')
+    listing = ", ".join(meshes[:20]) + (", ..." if len(meshes) > 20 else "") or "none"
     if name:
         ob = scene.objects.get(name)
         if ob is None:
-            raise ValueError(f"no object named {name!r} in the scene")
-        return ob
-    meshes = [o for o in scene.objects if o.type == 'MESH']
+            raise ValueError(f"no object named {name!r} in the scene (meshes: {listing})")
+        return ob, None
     if len(meshes) == 1:
-        return meshes[0]
-    active = bpy.context.view_layer.objects.active if bpy.context.view_layer else None
-    if active is not None and active.type == 'MESH':
-        return active
+        return scene.objects[meshes[0]], None
     if not meshes:
         raise ValueError("the scene has no mesh object")
-    raise ValueError(f"the scene has {len(meshes)} meshes and none is active: pass --object NAME")
+    active = bpy.context.view_layer.objects.active if bpy.context.view_layer else None
+    if active is not None and active.type == 'MESH':
+        return active, (f"planning for the active mesh {active.name!r} of {len(meshes)} "
+                        f"(pass --object NAME for another: {listing})")
+    raise ValueError(f"the scene has {len(meshes)} meshes and none is active: pass --object NAME "
+                     f"(one of: {listing})")

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import camera as cam
+from . import feasibility as feas
+from . import geometry
 from . import regions as reg
 from . import visibility as vis
 from .engines import ENGINES, Network
@@ -25,7 +27,8 @@ from .settings import PlanSettings
 class MeshData:
     """World-space faces of the object: polygons as vertex index lists, per-face centroid, unit
     normal and area; ``face_region`` the stored region attribute or None; ``blocked`` a ray caster
-    (see ``visibility.RayBlocked``)."""
+    (see ``visibility.RayBlocked``) over the object and the ``occluders`` (their names);
+    ``geometry_key`` a digest of that geometry, or None."""
 
     name: str
     vertices: np.ndarray
@@ -35,6 +38,8 @@ class MeshData:
     areas: np.ndarray
     face_region: np.ndarray | None
     blocked: object = field(repr=False, default=None)
+    occluders: list = field(default_factory=list)
+    geometry_key: str | None = None
 
 
 class PlanError(ValueError):
@@ -59,6 +64,12 @@ class Problem:
     evaluator: NetworkEvaluator
     offset: float
     regions_source: str          # "attribute" or "automatic"
+    check: geometry.MeshCheck    # unusable faces, orientation (two-sided visibility)
+    feasibility: dict = None     # ``feasibility.analyse``
+
+    @property
+    def two_sided(self):
+        return self.check.two_sided
 
     @property
     def n_regions(self):
@@ -68,8 +79,8 @@ class Problem:
 _DATABASE_CACHE: dict = {}
 
 
-def _database_key(X, n, sphere, intr, s: PlanSettings):
-    h = hashlib.sha1()
+def _database_key(X, n, sphere, intr, s: PlanSettings, geometry_key=None):
+    h = hashlib.sha1(repr(geometry_key).encode())
     for a in (X, n):
         h.update(np.ascontiguousarray(a, np.float64).tobytes())
     h.update(repr((sphere, intr, s.max_incidence, s.grid_step, s.covariance, s.noise(),
@@ -77,17 +88,61 @@ def _database_key(X, n, sphere, intr, s: PlanSettings):
     return h.hexdigest()
 
 
-def resolve_regions(mesh: MeshData, s: PlanSettings):
-    """Face regions 0..R-1: the stored attribute when it has R values (hand-painted regions are
-    respected) and no re-tag is asked for, else automatic tagging."""
-    F = len(mesh.polygons)
-    if s.regions > F:
-        raise PlanError(f"{s.regions} regions asked for, but the mesh has only {F} faces")
+def painted_regions(mesh: MeshData, s: PlanSettings):
+    """Face regions 0..R-1 from the stored attribute when it has R values (hand-painted regions
+    are respected) and no re-tag is asked for, else None."""
     if mesh.face_region is not None and not s.retag_regions:
         labels, values = reg.compact_regions(mesh.face_region)
         if len(values) == s.regions:
-            return labels, "attribute"
-    return reg.tag_regions(mesh.centroids, mesh.normals, mesh.areas, s.regions, s.seed), "automatic"
+            return labels
+    return None
+
+
+def choose_targets(mesh: MeshData, check, normals, s: PlanSettings):
+    """Target faces (T,), points (T, 3) and normals (T, 3): the centroids of the usable faces (an
+    area-weighted sample of ``max_targets`` of them on a dense mesh); on a mesh with fewer usable
+    faces than ``min_targets``, that many points spread over the surface by area."""
+    usable = check.usable
+    count = min(s.min_targets, s.max_targets)
+    if usable.sum() >= count:
+        faces = reg.sample_targets(np.where(usable, mesh.areas, 0.0), s.max_targets, s.seed)
+        faces = faces[usable[faces]]
+        return faces, mesh.centroids[faces], normals[faces]
+    faces, points = reg.sample_surface(mesh.vertices, mesh.polygons, mesh.areas, usable, count,
+                                       s.seed)
+    return faces, points, normals[faces]
+
+
+VIEW_WEIGHTS = (0.0, 1.5, 3.0, 6.0)   # weights of the visibility feature tried by automatic tagging
+
+
+def automatic_regions(mesh: MeshData, s: PlanSettings, db, target_faces, X, n, excluded):
+    """Target and face regions from a k-means on position, normal and where each target is seen
+    from: the first weight of the visibility feature (``VIEW_WEIGHTS``) for which a greedy
+    N-camera subnetwork captures every region, else the one that captures the most."""
+    valid = ~excluded if (~excluded).sum() >= s.regions else np.ones(len(X), bool)
+    view = reg.visibility_features(db.visible, db.grid.n_azimuth, db.grid.n_elevation)
+    dirs = feas.direction_vectors(db.grid)
+    best = None
+    for weight in VIEW_WEIGHTS:
+        labels = reg.tag_targets(X[valid], n[valid], np.ones(int(valid.sum())), s.regions, s.seed,
+                                 view[valid], weight)
+        captured = 0
+        for r in range(s.regions):
+            vis = db.visible[:, valid][:, labels == r]
+            need = max(1, int(np.ceil(s.capture_fraction * vis.shape[1] - 1e-9)))
+            captured += feas.greedy_network(vis, s.subnet_size, dirs, need,
+                                            0.5 * db.grid.step_deg)[1] >= need
+        if best is None or captured > best[0]:
+            best = (captured, labels)
+        if captured == s.regions:
+            break
+    target_region = np.empty(len(X), np.int64)
+    target_region[valid] = best[1]
+    if (~valid).any():  # excluded targets: the region of the nearest tagged one
+        target_region[~valid] = reg.nearest_labels(X[~valid], X[valid], best[1])
+    face_region = reg.faces_from_targets(mesh.centroids, target_faces, X, target_region)
+    return face_region, target_region
 
 
 def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
@@ -101,42 +156,51 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     s.validate()
     if len(mesh.polygons) == 0:
         raise PlanError(f"mesh {mesh.name!r} has no faces")
-    if not np.all(np.isfinite(mesh.vertices)):
-        raise PlanError(f"mesh {mesh.name!r} has non-finite vertex coordinates")
-    good = np.isfinite(mesh.normals).all(1) & (np.linalg.norm(mesh.normals, axis=1) > 0.5)
-    if not good.any():
-        raise PlanError(f"mesh {mesh.name!r} has only degenerate faces (zero area)")
-    face_region, source = resolve_regions(mesh, s)
-    lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
+    check = geometry.inspect(mesh.vertices, mesh.polygons, mesh.centroids, mesh.normals,
+                             mesh.areas)
+    if not check.usable.any():
+        raise PlanError(f"mesh {mesh.name!r} has no usable face ({check.n_nonfinite} with "
+                        f"non-finite vertices, {check.n_zero_area} of zero area)")
+    if s.regions > int(check.usable.sum()):
+        raise PlanError(f"{s.regions} regions asked for, but the mesh has only "
+                        f"{int(check.usable.sum())} usable faces")
+    normals = -mesh.normals if check.flipped else mesh.normals
+    V = mesh.vertices[np.isfinite(mesh.vertices).all(axis=1)]
+    lo, hi = V.min(0), V.max(0)
     center = np.asarray(s.center if s.center is not None else 0.5 * (lo + hi), float)
     intr = s.intrinsics()
-    bound = float(np.max(np.linalg.norm(mesh.vertices - center, axis=1)))
-    radius = s.radius if s.radius is not None else cam.default_radius(mesh.vertices, center, intr)
+    bound = float(np.max(np.linalg.norm(V - center, axis=1)))
+    radius = s.radius if s.radius is not None else cam.default_radius(V, center, intr)
     if radius <= bound:
         raise PlanError(f"sphere radius {radius:g} is inside the object (it reaches {bound:g} "
                         f"from the centre)")
     sphere = cam.ViewingSphere(tuple(center), float(radius), s.elevation_min, s.elevation_max)
-    areas = np.where(good, mesh.areas, 0.0)
-    target_faces = reg.sample_targets(areas, s.max_targets, s.seed)
-    target_faces = target_faces[good[target_faces]]
-    X, n = mesh.centroids[target_faces], mesh.normals[target_faces]
+    target_faces, X, n = choose_targets(mesh, check, normals, s)
     offset = 1e-5 * max(float(np.linalg.norm(hi - lo)), 1e-9)
     grid = vis.DirectionGrid(s.grid_step, s.elevation_min, s.elevation_max)
-    key = _database_key(X, n, sphere, intr, s)
+    key = _database_key(X, n, sphere, intr, s, (mesh.geometry_key, check.two_sided))
     db = _DATABASE_CACHE.get(key)
     if db is None:
         db = yield from vis.build_database_steps(grid, sphere, intr, X, n, s.max_incidence,
                                                  mesh.blocked, offset, s.covariance, s.noise(),
-                                                 s.sigma_scale, target_faces=target_faces)
+                                                 s.sigma_scale, target_faces=target_faces,
+                                                 two_sided=check.two_sided)
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
         _DATABASE_CACHE[key] = db
     excluded = db.visible.sum(axis=0) < 2
-    target_region = face_region[target_faces]
+    face_region = painted_regions(mesh, s)
+    if face_region is not None:
+        source, target_region = "attribute", face_region[target_faces]
+    else:
+        source = "automatic"
+        face_region, target_region = automatic_regions(mesh, s, db, target_faces, X, n, excluded)
     keep = ~excluded
     evaluator = NetworkEvaluator(db.terms[:, keep], db.visible[:, keep], target_region[keep],
                                  s.regions, s.covariance, db.term_scale, s.capture_fraction)
-    return Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
-                   intr, db, evaluator, offset, source)
+    problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
+                      intr, db, evaluator, offset, source, check)
+    problem.feasibility = feas.analyse(problem)
+    return problem
 
 
 def make_engine(problem: Problem, seed_angles=None):

@@ -84,6 +84,95 @@ def _kmeans(feat, w, n_regions, rng, iterations):
     return labels, inertia
 
 
+def visibility_features(visible, n_azimuth, n_elevation, block=3):
+    """Where each target is seen from, as a unit vector per target (T, k): the database's
+    visibility (D, T) over the azimuth x elevation grid (azimuth fastest) summed over blocks of
+    ``block`` x ``block`` directions; zero for a target no direction sees."""
+    v = np.asarray(visible, np.float32).reshape(n_elevation, n_azimuth, -1)
+    ne, na = -(-n_elevation // block), -(-n_azimuth // block)
+    pad = np.zeros((ne * block, na * block, v.shape[2]), np.float32)
+    pad[:n_elevation, :n_azimuth] = v
+    f = pad.reshape(ne, block, na, block, -1).sum(axis=(1, 3)).reshape(ne * na, -1).T
+    norm = np.linalg.norm(f, axis=1, keepdims=True)
+    return f / np.where(norm > 0, norm, 1.0)
+
+
+def tag_targets(X, normals, weights, n_regions, seed, view=None, view_weight=0.0,
+                iterations=50, restarts=5):
+    """Region index (T,) of target points, as ``tag_regions`` does for faces, with the optional
+    visibility features ``view`` (T, k) weighted by ``view_weight`` in the k-means feature (so
+    that a region groups targets seen from the same directions)."""
+    X = np.asarray(X, float)
+    size = float(np.linalg.norm(X.max(0) - X.min(0))) or 1.0
+    parts = [NORMAL_WEIGHT * np.asarray(normals, float), POSITION_WEIGHT * (X - X.mean(0)) / size * 2.0]
+    if view is not None and view_weight > 0:
+        parts.append(view_weight * np.asarray(view, float))
+    feat = np.hstack(parts)
+    w = np.asarray(weights, float)
+    w = w / w.sum() if w.sum() > 0 else np.full(len(X), 1.0 / len(X))
+    rng = np.random.default_rng(seed)
+    best, best_inertia = None, np.inf
+    for _ in range(restarts):
+        labels, inertia = _kmeans(feat, w, n_regions, rng, iterations)
+        if inertia < best_inertia - 1e-12:
+            best, best_inertia = labels, inertia
+    size_per = np.bincount(best, weights=w, minlength=n_regions)
+    rank = np.empty(n_regions, np.int64)
+    rank[np.argsort(-size_per, kind="stable")] = np.arange(n_regions)
+    return rank[best]
+
+
+def nearest_labels(points, ref_points, ref_labels, chunk=2048):
+    """The label of the nearest reference point (Euclidean) for every point (P,)."""
+    R = np.asarray(ref_points, float)
+    RR = (R ** 2).sum(1)
+    P = np.nan_to_num(np.asarray(points, float))
+    labels = np.asarray(ref_labels)
+    out = np.empty(len(P), labels.dtype)
+    for s in range(0, len(P), chunk):
+        out[s:s + chunk] = labels[np.argmin(RR[None, :] - 2.0 * P[s:s + chunk] @ R.T, axis=1)]
+    return out
+
+
+def faces_from_targets(face_centroids, target_faces, target_positions, target_region):
+    """Region of every face (F,) from its targets' regions: a face that carries targets takes the
+    region of its first target, the others that of the nearest target (by position)."""
+    out = np.full(len(face_centroids), -1, np.int64)
+    tf = np.asarray(target_faces, np.int64)
+    out[tf[::-1]] = np.asarray(target_region)[::-1]
+    missing = out < 0
+    if missing.any():
+        out[missing] = nearest_labels(np.asarray(face_centroids)[missing], target_positions,
+                                      target_region)
+    return out
+
+
+def sample_surface(vertices, polygons, areas, usable, count, seed):
+    """``count`` points spread over the usable faces by area (stratified: each face gets its
+    share, the remainders drawn by area), uniformly inside each face (fan triangles, seeded).
+    Returns (face index (count,), points (count, 3)), sorted by face."""
+    rng = np.random.default_rng(seed)
+    a = np.where(usable, np.asarray(areas, float), 0.0)
+    share = a / a.sum() * count
+    per_face = np.floor(share).astype(np.int64)
+    rest = count - int(per_face.sum())
+    if rest > 0:
+        frac = share - per_face
+        per_face[rng.choice(len(a), rest, replace=False, p=frac / frac.sum())] += 1
+    faces = np.repeat(np.arange(len(a)), per_face)
+    V = np.asarray(vertices, float)
+    points = np.empty((len(faces), 3))
+    for i, f in enumerate(faces):
+        poly = V[polygons[f]]
+        tri = np.stack([np.repeat(poly[:1], len(poly) - 2, 0), poly[1:-1], poly[2:]], axis=1)
+        ta = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        t = tri[rng.choice(len(tri), p=ta / ta.sum()) if ta.sum() > 0 else 0]
+        r1, r2 = rng.random(2)
+        q = np.sqrt(r1)
+        points[i] = (1 - q) * t[0] + q * (1 - r2) * t[1] + q * r2 * t[2]
+    return faces, points
+
+
 def compact_regions(face_region):
     """Relabel arbitrary (hand-painted) region values to 0..R-1; returns labels and the values."""
     values, labels = np.unique(np.asarray(face_region), return_inverse=True)

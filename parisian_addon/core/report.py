@@ -14,10 +14,22 @@ import numpy as np
 
 from . import camera as cam
 from . import covariance as cov
+from . import feasibility as feas
 from . import visibility as vis
 from .precision import add_precision_summary, precision_lines
 
 FORMAT = "parisian-camera-plan"
+
+
+UNIT_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
+
+
+def unit_name(mm_per_unit):
+    """The scene unit in words: "mm", "cm", "m", "in", or "<x> mm" for other scales."""
+    for name, mm in UNIT_MM.items():
+        if abs(mm_per_unit - mm) <= 1e-9 * mm:
+            return name
+    return f"{mm_per_unit:g} mm"
 
 
 def evaluate_cameras(problem, cameras):
@@ -30,7 +42,7 @@ def evaluate_cameras(problem, cameras):
     C = Mw[:, :3, 3]
     mask, incidence, rays = vis.observe(P, C, problem.X, problem.n, intr.width, intr.height,
                                         s.max_incidence, problem.mesh.blocked, problem.offset,
-                                        problem.target_faces)
+                                        problem.target_faces, problem.two_sided)
     sigma = cov.sigma_incidence(np.where(mask, incidence, 0.0), scale=s.sigma_scale, **s.noise())
     G, w = cov.observation_terms(P, problem.X)
     terms = cov.model_terms(G, w, sigma, s.covariance)
@@ -84,12 +96,14 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                      "P": ev["P"][i].tolist()})
     targets = []
     sig_total = []
+    reasons = feas.exclusion_reasons(problem)
     for t in range(len(problem.X)):
         obs_idx = np.nonzero(ev["mask"][t])[0]
         covm = None if problem.excluded[t] else cov.covariance_matrix(ev["sums"][t], len(obs_idx), s.covariance)
         entry = {"face": int(problem.target_faces[t]),
                  "position": problem.X[t].tolist(), "normal": problem.n[t].tolist(),
                  "region": int(problem.target_region[t]), "excluded": bool(problem.excluded[t]),
+                 "exclusion_reason": reasons[t],
                  "observations": [{"camera": int(j), "incidence_deg": float(ev["incidence"][t, j]),
                                    "sigma_px": float(ev["sigma"][t, j])} for j in obs_idx],
                  "covariance": None if covm is None else covm.tolist()}
@@ -103,19 +117,26 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
     valid = ~problem.excluded
     n_recon = int(np.sum(np.isfinite(f1_exact) & valid))
     size = float(np.linalg.norm(problem.mesh.vertices.max(0) - problem.mesh.vertices.min(0)))
-    st = np.array(sig_total) if sig_total else np.array([np.inf])
-    # a valid target that is not reconstructable makes the worst sigma infinite (null in JSON)
-    worst = float(st.max()) if n_recon == int(valid.sum()) else float("inf")
-    rms = float(np.sqrt(np.mean(st ** 2)))
-    summary = {"n_reconstructable": n_recon, "n_valid_targets": int(valid.sum()),
-               "coverage": n_recon / max(int(valid.sum()), 1),
+    # headline figures over the reconstructed targets, with the coverage beside them; None (null)
+    # where there is nothing to measure, never inf
+    st = np.array(sig_total)
+    worst = float(st.max()) if len(st) else None
+    rms = float(np.sqrt(np.mean(st ** 2))) if len(st) else None
+    to_mm = (lambda v: None if v is None else v * mm_per_unit)
+    n_valid = int(valid.sum())
+    summary = {"n_reconstructable": n_recon, "n_valid_targets": n_valid,
+               "coverage": n_recon / max(n_valid, 1),
+               "all_reconstructed": bool(n_valid and n_recon == n_valid),
                "all_regions_captured": all(g["captured"] for g in regions if g["n_targets"]),
+               "regions_captured": sum(1 for g in regions if g["captured"]),
+               "regions_required": sum(1 for g in regions if g["n_targets"]),
                "worst_sigma_total": worst, "rms_sigma_total": rms,
-               "worst_sigma_total_mm": worst * mm_per_unit, "rms_sigma_total_mm": rms * mm_per_unit,
-               "worst_sigma_reconstructed_mm": float(st.max() * mm_per_unit),
+               "worst_sigma_total_mm": to_mm(worst), "rms_sigma_total_mm": to_mm(rms),
+               "worst_sigma_reconstructed_mm": to_mm(worst),
                "mm_per_unit": mm_per_unit,
-               "worst_f1": float(np.max(f1_exact[valid])) if valid.any() else None,
-               "relative_precision": float(size / worst) if np.isfinite(worst) else 0.0,
+               "worst_f1": float(np.max(f1_exact[valid & np.isfinite(f1_exact)]))
+               if n_recon else None,
+               "relative_precision": float(size / worst) if worst else None,
                "mean_rays_per_target": float(ev["counts"][valid].mean()) if valid.any() else 0.0,
                "rays_cast_for_report": int(ev["rays"])}
     mesh = problem.mesh
@@ -126,6 +147,8 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                    "sphere_radius": problem.sphere.radius, "n_faces": len(mesh.polygons),
                    "n_targets": int(len(problem.X)), "n_excluded": int(problem.excluded.sum()),
                    "n_regions": problem.n_regions, "regions_source": problem.regions_source,
+                   "occluders": list(mesh.occluders), "unit": unit_name(mm_per_unit),
+                   "mesh_check": problem.check.to_dict(),
                    "size": size},
         "cameras": cams,
         "targets": targets,
@@ -135,6 +158,7 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
         "summary": summary,
         "visibility": {"grid_step_deg": s.grid_step, "directions": int(problem.database.visible.shape[0]),
                        "rays": int(problem.database.rays), "build_s": problem.database.build_s},
+        "feasibility": problem.feasibility,
         "history": list(history),
         "timing": dict(timing or {}),
     }
@@ -145,27 +169,29 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
 def summary_lines(report):
     """The printed summary of a report: object, method, coverage, sigma, regions, timing."""
     s, o, f = report["summary"], report["object"], report["fitness"]
-    mm = lambda v: "inf" if v is None or not math.isfinite(v) else f"{v:.4f} mm"
+    mm = lambda v: "n/a" if v is None or not math.isfinite(v) else f"{v:.4f} mm"
+    rel = s["relative_precision"]
     lines = [
         f"object {o['name']}: {o['n_faces']} faces, {o['n_targets']} targets "
         f"({o['n_excluded']} excluded: no two allowed views), {o['n_regions']} regions "
-        f"({o['regions_source']}), sphere radius {o['sphere_radius']:.3f}",
+        f"({o['regions_source']}), sphere radius {o['sphere_radius']:.4g} {o.get('unit', '')}"
+        .rstrip(),
         f"method {report['settings']['method']}: {len(report['cameras'])} cameras, "
         f"global fitness {f['global']:.6g} ({f['covariance_model']})",
-        f"coverage {s['coverage'] * 100:.1f}% of targets reconstructable, all regions captured: "
-        f"{s['all_regions_captured']}",
-        f"target sigma (sqrt trace): worst {mm(s['worst_sigma_total_mm'])}, "
-        f"RMS {mm(s['rms_sigma_total_mm'])}, relative precision 1:{s['relative_precision']:.0f}",
+        f"coverage {s['coverage'] * 100:.1f}% of targets reconstructable "
+        f"({s['n_reconstructable']} of {s['n_valid_targets']}), regions captured "
+        f"{s['regions_captured']}/{s['regions_required']}",
+        f"target sigma (sqrt trace) over the reconstructed targets: worst "
+        f"{mm(s['worst_sigma_total_mm'])}, RMS {mm(s['rms_sigma_total_mm'])}, relative "
+        f"precision {'n/a' if rel is None else f'1:{rel:.0f}'}",
     ]
     per_region = {g["index"]: g for g in s["precision"]["regions"]}
-    unit_mm = s["mm_per_unit"]
     for r in report["regions"]:
-        f1 = r["f1"]
-        g = per_region.get(r["index"])
-        extra = (f", sigma worst {mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}"
-                 if g else "")
-        lines.append(f"  region {r['index']}: {r['n_targets']} targets, captured {r['captured']}"
-                     f"{extra}, worst coordinate sigma {mm(math.sqrt(f1) * unit_mm if f1 else None)}")
+        g = per_region[r["index"]]
+        state = "captured" if r["captured"] else "NOT captured"
+        lines.append(f"  region {r['index']}: {r['n_targets']} targets, {state}, "
+                     f"{g['n_reconstructed']} reconstructed, sigma worst "
+                     f"{mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}")
     lines.extend(precision_lines(report))
     t = report["timing"]
     lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
@@ -177,9 +203,9 @@ def summary_text(report):
     """One line for the status bar."""
     s = report["summary"]
     worst = s["worst_sigma_total_mm"]
-    w = f"{worst:.4g} mm" if worst is not None and math.isfinite(worst) else "inf"
-    return (f"{len(report['cameras'])} cameras, global fitness {report['fitness']['global']:.4g}, "
-            f"worst sigma {w}, coverage {100 * s['coverage']:.1f}%")
+    w = f"{worst:.4g} mm" if worst is not None else "n/a"
+    return (f"{len(report['cameras'])} cameras, worst sigma {w}, coverage "
+            f"{100 * s['coverage']:.1f}%, regions {s['regions_captured']}/{s['regions_required']}")
 
 
 def estimated_worst_sigma(problem, network):

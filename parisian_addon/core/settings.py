@@ -124,6 +124,10 @@ class PlanSettings(EngineSettings):
         2000, "Largest number of target points (face centroids); above it an area-weighted "
         "sample of faces is taken with the seed. Default 2000", group="targets", min=1,
         soft_max=20000)
+    min_targets: int = setting(
+        500, "A mesh with fewer usable faces gets this many target points spread over its "
+        "surface by area (instead of one per face centroid). Default 500", group="targets",
+        min=1, soft_max=20000)
     retag_regions: bool = setting(
         False, "Tag regions automatically for every plan, even when the mesh carries "
         "(hand-painted) regions in its parisian_region face attribute", group="targets",
@@ -137,6 +141,9 @@ class PlanSettings(EngineSettings):
         1.0, "Share of a region's targets that must be reconstructable (seen by two cameras) for "
         "the region to count as captured. The paper: 1.0 (all)", group="targets", min=0.0,
         max=1.0, exclusive_min=True, ui_min=0.05)
+    occluders: str = setting(
+        "all", "Other meshes of the scene that block views: all (every other visible mesh), none, "
+        "or the name of a collection", group="targets")
     # ------------------------------------------------------------ viewing sphere
     radius: float | None = setting(
         None, "Radius of the viewing sphere the cameras sit on (scene units); must be outside "

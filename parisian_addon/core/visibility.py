@@ -62,11 +62,11 @@ class DirectionGrid:
         return ie * self.n_azimuth + ia
 
 
-def candidate_pairs(P, C, X, n, width, height, max_incidence_deg):
-    """Geometric tests without occlusion for cameras P (C,3,4) at centres C (C,3).
-
-    Returns (mask (T, C) bool, incidence_deg (T, C)).
-    """
+def view_geometry(P, C, X, n, width, height, two_sided=False):
+    """Which targets X (T,3) project inside the image, in front of cameras P (C,3,4) at centres
+    C (C,3), and their incidence angles (degrees); with ``two_sided`` a face's back counts as
+    well (the incidence angle is then measured to the surface line: 0..90 degrees on either
+    side). Returns (in_image (T, C) bool, incidence_deg (T, C))."""
     Xh = np.concatenate([X, np.ones((len(X), 1))], axis=1)
     proj = np.einsum("cij,tj->tci", P, Xh)
     depth = proj[..., 2]
@@ -76,24 +76,38 @@ def candidate_pairs(P, C, X, n, width, height, max_incidence_deg):
     to_cam = C[None, :, :] - X[:, None, :]
     dist = np.linalg.norm(to_cam, axis=-1)
     cos_inc = np.einsum("tcj,tj->tc", to_cam, n) / np.maximum(dist, 1e-300)
+    if two_sided:
+        cos_inc = np.abs(cos_inc)
     incidence = np.degrees(np.arccos(np.clip(cos_inc, -1.0, 1.0)))
-    mask = ((depth > 0) & (u >= 0) & (u <= width) & (v >= 0) & (v <= height)
-            & (incidence < max_incidence_deg))
-    return mask, incidence
+    in_image = (depth > 0) & (u >= 0) & (u <= width) & (v >= 0) & (v <= height)
+    return in_image, incidence
+
+
+def candidate_pairs(P, C, X, n, width, height, max_incidence_deg, two_sided=False):
+    """Geometric tests without occlusion (``view_geometry`` within the incidence limit).
+
+    Returns (mask (T, C) bool, incidence_deg (T, C)).
+    """
+    in_image, incidence = view_geometry(P, C, X, n, width, height, two_sided)
+    return in_image & (incidence < max_incidence_deg), incidence
 
 
 def observe(P, C, X, n, width, height, max_incidence_deg, blocked: RayBlocked, offset,
-            target_faces=None):
+            target_faces=None, two_sided=False, candidates=None):
     """Exact observations of targets X (T,3) with normals n by cameras P/C, occlusion included.
 
-    ``offset``: how far along n the ray starts (scene units); ``target_faces``: the face of each
-    target, whose hits are ignored.
+    ``offset``: how far from the surface, on the camera's side, the ray starts (scene units);
+    ``target_faces``: the face of each target, whose hits are ignored; ``two_sided``: see
+    ``candidate_pairs``, whose result may be passed as ``candidates``.
     Returns (mask (T, C) bool, incidence_deg (T, C)); also the number of rays cast.
     """
-    mask, incidence = candidate_pairs(P, C, X, n, width, height, max_incidence_deg)
+    if candidates is None:
+        candidates = candidate_pairs(P, C, X, n, width, height, max_incidence_deg, two_sided)
+    mask, incidence = candidates[0].copy(), candidates[1]
     ti, ci = np.nonzero(mask)
     if len(ti):
-        origins = X[ti] + offset * n[ti]
+        side = np.sign(np.einsum("kj,kj->k", C[ci] - X[ti], n[ti]))
+        origins = X[ti] + (offset * side)[:, None] * n[ti]
         seg = C[ci] - origins
         dist = np.linalg.norm(seg, axis=1)
         own = None if target_faces is None else np.asarray(target_faces)[ti]
@@ -118,14 +132,19 @@ class VisibilityDatabase:
     model: str
     rays: int
     build_s: float
+    n_unoccluded: np.ndarray = None   # (T,) directions passing view and incidence, unoccluded
+    n_in_view: np.ndarray = None      # (T,) directions that see it in the image at any incidence
 
 
 def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X,
                          n, max_incidence_deg, blocked: RayBlocked, offset, model=cov.LINEAR,
-                         noise=None, sigma_scale=1.0, pairs_per_step=25000, target_faces=None):
+                         noise=None, sigma_scale=1.0, pairs_per_step=25000, target_faces=None,
+                         two_sided=False):
     """Build the database a few directions at a time (about ``pairs_per_step`` point-camera pairs,
     some tens of milliseconds): yields the fraction done, returns the ``VisibilityDatabase`` (so a
-    UI timer can drive it; ``build_database`` runs it through)."""
+    UI timer can drive it; ``build_database`` runs it through). Also counts, per target, the
+    directions that pass the geometric tests before occlusion (``n_unoccluded``) and those that
+    see it in the image at any incidence (``n_in_view``), for the feasibility step."""
     import time
 
     t0 = time.perf_counter()
@@ -143,11 +162,17 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
     incidence = np.zeros((D, T), np.float32)
     terms = np.zeros((D, T, k), np.float32)
     rays = 0
+    n_unoccluded = np.zeros(T, np.int64)
+    n_in_view = np.zeros(T, np.int64)
     chunk = max(1, pairs_per_step // max(T, 1))
     for s in range(0, D, chunk):
         sl = slice(s, min(D, s + chunk))
+        in_image, inc = view_geometry(P[sl], C[sl], X, n, intr.width, intr.height, two_sided)
+        geometric = in_image & (inc < max_incidence_deg)
         mask, inc, nr = observe(P[sl], C[sl], X, n, intr.width, intr.height, max_incidence_deg,
-                                blocked, offset, target_faces)
+                                blocked, offset, target_faces, two_sided, (geometric, inc))
+        n_unoccluded += geometric.sum(axis=1)
+        n_in_view += in_image.sum(axis=1)
         rays += nr
         visible[sl] = mask.T
         incidence[sl] = inc.T
@@ -158,7 +183,7 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
         terms[sl] = np.transpose(t, (1, 0, 2))
         yield sl.stop / D
     return VisibilityDatabase(grid, visible, incidence, terms, scale, model, rays,
-                              time.perf_counter() - t0)
+                              time.perf_counter() - t0, n_unoccluded, n_in_view)
 
 
 def run_steps(steps):

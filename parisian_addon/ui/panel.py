@@ -60,6 +60,10 @@ class PARISIAN_PT_targets(_Panel, bpy.types.Panel):
         col = layout.column()
         col.prop(props, "regions")
         col.prop(props, "max_targets")
+        col.prop(props, "min_targets")
+        col.prop(props, "occluder_mode")
+        if props.occluder_mode == 'COLLECTION':
+            col.prop(props, "occluder_collection", text="")
         col.prop(props, "keep_painted")
         col.prop(props, "retag_regions")
         col.prop(props, "show_colors")

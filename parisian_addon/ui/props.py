@@ -22,7 +22,11 @@ from ..core.settings import PlanSettings
 
 EVAL_SOURCE_ITEMS = [("SELECTED", "Selected cameras", "The selected camera objects"),
                      ("COLLECTION", "Collection", "Every camera in a collection")]
-_SPECIAL = ("radius", "center", "resolution")   # fields with a switch or two properties
+_SPECIAL = ("radius", "center", "resolution", "occluders")  # fields with a switch or two properties
+OCCLUDER_ITEMS = [("ALL", "All other meshes", "Every other mesh visible in the view layer blocks "
+                   "views (fixtures, a turntable, other objects)"),
+                  ("NONE", "None", "Only the target itself blocks views"),
+                  ("COLLECTION", "Collection", "The meshes of one collection block views")]
 
 
 def _is_mesh(_self, obj):
@@ -113,6 +117,12 @@ def _setting_properties():
                 description="Use the centre below instead of the object's bounding-box centre")
             props["center"] = FloatVectorProperty(name=name, size=3, subtype='XYZ',
                                                   unit='LENGTH', description=text)
+        elif f.name == "occluders":
+            props["occluder_mode"] = EnumProperty(name="Occluders", items=OCCLUDER_ITEMS,
+                                                  default="ALL", description=text)
+            props["occluder_collection"] = PointerProperty(
+                name="Occluder collection", type=bpy.types.Collection,
+                description="The collection whose meshes block views")
         elif f.name == "resolution":
             for axis, value in zip("xy", d):
                 props[f"resolution_{axis}"] = IntProperty(
@@ -204,6 +214,9 @@ def settings_dict(props) -> dict:
     d["radius"] = None if props.auto_radius else _short(props.radius)
     d["center"] = tuple(_short(v) for v in props.center) if props.use_center else None
     d["resolution"] = (int(props.resolution_x), int(props.resolution_y))
+    coll = props.occluder_collection
+    d["occluders"] = {"ALL": "all", "NONE": "none"}.get(
+        props.occluder_mode, coll.name if coll is not None else "none")
     return d
 
 
@@ -231,6 +244,12 @@ def apply_settings(props, d):
             props.center = d["center"]
     if d.get("resolution"):
         props.resolution_x, props.resolution_y = (int(v) for v in d["resolution"])
+    if d.get("occluders"):
+        coll = bpy.data.collections.get(d["occluders"])
+        props.occluder_mode = {"all": "ALL", "none": "NONE"}.get(
+            d["occluders"], "COLLECTION" if coll is not None else "ALL")
+        if coll is not None:
+            props.occluder_collection = coll
 
 
 def get(scene):

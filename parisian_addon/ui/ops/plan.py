@@ -41,7 +41,8 @@ class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
         settings = uprops.plan_settings(uprops.get(scene))
         try:
             settings.validate()
-            mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get())
+            mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get(),
+                                   bmesh.scene_occluders(scene, obj, settings.occluders))
         except (planner.PlanError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return None
@@ -139,7 +140,8 @@ class PARISIAN_OT_evaluate_cameras(bpy.types.Operator):
                    for c in cams]
         try:
             settings.validate()
-            mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get())
+            mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get(),
+                                   bmesh.scene_occluders(scene, obj, settings.occluders))
             _, report = planner.plan(mesh, settings, entries,
                                      mm_per_unit=bmesh.mm_per_unit(scene))
         except (planner.PlanError, ValueError) as exc:

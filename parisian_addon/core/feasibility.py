@@ -1,0 +1,180 @@
+"""What a plan can achieve before it is optimised (docs/design.md, "Feasibility").
+
+From the visibility database alone: why a target can never be reconstructed (fewer than two
+allowed directions observe it), whether each region can be captured by one N-camera subnetwork
+and by the whole M-camera network, how many cameras a greedy network needs to reconstruct every
+target that can be reconstructed, and the settings that would help.
+
+The capture tests are greedy constructions, so "capturable" is certain (a network was built) and
+"not capturable" means "no network found": the greedy count is an upper bound on the fewest
+cameras needed, not the minimum. The greedy step adds the grid direction that raises
+sum_t min(count_t, 2) the most (a target seen once scores 1, reconstructable 2), never two
+directions closer than ``min_separation_deg``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+REASONS = {
+    "occluded": "blocked by the mesh or other objects from every allowed direction but one",
+    "grazing": "seen only at grazing angles beyond the incidence limit",
+    "below_band": "facing below the allowed elevation band",
+    "above_band": "facing above the allowed elevation band",
+    "out_of_view": "outside the image from the allowed directions",
+}
+
+
+def direction_vectors(grid):
+    """Unit vectors (D, 3) of the grid directions."""
+    az, el = np.radians(grid.angles())
+    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+
+
+def greedy_network(visible, limit, directions, needed=None, min_separation_deg=2.5):
+    """Greedy cameras (grid direction indices) for targets ``visible`` (D, T): add the direction
+    that raises sum_t min(count_t, 2) the most until ``needed`` targets (default all) are seen
+    twice or ``limit`` cameras are placed. Returns (directions chosen, targets seen twice)."""
+    vis = np.asarray(visible, bool)
+    D, T = vis.shape
+    needed = T if needed is None else needed
+    counts = np.zeros(T, np.int64)
+    allowed = np.ones(D, bool)
+    chosen = []
+    cos_sep = math.cos(math.radians(min_separation_deg))
+    visf = vis.astype(np.float32)
+    while len(chosen) < limit and int((counts >= 2).sum()) < needed and allowed.any():
+        gain = visf @ (counts < 2).astype(np.float32)
+        gain[~allowed] = -1.0
+        d = int(np.argmax(gain))
+        if gain[d] <= 0:
+            break
+        chosen.append(d)
+        counts += vis[d]
+        allowed &= directions @ directions[d] < cos_sep
+    return chosen, int((counts >= 2).sum())
+
+
+def exclusion_reasons(problem):
+    """A reason key (``REASONS``) for every excluded target, None for the others (T,)."""
+    db, s = problem.database, problem.settings
+    n_vis = db.visible.sum(axis=0)
+    out = np.full(len(problem.X), None, object)
+    normal_el = np.degrees(np.arcsin(np.clip(problem.n[:, 2], -1.0, 1.0)))
+    slack = s.max_incidence
+    for t in np.nonzero(n_vis < 2)[0]:
+        if db.n_unoccluded[t] >= 2:
+            out[t] = "occluded"
+        elif normal_el[t] + slack < s.elevation_min:
+            out[t] = "below_band"
+        elif normal_el[t] - slack > s.elevation_max:
+            out[t] = "above_band"
+        elif db.n_in_view[t] >= 2:
+            out[t] = "grazing"
+        else:
+            out[t] = "out_of_view"
+    return out
+
+
+def analyse(problem):
+    """The feasibility section of the report (plain values): per-region capture by one
+    subnetwork and by the network, greedy camera counts, reasons and suggested fixes."""
+    s = problem.settings
+    db = problem.database
+    dirs = direction_vectors(db.grid)
+    sep = 0.5 * db.grid.step_deg
+    reasons = exclusion_reasons(problem)
+    valid = ~problem.excluded
+    regions = []
+    for r in range(s.regions):
+        in_r = problem.target_region == r
+        m = in_r & valid
+        counts = {k: int(np.sum(in_r & (reasons == k))) for k in REASONS}
+        entry = {"index": r, "n_targets": int(in_r.sum()), "n_excluded": int((in_r & ~valid).sum()),
+                 "excluded_by_reason": {k: v for k, v in counts.items() if v}}
+        if m.any():
+            need = max(1, int(math.ceil(s.capture_fraction * m.sum() - 1e-9)))
+            vis = db.visible[:, m]
+            sub, got_sub = greedy_network(vis, s.subnet_size, dirs, need, sep)
+            net, got_net = greedy_network(vis, s.cameras, dirs, need, sep)
+            full, got_full = greedy_network(vis, 4 * s.cameras + 8, dirs, need, sep)
+            entry.update(capturable_by_subnetwork=got_sub >= need,
+                         capturable_by_network=got_net >= need,
+                         greedy_cameras=len(full) if got_full >= need else None)
+        else:
+            entry.update(capturable_by_subnetwork=False, capturable_by_network=False,
+                         greedy_cameras=None)
+        regions.append(entry)
+    all_vis = db.visible[:, valid]
+    every, got = greedy_network(all_vis, 6 * s.cameras + 12, dirs, int(valid.sum()), sep)
+    greedy_all = len(every) if got >= int(valid.sum()) else None
+    total = {k: int(np.sum(reasons == k)) for k in REASONS}
+    return {"regions": regions,
+            "greedy_cameras_for_all_targets": greedy_all,
+            "excluded_by_reason": {k: v for k, v in total.items() if v},
+            "suggestions": suggestions(problem, reasons, regions, greedy_all),
+            "note": "capture tests are greedy: 'capturable' is certain, a failure means no "
+                    "network was found; greedy camera counts are upper bounds"}
+
+
+def suggestions(problem, reasons, regions, greedy_all):
+    """Settings that would let more targets or regions be captured: dicts with a ``text`` and,
+    where it is one setting, ``setting`` and ``value``."""
+    s = problem.settings
+    out = []
+    below = reasons == "below_band"
+    if below.any():
+        normal_el = np.degrees(np.arcsin(np.clip(problem.n[below, 2], -1.0, 1.0)))
+        want = max(-90.0, 10.0 * math.floor((float(normal_el.min()) + s.max_incidence - 5) / 10))
+        want = min(want, s.elevation_min - 10.0)
+        out.append({"text": f"lower the elevation limit to {want:g} degrees: {int(below.sum())} "
+                            f"targets face below the band", "setting": "elevation_min",
+                    "value": want})
+    above = reasons == "above_band"
+    if above.any():
+        want = min(90.0, s.elevation_max + 10.0)
+        out.append({"text": f"raise the elevation limit to {want:g} degrees: {int(above.sum())} "
+                            f"targets face above the band", "setting": "elevation_max",
+                    "value": want})
+    grazing = reasons == "grazing"
+    if grazing.any() and s.max_incidence < 80:
+        want = min(85.0, s.max_incidence + 10.0)
+        out.append({"text": f"raise the incidence limit to {want:g} degrees: {int(grazing.sum())} "
+                            f"targets are seen only at grazing angles", "setting": "max_incidence",
+                    "value": want})
+    if (reasons == "occluded").any():
+        out.append({"text": f"{int((reasons == 'occluded').sum())} targets are occluded from "
+                            f"every allowed direction but one: they cannot be reconstructed "
+                            f"from this sphere (a smaller radius, another centre, or removing "
+                            f"occluders may help)"})
+    need = [g for g in regions if g["n_targets"] and not g["capturable_by_network"]
+            and g["greedy_cameras"]]
+    if need or (greedy_all and greedy_all > s.cameras):
+        k = max([g["greedy_cameras"] for g in need] + [greedy_all or 0])
+        k = int(math.ceil(k / s.subnet_size) * s.subnet_size)
+        if k > s.cameras:
+            out.append({"text": f"use more cameras: a greedy network of {k} reconstructs every "
+                                f"region ({s.cameras} now)", "setting": "cameras", "value": k})
+    split = [g["index"] for g in regions if g["n_targets"] and g["capturable_by_network"]
+             and not g["capturable_by_subnetwork"]]
+    if split:
+        out.append({"text": f"regions {', '.join(map(str, split))} need more than one "
+                            f"subnetwork of {s.subnet_size}: use more regions (R) or larger "
+                            f"subnetworks (N)", "setting": "regions",
+                    "value": s.regions + len(split)})
+    return out
+
+
+def warning_lines(feasibility):
+    """Lines for people about regions that cannot be captured, and the suggested fixes."""
+    lines = []
+    for g in feasibility["regions"]:
+        if not g["n_targets"] or g["capturable_by_network"]:
+            continue
+        why = "; ".join(f"{n} {REASONS[k]}" for k, n in g["excluded_by_reason"].items())
+        lines.append(f"warning: region {g['index']} ({g['n_targets']} targets) cannot be "
+                     f"captured by this network" + (f": {why}" if why else ""))
+    for sug in feasibility["suggestions"]:
+        lines.append(f"  fix: {sug['text']}")
+    return lines
