@@ -282,3 +282,20 @@ def test_disabling_the_addon_mid_run_stops_cleanly():
         assert not [c for c in bpy.data.collections if c.get(battr.PLAN_FOR)]
     finally:
         parisian_addon.register()
+
+
+def test_other_meshes_block_views_unless_told_otherwise():
+    obj = default_object()
+    fast(generations=2)
+    props().occluder_mode = 'ALL'          # the start-up cube encloses the object
+    assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
+    rep = report_of(OBJ)
+    assert rep["object"]["occluders"] == ["Cube"]
+    assert rep["summary"]["coverage"] == 0.0
+    assert rep["feasibility"]["excluded_by_reason"] == {"occluded": len(rep["targets"])}
+    props().occluder_mode = 'COLLECTION'
+    props().occluder_collection = bpy.data.collections.new("Fixtures")  # empty: blocks nothing
+    assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
+    rep = report_of(OBJ)
+    assert rep["object"]["occluders"] == [] and rep["summary"]["coverage"] > 0.5
+    assert obj.name in bpy.data.objects

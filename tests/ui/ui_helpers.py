@@ -31,6 +31,9 @@ def select_only(*objs):
 
 
 def default_object(name=OBJ, select=True):
+    """The built-in object at the origin, inside the start-up file's 2 m cube: the cube would
+    block every view, so only the target blocks rays (test_ui_plan checks the cube's effect)."""
+    props().occluder_mode = 'NONE'
     obj = bmesh.create_default_object(bpy.context, name)
     if select:
         select_only(obj)
