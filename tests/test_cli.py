@@ -172,7 +172,18 @@ BAD = {
     "unknown option": (lambda d: ["--bogus", "3"], "unrecognized arguments"),
     "bad cameras file": (lambda d: ["--method", "none", "--cameras-from", _write(d / "c.json", "{")], "cannot read"),
     "impossible incidence": (lambda d: ["--max-incidence", "95"], "incidence"),
+    "unknown occluder collection": (lambda d: ["--occluders", "Fixtures"], "no collection named 'Fixtures'"),
+    "unknown object": (lambda d: ["--object", "Nope"], "meshes: Cube"),
+    "unit of a .blend": (lambda d: ["--mesh", _blend(d), "--unit", "mm"], "a .blend keeps its own unit"),
 }
+
+
+def _blend(d):
+    path = str(d / "cube.blend")
+    code = ("import bpy; bpy.ops.wm.read_homefile(app_template=''); "
+            f"bpy.ops.wm.save_as_mainfile(filepath={path!r})")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=120)
+    return path
 
 
 @pytest.mark.parametrize("case", list(BAD))
@@ -186,3 +197,25 @@ def test_bad_input_one_line_error_and_no_output(case, tmp_path):
     assert len(lines) == 1 and lines[0].startswith("plan_cameras: error:"), r.stderr
     assert words in lines[0]
     assert not out_dir.exists() or list(out_dir.iterdir()) == []
+
+
+def test_unit_of_an_obj_file_scales_the_millimetres(tmp_path):
+    from parisian_addon.core import default_object
+    verts, faces, _ = default_object.build(cell=0.1)
+    obj = tmp_path / "part.obj"
+    obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in verts * 1000.0)
+                   + "".join("f " + " ".join(str(i + 1) for i in f) + "\n" for f in faces))
+    reports = {}
+    for unit in ("mm", "m"):
+        out = tmp_path / f"{unit}.json"
+        r = run("--mesh", str(obj), "--unit", unit, "--method", "ring", "--out", str(out),
+                "--grid-step", "10", "--quiet")
+        assert r.returncode == 0, r.stderr
+        assert "Info: Saved" not in r.stdout and len(r.stdout.strip().splitlines()) <= 2
+        reports[unit] = json.loads(out.read_text())
+    mm, m = reports["mm"], reports["m"]
+    assert (mm["object"]["unit"], m["object"]["unit"]) == ("mm", "m")
+    assert m["summary"]["mm_per_unit"] == 1000 * mm["summary"]["mm_per_unit"]
+    # the same file read as metres is 1000 times larger: same sigma in scene units, x1000 in mm
+    assert m["summary"]["worst_sigma_total_mm"] == pytest.approx(
+        1000 * mm["summary"]["worst_sigma_total_mm"], rel=1e-6)

@@ -170,8 +170,9 @@ def _geometry_key(vertices, polygons):
 
 
 def mm_per_unit(scene):
-    """Millimetres per scene unit (the scene's unit scale: 1 unit = scale_length metres)."""
-    return float(scene.unit_settings.scale_length) * 1000.0
+    """Millimetres per scene unit (the scene's unit scale: 1 unit = scale_length metres), without
+    the float32 noise of the stored scale (0.001 -> 1.0 mm, not 1.0000000475)."""
+    return float(f"{float(scene.unit_settings.scale_length) * 1000.0:.7g}")
 
 
 def create_default_object(context=None, name=default_object.NAME):
