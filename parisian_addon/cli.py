@@ -14,7 +14,7 @@ import time
 
 from .core import settings
 from .core.planner import PlanError
-from .core.report import UNIT_MM, summary_lines
+from .core.report import UNIT_MM, summary_lines, summary_text
 from .core.settings import PlanSettings
 
 PROG = "plan_cameras"
@@ -287,7 +287,9 @@ def run(argv):
                 print(f"note: summary PNG {png} skipped: {exc}")
         if args.save_blend:
             from .blender import attributes
-            attributes.write_sigma_colors(obj, report)
+            if attributes.write_sigma_colors(obj, report) == "nearest" and not args.quiet:
+                print("note: modifiers change the face count: in the saved scene each face "
+                      "shows the precision of its nearest target")
         if args.out:
             export.write_report(outputs.temp_for(args.out), report)
         if args.save_blend:
@@ -304,7 +306,7 @@ def run(argv):
             folder.discard()
         raise
     lines = summary_lines(report)
-    print("\n".join(lines[-1:] if args.quiet else lines))
+    print(summary_text(report) if args.quiet else "\n".join(lines))
     return report
 
 

@@ -153,30 +153,27 @@ def set_active_color(obj, name):
 def write_sigma_colors(obj, report, mm_per_unit=None):
     """Colour the object's own mesh by target sigma (``precision.face_sigma_colors``: viridis on
     a log scale, magenta where a target is not reconstructed) as ``SIGMA_COLOR``, made active;
-    ``SIGMA_MM`` a FACE float attribute with the sigma of each face's target in mm (NaN: no
-    target on that face, or not reconstructed); the range in mm as the object's ``SIGMA_RANGE``.
-    Returns False (and writes nothing) when the mesh's face count differs from the plan's (a
-    topology-changing modifier)."""
+    ``SIGMA_MM`` a FACE float attribute with the sigma in mm of the target each face shows (NaN:
+    not reconstructed); the range in mm as the object's ``SIGMA_RANGE``. When the plan's faces
+    are not the mesh's own (a modifier changed the topology) every face shows its nearest target.
+    Returns "faces" or "nearest": how faces were matched to targets."""
     me = obj.data
     F = len(me.polygons)
-    if F != int(report["object"]["n_faces"]):
-        return False
+    by_face = F == int(report["object"]["n_faces"])
     centers, _, _ = object_faces(obj)
-    rgb, rng = precision.face_sigma_colors(centers, report)
+    rgb, rng, face_target = precision.face_sigma_colors(centers, report, by_face)
     mm = mm_per_unit or precision.mm_per_unit(report)
     write_face_colors(obj, SIGMA_COLOR, rgb)
-    face_mm = np.full(F, np.nan, np.float32)
-    for t in report.get("targets") or []:
-        f = int(t.get("face", -1))
-        if 0 <= f < F and t.get("covariance") is not None and "sigma_total" in t:
-            face_mm[f] = t["sigma_total"] * mm
+    sig = precision.target_sigmas(report)
+    face_mm = np.where(face_target >= 0, sig[np.maximum(face_target, 0)] * mm, np.nan)
     remove_attribute(me, SIGMA_MM)
-    me.attributes.new(SIGMA_MM, 'FLOAT', 'FACE').data.foreach_set("value", face_mm)
+    me.attributes.new(SIGMA_MM, 'FLOAT', 'FACE').data.foreach_set(
+        "value", face_mm.astype(np.float32))
     me.update()
     if rng is not None:
         obj[SIGMA_RANGE] = [rng[0] * mm, rng[1] * mm]
     set_active_color(obj, SIGMA_COLOR)
-    return True
+    return "faces" if by_face else "nearest"
 
 
 def clear_sigma_colors(obj):

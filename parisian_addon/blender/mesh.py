@@ -104,6 +104,7 @@ def mesh_data(obj, depsgraph=None, occluders=()) -> MeshData:
         return MeshData(obj.name, vertices, polygons, centers, normals, areas,
                         attributes.read_regions(me), BVHRayCaster(blocker_v, blocker_p),
                         occluders=[o.name for o in occluders],
+                        modifiers=[m.name for m in obj.modifiers if m.show_viewport],
                         geometry_key=_geometry_key(blocker_v, blocker_p))
     finally:
         bpy.data.meshes.remove(me)

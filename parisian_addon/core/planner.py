@@ -28,7 +28,8 @@ class MeshData:
     """World-space faces of the object: polygons as vertex index lists, per-face centroid, unit
     normal and area; ``face_region`` the stored region attribute or None; ``blocked`` a ray caster
     (see ``visibility.RayBlocked``) over the object and the ``occluders`` (their names);
-    ``geometry_key`` a digest of that geometry, or None."""
+    ``geometry_key`` a digest of that geometry, or None; ``modifiers`` the modifiers applied
+    (with their viewport settings)."""
 
     name: str
     vertices: np.ndarray
@@ -39,6 +40,7 @@ class MeshData:
     face_region: np.ndarray | None
     blocked: object = field(repr=False, default=None)
     occluders: list = field(default_factory=list)
+    modifiers: list = field(default_factory=list)
     geometry_key: str | None = None
 
 

@@ -146,23 +146,25 @@ def precision_lines(report):
             f"seen by fewer than two cameras: {p['n_seen_fewer_than_twice']}"]
 
 
-def face_sigma_colors(face_centers, report):
-    """Linear RGB (F, 3) per face and the sigma range (scene units) from the report's targets:
-    each face that carries a target gets the colour of that target's sigma on the log scale of
-    ``precision_colors``; a target seen by fewer than two cameras is magenta; a face without a
-    target takes the colour of the nearest target (``face_centers`` (F, 3), world space); grey
-    when the plan has no targets (the range is then None)."""
+def face_sigma_colors(face_centers, report, by_face=True):
+    """Linear RGB (F, 3) per face, the sigma range (scene units) and the target each face shows
+    (F,) from the report's targets: with ``by_face`` a face that carries a target gets the colour
+    of that target's sigma (``precision_colors``' log scale; magenta when not reconstructed),
+    every other face that of the nearest target (``face_centers`` (F, 3), world space); without
+    it (the report's faces are not these, e.g. after a topology-changing modifier) every face
+    takes the nearest target's. Grey, no range and no targets when the plan has no targets."""
     F = len(face_centers)
     targets = report.get("targets") or []
     if not targets:
-        return np.tile(srgb_to_linear(NO_DATA_RGB), (F, 1)), None
+        return np.tile(srgb_to_linear(NO_DATA_RGB), (F, 1)), None, np.full(F, -1)
     sig = target_sigmas(report)
     rng = sigma_range(sig)
     target_rgb = precision_colors(sig, rng)
-    faces = np.array([int(t.get("face", -1)) for t in targets])
     face_target = np.full(F, -1)
-    inside = (faces >= 0) & (faces < F)
-    face_target[faces[inside]] = np.nonzero(inside)[0]
+    if by_face:
+        faces = np.array([int(t.get("face", -1)) for t in targets])
+        inside = (faces >= 0) & (faces < F)
+        face_target[faces[inside]] = np.nonzero(inside)[0]
     missing = np.nonzero(face_target < 0)[0]
     if len(missing):
         X = np.array([t["position"] for t in targets], float)
@@ -171,7 +173,7 @@ def face_sigma_colors(face_centers, report):
             chunk = missing[s:s + 1024]
             d = XX[None, :] - 2.0 * face_centers[chunk] @ X.T  # + |c|^2, the same per row
             face_target[chunk] = np.argmin(d, axis=1)
-    return srgb_to_linear(target_rgb[face_target]), rng
+    return srgb_to_linear(target_rgb[face_target]), rng, face_target
 
 
 def target_sigmas(report):

@@ -21,6 +21,7 @@ from .precision import add_precision_summary, precision_lines
 FORMAT = "parisian-camera-plan"
 
 
+FEW_TARGETS = 50    # below this many targets the summary warns
 UNIT_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 
 
@@ -149,6 +150,8 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                    "n_regions": problem.n_regions, "regions_source": problem.regions_source,
                    "occluders": list(mesh.occluders), "unit": unit_name(mm_per_unit),
                    "mesh_check": problem.check.to_dict(),
+                   "modifiers": list(mesh.modifiers),
+                   "modifier_evaluation": "viewport settings (what the 3D View shows)",
                    "size": size},
         "cameras": cams,
         "targets": targets,
@@ -193,6 +196,10 @@ def summary_lines(report):
                      f"{g['n_reconstructed']} reconstructed, sigma worst "
                      f"{mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}")
     lines.extend(precision_lines(report))
+    lines.extend(feas.warning_lines(report["feasibility"]))
+    if o["n_targets"] < FEW_TARGETS:
+        lines.append(f"warning: only {o['n_targets']} targets: too few for the figures to mean "
+                     f"much (raise --min-targets)")
     t = report["timing"]
     lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
                  f"total {t['total_s']:.2f} s")
@@ -200,7 +207,7 @@ def summary_lines(report):
 
 
 def summary_text(report):
-    """One line for the status bar."""
+    """One line of headline figures (the status bar, ``--quiet``)."""
     s = report["summary"]
     worst = s["worst_sigma_total_mm"]
     w = f"{worst:.4g} mm" if worst is not None else "n/a"

@@ -192,9 +192,8 @@ def finish_plan(scene, obj, problem, report, *, generations_total=0, context=Non
             notes.append(f"the painted regions have {len(np.unique(painted))} values, not R = "
                          f"{s.regions}: tagged automatically for this plan (the painted ones "
                          f"are kept on the mesh)")
-    if not battr.write_sigma_colors(obj, report, report["summary"]["mm_per_unit"]):
-        notes.append("modifiers change the face count: per-face precision is not shown on the "
-                     "mesh")
+    if battr.write_sigma_colors(obj, report, report["summary"]["mm_per_unit"]) == "nearest":
+        notes.append("modifiers change the face count: each face shows the precision of its nearest target")
     store_result(scene, obj.name, report, "PLAN", cancelled=report.get("cancelled", False),
                  generations_total=generations_total)
     if context is not None:

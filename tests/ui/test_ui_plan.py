@@ -118,10 +118,19 @@ def test_mesh_with_modifiers_plans_on_the_evaluated_mesh():
     rep = report_of("Cube")
     assert rep["object"]["n_faces"] == 6 * 16 and len(cube.data.polygons) == 6
     assert len(bscene.result_cameras("Cube")) == 6
-    # faces differ from the base mesh: no per-face colours, and said so
+    assert rep["object"]["modifiers"] == ["Subdivision"]
+    # faces differ from the base mesh: each of the 6 faces shows its nearest target, and said so
     from parisian_addon.ui import runner
-    assert any("face count" in n for n in runner.last().notes)
-    assert cube.data.color_attributes.get("parisian_sigma") is None
+    assert any("nearest target" in n for n in runner.last().notes)
+    assert cube.data.color_attributes.get("parisian_sigma") is not None
+    face_mm = np.empty(6, np.float32)
+    cube.data.attributes["parisian_sigma_mm"].data.foreach_get("value", face_mm)
+    X = np.array([t["position"] for t in rep["targets"]])
+    for f in range(6):
+        c = np.array(cube.data.polygons[f].center)
+        t = rep["targets"][int(np.argmin(np.linalg.norm(X - c, axis=1)))]
+        expected = t["sigma_total"] * 1000.0 if t["covariance"] is not None else np.nan
+        np.testing.assert_allclose(face_mm[f], expected, rtol=1e-5)
 
 
 # ---------------------------------------------------------------- refusals

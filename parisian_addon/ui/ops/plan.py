@@ -148,8 +148,8 @@ class PARISIAN_OT_evaluate_cameras(bpy.types.Operator):
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
         results.store_result(scene, obj.name, report, "EVALUATION")
-        if not battr.write_sigma_colors(obj, report, bmesh.mm_per_unit(scene)):
-            notes.append("modifiers change the face count: per-face precision is not shown")
+        if battr.write_sigma_colors(obj, report, bmesh.mm_per_unit(scene)) == "nearest":
+            notes.append("modifiers change the face count: each face shows the precision of its nearest target")
         results.show_in_viewports(context, props)
         for n in notes:
             self.report({'WARNING'}, n)

@@ -96,7 +96,7 @@ class PARISIAN_OT_show_colors(bpy.types.Operator):
         else:
             if not battr.set_active_color(obj, battr.SIGMA_COLOR):
                 self.report({'ERROR'}, f"{obj.name!r} has no precision colours: plan or evaluate "
-                            f"first (meshes whose modifiers change the face count have none)")
+                            f"first")
                 return {'CANCELLED'}
         results.show_in_viewports(context, props)
         return {'FINISHED'}
