@@ -74,16 +74,24 @@ def test_zenith_pose_is_the_limit_of_nearby_poses():
     np.testing.assert_allclose(up0, up1, atol=1e-4)
 
 
-def test_default_radius_fits_the_object():
-    verts = np.random.default_rng(0).uniform(-1, 1, (200, 3))
+@pytest.mark.parametrize("shape", ["cloud", "plate"])
+def test_default_radius_fills_the_frame_up_to_the_margin(shape):
+    rng = np.random.default_rng(0)
+    verts = rng.uniform(-1, 1, (200, 3)) * ([1.0, 1.0, 0.02] if shape == "plate" else 1.0)
     intr = cam.Intrinsics(lens_mm=50, width=640, height=480)
-    r = cam.default_radius(verts, np.zeros(3), intr)
-    sphere = cam.ViewingSphere((0, 0, 0), r, -90, 90)
-    _, P = sphere.cameras(np.arange(0, 360, 30.0), np.full(12, 20.0), intr.K())
+    margin = 1.2
+    r = cam.default_radius(verts, np.zeros(3), intr, margin, (0.0, 80.0), step_deg=10.0)
+    sphere = cam.ViewingSphere((0, 0, 0), r, 0, 80)
+    az, el = np.meshgrid(np.arange(0, 360, 10.0), np.arange(0, 81, 10.0))
+    _, P = sphere.cameras(az.ravel(), el.ravel(), intr.K())
+    fill = []
     for p in P:
         h = (p @ np.c_[verts, np.ones(len(verts))].T)
-        u, v = h[0] / h[2], h[1] / h[2]
-        assert u.min() > 0 and u.max() < 640 and v.min() > 0 and v.max() < 480
+        u, v = h[0] / h[2] - 320, h[1] / h[2] - 240      # about the principal point
+        assert h[2].min() > 0
+        fill.append(max(np.abs(u).max() / 320, np.abs(v).max() / 240))
+    # never more than 1/margin of the half-image from the centre, and exactly that somewhere
+    assert max(fill) == pytest.approx(1 / margin, rel=1e-6)
 
 
 def test_angles_from_location_round_trip():

@@ -146,11 +146,32 @@ class ViewingSphere:
         return Mw, P
 
 
-def default_radius(vertices, center, intrinsics: Intrinsics, margin: float = 1.15) -> float:
-    """A radius at which the object's bounding sphere about ``center`` fills the smaller field of
-    view with ``margin`` (>1) to spare."""
-    bound = float(np.max(np.linalg.norm(np.asarray(vertices) - np.asarray(center), axis=1)))
-    return margin * bound / np.sin(np.radians(intrinsics.half_fov_deg()))
+def default_radius(vertices, center, intrinsics: Intrinsics, margin: float = 1.15,
+                   elevation_band=(-90.0, 90.0), step_deg: float = 10.0) -> float:
+    """The smallest radius at which the object fills the image up to ``margin`` (its projection
+    spans at most 1/margin of the image's width and height) from every direction of the band
+    (sampled every ``step_deg``), and the cameras stand outside it. For a camera at distance d in
+    direction f with image axes (r, u), a point p (relative to the centre) needs
+    d >= p.f + margin max(|p.r| / tan_x, |p.u| / tan_y), tan_x and tan_y the half-image tangents;
+    the radius is the largest such d over the directions (exact for the vertices, so a flat plate
+    gets a closer sphere than its bounding sphere would)."""
+    P = np.asarray(vertices, float) - np.asarray(center, float)
+    K = intrinsics.K()
+    tan_x = intrinsics.width / 2.0 / K[0, 0]
+    tan_y = intrinsics.height / 2.0 / K[1, 1]
+    lo, hi = elevation_band
+    els = np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / step_deg)) + 1))
+    azs = np.arange(0.0, 360.0, step_deg)
+    A, E = np.meshgrid(azs, els)
+    right, up, forward = look_at_axes(A.ravel(), E.ravel())
+    f = -forward                                  # from the centre towards the camera
+    need = 0.0
+    for s in range(0, len(f), 16):
+        pf = P @ f[s:s + 16].T
+        lateral = np.maximum(np.abs(P @ right[s:s + 16].T) / tan_x, np.abs(P @ up[s:s + 16].T) / tan_y)
+        need = max(need, float((pf + margin * lateral).max()))
+    bound = float(np.max(np.linalg.norm(P, axis=1)))
+    return max(need, 1.05 * bound, 1e-9)
 
 
 def angles_from_location(location, center):

@@ -172,7 +172,8 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     center = np.asarray(s.center if s.center is not None else 0.5 * (lo + hi), float)
     intr = s.intrinsics()
     bound = float(np.max(np.linalg.norm(V - center, axis=1)))
-    radius = s.radius if s.radius is not None else cam.default_radius(V, center, intr)
+    radius = s.radius if s.radius is not None else cam.default_radius(
+        V, center, intr, s.frame_margin, (s.elevation_min, s.elevation_max))
     if radius <= bound:
         raise PlanError(f"sphere radius {radius:g} is inside the object (it reaches {bound:g} "
                         f"from the centre)")

@@ -149,6 +149,10 @@ class PlanSettings(EngineSettings):
         None, "Radius of the viewing sphere the cameras sit on (scene units); must be outside "
         "the object. Default: the whole object fits the field of view with a 15% margin",
         group="sphere", unit="scene", min=0.0, exclusive_min=True, soft_max=100.0, ui_min=1e-4)
+    frame_margin: float = setting(
+        1.15, "The automatic radius lets the object fill 1/margin of the image from every "
+        "allowed direction (dimensionless, > 1). Default 1.15", group="sphere", min=1.0,
+        exclusive_min=True, soft_max=3.0, ui_min=1.01)
     center: tuple | None = setting(
         None, "Centre of the viewing sphere x,y,z, world space (scene units); every camera "
         "looks at it. Default: the object's bounding-box centre", group="sphere", unit="scene")
