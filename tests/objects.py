@@ -12,7 +12,7 @@ scene as a mesh object. Only ``suzanne`` needs ``bpy``; the others are numpy onl
   line (edges shared by three faces): 1048 quads, open and non-manifold.
 - ``suzanne(levels)``: Blender's monkey with ``levels`` of Catmull-Clark subdivision applied.
 - ``cavity_box()``: a closed box whose inner chamber opens to the outside only through a narrow
-  slot (a tunnel along +X).
+  slot (a tunnel along +X): 3032 quads.
 - ``flipped_default()``: the built-in default object with every face wound the other way.
 """
 from __future__ import annotations
@@ -149,8 +149,8 @@ def terrain_expected_edges():
 # ---------------------------------------------------------------- the box with a hidden cavity
 
 CELL = 0.05
-OUTER, INNER = 0.5, 0.3                       # half sizes of the box and of its chamber
-SLOT_Y, SLOT_Z = 0.05, 0.2                    # half sizes of the slot (tunnel along +X)
+OUTER, INNER = 0.5, 0.25                      # half sizes of the box and of its chamber
+SLOT_Y, SLOT_Z = 0.05, 0.05                   # half sizes of the slot (tunnel along +X)
 
 
 def _grid_rect(origin, eu, ev, skip=None):
@@ -175,8 +175,8 @@ def _cube(h, outward, skip_px=None):
     """Six faces of the cube [-h, h]^3 (normals outward or inward), the +X face with a hole."""
     x, y, z = np.eye(3) * 2 * h
     o = np.full(3, -h)
-    sides = [(o, y, z), (o, z, x), (o, x, y),                          # -X, -Y, -Z
-             (o + x, z, y), (o + y, x, z), (o + z, y, x)]              # +X, +Y, +Z
+    sides = [(o, z, y), (o, x, z), (o, y, x),                          # -X, -Y, -Z
+             (o + x, y, z), (o + y, z, x), (o + z, x, y)]              # +X, +Y, +Z
     out = []
     for k, (origin, eu, ev) in enumerate(sides):
         if not outward:
@@ -190,16 +190,18 @@ def _in_slot(p):
 
 
 def cavity_box():
-    """A closed 1 x 1 x 1 box centred at the origin with a 0.6-unit inner chamber (normals into
-    the chamber) joined to the +X face by a 0.1 x 0.4 tunnel: 3312 quads, a watertight surface."""
+    """A closed 1 x 1 x 1 box centred at the origin with a 0.5-unit inner chamber (normals into
+    the chamber) joined to the +X face by a 0.1 x 0.1 x 0.25 tunnel: 3032 quads, a watertight
+    surface. A straight line through the tunnel is at most atan(sqrt(0.1^2 + 0.1^2) / 0.25) =
+    29.5 degrees from +X, so the chamber is seen from nowhere else."""
     parts = _cube(OUTER, True, _in_slot) + _cube(INNER, False, _in_slot)
     L = OUTER - INNER
     ex = np.array([L, 0, 0])
     ey, ez = np.array([0, 2 * SLOT_Y, 0]), np.array([0, 0, 2 * SLOT_Z])
     o = np.array([INNER, -SLOT_Y, -SLOT_Z])
     # tunnel walls, normals towards the tunnel's axis
-    parts += [_grid_rect(o, ex, ez), _grid_rect(o + ey, ez, ex),
-              _grid_rect(o, ey, ex), _grid_rect(o + ez, ex, ey)]
+    parts += [_grid_rect(o, ez, ex), _grid_rect(o + ey, ex, ez),
+              _grid_rect(o, ex, ey), _grid_rect(o + ez, ey, ex)]
     return _merge(parts)
 
 
