@@ -16,8 +16,10 @@ from . import attributes
 class BVHRayCaster:
     """``RayBlocked`` with Blender's BVH tree: True where a ray hits the mesh before ``distance``."""
 
-    def __init__(self, vertices, polygons):
-        self.tree = BVHTree.FromPolygons([tuple(v) for v in vertices], polygons, all_triangles=False)
+    def __init__(self, vertices, polygons, all_triangles=False):
+        # plain nested lists convert fastest (numpy rows go through the sequence protocol)
+        verts = vertices.tolist() if isinstance(vertices, np.ndarray) else vertices
+        self.tree = BVHTree.FromPolygons(verts, polygons, all_triangles=all_triangles)
 
     def __call__(self, origins, directions, distances, own_faces=None):
         # map() calls ray_cast from C; the collector would rescan the many result tuples
@@ -94,13 +96,22 @@ def mesh_data(obj, depsgraph=None) -> MeshData:
         me.polygons.foreach_get("loop_total", loop_total)
         corner_verts = np.empty(len(me.loops), np.int64)
         me.loops.foreach_get("vertex_index", corner_verts)
-        starts = np.concatenate([[0], np.cumsum(loop_total)[:-1]])
-        polygons = [corner_verts[s:s + t].tolist() for s, t in zip(starts, loop_total)]
+        polygons = _polygon_lists(corner_verts, loop_total)
         vertices = co.reshape(-1, 3)
+        triangles = bool(np.all(loop_total == 3))
         return MeshData(obj.name, vertices, polygons, centers, normals, areas,
-                        attributes.read_regions(me), BVHRayCaster(vertices, polygons))
+                        attributes.read_regions(me), BVHRayCaster(vertices, polygons, triangles))
     finally:
         bpy.data.meshes.remove(me)
+
+
+def _polygon_lists(corner_verts, loop_total):
+    """Vertex index lists of the faces from the corners' vertices and the face sizes; one
+    ``tolist`` of a reshaped array when every face has the same size (a 200k-face scan)."""
+    k = int(loop_total[0])
+    if np.all(loop_total == k):
+        return corner_verts.reshape(-1, k).tolist()
+    return [p.tolist() for p in np.split(corner_verts, np.cumsum(loop_total)[:-1])]
 
 
 def mm_per_unit(scene):

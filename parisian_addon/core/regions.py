@@ -11,6 +11,7 @@ import numpy as np
 
 NORMAL_WEIGHT = 1.0
 POSITION_WEIGHT = 1.0
+KMEANS_SAMPLE = 8000      # faces: larger meshes are clustered on a seeded sample of this many
 
 
 def sample_targets(areas, max_targets, seed):
@@ -30,7 +31,10 @@ def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50, resta
     """Region index (F,) in 0..R-1 of every face: every region non-empty, deterministic for a seed.
 
     The best of ``restarts`` seeded k-means runs (lowest area-weighted inertia); region 0 is the
-    largest by area, then decreasing.
+    largest by area, then decreasing. Above ``KMEANS_SAMPLE`` faces the k-means runs on a seeded
+    uniform sample of that many faces (keeping their area weights, so the sample's weighted
+    inertia estimates the whole mesh's) and every other face joins the nearest centre: the cost
+    then no longer grows with the face count (docs/design.md, section Scale).
     """
     F = len(centroids)
     if n_regions < 1:
@@ -44,11 +48,27 @@ def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50, resta
     w = np.asarray(areas, float)
     w = w / w.sum() if w.sum() > 0 else np.full(F, 1.0 / F)
     rng = np.random.default_rng(seed)
-    best, best_inertia = None, np.inf
+    sample = None
+    if F > KMEANS_SAMPLE:
+        sample = np.sort(rng.choice(F, KMEANS_SAMPLE, replace=False))
+        ws = w[sample] / w[sample].sum() if w[sample].sum() > 0 else None
+        ws = ws if ws is not None else np.full(KMEANS_SAMPLE, 1.0 / KMEANS_SAMPLE)
+    best, best_inertia, best_centres = None, np.inf, None
     for _ in range(restarts):
-        labels, inertia = _kmeans(feat, w, n_regions, rng, iterations)
+        if sample is None:
+            labels, inertia, centres = _kmeans(feat, w, n_regions, rng, iterations)
+        else:
+            labels, inertia, centres = _kmeans(feat[sample], ws, n_regions, rng, iterations)
         if inertia < best_inertia - 1e-12:
-            best, best_inertia = labels, inertia
+            best, best_inertia, best_centres = labels, inertia, centres
+    if sample is not None:
+        # every face to its nearest centre; the sample keeps its labels, so no region is empty
+        labels = np.empty(F, np.int64)
+        for s0 in range(0, F, 65536):
+            f = feat[s0:s0 + 65536]
+            labels[s0:s0 + 65536] = ((f[:, None, :] - best_centres[None]) ** 2).sum(-1).argmin(1)
+        labels[sample] = best
+        best = labels
     area_per = np.bincount(best, weights=np.asarray(areas, float), minlength=n_regions)
     rank = np.empty(n_regions, np.int64)
     rank[np.argsort(-area_per, kind="stable")] = np.arange(n_regions)
@@ -56,7 +76,7 @@ def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50, resta
 
 
 def _kmeans(feat, w, n_regions, rng, iterations):
-    """One weighted k-means run with k-means++ seeding: labels and inertia."""
+    """One weighted k-means run with k-means++ seeding: labels, inertia and centres."""
     F = len(feat)
     # k-means++ seeding
     centres = [feat[rng.choice(F, p=w)]]
@@ -81,7 +101,7 @@ def _kmeans(feat, w, n_regions, rng, iterations):
             m = labels == r
             centres[r] = (feat[m] * w[m, None]).sum(0) / max(w[m].sum(), 1e-300)
     inertia = float((w * ((feat - centres[labels]) ** 2).sum(1)).sum())
-    return labels, inertia
+    return labels, inertia, centres
 
 
 def compact_regions(face_region):
