@@ -7,8 +7,10 @@ Each mesh is planned in its own subprocess (default settings, seed 0, ``core.pla
 own. Prints JSON: per mesh the wall time of every stage in seconds (``mesh_data`` without the BVH,
 ``bvh_build``, ``region_tagging``, ``visibility_database``, ``optimise``, ``report``, ``plan`` =
 the last four, and ``total``), ``peak_rss_mb`` (``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of
-the subprocess) and the counts; then ``ratio_time`` (the plan time of the largest mesh over the
-smallest's) against the target (<= 5) and the peak memory against 1200 MB. ``--profile N`` prints
+the subprocess), ``cpu_s`` (its user + system CPU time, from start-up to the end: less sensitive
+to other jobs on a shared machine) and the counts; then ``ratio_time`` (the total wall time of
+the largest mesh over the smallest's) and ``ratio_cpu`` against the target (<= 5) and the peak
+memory against 1200 MB. ``--profile N`` prints
 the N functions with the most cumulative time of each run to stderr. One thread per BLAS/OpenMP
 library, as in bench_engine.py.
 """
@@ -83,6 +85,7 @@ def run_one(faces, profile):
             "optimise": tm["optimise_s"], "report": tm["report_s"], "plan": t2 - t1,
             "total": t2 - t0},
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "cpu_s": round(sum(resource.getrusage(resource.RUSAGE_SELF)[:2]), 2),
         "global_fitness": report["fitness"]["global"],
     }
     out["seconds"] = {k: round(v, 3) for k, v in out["seconds"].items()}
@@ -111,10 +114,12 @@ def main(argv=None):
         runs[str(faces)] = json.loads(r.stdout.strip().splitlines()[-1])
     big, small = runs[str(max(args.faces))], runs[str(min(args.faces))]
     ratio = big["seconds"]["total"] / small["seconds"]["total"]
+    ratio_cpu = big["cpu_s"] / small["cpu_s"]
     result = {"machine": f"{platform.machine()} {os.cpu_count()} cores "
                          f"(shared with other jobs while measured)",
               "settings": "defaults, seed 0", "runs": runs,
-              "ratio_time": round(ratio, 2), "target_ratio": TARGET_RATIO,
+              "ratio_time": round(ratio, 2), "ratio_cpu": round(ratio_cpu, 2),
+              "target_ratio": TARGET_RATIO,
               "peak_rss_mb_largest": big["peak_rss_mb"], "target_mb": TARGET_MB,
               "meets_target": bool(ratio <= TARGET_RATIO and big["peak_rss_mb"] <= TARGET_MB)}
     text = json.dumps(result, indent=1)
