@@ -302,19 +302,19 @@ def link(name, vertices, faces, context=None):
     me.loops.foreach_set("vertex_index", faces.astype(np.int32).ravel())
     me.polygons.add(len(faces))
     me.polygons.foreach_set("loop_start", (np.arange(len(faces)) * faces.shape[1]).astype(np.int32))
-    me.update(calc_edges=True)
-    me.validate(clean_customdata=False)
+    me.update(calc_edges=True)   # no validate(): it would turn NaN coordinates into 0
     obj = bpy.data.objects.new(name, me)
     context.scene.collection.objects.link(obj)
     return obj
 
 
 def write_obj(path, vertices, faces):
-    """Write an OBJ file (1-based indices, full float precision)."""
+    """Write an OBJ file (1-based indices, full float precision) in the OBJ convention, +Y up:
+    (x, y, z) is written as (x, z, -y), so Blender's importer gives back (x, y, z)."""
     with open(path, "w") as f:
         f.write("o mesh\n")
-        for v in np.asarray(vertices, float):
-            f.write("v %r %r %r\n" % tuple(float(c) for c in v))
+        for x, y, z in np.asarray(vertices, float):
+            f.write("v %r %r %r\n" % (float(x), float(z), float(-y)))
         for face in np.asarray(faces):
             f.write("f " + " ".join(str(int(i) + 1) for i in face) + "\n")
 
