@@ -239,7 +239,8 @@ def in_default_material(p):
     """True where points p (N, 3) lie inside the default object's material (closed form: the
     block [-0.5, 0.5] x [-0.3, 0.3] x [0, 0.5] minus the channel |x| < 0.25, z > 0.3)."""
     p = np.asarray(p)
-    block = (np.abs(p[..., 0]) < 0.5) & (np.abs(p[..., 1]) < 0.3) & (p[..., 2] > 0) & (p[..., 2] < 0.5)
+    block = ((np.abs(p[..., 0]) < 0.5) & (np.abs(p[..., 1]) < 0.3)
+             & (p[..., 2] > 0) & (p[..., 2] < 0.5))
     channel = (np.abs(p[..., 0]) < 0.25) & (p[..., 2] > 0.3)
     return block & ~channel
 

@@ -129,7 +129,7 @@ def test_nan_vertices_in_a_blend_drop_their_faces_and_plan(runs):
     rc, _, err, report, _ = runs["nan_blend"]
     assert rc == 0, err
     v, f, _ = default_object.build()
-    bad = _faces_with(f, NAN_VERTS)
+    bad = _faces_with(f, NAN_VERTS)          # face indices of the original mesh
     assert {t["face"] for t in report["targets"]}.isdisjoint(bad)
     assert valid(report) >= 0.9 * (896 - len(bad))
 
@@ -140,29 +140,28 @@ def test_nan_vertices_in_a_blend_drop_their_faces_and_plan(runs):
 def test_zero_area_faces_are_not_targets(runs):
     rc, _, _, report, _ = runs["zero_area"]
     assert rc == 0
-    assert report["object"]["n_faces"] == 936
+    # the 40 zero-area quads are faces 896..935 of the file (face indices of the original mesh)
     assert all(t["face"] < 896 for t in report["targets"])
+    assert valid(report) >= valid(runs["ok"][3]) - 0.02 * 896
 
 
 @pytest.mark.xfail(strict=True, reason="visibility uses the face winding: a flipped face looks "
-                   "away from every camera (core/visibility incidence test); issue 9 item 6: decide "
-                   "visibility by the ray and the incidence by the surface line")
+                   "away from every camera (core/visibility incidence test); issue 9 item 6: "
+                   "decide visibility by the ray and the incidence by the surface line")
 def test_flipped_mesh_is_seen_like_the_original(runs):
     ok, flipped = runs["ok"][3], runs["flipped"][3]
     assert flipped is not None
     assert valid(flipped) >= valid(ok) - 0.02 * 896
 
 
-@pytest.mark.xfail(strict=True, reason="at 1e6 units every ray is blocked at its start (the "
-                   "offset of 1e-5 object sizes is below float32 spacing there) and the plan "
-                   "reports all regions captured with no target; work in object-centred "
-                   "coordinates or say why not with one error line")
 def test_far_mesh_plans_like_at_the_origin(runs):
-    ok = runs["ok"][3]
-    for case in ("far_large", "far_unit"):
-        rc, _, err, report, _ = runs[case]
-        if case == "far_unit" and rc == 2:
-            continue        # float32 spacing (1/16 unit) is coarser than its faces: an error is fine
-        assert rc == 0 and report is not None, err
-        assert valid(report) >= valid(ok) - 0.02 * 896, case
-        assert report["summary"]["n_reconstructable"] > 0, case
+    # the BVH holds single floats: built around the object's centre (blender/mesh.BVHRayCaster)
+    # a ray's start offset of 1e-5 object sizes survives at 1e6 units
+    # 100 units wide: float32 spacing at 1e6 (1/16 unit) is 1/80 of a face, a plan is possible
+    rc, _, err, report, _ = runs["far_large"]
+    assert rc == 0, err
+    assert valid(report) >= valid(runs["ok"][3]) - 0.02 * 896
+    assert report["summary"]["n_reconstructable"] > 0
+    # 1 unit wide: the spacing is coarser than its faces; one error line will do, or a real plan
+    rc, _, err, report, _ = runs["far_unit"]
+    assert rc == 2 or report["summary"]["n_reconstructable"] > 0, err

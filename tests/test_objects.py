@@ -37,7 +37,8 @@ def signed_volume(verts, faces):
 
 def segment_blocked(origins, ends, verts, tris):
     """Brute-force Moller-Trumbore: True where the segment origin -> end hits a triangle."""
-    v0, e1, e2 = verts[tris[:, 0]], verts[tris[:, 1]] - verts[tris[:, 0]], verts[tris[:, 2]] - verts[tris[:, 0]]
+    v0 = verts[tris[:, 0]]
+    e1, e2 = verts[tris[:, 1]] - v0, verts[tris[:, 2]] - v0
     out = np.zeros(len(origins), bool)
     for s in range(0, len(origins), 64):
         o, d = origins[s:s + 64, None], (ends - origins)[s:s + 64, None]

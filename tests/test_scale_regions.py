@@ -19,7 +19,8 @@ def cube_faces(n):
         c.append(p)
         nn.append(np.tile(np.eye(3)[axis] * sign, (n * n, 1)))
         side.append(np.full(n * n, k))
-    return np.concatenate(c), np.concatenate(nn), np.full(6 * n * n, 1.0 / n ** 2), np.concatenate(side)
+    areas = np.full(6 * n * n, 1.0 / n ** 2)
+    return np.concatenate(c), np.concatenate(nn), areas, np.concatenate(side)
 
 
 def same_partition(a, b):

@@ -17,16 +17,20 @@ class BVHRayCaster:
     """``RayBlocked`` with Blender's BVH tree: True where a ray hits the mesh before ``distance``."""
 
     def __init__(self, vertices, polygons, all_triangles=False):
+        # the tree holds single floats: relative to the bounding-box centre they keep the
+        # precision of the object's size wherever it sits (at 1e6 units a float's step is 1/16)
+        vertices = np.asarray(vertices, float)
+        self.origin = 0.5 * (vertices.min(0) + vertices.max(0))
         # plain nested lists convert fastest (numpy rows go through the sequence protocol)
-        verts = vertices.tolist() if isinstance(vertices, np.ndarray) else vertices
-        self.tree = BVHTree.FromPolygons(verts, polygons, all_triangles=all_triangles)
+        self.tree = BVHTree.FromPolygons((vertices - self.origin).tolist(), polygons,
+                                         all_triangles=all_triangles)
 
     def __call__(self, origins, directions, distances, own_faces=None):
         # map() calls ray_cast from C; the collector would rescan the many result tuples
         collecting = gc.isenabled()
         gc.disable()
         try:
-            origins = np.asarray(origins, float)
+            origins = np.asarray(origins, float) - self.origin
             directions = np.asarray(directions, float)
             distances = np.asarray(distances, float)
             hits = list(map(self.tree.ray_cast, origins.tolist(), directions.tolist(),
