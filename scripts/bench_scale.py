@@ -1,6 +1,6 @@
 """Scale benchmark (issue 9): a 200,000-face scan against its 3,920-face version.
 
-    python scripts/bench_scale.py [--faces 200000 3920] [--out FILE] [--profile N]
+    python scripts/bench_scale.py [--faces 200000 3920] [--max-targets T] [--out FILE] [--profile N]
 
 Each mesh is planned in its own subprocess (default settings, seed 0, ``core.planner.plan`` on
 ``blender.mesh.mesh_data`` of the object from ``tests/objects.py``), so peak memory is that plan's
@@ -32,7 +32,7 @@ FREQUENCY = {200000: 100, 3920: 14}   # faces = 20 f^2 (tests/objects.geodesic_s
 TARGET_RATIO, TARGET_MB = 5.0, 1200.0
 
 
-def run_one(faces, profile):
+def run_one(faces, profile, max_targets=None):
     """Plan the scan with ``faces`` faces in this process; returns the figures."""
     sys.path.insert(0, ROOT)
     sys.path.insert(0, os.path.join(ROOT, "tests"))
@@ -67,7 +67,8 @@ def run_one(faces, profile):
     t0 = time.perf_counter()
     mesh = bmesh_.mesh_data(obj)
     t1 = time.perf_counter()
-    problem, report = planner.plan(mesh, PlanSettings(seed=0))
+    extra = {} if max_targets is None else {"max_targets": max_targets}
+    problem, report = planner.plan(mesh, PlanSettings(seed=0, **extra))
     t2 = time.perf_counter()
     if prof is not None:
         import pstats
@@ -98,15 +99,17 @@ def main(argv=None):
     ap.add_argument("--faces", type=int, nargs="+", default=[200000, 3920])
     ap.add_argument("--out", help="also write the JSON here")
     ap.add_argument("--profile", type=int, default=0, metavar="N")
+    ap.add_argument("--max-targets", type=int, help="instead of the default (2000)")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)   # the subprocess's job
     args = ap.parse_args(argv)
     if args.one:
-        print(json.dumps(run_one(args.one, args.profile)))
+        print(json.dumps(run_one(args.one, args.profile, args.max_targets)))
         return 0
     runs = {}
     for faces in args.faces:
+        extra = ["--max-targets", str(args.max_targets)] if args.max_targets else []
         r = subprocess.run([sys.executable, os.path.abspath(__file__), "--one", str(faces),
-                            "--profile", str(args.profile)], capture_output=True, text=True)
+                            "--profile", str(args.profile), *extra], capture_output=True, text=True)
         if r.returncode != 0:
             sys.stderr.write(r.stderr)
             return 1
@@ -117,7 +120,8 @@ def main(argv=None):
     ratio_cpu = big["cpu_s"] / small["cpu_s"]
     result = {"machine": f"{platform.machine()} {os.cpu_count()} cores "
                          f"(shared with other jobs while measured)",
-              "settings": "defaults, seed 0", "runs": runs,
+              "settings": "defaults, seed 0" + (f", max_targets {args.max_targets}"
+                                                 if args.max_targets else ""), "runs": runs,
               "ratio_time": round(ratio, 2), "ratio_cpu": round(ratio_cpu, 2),
               "target_ratio": TARGET_RATIO,
               "peak_rss_mb_largest": big["peak_rss_mb"], "target_mb": TARGET_MB,

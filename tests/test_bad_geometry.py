@@ -94,7 +94,7 @@ def assert_plan_or_clear_error(result):
         lines = [ln for ln in err.splitlines() if ln.strip()]
         assert rc == 2 and len(lines) == 1 and lines[0].startswith("plan_cameras: error: "), err
         assert not path.exists()
-        assert not [p for p in os.listdir(path.parent) if p.startswith(".") and path.stem in p]
+        assert not [p for p in os.listdir(path.parent) if p.startswith(".partial-")]
 
 
 def valid(report):
