@@ -51,8 +51,8 @@ def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50, resta
     sample = None
     if F > KMEANS_SAMPLE:
         sample = np.sort(rng.choice(F, KMEANS_SAMPLE, replace=False))
-        ws = w[sample] / w[sample].sum() if w[sample].sum() > 0 else None
-        ws = ws if ws is not None else np.full(KMEANS_SAMPLE, 1.0 / KMEANS_SAMPLE)
+        ws = w[sample]
+        ws = ws / ws.sum() if ws.sum() > 0 else np.full(KMEANS_SAMPLE, 1.0 / KMEANS_SAMPLE)
     best, best_inertia, best_centres = None, np.inf, None
     for _ in range(restarts):
         if sample is None:
