@@ -16,17 +16,31 @@ from . import attributes
 
 
 class BVHRayCaster:
-    """``RayBlocked`` with Blender's BVH tree: True where a ray hits the mesh before ``distance``."""
+    """``RayBlocked`` with Blender's BVH tree: True where a ray hits the mesh before ``distance``.
+    Faces with a non-finite vertex are left out of the tree (they block nothing)."""
 
-    def __init__(self, vertices, polygons):
-        self.tree = BVHTree.FromPolygons([tuple(v) for v in vertices], polygons, all_triangles=False)
+    def __init__(self, vertices, polygons, all_triangles=False):
+        vertices = np.asarray(vertices, float)
+        finite = np.isfinite(vertices).all(axis=1)
+        self.face_ids = None   # tree face -> polygon index, when faces were left out
+        if not finite.all():
+            keep = [i for i, f in enumerate(polygons) if finite[f].all()]
+            self.face_ids = np.asarray(keep, np.int64)
+            polygons = [polygons[i] for i in keep]
+            vertices = np.where(finite[:, None], vertices, vertices[finite][0] if finite.any() else 0.0)
+        # the tree holds single floats: relative to the bounding-box centre they keep the
+        # precision of the object's size wherever it sits (at 1e6 units a float's step is 1/16)
+        self.origin = 0.5 * (vertices.min(0) + vertices.max(0))
+        # plain nested lists convert fastest (numpy rows go through the sequence protocol)
+        self.tree = BVHTree.FromPolygons((vertices - self.origin).tolist(), polygons,
+                                         all_triangles=all_triangles)
 
     def __call__(self, origins, directions, distances, own_faces=None):
         # map() calls ray_cast from C; the collector would rescan the many result tuples
         collecting = gc.isenabled()
         gc.disable()
         try:
-            origins = np.asarray(origins, float)
+            origins = np.asarray(origins, float) - self.origin
             directions = np.asarray(directions, float)
             distances = np.asarray(distances, float)
             hits = list(map(self.tree.ray_cast, origins.tolist(), directions.tolist(),
@@ -36,9 +50,11 @@ class BVHRayCaster:
                 # a hit on the ray's own face (non-planar faces rise above their centroid) does not
                 # count: cast again from just past it, a few times at most
                 own = np.asarray(own_faces)
+                ids = self.face_ids
                 start, remaining = origins.copy(), distances.copy()
                 for _ in range(3):
-                    again = np.array([i for i in np.nonzero(blocked)[0] if hits[i][2] == own[i]],
+                    again = np.array([i for i in np.nonzero(blocked)[0]
+                                      if (hits[i][2] if ids is None else ids[hits[i][2]]) == own[i]],
                                      dtype=np.int64)
                     if not len(again):
                         break
@@ -97,12 +113,14 @@ def mesh_data(obj, depsgraph=None, occluders=()) -> MeshData:
         me.polygons.foreach_get("loop_total", loop_total)
         corner_verts = np.empty(len(me.loops), np.int64)
         me.loops.foreach_get("vertex_index", corner_verts)
-        starts = np.concatenate([[0], np.cumsum(loop_total)[:-1]])
-        polygons = [corner_verts[s:s + t].tolist() for s, t in zip(starts, loop_total)]
+        polygons = _polygon_lists(corner_verts, loop_total)
         vertices = co.reshape(-1, 3)
         blocker_v, blocker_p = _with_occluders(vertices, polygons, occluders, depsgraph)
+        triangles = bool(np.all(loop_total == 3)) and all(len(f) == 3 for f in
+                                                            blocker_p[len(polygons):])
         return MeshData(obj.name, vertices, polygons, centers, normals, areas,
-                        attributes.read_regions(me), BVHRayCaster(blocker_v, blocker_p),
+                        attributes.read_regions(me),
+                        BVHRayCaster(blocker_v, blocker_p, triangles),
                         occluders=[o.name for o in occluders],
                         modifiers=[m.name for m in obj.modifiers if m.show_viewport],
                         geometry_key=_geometry_key(blocker_v, blocker_p))
@@ -142,8 +160,7 @@ def _world_polygons(obj, depsgraph):
         me.polygons.foreach_get("loop_total", loop_total)
         corners = np.empty(len(me.loops), np.int64)
         me.loops.foreach_get("vertex_index", corners)
-        starts = np.concatenate([[0], np.cumsum(loop_total)[:-1]]).astype(np.int64)
-        return v, [corners[s:s + t].tolist() for s, t in zip(starts, loop_total)]
+        return v, _polygon_lists(corners, loop_total)
     finally:
         ev.to_mesh_clear()
 
@@ -168,6 +185,15 @@ def _geometry_key(vertices, polygons):
     h.update(np.asarray([len(f) for f in polygons], np.int64).tobytes())
     h.update(np.fromiter(itertools.chain.from_iterable(polygons), np.int64).tobytes())
     return h.hexdigest()
+
+
+def _polygon_lists(corner_verts, loop_total):
+    """Vertex index lists of the faces from the corners' vertices and the face sizes; one
+    ``tolist`` of a reshaped array when every face has the same size (a 200k-face scan)."""
+    k = int(loop_total[0])
+    if np.all(loop_total == k):
+        return corner_verts.reshape(-1, k).tolist()
+    return [p.tolist() for p in np.split(corner_verts, np.cumsum(loop_total)[:-1])]
 
 
 def mm_per_unit(scene):
