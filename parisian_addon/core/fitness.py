@@ -29,7 +29,47 @@ class Evaluation:
     n_visible: np.ndarray      # (B,) targets in captured regions
 
 
-class NetworkEvaluator:
+class RegionRule:
+    """Targets sorted by region and the capture rule of the module docstring, shared by the
+    criteria (``NetworkEvaluator`` here, ``bundle.BundleEvaluator``): ``reduce`` turns per-target
+    f1 (B, T) in this sorted order (inf where not reconstructable) into an ``Evaluation``."""
+
+    def __init__(self, target_region, n_regions, capture_fraction=1.0):
+        order = np.argsort(target_region, kind="stable")
+        self.order = order
+        region = np.asarray(target_region)[order]
+        self.n_regions = n_regions
+        self.region_sizes = np.bincount(region, minlength=n_regions)
+        # regions without any target are not required (their targets were all excluded)
+        self.required = self.region_sizes > 0
+        self.starts = np.concatenate([[0], np.cumsum(self.region_sizes)[:-1]])[self.required]
+        # reconstructable targets a region needs to count as captured
+        self.needed = np.ceil(capture_fraction * self.region_sizes - 1e-9).astype(np.int64)
+        self.needed = np.maximum(self.needed, 1)
+        self.pairs_evaluated = 0
+
+    def reduce(self, f1, penalise_incomplete=False) -> Evaluation:
+        """Local fitness (eq. 5), or global fitness (eq. 6) with ``penalise_incomplete``."""
+        B, R = len(f1), self.n_regions
+        region_f1 = np.full((B, R), np.inf)
+        n_ok = np.zeros((B, R), np.int64)
+        if len(self.starts):
+            ok = np.isfinite(f1)
+            n_ok[:, self.required] = np.add.reduceat(ok, self.starts, axis=1)
+            region_f1[:, self.required] = np.maximum.reduceat(np.where(ok, f1, 0.0), self.starts, axis=1)
+        captured = (n_ok >= self.needed[None, :]) & self.required[None, :]
+        region_f1 = np.where(captured, region_f1, np.inf)
+        n_visible = (captured * n_ok).sum(axis=1)
+        worst = np.where(captured, region_f1, 0.0).max(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fitness = np.where(n_visible > 0, n_visible / worst, 0.0)
+        if penalise_incomplete:
+            complete = captured[:, self.required].all(axis=1)
+            fitness = np.where(complete, fitness, 1.0)
+        return Evaluation(fitness, captured, region_f1, n_visible)
+
+
+class NetworkEvaluator(RegionRule):
     """Fast criterion over a visibility database for batches of networks.
 
     terms: (D, T, k) float32 from the database; visible: (D, T) bool; target_region: (T,) region
@@ -38,23 +78,13 @@ class NetworkEvaluator:
 
     def __init__(self, terms, visible, target_region, n_regions, model, term_scale,
                  capture_fraction=1.0):
-        order = np.argsort(target_region, kind="stable")
-        self.order = order
+        super().__init__(target_region, n_regions, capture_fraction)
+        order = self.order
         # (D, k, T): each term is a contiguous row over the targets
         self.terms = np.ascontiguousarray(np.transpose(terms[:, order], (0, 2, 1)), np.float32)
         self.counts = np.ascontiguousarray(visible[:, order]).astype(np.uint8)
-        region = np.asarray(target_region)[order]
-        self.n_regions = n_regions
-        self.region_sizes = np.bincount(region, minlength=n_regions)
-        # regions without any target are not required (their targets were all excluded)
-        self.required = self.region_sizes > 0
-        self.starts = np.concatenate([[0], np.cumsum(self.region_sizes)[:-1]])[self.required]
         self.model = model
         self.term_scale = term_scale
-        # reconstructable targets a region needs to count as captured
-        self.needed = np.ceil(capture_fraction * self.region_sizes - 1e-9).astype(np.int64)
-        self.needed = np.maximum(self.needed, 1)
-        self.pairs_evaluated = 0
 
     @property
     def n_targets(self):
@@ -75,21 +105,4 @@ class NetworkEvaluator:
 
     def evaluate(self, networks, penalise_incomplete=False) -> Evaluation:
         """Local fitness (eq. 5), or global fitness (eq. 6) with ``penalise_incomplete``."""
-        f1 = self.target_f1(networks)
-        B, R = len(f1), self.n_regions
-        region_f1 = np.full((B, R), np.inf)
-        n_ok = np.zeros((B, R), np.int64)
-        if len(self.starts):
-            ok = np.isfinite(f1)
-            n_ok[:, self.required] = np.add.reduceat(ok, self.starts, axis=1)
-            region_f1[:, self.required] = np.maximum.reduceat(np.where(ok, f1, 0.0), self.starts, axis=1)
-        captured = (n_ok >= self.needed[None, :]) & self.required[None, :]
-        region_f1 = np.where(captured, region_f1, np.inf)
-        n_visible = (captured * n_ok).sum(axis=1)
-        worst = np.where(captured, region_f1, 0.0).max(axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fitness = np.where(n_visible > 0, n_visible / worst, 0.0)
-        if penalise_incomplete:
-            complete = captured[:, self.required].all(axis=1)
-            fitness = np.where(complete, fitness, 1.0)
-        return Evaluation(fitness, captured, region_f1, n_visible)
+        return self.reduce(self.target_f1(networks), penalise_incomplete)

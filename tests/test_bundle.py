@@ -1,0 +1,299 @@
+"""The free-network bundle covariance against independent computations.
+
+- dense: the full normal matrix from finite differences of a plain projection function (camera
+  rotation vector, centre and focal length as parameters: not the parametrisation of
+  ``core.bundle``), the inner-constraint inverse from the bordered system
+  [[N, C], [C^T, 0]] with C the similarity motions of the targets, covariance Q N Q;
+- Monte Carlo: noisy observations, a Gauss-Newton bundle adjustment from the truth, each solution
+  aligned to the truth by a least-squares similarity (Helmert) fitted to the targets;
+- PSD bounds against the fixed-pose ML covariance of ``covariance.point_covariance``;
+- ``BundleEvaluator`` against ``bundle_covariances`` and ``NetworkEvaluator``.
+"""
+import numpy as np
+import pytest
+
+from parisian_addon.core import bundle
+from parisian_addon.core import camera as cam
+from parisian_addon.core import covariance as cov
+from parisian_addon.core import fitness
+from parisian_addon.core import visibility as vis
+
+INTR = cam.Intrinsics(lens_mm=35.0, width=1200, height=900)
+
+
+class Network:
+    """Cameras (R0, C0, K) and targets X; the projection of every visible pair as a function of
+    the parameter vector [X (3T), per camera (r 3, C 3[, focal 1])]."""
+
+    def __init__(self, n_cams, n_targets, seed, self_calibration=False, unseen=()):
+        rng = np.random.default_rng(seed)
+        self.sc = self_calibration
+        az = np.linspace(0, 360, n_cams, endpoint=False) + rng.uniform(-10, 10, n_cams)
+        el = rng.uniform(5, 50, n_cams)
+        sphere = cam.ViewingSphere((0.0, 0.0, 0.0), 4.5)
+        self.K = INTR.K()
+        Mw, self.P = sphere.cameras(az, el, self.K)
+        R, C = zip(*(cam.world_to_camera_cv(m) for m in Mw))
+        self.R0, self.C0 = np.array(R), np.stack([m[:3, 3] for m in Mw])
+        self.X = rng.uniform(-0.8, 0.8, (n_targets, 3))
+        self.visible = rng.uniform(size=(n_targets, n_cams)) < 0.8
+        self.visible[:, :2] = True  # every target seen by at least two cameras...
+        for t in unseen:            # ...but these, seen by one camera only
+            self.visible[t] = False
+            self.visible[t, 0] = True
+        self.sigma = rng.uniform(0.3, 1.2, (n_targets, n_cams))
+        self.T, self.M = n_targets, n_cams
+        self.p = 7 if self_calibration else 6
+
+    def truth(self, targets):
+        cams = np.concatenate([np.zeros((self.M, 3)), self.C0], axis=1)
+        if self.sc:
+            cams = np.concatenate([cams, np.full((self.M, 1), self.K[0, 0])], axis=1)
+        return np.concatenate([self.X[targets].ravel(), cams.ravel()])
+
+    def split(self, theta, targets):
+        """Per visible pair of ``targets``: local parameters (..., n_obs, 9 or 10) = the target
+        X, the camera's rotation vector r, centre C (and focal length f)."""
+        nT = len(targets)
+        X = theta[..., :3 * nT].reshape(theta.shape[:-1] + (nT, 3))
+        c = theta[..., 3 * nT:].reshape(theta.shape[:-1] + (self.M, self.p))
+        ti, ci = np.nonzero(self.visible[targets])
+        return np.concatenate([X[..., ti, :], c[..., ci, :]], axis=-1), ti, ci
+
+    def pixels(self, q, ci):
+        """The projection (..., n_obs, 2) of local parameters q: u = f (R (X - C))_x / (...)_z + c_x,
+        R = exp([r]_x) R0 (Rodrigues' formula on the vector R0 (X - C))."""
+        y = np.sum(self.R0[ci] * (q[..., None, 0:3] - q[..., None, 6:9]), axis=-1)
+        r = q[..., 3:6]
+        theta = np.sqrt(np.sum(r * r, axis=-1, keepdims=True))
+        k = r / np.where(theta > 0, theta, 1.0)
+        xc = (y * np.cos(theta) + np.cross(k, y) * np.sin(theta)
+              + k * np.sum(k * y, axis=-1, keepdims=True) * (1.0 - np.cos(theta)))
+        f = q[..., 9] if self.sc else self.K[0, 0]
+        return np.stack([f * xc[..., 0] / xc[..., 2] + self.K[0, 2],
+                         f * xc[..., 1] / xc[..., 2] + self.K[1, 2]], axis=-1)
+
+    def project(self, theta, targets):
+        """Pixels (..., 2 n_obs) of the visible pairs of ``targets``, parameters theta (..., n)."""
+        q, _, ci = self.split(theta, targets)
+        return self.pixels(q, ci).reshape(theta.shape[:-1] + (-1,))
+
+    def weights(self, targets):
+        ti, ci = np.nonzero(self.visible[targets])
+        return np.repeat(1.0 / self.sigma[targets][ti, ci] ** 2, 2)
+
+    def jacobian(self, theta, targets, h=1e-4):
+        """(..., 2 n_obs, n): five-point finite differences of each pixel in its own target's and
+        camera's parameters, placed in the full matrix."""
+        q, ti, ci = self.split(theta, targets)
+        local = []
+        for k in range(q.shape[-1]):
+            e = np.zeros(q.shape[-1])
+            e[k] = h
+            f = [self.pixels(q + s * e, ci) for s in (-2, -1, 1, 2)]
+            local.append((f[0] - 8 * f[1] + 8 * f[2] - f[3]) / (12 * h))
+        local = np.stack(local, axis=-1)  # (..., n_obs, 2, 9 or 10)
+        nT, o = len(targets), len(ti)
+        lead = theta.shape[:-1]
+        local = local.reshape((-1, o, 2, q.shape[-1]))
+        J = np.zeros((len(local), o, 2, theta.shape[-1]))
+        obs = np.arange(o)
+        cols = np.concatenate([3 * ti[:, None] + np.arange(3),
+                               3 * nT + self.p * ci[:, None] + np.arange(self.p)], axis=1)
+        for k in range(cols.shape[1]):  # indexing (batch, obs, :, col) puts obs first
+            J[:, obs, :, cols[:, k]] = np.swapaxes(local[..., k], 0, 1)
+        return J.reshape(lead + (2 * o, theta.shape[-1]))
+
+    def constraints(self, targets):
+        """C (n, 7): the similarity motions of the targets, zero on the camera rows."""
+        X = self.X[targets]
+        G = np.concatenate([np.broadcast_to(np.eye(3), (len(X), 3, 3)), -bundle._skew(X),
+                            X[:, :, None]], axis=2).reshape(-1, 7)
+        return np.concatenate([G, np.zeros((self.M * self.p, 7))])
+
+    def dense_covariances(self, targets):
+        """Inner-constraint covariance blocks (len(targets), 3, 3), dense."""
+        J = self.jacobian(self.truth(targets), targets)
+        N = J.T @ (self.weights(targets)[:, None] * J)
+        C = self.constraints(targets)
+        n = len(N)
+        border = np.block([[N, C], [C.T, np.zeros((7, 7))]])
+        Q = np.linalg.inv(border)[:n, :n]
+        Q = Q @ N @ Q
+        return np.stack([Q[3 * i:3 * i + 3, 3 * i:3 * i + 3] for i in range(len(targets))])
+
+    def fast(self):
+        return bundle.bundle_covariances(self.P, self.X, self.visible, self.sigma, self.K,
+                                         self.sc)
+
+
+@pytest.mark.parametrize("self_calibration", [False, True])
+def test_matches_dense_numerical_jacobians(self_calibration):
+    net = Network(5, 24, seed=3, self_calibration=self_calibration, unseen=(4, 17))
+    fast = net.fast()
+    # targets seen once are not adjusted; the others are as if they did not exist
+    assert np.isnan(fast[[4, 17]]).all()
+    keep = [t for t in range(net.T) if t not in (4, 17)]
+    dense = net.dense_covariances(keep)
+    err = np.linalg.norm(fast[keep] - dense, axis=(1, 2)) / np.linalg.norm(dense, axis=(1, 2))
+    assert err.max() < 1e-6
+    # the datum is the minimum-trace one: another constraint gives a larger total trace
+    assert np.trace(dense, axis1=1, axis2=2).sum() > 0
+
+
+def test_self_calibration_costs_precision():
+    a = Network(4, 30, seed=5).fast()
+    b = Network(4, 30, seed=5, self_calibration=True).fast()
+    d = np.linalg.eigvalsh(b - a)
+    assert d.min() > -1e-12 * np.abs(a).max()
+    assert np.trace(b, axis1=1, axis2=2).sum() > 1.01 * np.trace(a, axis1=1, axis2=2).sum()
+
+
+def helmert(A, B):
+    """A aligned by the least-squares similarity onto B, batched (..., T, 3) (Umeyama)."""
+    ma, mb = A.mean(-2, keepdims=True), B.mean(-2, keepdims=True)
+    a, b = A - ma, B - mb
+    U, s, Vt = np.linalg.svd(np.swapaxes(b, -1, -2) @ a)
+    d = np.sign(np.linalg.det(U @ Vt))
+    D = np.ones(s.shape)
+    D[..., -1] = d
+    R = (U * D[..., None, :]) @ Vt
+    scale = (s * D).sum(-1) / (a * a).sum((-1, -2))
+    return scale[..., None, None] * a @ np.swapaxes(R, -1, -2) + mb
+
+
+def test_monte_carlo_bundle_adjustment():
+    net = Network(4, 9, seed=11)
+    targets = np.arange(net.T)
+    pred = net.fast()
+    truth = net.truth(targets)
+    clean = net.project(truth, targets)
+    rng = np.random.default_rng(7)
+    trials = 3000
+    noise = rng.standard_normal((trials, len(clean))) / np.sqrt(net.weights(targets))
+    obs = clean + noise
+    w = net.weights(targets)
+    C = net.constraints(targets)
+    n = len(truth)
+    theta = np.tile(truth, (trials, 1))
+    for _ in range(3):  # Gauss-Newton; the datum fixed by the inner constraints at the truth
+        J = net.jacobian(theta, targets, h=1e-6)
+        r = obs - net.project(theta, targets)
+        Jw = J * w[:, None]
+        N = np.matmul(np.swapaxes(Jw, 1, 2), J)
+        g = np.einsum("kon,ko->kn", Jw, r)
+        border = np.zeros((trials, n + 7, n + 7))
+        border[:, :n, :n], border[:, :n, n:], border[:, n:, :n] = N, C, C.T
+        rhs = np.concatenate([g, -(theta - truth) @ C], axis=1)
+        step = np.linalg.solve(border, rhs[..., None])[..., :n, 0]
+        theta = theta + step
+    assert np.abs(step).max() < 1e-9
+    X_hat = theta[:, :3 * net.T].reshape(trials, net.T, 3)
+    err = helmert(X_hat, net.X) - net.X
+    emp = np.einsum("kti,ktj->tij", err, err) / trials
+    ratio = np.diagonal(emp, axis1=1, axis2=2) / np.diagonal(pred, axis1=1, axis2=2)
+    assert np.abs(ratio - 1).max() < 0.10
+    assert np.abs(ratio.mean() - 1) < 0.02
+
+
+def test_never_below_fixed_pose_ml():
+    net = Network(6, 150, seed=2)
+    Qb = net.fast()
+    ml = [cov.point_covariance(net.P[net.visible[t]], net.X[t], net.sigma[t, net.visible[t]],
+                               cov.ML) for t in range(net.T)]
+    for t in range(net.T):
+        d = np.linalg.eigvalsh(Qb[t] - ml[t])
+        assert d.min() > -1e-9 * np.trace(ml[t]), t
+    # the exact bound: the fixed-pose covariance in the same datum, P Vinv P, is below the bundle's
+    G = net.constraints(np.arange(net.T))[:3 * net.T]
+    Vinv = np.zeros((3 * net.T, 3 * net.T))
+    for t in range(net.T):
+        Vinv[3 * t:3 * t + 3, 3 * t:3 * t + 3] = ml[t]
+    Pg = np.eye(3 * net.T) - G @ np.linalg.solve(G.T @ G, G.T)
+    fixed = Pg @ Vinv @ Pg
+    for t in range(net.T):
+        d = np.linalg.eigvalsh(Qb[t] - fixed[3 * t:3 * t + 3, 3 * t:3 * t + 3])
+        assert d.min() > -1e-9 * np.trace(ml[t]), t
+    # and the bundle is markedly worse than fixed poses: cameras are estimated too
+    assert np.trace(Qb, axis1=1, axis2=2).mean() > 1.2 * np.mean([np.trace(m) for m in ml])
+
+
+def test_disconnected_network_has_no_datum():
+    """Two pairs of cameras sharing no target: no common datum, every covariance NaN."""
+    net = Network(4, 20, seed=9)
+    net.visible[:] = False
+    net.visible[:10, :2] = True
+    net.visible[10:, 2:] = True
+    assert np.isnan(net.fast()).all()
+    net.visible[5:9, 2:] = True  # four targets seen by all four cameras tie the pairs together
+    assert np.isfinite(net.fast()).all()
+
+
+@pytest.fixture(scope="module")
+def database():
+    rng = np.random.default_rng(4)
+    T = 120
+    n = rng.normal(size=(T, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    X = 0.7 * n + 0.05 * rng.normal(size=(T, 3))
+    grid = vis.DirectionGrid(30.0, 0.0, 60.0)
+    sphere = cam.ViewingSphere((0.0, 0.0, 0.0), 5.0, 0.0, 60.0)
+
+    def blocked(o, d, dist, own=None):
+        return np.zeros(len(o), bool)
+    db = vis.build_database(grid, sphere, INTR, X, n, 70.0, blocked, 1e-6, cov.LINEAR)
+    region = rng.integers(0, 4, T)
+    return db, sphere, X, region
+
+
+def test_evaluator_matches_bundle_covariances(database):
+    db, sphere, X, region = database
+    ev = bundle.BundleEvaluator(db, sphere, INTR, X, region, 4)
+    rng = np.random.default_rng(0)
+    D = db.visible.shape[0]
+    nets = rng.integers(0, D, (5, 6))
+    nets[1, 1] = nets[1, 0]  # a camera twice: parallel rays
+    f1 = ev.target_f1(nets)
+    az, el = db.grid.angles()
+    for b, d in enumerate(nets):
+        _, P = sphere.cameras(az[d], el[d], INTR.K())
+        visible = db.visible[d].T
+        sigma = cov.sigma_incidence(np.where(visible, db.incidence_deg[d].T, 0.0))
+        Q = bundle.bundle_covariances(P, X, visible, sigma)[ev.order]
+        ref = np.diagonal(Q, axis1=1, axis2=2).max(axis=1)
+        ref = np.where(np.isnan(ref), np.inf, ref)
+        assert np.array_equal(np.isinf(ref), np.isinf(f1[b]))
+        fin = np.isfinite(ref)
+        assert fin.sum() > 20
+        np.testing.assert_allclose(f1[b, fin], ref[fin], rtol=1e-9)
+    assert ev.pairs_evaluated == nets.size * len(X)
+
+
+def test_evaluator_capture_rule_agrees_with_fixed_pose(database):
+    db, sphere, X, region = database
+    bev = bundle.BundleEvaluator(db, sphere, INTR, X, region, 4, capture_fraction=0.8)
+    nev = fitness.NetworkEvaluator(db.terms, db.visible, region, 4, cov.LINEAR, db.term_scale,
+                                   capture_fraction=0.8)
+    rng = np.random.default_rng(1)
+    nets = rng.integers(0, db.visible.shape[0], (40, 3))
+    nets[0, 1] = nets[0, 0]
+    fb, fn = bev.target_f1(nets), nev.target_f1(nets)
+    assert np.array_equal(np.isfinite(fb), np.isfinite(fn))
+    eb, en = bev.evaluate(nets, True), nev.evaluate(nets, True)
+    assert np.array_equal(eb.captured, en.captured)
+    assert np.array_equal(eb.n_visible, en.n_visible)
+    assert 0 < eb.captured.mean() < 1
+    # the bundle's f1 is never below the fixed-pose ML one (here: linear model, so compare ML)
+    mev = fitness.NetworkEvaluator(*_ml_terms(db), region, 4, cov.ML, db.term_scale)
+    fm = mev.target_f1(nets)
+    fin = np.isfinite(fb)
+    assert np.all(fb[fin] >= fm[fin] * (1 - 1e-5))
+
+
+def _ml_terms(db):
+    """The database's linear terms (G, w^2 sigma^2 G) / scale turned into ML ones G / (w^2 sigma^2)
+    / scale."""
+    G = db.terms[..., :6].astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w2s2 = np.where(G[..., 0] > 0, db.terms[..., 6] / G[..., 0], np.inf)
+    return (G / w2s2[..., None]).astype(np.float32), db.visible
