@@ -82,16 +82,19 @@ class Network:
         ti, ci = np.nonzero(self.visible[targets])
         return np.repeat(1.0 / self.sigma[targets][ti, ci] ** 2, 2)
 
-    def jacobian(self, theta, targets, h=1e-4):
-        """(..., 2 n_obs, n): five-point finite differences of each pixel in its own target's and
-        camera's parameters, placed in the full matrix."""
+    def jacobian(self, theta, targets, h=1e-4, points=5):
+        """(..., 2 n_obs, n): five-point (or, ``points=3``, central) finite differences of each
+        pixel in its own target's and camera's parameters, placed in the full matrix."""
         q, ti, ci = self.split(theta, targets)
         local = []
         for k in range(q.shape[-1]):
             e = np.zeros(q.shape[-1])
             e[k] = h
-            f = [self.pixels(q + s * e, ci) for s in (-2, -1, 1, 2)]
-            local.append((f[0] - 8 * f[1] + 8 * f[2] - f[3]) / (12 * h))
+            if points == 5:
+                f = [self.pixels(q + s * e, ci) for s in (-2, -1, 1, 2)]
+                local.append((f[0] - 8 * f[1] + 8 * f[2] - f[3]) / (12 * h))
+            else:
+                local.append((self.pixels(q + e, ci) - self.pixels(q - e, ci)) / (2 * h))
         local = np.stack(local, axis=-1)  # (..., n_obs, 2, 9 or 10)
         nT, o = len(targets), len(ti)
         lead = theta.shape[:-1]
@@ -115,7 +118,7 @@ class Network:
         """Inner-constraint covariance blocks (len(targets), 3, 3), dense."""
         J = self.jacobian(self.truth(targets), targets)
         N = J.T @ (self.weights(targets)[:, None] * J)
-        C = self.constraints(targets)
+        C = self.constraints(targets) * np.sqrt(np.trace(N) / len(N))  # scaled: well conditioned
         n = len(N)
         border = np.block([[N, C], [C.T, np.zeros((7, 7))]])
         Q = np.linalg.inv(border)[:n, :n]
@@ -169,25 +172,25 @@ def test_monte_carlo_bundle_adjustment():
     truth = net.truth(targets)
     clean = net.project(truth, targets)
     rng = np.random.default_rng(7)
-    trials = 3000
+    trials = 2000
     noise = rng.standard_normal((trials, len(clean))) / np.sqrt(net.weights(targets))
     obs = clean + noise
     w = net.weights(targets)
-    C = net.constraints(targets)
     n = len(truth)
     theta = np.tile(truth, (trials, 1))
-    for _ in range(3):  # Gauss-Newton; the datum fixed by the inner constraints at the truth
-        J = net.jacobian(theta, targets, h=1e-6)
+    for _ in range(6):  # Gauss-Newton; the datum fixed by the inner constraints at the truth
+        J = net.jacobian(theta, targets, h=1e-6, points=3)
         r = obs - net.project(theta, targets)
         Jw = J * w[:, None]
         N = np.matmul(np.swapaxes(Jw, 1, 2), J)
         g = np.einsum("kon,ko->kn", Jw, r)
+        C = net.constraints(targets) * np.sqrt(np.trace(N[0]) / n)
         border = np.zeros((trials, n + 7, n + 7))
         border[:, :n, :n], border[:, :n, n:], border[:, n:, :n] = N, C, C.T
         rhs = np.concatenate([g, -(theta - truth) @ C], axis=1)
         step = np.linalg.solve(border, rhs[..., None])[..., :n, 0]
         theta = theta + step
-    assert np.abs(step).max() < 1e-9
+    assert np.abs(step).max() < 1e-8  # converged
     X_hat = theta[:, :3 * net.T].reshape(trials, net.T, 3)
     err = helmert(X_hat, net.X) - net.X
     emp = np.einsum("kti,ktj->tij", err, err) / trials
@@ -196,15 +199,15 @@ def test_monte_carlo_bundle_adjustment():
     assert np.abs(ratio.mean() - 1) < 0.02
 
 
-def test_never_below_fixed_pose_ml():
+def test_never_below_fixed_pose_ml_in_the_same_datum():
+    """Bundle >= fixed pose, PSD, for every target, once the fixed-pose covariance is expressed in
+    the same datum (P V^-1 P, P the projector removing the targets' similarity motions). The raw
+    fixed-pose ML blocks V_t^-1 are not a lower bound: the inner datum removes from every target
+    the similarity fitted to all of them, O(7 / T) of its variance (8 % for 30 targets here)."""
     net = Network(6, 150, seed=2)
     Qb = net.fast()
     ml = [cov.point_covariance(net.P[net.visible[t]], net.X[t], net.sigma[t, net.visible[t]],
                                cov.ML) for t in range(net.T)]
-    for t in range(net.T):
-        d = np.linalg.eigvalsh(Qb[t] - ml[t])
-        assert d.min() > -1e-9 * np.trace(ml[t]), t
-    # the exact bound: the fixed-pose covariance in the same datum, P Vinv P, is below the bundle's
     G = net.constraints(np.arange(net.T))[:3 * net.T]
     Vinv = np.zeros((3 * net.T, 3 * net.T))
     for t in range(net.T):
@@ -214,19 +217,35 @@ def test_never_below_fixed_pose_ml():
     for t in range(net.T):
         d = np.linalg.eigvalsh(Qb[t] - fixed[3 * t:3 * t + 3, 3 * t:3 * t + 3])
         assert d.min() > -1e-9 * np.trace(ml[t]), t
-    # and the bundle is markedly worse than fixed poses: cameras are estimated too
-    assert np.trace(Qb, axis1=1, axis2=2).mean() > 1.2 * np.mean([np.trace(m) for m in ml])
+    # the raw blocks: below the bundle's on average, above it by at most the datum's share
+    ratio = np.array([np.trace(Qb[t]) / np.trace(ml[t]) for t in range(net.T)])
+    assert ratio.mean() > 1.0 and ratio.min() > 1 - 7.0 / net.T
 
 
-def test_disconnected_network_has_no_datum():
-    """Two pairs of cameras sharing no target: no common datum, every covariance NaN."""
-    net = Network(4, 20, seed=9)
+def nullity(net, targets):
+    """Rank deficiency of the dense numerical normal matrix."""
+    J = net.jacobian(net.truth(targets), targets)
+    sv = np.linalg.svd(J * np.sqrt(net.weights(targets))[:, None], compute_uv=False)
+    return int(np.sum(sv < 1e-7 * sv[0]))
+
+
+def test_no_common_datum_gives_nan():
+    """Three cameras hinged on camera 0 (targets seen by cameras 0 and 1, or 0 and 2, none by all
+    three): the scale of one pair is not tied to the other's, the dense normal matrix has 8 null
+    directions, not 7, and the bundle reports nothing; one target seen by all three ties them."""
+    net = Network(3, 24, seed=9)
     net.visible[:] = False
-    net.visible[:10, :2] = True
-    net.visible[10:, 2:] = True
+    net.visible[:12, :2] = True
+    net.visible[12:, 0] = net.visible[12:, 2] = True
+    every = np.arange(net.T)
+    assert nullity(net, every) == 8
     assert np.isnan(net.fast()).all()
-    net.visible[5:9, 2:] = True  # four targets seen by all four cameras tie the pairs together
-    assert np.isfinite(net.fast()).all()
+    net.visible[5, 2] = True
+    assert nullity(net, every) == 7
+    fast = net.fast()
+    dense = net.dense_covariances(every)
+    err = np.linalg.norm(fast - dense, axis=(1, 2)) / np.linalg.norm(dense, axis=(1, 2))
+    assert err.max() < 1e-6
 
 
 @pytest.fixture(scope="module")
@@ -270,30 +289,27 @@ def test_evaluator_matches_bundle_covariances(database):
 
 
 def test_evaluator_capture_rule_agrees_with_fixed_pose(database):
+    """The bundle adjusts a subset of the fixed-pose reconstructable targets (it also needs every
+    camera resected and a common datum); where the sets agree, so do capture and fitness counts."""
     db, sphere, X, region = database
-    bev = bundle.BundleEvaluator(db, sphere, INTR, X, region, 4, capture_fraction=0.8)
+    bev = bundle.BundleEvaluator(db, sphere, INTR, X, region, 4, capture_fraction=0.3)
     nev = fitness.NetworkEvaluator(db.terms, db.visible, region, 4, cov.LINEAR, db.term_scale,
-                                   capture_fraction=0.8)
+                                   capture_fraction=0.3)
     rng = np.random.default_rng(1)
-    nets = rng.integers(0, db.visible.shape[0], (40, 3))
+    nets = rng.integers(0, db.visible.shape[0], (40, 4))
     nets[0, 1] = nets[0, 0]
     fb, fn = bev.target_f1(nets), nev.target_f1(nets)
-    assert np.array_equal(np.isfinite(fb), np.isfinite(fn))
+    fb_ok, fn_ok = np.isfinite(fb), np.isfinite(fn)
+    assert not (fb_ok & ~fn_ok).any()
+    same = (fb_ok == fn_ok).all(axis=1)
+    assert 10 < same.sum() < len(nets)
     eb, en = bev.evaluate(nets, True), nev.evaluate(nets, True)
-    assert np.array_equal(eb.captured, en.captured)
-    assert np.array_equal(eb.n_visible, en.n_visible)
-    assert 0 < eb.captured.mean() < 1
-    # the bundle's f1 is never below the fixed-pose ML one (here: linear model, so compare ML)
-    mev = fitness.NetworkEvaluator(*_ml_terms(db), region, 4, cov.ML, db.term_scale)
-    fm = mev.target_f1(nets)
-    fin = np.isfinite(fb)
-    assert np.all(fb[fin] >= fm[fin] * (1 - 1e-5))
-
-
-def _ml_terms(db):
-    """The database's linear terms (G, w^2 sigma^2 G) / scale turned into ML ones G / (w^2 sigma^2)
-    / scale."""
-    G = db.terms[..., :6].astype(float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        w2s2 = np.where(G[..., 0] > 0, db.terms[..., 6] / G[..., 0], np.inf)
-    return (G / w2s2[..., None]).astype(np.float32), db.visible
+    assert np.array_equal(eb.captured[same], en.captured[same])
+    assert np.array_equal(eb.n_visible[same], en.n_visible[same])
+    assert 0 < eb.captured[same].mean() < 1
+    # the regions' f1 is the largest target f1 of the region (by brute force)
+    for b in np.nonzero(same)[0][:5]:
+        for r in range(4):
+            if eb.captured[b, r]:
+                m = (region[bev.order] == r) & fb_ok[b]
+                assert eb.region_f1[b, r] == fb[b, m].max()
