@@ -41,8 +41,9 @@ DATUM = "inner constraints on the targets (minimum trace; 3 translations, 3 rota
 MIN_RESECTION_POINTS = 3
 # relative Cholesky pivot of the regularised reduced system below which a network is singular
 SINGULAR_REL_PIVOT = 1e-12
-# elements of the largest per-chunk array (B x 3T x camera parameters) the evaluator builds
-CHUNK_ELEMENTS = 1_500_000
+# elements of the largest per-chunk array (B x 3T x camera parameters) the evaluator builds:
+# small chunks (one 9-camera network) run faster than big batches (padding, cache)
+CHUNK_ELEMENTS = 300_000
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # the order of covariance.sym6
 
 
@@ -127,6 +128,34 @@ def _cholesky(S):
     return L, bad
 
 
+def _mul3(a, b):
+    """Batched products a @ b of (..., 3, 3) and (..., 3, k) matrices (numpy's matmul is slow
+    on many tiny matrices)."""
+    return (a[..., :, :, None] * b[..., None, :, :]).sum(axis=-2)
+
+
+def _times_skew(out, x):
+    """out[..., 3:6] = -out[..., :3] [x]_x in place: out (..., 3, >= 6), its first three columns
+    a 3x3 matrix; x (..., 3): x[..., k] broadcasts against out[..., 0] (one column)."""
+    h0, h1, h2 = out[..., 0], out[..., 1], out[..., 2]
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    out[..., 3] = h2 * x1 - h1 * x2
+    out[..., 4] = h0 * x2 - h2 * x0
+    out[..., 5] = h1 * x0 - h0 * x1
+
+
+def _cholesky3(Vi):
+    """Lower-triangular R (..., 3, 3) with R R^T = Vi for symmetric positive definite Vi."""
+    R = np.zeros_like(Vi)
+    R[..., 0, 0] = np.sqrt(Vi[..., 0, 0])
+    R[..., 1, 0] = Vi[..., 1, 0] / R[..., 0, 0]
+    R[..., 2, 0] = Vi[..., 2, 0] / R[..., 0, 0]
+    R[..., 1, 1] = np.sqrt(Vi[..., 1, 1] - R[..., 1, 0] ** 2)
+    R[..., 2, 1] = (Vi[..., 2, 1] - R[..., 2, 0] * R[..., 1, 0]) / R[..., 1, 1]
+    R[..., 2, 2] = np.sqrt(Vi[..., 2, 2] - R[..., 2, 0] ** 2 - R[..., 2, 1] ** 2)
+    return R
+
+
 def solve(H, visible, x, centres, b=None, c=None):
     """Inner-constraint covariances (B, T, 6) (``covariance.sym6`` order, scene units^2) of a batch
     of networks, NaN for the targets not in the adjustment.
@@ -134,46 +163,59 @@ def solve(H, visible, x, centres, b=None, c=None):
     H (B, M, T, 6), b (B, M, T, 3), c (B, M, T): ``observation_blocks`` of each network's cameras;
     visible (B, M, T) bool; x (T, 3): targets centred and scaled, (X - c) / L; centres (B, M, 3):
     camera centres in the same normalisation. b, c given: self-calibration of the focal lengths.
+
+    With V_t^-1 = R_t R_t^T (Cholesky), the whitened blocks Wh_t = R_t^T W_t give
+    S = U - Wh^T Wh and Y_t S^- Y_t^T = R_t Z_t Z_t^T R_t^T with Z = Wh L^-T, L L^T the
+    regularised S.
     """
-    B, M, T, _ = H.shape
+    B, M, T_all, _ = H.shape
     p = 6 if b is None else 7
-    ok, active = _participants(H, visible)
+    n = M * p
+    ok_all, active = _participants(H, visible)
+    # keep each network's adjusted targets only, padded to the batch's largest count
+    T = max(1, int(ok_all.sum(axis=1).max()))
+    rows = np.argsort(~ok_all, axis=1, kind="stable")[:, :T]                      # (B, T)
+    ok = np.take_along_axis(ok_all, rows, axis=1)
+    H = np.take_along_axis(H, rows[:, None, :, None], axis=2)
+    visible = np.take_along_axis(visible, rows[:, None, :], axis=2)
+    if b is not None:
+        b = np.take_along_axis(b, rows[:, None, :, None], axis=2)
+        c = np.take_along_axis(c, rows[:, None, :], axis=2)
+    x = x[rows]                                                                    # (B, T, 3)
     use = visible & active[:, :, None] & ok[:, None, :]
     Hm = H * use[..., None]
     V = Hm.sum(axis=1)
     V[~ok] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
     Vi = _inverse3(V)
+    R = _cholesky3(Vi)
     Vi[~ok] = 0.0
-    # W_t (B, T, 3, M, p): per camera [H, -H [x]_x, b]
-    Hc = cov.full3(Hm).transpose(0, 2, 3, 1, 4)
-    x0, x1, x2 = (x[None, :, None, None, k] for k in range(3))
-    W = np.empty((B, T, 3, M, p))
-    W[..., :3] = Hc
-    W[..., 3] = Hc[..., 2] * x1 - Hc[..., 1] * x2
-    W[..., 4] = Hc[..., 0] * x2 - Hc[..., 2] * x0
-    W[..., 5] = Hc[..., 1] * x0 - Hc[..., 0] * x1
+    R[~ok] = 0.0
+    # HA_tj = H_tj [A_t, b_tj] (B, T, 3, M, p), A_t = [I, -[x_t]_x]: rows of the normal matrix
+    Hc = cov.full3(np.ascontiguousarray(Hm.transpose(0, 2, 1, 3)))   # (B, T, M, 3, 3)
+    HA = np.empty((B, T, 3, M, p))
+    HA[..., :3] = Hc.transpose(0, 1, 3, 2, 4)
+    _times_skew(HA, x[:, :, None, None, :])
     if b is not None:
-        W[..., 6] = (b * use[..., None]).transpose(0, 2, 3, 1)
-    n = M * p
-    Wr = W.reshape(B, 3 * T, n)
-    # Y_t = V_t^-1 W_t
-    Wf = W.reshape(B, T, 3, n)
-    Y = Vi[..., :, 0, None] * Wf[:, :, None, 0, :]
-    Y += Vi[..., :, 1, None] * Wf[:, :, None, 1, :]
-    Y += Vi[..., :, 2, None] * Wf[:, :, None, 2, :]
-    Yr = Y.reshape(B, 3 * T, n)
-    S = -np.matmul(Wr.transpose(0, 2, 1), Yr)
-    # camera blocks U_j = sum_t [A_t, b]^T J^T J [A_t, b] / sigma^2, A_t = [I, -[x_t]_x]
-    A = np.concatenate([np.broadcast_to(np.eye(3), (T, 3, 3)), -_skew(x)], axis=2)
-    AU = np.matmul(A.reshape(3 * T, 6).T, Wr)  # (B, 6, n): rows 0..5 of every U_j
+        HA[..., 6] = (b * use[..., None]).transpose(0, 2, 3, 1)
+    A = np.concatenate([np.broadcast_to(np.eye(3), (B, T, 3, 3)), -_skew(x)], axis=3)
+    U = np.matmul(A.reshape(B, 3 * T, 6).transpose(0, 2, 1), HA.reshape(B, 3 * T, n))  # U_j rows 0..5
+    # whitened Wh_t = R_t^T HA_t: S = U - Wh^T Wh
+    Wh = np.empty_like(HA)
+    for i in range(3):
+        np.multiply(R[:, :, i, i, None, None], HA[:, :, i], out=Wh[:, :, i])
+        for l in range(i + 1, 3):
+            Wh[:, :, i] += R[:, :, l, i, None, None] * HA[:, :, l]
+    Wr = Wh.reshape(B, 3 * T, n)
+    S = np.matmul(Wr.transpose(0, 2, 1), Wr)  # A^T A: numpy's syrk path
+    np.negative(S, out=S)
     inactive = ~active
     for j in range(M):
-        blk = slice(j * p, (j + 1) * p)
-        S[:, j * p:j * p + 6, blk] += AU[:, :, blk]
+        o = j * p
+        S[:, o:o + 6, o:o + p] += U[:, :, o:o + p]
         if p == 7:
-            S[:, j * p + 6, j * p:j * p + 6] += AU[:, :, j * p + 6]
-            S[:, j * p + 6, j * p + 6] += (c * use)[:, j].sum(axis=1)
-        S[inactive[:, j], blk, blk] += np.eye(p)  # cameras left out: an identity block
+            S[:, o + 6, o:o + 6] += U[:, :, o + 6]
+            S[:, o + 6, o + 6] += (c * use)[:, j].sum(axis=1)
+        S[inactive[:, j], o:o + p, o:o + p] += np.eye(p)  # cameras left out: an identity block
     # null space of S: the similarity motions of the cameras (tau, omega, scale)
     Ec = np.zeros((B, M, p, 7))
     Ec[:, :, 0:3, 0:3] = -np.eye(3)
@@ -184,29 +226,35 @@ def solve(H, visible, x, centres, b=None, c=None):
     EEt = np.matmul(Ec, Ec.transpose(0, 2, 1))
     scale = np.trace(S, axis1=1, axis2=2) / np.maximum(np.trace(EEt, axis1=1, axis2=2), 1e-300)
     L, bad = _cholesky(S + scale[:, None, None] * EEt)
-    Li = np.linalg.inv(L)
-    Z = np.matmul(Yr, Li.transpose(0, 2, 1))  # Y S^- Y^T = Z Z^T
+    Z = np.matmul(Wr, np.linalg.inv(L).transpose(0, 2, 1))
     Zf = Z.reshape(B, T, 3, n)
     # the datum: targets' similarity motions G_t = [I, -[x]_x, x], over the adjusted targets
-    G = np.concatenate([np.broadcast_to(np.eye(3), (T, 3, 3)), -_skew(x), x[:, :, None]], axis=2)
-    Gm = G[None] * ok[:, :, None, None]
+    G = np.concatenate([np.broadcast_to(np.eye(3), (B, T, 3, 3)), -_skew(x), x[..., None]], axis=3)
+    Gm = G * ok[:, :, None, None]                                       # (B, T, 3, 7)
+    Gh = _mul3(R.transpose(0, 1, 3, 2), Gm)                             # R_t^T G_t
+    F = np.matmul(Z.transpose(0, 2, 1), Gh.reshape(B, 3 * T, 7))        # sum_s Z_s^T Gh_s
+    ZF = np.matmul(Z, F).reshape(B, T, 3, 7)
+    Kt = _mul3(Vi, Gm) + _mul3(R, ZF)                                   # (Q G)_t
     Gr = Gm.reshape(B, 3 * T, 7)
-    F = np.matmul(Z.transpose(0, 2, 1), Gr)                       # sum_s Z_s^T G_s
-    Kt = (np.matmul(Vi, Gm).reshape(B, 3 * T, 7) + np.matmul(Z, F))  # (Q G)_t
-    omega = np.matmul(Gr.transpose(0, 2, 1), Kt)
+    Kr = Kt.reshape(B, 3 * T, 7)
+    omega = np.matmul(Gr.transpose(0, 2, 1), Kr)
     gtg = np.matmul(Gr.transpose(0, 2, 1), Gr)
     bad |= ok.sum(axis=1) < 3
     gtg[bad] = np.eye(7)
-    M1 = np.matmul(Gr, np.linalg.inv(gtg))                        # G_t (G^T G)^-1
-    N1 = 0.5 * np.matmul(M1, omega) - Kt
+    M1 = np.matmul(Gr, np.linalg.inv(gtg))                              # G_t (G^T G)^-1
+    N1 = 0.5 * np.matmul(M1, omega) - Kr
     M1, N1 = M1.reshape(B, T, 3, 7), N1.reshape(B, T, 3, 7)
-    out = np.empty((B, T, 6))
-    for k, (i, j) in enumerate(_PAIRS):
-        q = Vi[..., i, j] + np.einsum("btq,btq->bt", Zf[:, :, i], Zf[:, :, j])
-        q += np.einsum("btq,btq->bt", N1[:, :, i], M1[:, :, j])
-        q += np.einsum("btq,btq->bt", M1[:, :, i], N1[:, :, j])
-        out[..., k] = q
-    out[~ok | bad[:, None]] = np.nan
+    ZZ = np.empty((B, T, 3, 3))
+    for i, j in _PAIRS:
+        ZZ[..., i, j] = ZZ[..., j, i] = np.einsum("btq,btq->bt", Zf[:, :, i], Zf[:, :, j])
+    Q = Vi + _mul3(_mul3(R, ZZ), R.transpose(0, 1, 3, 2))
+    Q += np.einsum("btiq,btjq->btij", N1, M1)
+    Q += np.einsum("btiq,btjq->btij", M1, N1)
+    out = np.full((B, T_all, 6), np.nan)
+    q = cov.sym6(Q)
+    q[~ok | bad[:, None]] = np.nan
+    np.put_along_axis(out, rows[:, :, None], q, axis=1)
+    out[~ok_all] = np.nan  # padding rows may repeat a left-out target
     return out
 
 
