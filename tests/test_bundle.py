@@ -33,8 +33,8 @@ class Network:
         sphere = cam.ViewingSphere((0.0, 0.0, 0.0), 4.5)
         self.K = INTR.K()
         Mw, self.P = sphere.cameras(az, el, self.K)
-        R, C = zip(*(cam.world_to_camera_cv(m) for m in Mw))
-        self.R0, self.C0 = np.array(R), np.stack([m[:3, 3] for m in Mw])
+        self.R0 = np.array([cam.world_to_camera_cv(m)[0] for m in Mw])
+        self.C0 = Mw[:, :3, 3]
         self.X = rng.uniform(-0.8, 0.8, (n_targets, 3))
         self.visible = rng.uniform(size=(n_targets, n_cams)) < 0.8
         self.visible[:, :2] = True  # every target seen by at least two cameras...
@@ -61,7 +61,7 @@ class Network:
         return np.concatenate([X[..., ti, :], c[..., ci, :]], axis=-1), ti, ci
 
     def pixels(self, q, ci):
-        """The projection (..., n_obs, 2) of local parameters q: u = f (R (X - C))_x / (...)_z + c_x,
+        """The projection (..., n_obs, 2) of local parameters q: u = f (R (X - C))_x / (.)_z + c_x,
         R = exp([r]_x) R0 (Rodrigues' formula on the vector R0 (X - C))."""
         y = np.sum(self.R0[ci] * (q[..., None, 0:3] - q[..., None, 6:9]), axis=-1)
         r = q[..., 3:6]
@@ -114,11 +114,14 @@ class Network:
                             X[:, :, None]], axis=2).reshape(-1, 7)
         return np.concatenate([G, np.zeros((self.M * self.p, 7))])
 
-    def dense_covariances(self, targets):
-        """Inner-constraint covariance blocks (len(targets), 3, 3), dense."""
+    def dense_covariances(self, targets, weights=None):
+        """Inner-constraint covariance blocks (len(targets), 3, 3), dense; ``weights`` (per
+        target) weight the constraints: another datum unless they are all equal."""
         J = self.jacobian(self.truth(targets), targets)
         N = J.T @ (self.weights(targets)[:, None] * J)
         C = self.constraints(targets) * np.sqrt(np.trace(N) / len(N))  # scaled: well conditioned
+        if weights is not None:
+            C[:3 * len(targets)] *= np.repeat(weights, 3)[:, None]
         n = len(N)
         border = np.block([[N, C], [C.T, np.zeros((7, 7))]])
         Q = np.linalg.inv(border)[:n, :n]
@@ -140,8 +143,10 @@ def test_matches_dense_numerical_jacobians(self_calibration):
     dense = net.dense_covariances(keep)
     err = np.linalg.norm(fast[keep] - dense, axis=(1, 2)) / np.linalg.norm(dense, axis=(1, 2))
     assert err.max() < 1e-6
-    # the datum is the minimum-trace one: another constraint gives a larger total trace
-    assert np.trace(dense, axis1=1, axis2=2).sum() > 0
+    # the datum is the minimum-trace one: another datum (weighted constraints) has a larger trace
+    other = net.dense_covariances(keep, np.random.default_rng(0).uniform(0.2, 2.0, len(keep)))
+    assert np.trace(other, axis1=1, axis2=2).sum() > 1.001 * np.trace(fast[keep], axis1=1,
+                                                                      axis2=2).sum()
 
 
 def test_self_calibration_costs_precision():

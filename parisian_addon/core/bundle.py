@@ -198,7 +198,8 @@ def solve(H, visible, x, centres, b=None, c=None):
     if b is not None:
         HA[..., 6] = (b * use[..., None]).transpose(0, 2, 3, 1)
     A = np.concatenate([np.broadcast_to(np.eye(3), (B, T, 3, 3)), -_skew(x)], axis=3)
-    U = np.matmul(A.reshape(B, 3 * T, 6).transpose(0, 2, 1), HA.reshape(B, 3 * T, n))  # U_j rows 0..5
+    # rows 0..5 of every camera block U_j = [A_t, b]^T H [A_t, b] summed over the targets
+    U = np.matmul(A.reshape(B, 3 * T, 6).transpose(0, 2, 1), HA.reshape(B, 3 * T, n))
     # whitened Wh_t = R_t^T HA_t: S = U - Wh^T Wh
     Wh = np.empty_like(HA)
     for i in range(3):
@@ -253,8 +254,7 @@ def solve(H, visible, x, centres, b=None, c=None):
     out = np.full((B, T_all, 6), np.nan)
     q = cov.sym6(Q)
     q[~ok | bad[:, None]] = np.nan
-    np.put_along_axis(out, rows[:, :, None], q, axis=1)
-    out[~ok_all] = np.nan  # padding rows may repeat a left-out target
+    np.put_along_axis(out, rows[:, :, None], q, axis=1)  # rows past a network's count: NaN
     return out
 
 

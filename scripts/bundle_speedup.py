@@ -1,0 +1,218 @@
+"""The paper's speed-up claim with the bundle-adjustment criterion: Parisian engine against the
+canonical GA, side by side in one run.
+
+    python scripts/bundle_speedup.py [--seeds 3] [--generations 100] [--jobs 2]
+                                     [--out results/bundle_speedup] [--md table.md]
+
+The built-in object is prepared with the planner's defaults, then its evaluator is replaced by
+``bundle.BundleEvaluator`` (free-network bundle covariance, inner-constraint datum); both engines
+optimise that criterion. Configurations: M 9 (Parisian N 3, population 30) and M 12 (Parisian
+N 2, 3, 4, 6, population 50), each against the canonical GA of the same M and population, every
+seed. For each configuration it reports the mean wall time each engine's best-so-far global
+fitness needs to reach a common quality (the lower of the two engines' mean final fitness, so that
+both get there; and the canonical GA's mean final), the final fitness (re-evaluated exactly:
+fresh ray casts at the final cameras, the bundle covariance of those observations) and the cost of
+one evaluation. Writes ``results.json`` and ``table.md`` into the output folder.
+"""
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one core per run
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import json  # noqa: E402
+import multiprocessing  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import numpy as np  # noqa: E402
+
+CONFIGS = [(9, 3, 30), (12, 2, 50), (12, 3, 50), (12, 4, 50), (12, 6, 50)]  # M, N, population
+_PROBLEM = None  # set in the parent before the workers fork
+
+
+def setup_problem():
+    import bpy
+
+    from parisian_addon.blender import mesh as bm
+    from parisian_addon.core import planner
+    from parisian_addon.core.bundle import BundleEvaluator
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    problem = planner.prepare(bm.mesh_data(bm.create_default_object()), planner.PlanSettings())
+    return dataclasses.replace(problem, evaluator=BundleEvaluator.from_problem(problem))
+
+
+def exact(problem, network):
+    """Exact global fitness (bundle criterion) and worst target sigma (mm) of a network."""
+    from parisian_addon.core import planner
+    from parisian_addon.core.bundle import bundle_covariances
+    cams = planner.cameras_from_network(problem, network)
+    ev = planner.evaluate_cameras(problem, cams)
+    Q = bundle_covariances(ev["P"], problem.X, ev["mask"], ev["sigma"])
+    d = np.diagonal(Q, axis1=1, axis2=2)
+    f1 = np.where(np.isnan(d[:, 0]) | problem.excluded, np.inf, d.max(axis=1))
+    _, glob = planner.region_fitness(problem, f1)
+    sigma = np.sqrt(d.sum(axis=1))
+    worst = float(np.nanmax(np.where(problem.excluded, np.nan, sigma))) * 1000.0
+    return float(glob), worst
+
+
+def one_run(job):
+    from parisian_addon.core import planner
+    method, M, N, pop, gens, seed = job
+    s = dataclasses.replace(_PROBLEM.settings, method=method, cameras=M, subnet_size=N,
+                            population=pop, generations=gens, seed=seed)
+    problem = dataclasses.replace(_PROBLEM, settings=s)
+    problem.evaluator.pairs_evaluated = 0
+    engine = planner.make_engine(problem)
+    engine.run()
+    glob, worst = exact(problem, engine.result())
+    h = engine.history
+    return {"job": list(job), "wall_s": engine.elapsed_s, "final_grid": engine.result().fitness,
+            "final_exact": glob, "worst_sigma_mm": worst,
+            "best_so_far": np.maximum.accumulate([e["aggregate_global"] for e in h]).tolist(),
+            # the wall time at the end of each generation (the history logs its start)
+            "elapsed": [e["elapsed_s"] for e in h[1:]] + [engine.elapsed_s]}
+
+
+def time_to(runs, target):
+    """Mean wall time (s) over the runs whose best-so-far reaches ``target``, and how many do."""
+    times = []
+    for r in runs:
+        hit = np.nonzero(np.asarray(r["best_so_far"]) >= target)[0]
+        if len(hit):
+            times.append(r["elapsed"][hit[0]])
+    return {"reached": len(times), "runs": len(runs),
+            "mean_s": float(np.mean(times)) if times else None}
+
+
+def evaluation_cost(evaluator, D, repeat=5):
+    """Milliseconds per network (batches of 30) for 2, 3, 4, 6, 9 and 12 cameras."""
+    rng = np.random.default_rng(0)
+    out = {}
+    for n in (2, 3, 4, 6, 9, 12):
+        nets = rng.integers(0, D, (30, n))
+        best = np.inf
+        for _ in range(repeat):
+            t = time.perf_counter()
+            evaluator.evaluate(nets)
+            best = min(best, time.perf_counter() - t)
+        out[n] = 1e3 * best / 30
+    return out
+
+
+def fmt(v, digits=3):
+    return "never" if v is None else f"{v:.{digits}g}"
+
+
+def main():
+    global _PROBLEM
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--generations", type=int, default=100)
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    p.add_argument("--configs", default="all", help="'all' or 'm9' (M 9 only)")
+    p.add_argument("--out", default="results/bundle_speedup")
+    p.add_argument("--md", help="also write the Markdown table here")
+    args = p.parse_args()
+    t0 = time.perf_counter()
+    _PROBLEM = setup_problem()
+    D = _PROBLEM.database.visible.shape[0]
+    cost = evaluation_cost(_PROBLEM.evaluator, D)
+    configs = CONFIGS[:1] if args.configs == "m9" else CONFIGS
+    jobs = []
+    for M, N, pop in configs:
+        for seed in range(args.seeds):
+            jobs.append(("parisian", M, N, pop, args.generations, seed))
+    for M, pop in sorted({(M, pop) for M, _, pop in configs}):
+        for seed in range(args.seeds):
+            jobs.append(("canonical", M, M, pop, args.generations, seed))
+    if args.jobs > 1:
+        with multiprocessing.get_context("fork").Pool(args.jobs) as pool:
+            results = pool.map(one_run, jobs, chunksize=1)
+    else:
+        results = [one_run(j) for j in jobs]
+    groups = {}
+    for r in results:
+        method, M, N = r["job"][:3]
+        groups.setdefault((method, M, N), []).append(r)
+    rows = []
+    for M, N, pop in configs:
+        par, can = groups[("parisian", M, N)], groups[("canonical", M, M)]
+        fp = float(np.mean([r["final_grid"] for r in par]))
+        fc = float(np.mean([r["final_grid"] for r in can]))
+        common = min(fp, fc)
+        tp, tc = time_to(par, common), time_to(can, common)
+        tpc, tcc = time_to(par, fc), time_to(can, fc)
+        rows.append({
+            "M": M, "N": N, "population": pop,
+            "parisian_final_mean": fp, "canonical_final_mean": fc,
+            "parisian_final_exact_mean": float(np.mean([r["final_exact"] for r in par])),
+            "canonical_final_exact_mean": float(np.mean([r["final_exact"] for r in can])),
+            "parisian_worst_sigma_mm_median": float(np.median([r["worst_sigma_mm"] for r in par])),
+            "canonical_worst_sigma_mm_median": float(np.median([r["worst_sigma_mm"] for r in can])),
+            "parisian_run_s": float(np.mean([r["wall_s"] for r in par])),
+            "canonical_run_s": float(np.mean([r["wall_s"] for r in can])),
+            "common_target": common, "parisian_to_common": tp, "canonical_to_common": tc,
+            "speedup_to_common": (tc["mean_s"] / tp["mean_s"]
+                                  if tp["mean_s"] and tc["mean_s"] else None),
+            "parisian_to_canonical_final": tpc, "canonical_to_canonical_final": tcc,
+            "speedup_to_canonical_final": (tcc["mean_s"] / tpc["mean_s"]
+                                           if tpc["mean_s"] and tcc["mean_s"] else None),
+            "speedup_per_run": float(np.mean([r["wall_s"] for r in can])
+                                     / np.mean([r["wall_s"] for r in par]))})
+    out = {"settings": {"seeds": args.seeds, "generations": args.generations, "jobs": args.jobs},
+           "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
+                       "numpy": np.__version__},
+           "targets": int(_PROBLEM.evaluator.n_targets),
+           "ms_per_network_batch_30": cost, "rows": rows,
+           "elapsed_s": time.perf_counter() - t0}
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "results.json"), "w") as f:
+        json.dump(out, f, indent=1)
+    md = markdown(out)
+    with open(os.path.join(args.out, "table.md"), "w") as f:
+        f.write(md)
+    if args.md:
+        with open(args.md, "w") as f:
+            f.write(md)
+    print(md)
+
+
+def markdown(out):
+    s = out["settings"]
+    c = out["ms_per_network_batch_30"]
+    L = [f"Generated by `python scripts/bundle_speedup.py {' '.join(sys.argv[1:])}` on "
+         f"{time.strftime('%Y-%m-%d')}: {s['seeds']} seeds x {s['generations']} generations per "
+         f"engine and configuration, {s['jobs']} worker processes on a shared "
+         f"{out['machine']['cpus']}-CPU machine, {out['elapsed_s']:.0f} s in all; "
+         f"{out['targets']} targets.",
+         "",
+         "Cost of one bundle evaluation (ms per network, batches of 30): "
+         + ", ".join(f"{n} cameras {v:.2f}" for n, v in c.items()) + ".",
+         "",
+         "| M | N | final fitness Parisian / canonical (grid) | exact | common quality | "
+         "Parisian time to it (s) | canonical time to it (s) | speed-up | "
+         "speed-up to canonical final | run time Parisian / canonical (s) |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in out["rows"]:
+        tp, tc = r["parisian_to_common"], r["canonical_to_common"]
+        tpc = r["parisian_to_canonical_final"]
+        sp = fmt(r["speedup_to_common"]) if r["speedup_to_common"] else "n/a"
+        spc = (fmt(r["speedup_to_canonical_final"]) if r["speedup_to_canonical_final"]
+               else f"n/a ({tpc['reached']}/{tpc['runs']} Parisian runs reach it)")
+        L.append(f"| {r['M']} | {r['N']} | {fmt(r['parisian_final_mean'], 4)} / "
+                 f"{fmt(r['canonical_final_mean'], 4)} | {fmt(r['parisian_final_exact_mean'], 4)} / "
+                 f"{fmt(r['canonical_final_exact_mean'], 4)} | {fmt(r['common_target'], 4)} | "
+                 f"{fmt(tp['mean_s'])} ({tp['reached']}/{tp['runs']}) | "
+                 f"{fmt(tc['mean_s'])} ({tc['reached']}/{tc['runs']}) | {sp} | {spc} | "
+                 f"{r['parisian_run_s']:.1f} / {r['canonical_run_s']:.1f} |")
+    return "\n".join(L) + "\n"
+
+
+if __name__ == "__main__":
+    main()
