@@ -3,7 +3,7 @@
     python scripts/bench_bundle.py [--repeat 5] [--out results/bench_bundle.json]
 
 On one core, on the built-in object's visibility database (the planner's default settings):
-milliseconds per network of ``bundle.BundleEvaluator.evaluate`` for 3, 6, 9 and 12 cameras,
+CPU milliseconds per network of ``bundle.BundleEvaluator.evaluate`` for 3, 6, 9 and 12 cameras,
 one network at a time and in batches of 30, with and without self-calibration, next to the
 fixed-pose criterion (``fitness.NetworkEvaluator``) for the same networks.
 """
@@ -33,13 +33,15 @@ def default_problem():
 
 
 def ms_per_network(ev, nets, batch, repeat):
-    """Best-of-``repeat`` milliseconds per network, evaluating ``batch`` networks per call."""
+    """Best-of-``repeat`` CPU milliseconds of this process per network (the machine is shared:
+    CPU time is what the criterion costs, wall time also counts the other jobs), evaluating
+    ``batch`` networks per call."""
     best = np.inf
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         for s in range(0, len(nets), batch):
             ev.evaluate(nets[s:s + batch])
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
     return 1e3 * best / len(nets)
 
 

@@ -8,11 +8,12 @@ The built-in object is prepared with the planner's defaults, then its evaluator 
 ``bundle.BundleEvaluator`` (free-network bundle covariance, inner-constraint datum); both engines
 optimise that criterion. Configurations: M 9 (Parisian N 3, population 30) and M 12 (Parisian
 N 2, 3, 4, 6, population 50), each against the canonical GA of the same M and population, every
-seed. For each configuration it reports the mean wall time each engine's best-so-far global
-fitness needs to reach a common quality (the lower of the two engines' mean final fitness, so that
-both get there; and the canonical GA's mean final), the final fitness (re-evaluated exactly:
-fresh ray casts at the final cameras, the bundle covariance of those observations) and the cost of
-one evaluation. Writes ``results.json`` and ``table.md`` into the output folder.
+seed. For each configuration it reports the mean time each engine's best-so-far global fitness
+needs to reach a common quality (the lower of the two engines' mean final fitness, so that both
+get there; and the canonical GA's mean final), in CPU seconds of the run's process (the machine
+may be shared) and in wall time, the final fitness (re-evaluated exactly: fresh ray casts at the
+final cameras, the bundle covariance of those observations) and the cost of one evaluation.
+Writes ``results.json`` and ``table.md`` into the output folder.
 """
 import os
 
@@ -69,23 +70,30 @@ def one_run(job):
     problem = dataclasses.replace(_PROBLEM, settings=s)
     problem.evaluator.pairs_evaluated = 0
     engine = planner.make_engine(problem)
-    engine.run()
+    cpu, c0 = [], time.process_time()
+    while True:  # engine.run(), with this process's CPU time at the end of every generation
+        going = engine.step()
+        cpu.append(time.process_time() - c0)
+        if not going:
+            break
     glob, worst = exact(problem, engine.result())
     h = engine.history
-    return {"job": list(job), "wall_s": engine.elapsed_s, "final_grid": engine.result().fitness,
+    return {"job": list(job), "wall_s": engine.elapsed_s, "cpu_s": cpu[-1],
+            "final_grid": engine.result().fitness,
             "final_exact": glob, "worst_sigma_mm": worst,
             "best_so_far": np.maximum.accumulate([e["aggregate_global"] for e in h]).tolist(),
             # the wall time at the end of each generation (the history logs its start)
-            "elapsed": [e["elapsed_s"] for e in h[1:]] + [engine.elapsed_s]}
+            "elapsed": [e["elapsed_s"] for e in h[1:]] + [engine.elapsed_s], "cpu": cpu}
 
 
-def time_to(runs, target):
-    """Mean wall time (s) over the runs whose best-so-far reaches ``target``, and how many do."""
+def time_to(runs, target, clock="cpu"):
+    """Mean time (s; ``clock`` 'cpu': the process's CPU time, 'elapsed': wall time) over the runs
+    whose best-so-far reaches ``target``, and how many do."""
     times = []
     for r in runs:
         hit = np.nonzero(np.asarray(r["best_so_far"]) >= target)[0]
         if len(hit):
-            times.append(r["elapsed"][hit[0]])
+            times.append(r[clock][hit[0]])
     return {"reached": len(times), "runs": len(runs),
             "mean_s": float(np.mean(times)) if times else None}
 
@@ -148,6 +156,7 @@ def main():
         common = min(fp, fc)
         tp, tc = time_to(par, common), time_to(can, common)
         tpc, tcc = time_to(par, fc), time_to(can, fc)
+        wp, wc = time_to(par, common, "elapsed"), time_to(can, common, "elapsed")
         rows.append({
             "M": M, "N": N, "population": pop,
             "parisian_final_mean": fp, "canonical_final_mean": fc,
@@ -163,8 +172,13 @@ def main():
             "parisian_to_canonical_final": tpc, "canonical_to_canonical_final": tcc,
             "speedup_to_canonical_final": (tcc["mean_s"] / tpc["mean_s"]
                                            if tpc["mean_s"] and tcc["mean_s"] else None),
-            "speedup_per_run": float(np.mean([r["wall_s"] for r in can])
-                                     / np.mean([r["wall_s"] for r in par]))})
+            "parisian_to_common_wall": wp, "canonical_to_common_wall": wc,
+            "speedup_to_common_wall": (wc["mean_s"] / wp["mean_s"]
+                                       if wp["mean_s"] and wc["mean_s"] else None),
+            "parisian_run_cpu_s": float(np.mean([r["cpu_s"] for r in par])),
+            "canonical_run_cpu_s": float(np.mean([r["cpu_s"] for r in can])),
+            "speedup_per_run": float(np.mean([r["cpu_s"] for r in can])
+                                     / np.mean([r["cpu_s"] for r in par]))})
     out = {"settings": {"seeds": args.seeds, "generations": args.generations, "jobs": args.jobs},
            "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
                        "numpy": np.__version__},
@@ -195,22 +209,27 @@ def markdown(out):
          "Cost of one bundle evaluation (ms per network, batches of 30): "
          + ", ".join(f"{n} cameras {v:.2f}" for n, v in c.items()) + ".",
          "",
-         "| M | N | final fitness Parisian / canonical (grid) | exact | common quality | "
-         "Parisian time to it (s) | canonical time to it (s) | speed-up | "
-         "speed-up to canonical final | run time Parisian / canonical (s) |",
+         "Times are CPU seconds of each run's process (robust to the other jobs on the "
+         "machine); the wall-clock speed-up is given too. Common quality: the lower of the two "
+         "engines' mean final fitness (bundle criterion, grid), reached by the best-so-far "
+         "global fitness; runs reaching it in brackets.",
+         "",
+         "| M | N | mean final fitness Parisian / canonical (exact) | common quality | "
+         "Parisian CPU s to it | canonical CPU s to it | speed-up (CPU) | speed-up (wall) | "
+         "speed-up to the canonical final | CPU s per run Parisian / canonical |",
          "|---|---|---|---|---|---|---|---|---|---|"]
     for r in out["rows"]:
         tp, tc = r["parisian_to_common"], r["canonical_to_common"]
         tpc = r["parisian_to_canonical_final"]
         sp = fmt(r["speedup_to_common"]) if r["speedup_to_common"] else "n/a"
+        sw = fmt(r["speedup_to_common_wall"]) if r["speedup_to_common_wall"] else "n/a"
         spc = (fmt(r["speedup_to_canonical_final"]) if r["speedup_to_canonical_final"]
                else f"n/a ({tpc['reached']}/{tpc['runs']} Parisian runs reach it)")
-        L.append(f"| {r['M']} | {r['N']} | {fmt(r['parisian_final_mean'], 4)} / "
-                 f"{fmt(r['canonical_final_mean'], 4)} | {fmt(r['parisian_final_exact_mean'], 4)} / "
+        L.append(f"| {r['M']} | {r['N']} | {fmt(r['parisian_final_exact_mean'], 4)} / "
                  f"{fmt(r['canonical_final_exact_mean'], 4)} | {fmt(r['common_target'], 4)} | "
                  f"{fmt(tp['mean_s'])} ({tp['reached']}/{tp['runs']}) | "
-                 f"{fmt(tc['mean_s'])} ({tc['reached']}/{tc['runs']}) | {sp} | {spc} | "
-                 f"{r['parisian_run_s']:.1f} / {r['canonical_run_s']:.1f} |")
+                 f"{fmt(tc['mean_s'])} ({tc['reached']}/{tc['runs']}) | {sp} | {sw} | {spc} | "
+                 f"{r['parisian_run_cpu_s']:.1f} / {r['canonical_run_cpu_s']:.1f} |")
     return "\n".join(L) + "\n"
 
 
