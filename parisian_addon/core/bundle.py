@@ -186,14 +186,14 @@ def solve(H, visible, x, centres, b=None, c=None):
     Hm = H * use[..., None]
     V = Hm.sum(axis=1)
     V[~ok] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
-    Vi = _inverse3(V)
-    R = _cholesky3(Vi)
-    Vi[~ok] = 0.0
+    R = _cholesky3(_inverse3(V))                                    # V_t^-1 = R_t R_t^T
     R[~ok] = 0.0
     # HA_tj = H_tj [A_t, b_tj] (B, T, 3, M, p), A_t = [I, -[x_t]_x]: rows of the normal matrix
-    Hc = cov.full3(np.ascontiguousarray(Hm.transpose(0, 2, 1, 3)))   # (B, T, M, 3, 3)
     HA = np.empty((B, T, 3, M, p))
-    HA[..., :3] = Hc.transpose(0, 1, 3, 2, 4)
+    Ht = Hm.transpose(0, 2, 1, 3)                                   # (B, T, M, 6)
+    for k, (i, j) in enumerate(_PAIRS):
+        HA[:, :, i, :, j] = Ht[..., k]
+        HA[:, :, j, :, i] = Ht[..., k]
     _times_skew(HA, x[:, :, None, None, :])
     if b is not None:
         HA[..., 6] = (b * use[..., None]).transpose(0, 2, 3, 1)
@@ -235,7 +235,7 @@ def solve(H, visible, x, centres, b=None, c=None):
     Gh = _mul3(R.transpose(0, 1, 3, 2), Gm)                             # R_t^T G_t
     F = np.matmul(Z.transpose(0, 2, 1), Gh.reshape(B, 3 * T, 7))        # sum_s Z_s^T Gh_s
     ZF = np.matmul(Z, F).reshape(B, T, 3, 7)
-    Kt = _mul3(Vi, Gm) + _mul3(R, ZF)                                   # (Q G)_t
+    Kt = _mul3(R, Gh + ZF)                                  # (Q G)_t = Vi G_t + R_t Z_t F
     Gr = Gm.reshape(B, 3 * T, 7)
     Kr = Kt.reshape(B, 3 * T, 7)
     omega = np.matmul(Gr.transpose(0, 2, 1), Kr)
@@ -245,10 +245,11 @@ def solve(H, visible, x, centres, b=None, c=None):
     M1 = np.matmul(Gr, np.linalg.inv(gtg))                              # G_t (G^T G)^-1
     N1 = 0.5 * np.matmul(M1, omega) - Kr
     M1, N1 = M1.reshape(B, T, 3, 7), N1.reshape(B, T, 3, 7)
-    ZZ = np.empty((B, T, 3, 3))
+    IZZ = np.empty((B, T, 3, 3))  # I + Z_t Z_t^T, and Q_t = R_t (I + Z_t Z_t^T) R_t^T
     for i, j in _PAIRS:
-        ZZ[..., i, j] = ZZ[..., j, i] = np.einsum("btq,btq->bt", Zf[:, :, i], Zf[:, :, j])
-    Q = Vi + _mul3(_mul3(R, ZZ), R.transpose(0, 1, 3, 2))
+        IZZ[..., i, j] = IZZ[..., j, i] = np.einsum("btq,btq->bt", Zf[:, :, i], Zf[:, :, j])
+    IZZ[..., [0, 1, 2], [0, 1, 2]] += 1.0
+    Q = _mul3(_mul3(R, IZZ), R.transpose(0, 1, 3, 2))
     Q += np.einsum("btiq,btjq->btij", N1, M1)
     Q += np.einsum("btiq,btjq->btij", M1, N1)
     out = np.full((B, T_all, 6), np.nan)
