@@ -37,6 +37,7 @@ import numpy as np
 from . import covariance as cov
 from .fitness import Evaluation, RegionRule
 
+BUNDLE = "bundle"   # the covariance setting that selects this criterion
 DATUM = "inner constraints on the targets (minimum trace; 3 translations, 3 rotations, scale)"
 MIN_RESECTION_POINTS = 3
 # relative Cholesky pivot of the regularised reduced system below which a network is singular

@@ -14,10 +14,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import camera as cam
+from . import covariance as cov
 from . import feasibility as feas
 from . import geometry
 from . import regions as reg
 from . import visibility as vis
+from .bundle import BUNDLE, BundleEvaluator
 from .engines import ENGINES, Network
 from .fitness import NetworkEvaluator
 from .report import build_report
@@ -184,8 +186,10 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     key = _database_key(X, n, sphere, intr, s, (mesh.geometry_key, check.two_sided))
     db = _DATABASE_CACHE.get(key)
     if db is None:
+        # the bundle criterion reads only visibility and incidence: the database keeps ML terms
+        model = cov.ML if s.covariance == BUNDLE else s.covariance
         db = yield from vis.build_database_steps(grid, sphere, intr, X, n, s.max_incidence,
-                                                 mesh.blocked, offset, s.covariance, s.noise(),
+                                                 mesh.blocked, offset, model, s.noise(),
                                                  s.sigma_scale, target_faces=target_faces,
                                                  two_sided=check.two_sided)
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
@@ -202,6 +206,8 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
                                  s.regions, s.covariance, db.term_scale, s.capture_fraction)
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                       intr, db, evaluator, offset, source, check)
+    if s.covariance == BUNDLE:
+        problem.evaluator = BundleEvaluator.from_problem(problem, s.self_calibration)
     problem.feasibility = feas.analyse(problem)
     return problem
 

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from . import bundle
 from . import camera as cam
 from . import covariance as cov
 from . import feasibility as feas
@@ -45,13 +46,25 @@ def evaluate_cameras(problem, cameras):
                                         s.max_incidence, problem.mesh.blocked, problem.offset,
                                         problem.target_faces, problem.two_sided)
     sigma = cov.sigma_incidence(np.where(mask, incidence, 0.0), scale=s.sigma_scale, **s.noise())
+    counts = mask.sum(axis=1)
+    out = {"P": P, "K": K, "mask": mask, "incidence": incidence, "sigma": sigma,
+           "counts": counts, "rays": rays}
+    if s.covariance == bundle.BUNDLE:
+        # the whole network at once: target covariances in the inner-constraint datum
+        Q = bundle.bundle_covariances(P, problem.X, mask, sigma, K, s.self_calibration)
+        ok = ~np.isnan(Q[:, 0, 0])
+        out["covariances"] = [Q[t] if ok[t] else None for t in range(len(Q))]
+        out["f1"] = np.where(ok, np.nan_to_num(np.diagonal(Q, axis1=1, axis2=2)).max(axis=1),
+                             np.inf)
+        return out
     G, w = cov.observation_terms(P, problem.X)
     terms = cov.model_terms(G, w, sigma, s.covariance)
     terms = np.where(mask[..., None], terms, 0.0)
-    sums, counts = terms.sum(axis=1), mask.sum(axis=1)
-    f1 = cov.criterion(sums, counts, s.covariance)
-    return {"P": P, "K": K, "mask": mask, "incidence": incidence, "sigma": sigma, "sums": sums,
-            "counts": counts, "f1": f1, "rays": rays}
+    sums = out["sums"] = terms.sum(axis=1)
+    out["f1"] = cov.criterion(sums, counts, s.covariance)
+    out["covariances"] = [cov.covariance_matrix(sums[t], counts[t], s.covariance)
+                          for t in range(len(sums))]
+    return out
 
 
 def region_fitness(problem, f1):
@@ -100,7 +113,7 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
     reasons = feas.exclusion_reasons(problem)
     for t in range(len(problem.X)):
         obs_idx = np.nonzero(ev["mask"][t])[0]
-        covm = None if problem.excluded[t] else cov.covariance_matrix(ev["sums"][t], len(obs_idx), s.covariance)
+        covm = None if problem.excluded[t] else ev["covariances"][t]
         entry = {"face": int(problem.target_faces[t]),
                  "position": problem.X[t].tolist(), "normal": problem.n[t].tolist(),
                  "region": int(problem.target_region[t]), "excluded": bool(problem.excluded[t]),
@@ -157,7 +170,9 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
         "targets": targets,
         "regions": regions,
         "fitness": {"global": glob, "criterion": "max_diagonal_covariance",
-                    "covariance_model": s.covariance},
+                    "covariance_model": s.covariance,
+                    "datum": bundle.DATUM if s.covariance == bundle.BUNDLE else
+                    "fixed cameras (each target triangulated with known poses)"},
         "summary": summary,
         "visibility": {"grid_step_deg": s.grid_step, "directions": int(problem.database.visible.shape[0]),
                        "rays": int(problem.database.rays), "build_s": problem.database.build_s},

@@ -34,8 +34,11 @@ METHODS = tuple(m for m, _, _ in METHOD_ITEMS)
 COVARIANCE_ITEMS = (
     (cov.LINEAR, "Linear (paper)", "First-order propagation through linear least-squares "
      "triangulation, the paper's model"),
-    (cov.ML, "Maximum likelihood", "Bundle-style covariance (J^T Lambda^-1 J)^-1; never larger "
-     "than the linear one"),
+    (cov.ML, "Maximum likelihood", "Triangulation with known cameras, (J^T Lambda^-1 J)^-1; "
+     "never larger than the linear one"),
+    ("bundle", "Bundle adjustment", "Free-network bundle adjustment: target positions and camera "
+     "poses estimated together, datum by inner constraints on the targets (what a real "
+     "photogrammetric measurement gets)"),
 )
 SENSOR_FIT_ITEMS = (("AUTO", "Auto", "Fit to the larger image side (Blender's default)"),
                     ("HORIZONTAL", "Horizontal", "Sensor width fits the image width"),
@@ -187,6 +190,9 @@ class PlanSettings(EngineSettings):
     # ------------------------------------------------------------ precision model
     covariance: str = setting(cov.LINEAR, "Reconstruction covariance model of the criterion. "
                               "Paper: linear", group="precision", items=COVARIANCE_ITEMS)
+    self_calibration: bool = setting(
+        False, "With the bundle covariance, estimate each camera's focal length as well "
+        "(self-calibration)", group="precision")
     noise_a: float = setting(
         cov.PAPER_NOISE["a"], "a of the image-noise model sigma(x) = b (exp(a/(90-x)) + "
         "exp(a/(90+x))) + g, degrees. Paper: 79.74", group="precision", label="Noise a", min=0.0,
