@@ -12,7 +12,7 @@ Conventions:
 The chain: ``project`` (predicted image points), ``measure_target`` (blob near the prediction,
 sub-pixel centroid), ``noise_by_incidence`` and ``fit_noise_model`` (the image noise seen in the
 residuals to the true projections), ``triangulate_linear`` / ``triangulate_ml``, the predicted
-covariance under the fitted model (``predicted_covariance``, the planner's own functions) and
+covariance under the fitted model (``predicted_covariances``, the planner's own functions) and
 ``analyse``, which combines them into the result dict and the pass/fail decision (``decide``).
 """
 from __future__ import annotations
@@ -221,7 +221,7 @@ def disc_radii(report, P, target_px=10.0, limit=None):
 
 # ---------------------------------------------------------------- image noise
 
-def noise_by_incidence(incidence, residual, bin_width=10.0, min_count=5):
+def noise_by_incidence(incidence, residual, bin_width=5.0, min_count=5):
     """Image noise per incidence-angle bin from residuals (n, 2) to the true projections (px).
 
     Per bin of ``bin_width`` degrees with at least ``min_count`` residuals: ``x`` (mean angle),
@@ -342,12 +342,25 @@ def triangulate_ml(P, uv, sigma, X0=None, iterations=10):
     return X
 
 
-def predicted_covariance(P, X, sigma, model=cov.LINEAR):
-    """The planner's Lambda_X (3, 3) of a point X seen by cameras P (k, 3, 4) with noise sigma
-    (k,) px: ``covariance.observation_terms`` / ``model_terms`` / ``covariance_matrix``."""
-    G, w = cov.observation_terms(P, np.asarray(X, float)[None])
-    terms = cov.model_terms(G[0], w[0], np.asarray(sigma, float), model)
-    return cov.covariance_matrix(terms.sum(axis=0), len(P), model)
+def predicted_covariances(P, X, target, camera, sigma, model=cov.LINEAR):
+    """The planner's Lambda_X of every target from its observations, in one batch.
+
+    P (C, 3, 4); X (T, 3) the points; per observation: ``target``, ``camera`` (indices) and
+    ``sigma`` (px). The terms are ``covariance.observation_terms`` / ``model_terms`` summed per
+    target, the degeneracy test is ``covariance.criterion``'s, and Lambda_X is what
+    ``covariance.covariance_matrix`` gives (S^-1 T S^-1 linear, S^-1 ML) with the 3x3 inverses
+    taken together. Returns (T, 3, 3), NaN for targets that are not reconstructable."""
+    G, w = cov.observation_terms(P, X)
+    t, c = np.asarray(target), np.asarray(camera)
+    terms = cov.model_terms(G[t, c], w[t, c], np.asarray(sigma, float), model)
+    sums = np.zeros((len(X), terms.shape[1]))
+    np.add.at(sums, t, terms)
+    count = np.bincount(t, minlength=len(X))
+    good = np.isfinite(cov.criterion(sums, count, model))
+    out = np.full((len(X), 3, 3), np.nan)
+    Sinv = np.linalg.inv(cov.full3(sums[good, :6]))
+    out[good] = Sinv @ cov.full3(sums[good, 6:]) @ Sinv if model == cov.LINEAR else Sinv
+    return out
 
 
 # ---------------------------------------------------------------- chi-square(3)
@@ -428,6 +441,7 @@ def analyse(report, P, measurements, reference, mm_per_unit=1000.0, model=None):
     fit = fit_noise_model(bins)
     sig = cov.sigma_incidence(inc, fit["a"], fit["b"], fit["g"])
 
+    Lams = predicted_covariances(P, ref, t_idx, c_idx, sig, model)
     per_target, e, d2, tr = [], [], [], []
     chi2_rep, dof_rep = 0.0, 0
     order = np.argsort(t_idx, kind="stable")
@@ -435,31 +449,32 @@ def analyse(report, P, measurements, reference, mm_per_unit=1000.0, model=None):
     for s0, s1 in zip(starts, np.r_[starts[1:], len(order)]):
         rows = order[s0:s1]
         t = int(t_idx[rows[0]])
-        if len(rows) < 2:
+        Lam = Lams[t]
+        if len(rows) < 2 or not np.all(np.isfinite(Lam)):
             continue
         Pk, uvk, sk = P[c_idx[rows]], uv[rows], sig[rows]
-        Lam = predicted_covariance(Pk, ref[t], sk, model)
-        if Lam is None:
-            continue
         X_lin = triangulate_linear(Pk, uvk)
         X_ml = triangulate_ml(Pk, uvk, sk, X_lin)
         X = X_lin if model == cov.LINEAR else X_ml
         d = X - ref[t]
-        et = float(d @ np.linalg.solve(Lam, d))
         chi2_rep += float(np.sum((reprojection(Pk, X_ml, uvk) / sk[:, None]) ** 2))
         dof_rep += 2 * len(rows) - 3
-        e.append(et)
+        e.append(d)
         d2.append(float(d @ d))
         tr.append(float(np.trace(Lam)))
         per_target.append({"target": t, "n_obs": len(rows), "position": ref[t].tolist(),
                            "measured": X.tolist(), "error": float(np.linalg.norm(d)),
                            "error_ml": float(np.linalg.norm(X_ml - ref[t])),
                            "error_linear": float(np.linalg.norm(X_lin - ref[t])),
-                           "sigma_predicted": math.sqrt(np.trace(Lam)), "e": et,
+                           "sigma_predicted": math.sqrt(np.trace(Lam)),
                            "covariance": Lam.tolist()})
     if not per_target:
         raise ValueError("no target was measured in two images or more")
-    e = np.array(e)
+    D = np.array(e)  # e = d^T Lambda^-1 d, the inverses in one batch
+    L = Lams[[p["target"] for p in per_target]]
+    e = np.einsum("ti,ti->t", D, np.linalg.solve(L, D[:, :, None])[..., 0])
+    for p, et in zip(per_target, e):
+        p["e"] = float(et)
     rms = math.sqrt(float(np.mean(d2)))
     rms_pred = math.sqrt(float(np.mean(tr)))
     stats = e_statistics(e)

@@ -1,0 +1,249 @@
+"""Validation of a plan with measured targets (core/measure.py, blender/targets.py,
+scripts/validate_plan.py).
+
+The numpy core is checked against independent computations: discs drawn analytically with
+supersampled anti-aliasing (known sub-pixel centres), a brute-force flood fill, synthetic
+residuals from a known noise model, noise-free and Monte Carlo projections, numerical integration
+of the chi-square(3) density. The end-to-end tests render the built-in object with a small plan.
+"""
+import copy
+import importlib.util
+import json
+import math
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from parisian_addon.core import camera as cam
+from parisian_addon.core import covariance as cov
+from parisian_addon.core import measure
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def draw_ellipse(shape, center, axes, angle_deg=0.0, ss=16, fg=1.0, bg=0.05):
+    """Anti-aliased filled ellipse: each pixel's value is bg + (fg - bg) * its covered share,
+    estimated with ss x ss samples per pixel (pixel (i, j) covers [j, j+1] x [i, i+1])."""
+    h, w = shape
+    o = (np.arange(ss) + 0.5) / ss
+    X = (np.arange(w)[:, None] + o[None]).ravel()
+    Y = (np.arange(h)[:, None] + o[None]).ravel()
+    c, s = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
+    dx, dy = X[None, :] - center[0], Y[:, None] - center[1]
+    u, v = c * dx + s * dy, -s * dx + c * dy
+    inside = (u / axes[0]) ** 2 + (v / axes[1]) ** 2 <= 1.0
+    cover = inside.reshape(h, ss, w, ss).mean(axis=(1, 3))
+    return bg + (fg - bg) * cover
+
+
+def test_centroid_of_antialiased_discs_and_ellipses():
+    rng = np.random.default_rng(1)
+    errs = []
+    for k in range(30):
+        c = np.array([20.0, 18.0]) + rng.uniform(-0.5, 0.5, 2)
+        axes = (5.0, 5.0) if k % 2 else (5.0, 5.0 * rng.uniform(0.4, 0.9))
+        img = draw_ellipse((36, 40), c, axes, rng.uniform(0, 180))
+        m = measure.measure_target(img, c + rng.uniform(-2, 2, 2), 21)
+        assert m["status"] == "ok"
+        errs.append(np.subtract(m["uv"], c))
+        assert m["area"] == pytest.approx(math.pi * axes[0] * axes[1], rel=0.02)
+    assert np.max(np.abs(errs)) < 0.01  # px; the error of a 16x16 supersampled coverage
+    # the blob nearest the prediction is taken, a neighbour in the window is left alone
+    img = draw_ellipse((40, 60), (20.3, 20.6), (4, 4)) + draw_ellipse((40, 60), (38.7, 19.2),
+                                                                      (4, 4), bg=0.0)
+    m = measure.measure_target(img, (36.0, 21.0), 24)
+    assert m["n_blobs"] == 2 and np.allclose(m["uv"], (38.7, 19.2), atol=0.01)
+    # a blob cut by the window edge and an empty window are reported, not measured
+    assert measure.measure_target(img, (26.0, 20.6), 6)["status"] == "truncated"
+    assert measure.measure_target(np.full((30, 30), 0.05), (15, 15), 10)["status"] == "no_blob"
+
+
+def test_centroid_error_with_image_noise_and_blur():
+    rng = np.random.default_rng(2)
+    errs = []
+    for _ in range(40):
+        c = np.array([25.0, 25.0]) + rng.uniform(-0.5, 0.5, 2)
+        img = measure.degrade(draw_ellipse((50, 50), c, (5, 5)), noise=0.02, blur=0.7, rng=rng)
+        errs.append(np.subtract(measure.measure_target(img, c, 21)["uv"], c))
+    rms = float(np.sqrt(np.mean(np.square(errs))))
+    assert 0.003 < rms < 0.06  # noise moves the centroid, by a few hundredths of a pixel
+
+
+def test_degrade_blur_keeps_the_sum_and_noise_has_its_deviation():
+    img = np.zeros((41, 41))
+    img[20, 20] = 1.0
+    b = measure.degrade(img, blur=2.0)
+    assert b.sum() == pytest.approx(1.0, rel=1e-9)
+    yy, xx = np.mgrid[:41, :41]
+    assert np.sum(b * (xx - 20) ** 2) == pytest.approx(4.0, rel=0.02)  # variance = blur^2
+    n = measure.degrade(np.zeros((200, 200)), noise=0.1, rng=np.random.default_rng(0))
+    assert n.std() == pytest.approx(0.1, rel=0.02)
+
+
+def _flood_fill(mask):
+    """Reference 8-connected labelling by breadth-first search."""
+    h, w = mask.shape
+    lab = np.zeros((h, w), int)
+    n = 0
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j] and not lab[i, j]:
+                n += 1
+                q = deque([(i, j)])
+                lab[i, j] = n
+                while q:
+                    a, b = q.popleft()
+                    for da in (-1, 0, 1):
+                        for db in (-1, 0, 1):
+                            x, y = a + da, b + db
+                            if 0 <= x < h and 0 <= y < w and mask[x, y] and not lab[x, y]:
+                                lab[x, y] = n
+                                q.append((x, y))
+    return lab, n
+
+
+def test_connected_components_match_a_flood_fill():
+    rng = np.random.default_rng(3)
+    for p in (0.2, 0.45, 0.6):
+        mask = rng.random((30, 37)) < p
+        lab, n = measure.label_components(mask)
+        ref, nref = _flood_fill(mask)
+        assert n == nref
+        # same partition: a one-to-one map between the two labellings
+        pairs = set(zip(lab[mask].tolist(), ref[mask].tolist()))
+        assert len(pairs) == n and len({a for a, _ in pairs}) == n
+
+
+def _bins(a, b, g, n_per_bin, rng, xs=(5, 15, 25, 35, 45, 55, 62)):
+    inc, res = [], []
+    for x in xs:
+        s = cov.sigma_incidence(x, a, b, g)
+        inc.append(np.full(n_per_bin, float(x)))
+        res.append(rng.normal(0, s, (n_per_bin, 2)))
+    return measure.noise_by_incidence(np.concatenate(inc), np.concatenate(res))
+
+
+def test_noise_model_fit_recovers_known_parameters():
+    rng = np.random.default_rng(4)
+    a, b, g = 60.0, 0.004, 0.01
+    fit = measure.fit_noise_model(_bins(a, b, g, 20000, rng))
+    assert fit["a_free"]
+    assert fit["a_interval"][0] <= a <= fit["a_interval"][1]
+    assert fit["a"] == pytest.approx(a, rel=0.15)
+    xs = np.linspace(0, 62, 20)
+    assert np.allclose(cov.sigma_incidence(xs, fit["a"], fit["b"], fit["g"]),
+                       cov.sigma_incidence(xs, a, b, g), rtol=0.03)
+    assert 0.2 < fit["reduced_chi2"] < 3
+    # flat noise: a is not determined by the data; it is fixed at the paper's value, g is found
+    flat = measure.fit_noise_model(_bins(a, 0.0, 0.02, 5000, rng))
+    assert not flat["a_free"] and flat["a"] == cov.PAPER_NOISE["a"]
+    assert flat["g"] == pytest.approx(0.02, rel=0.05) and flat["b"] < 2e-4
+
+
+def test_robust_noise_estimate_ignores_a_few_gross_errors():
+    rng = np.random.default_rng(5)
+    r = rng.normal(0, 0.02, (2000, 2))
+    r[:10] = 0.7  # ten gross errors (a moved target)
+    b = measure.noise_by_incidence(np.full(2000, 30.0), r)[0]
+    assert b["sigma"] == pytest.approx(0.02, rel=0.05)
+    assert b["sigma_rms"] > 0.03
+
+
+def _cameras(k, rng):
+    sphere = cam.ViewingSphere((0.0, 0.0, 0.0), 4.0, -60, 80)
+    K = cam.Intrinsics(width=1920, height=1080).K()
+    _, P = sphere.cameras(rng.uniform(0, 360, k), rng.uniform(-40, 70, k), K)
+    return P
+
+
+def test_triangulation_is_exact_on_noise_free_points():
+    rng = np.random.default_rng(6)
+    for k in (2, 3, 6):
+        P = _cameras(k, rng)
+        X = rng.uniform(-0.5, 0.5, 3)
+        uv, _ = measure.project(P, X[None])
+        assert np.allclose(measure.triangulate_linear(P, uv[0]), X, atol=1e-10)
+        X0 = X + 0.01
+        assert np.allclose(measure.triangulate_ml(P, uv[0], np.full(k, 0.1), X0), X, atol=1e-10)
+
+
+def test_chi2_3_functions_against_numerical_integration():
+    x = np.linspace(0, 20, 200001)
+    cdf = np.concatenate([[0], np.cumsum(0.5 * (measure.chi2_3_pdf(x[1:]) +
+                                                measure.chi2_3_pdf(x[:-1])) * np.diff(x))])
+    for v in (0.5, 2.366, 3.0, 7.81, 16.27):
+        assert measure.chi2_3_cdf(v) == pytest.approx(np.interp(v, x, cdf), abs=1e-6)
+    assert measure.chi2_3_quantile(0.95) == pytest.approx(7.8147, abs=1e-3)  # table value
+    assert measure.chi2_3_quantile(0.5) == pytest.approx(2.3660, abs=1e-3)
+
+
+def _simulate(n, rng, model=cov.LINEAR, focal=1.0):
+    """Monte Carlo measurements: noisy projections of random points in 3 to 5 random cameras
+    with noise from the paper's model at random incidence angles."""
+    P = _cameras(8, rng)
+    X = rng.uniform(-0.5, 0.5, (n, 3))
+    uv, _ = measure.project(P, X)
+    meas = []
+    for t in range(n):
+        for c in rng.choice(8, rng.integers(3, 6), replace=False):
+            x = rng.uniform(0, 65)
+            s = 20 * cov.sigma_incidence(x)
+            meas.append({"target": t, "camera": int(c), "incidence_deg": x, "status": "ok",
+                         "uv": (uv[t, c] + rng.normal(0, s, 2)).tolist()})
+    report = {"cameras": [{}] * 8, "fitness": {"covariance_model": model}}
+    Pk = P.copy()
+    if focal != 1.0:  # the validator's focal lengths off (principal point kept)
+        K = cam.Intrinsics(width=1920, height=1080).K()
+        Kp = K.copy()
+        Kp[0, 0] *= focal
+        Kp[1, 1] *= focal
+        Pk = np.einsum("ij,cjk->cik", Kp @ np.linalg.inv(K), P)
+    return measure.analyse(report, Pk, meas, X)
+
+
+@pytest.mark.parametrize("model", [cov.LINEAR, cov.ML])
+def test_normalised_errors_follow_chi2_3_on_simulated_data(model):
+    r = _simulate(600, np.random.default_rng(7), model)
+    e = r["normalised_error"]
+    assert e["mean"] == pytest.approx(3.0, abs=0.3)    # sd of the mean: sqrt(6 / 600) = 0.1
+    assert e["median"] == pytest.approx(2.366, abs=0.3)
+    assert e["ks"] < 0.06                               # 5 % critical value 1.36 / sqrt(600)
+    assert r["variance_factor"]["value"] == pytest.approx(1.0, abs=0.1)
+    assert r["triangulation"]["rms_ratio"] == pytest.approx(1.0, abs=0.1)
+    assert r["decision"]["pass"]
+
+
+def test_the_check_fails_with_the_focal_length_off_by_one_percent():
+    r = _simulate(400, np.random.default_rng(8), focal=1.01)
+    assert not r["decision"]["pass"]
+    assert not r["decision"]["checks"]["variance_factor"]["pass"]
+
+
+def test_disc_radii_and_edge_distance_closed_form():
+    P = _cameras(1, np.random.default_rng(9))
+    X = np.array([0.1, 0.0, 0.0])
+    depth = float(P[0, 2] @ np.append(X, 1))
+    f = cam.Intrinsics(width=1920, height=1080).K()[0, 0]
+    rep = {"targets": [{"position": X.tolist(), "observations": [{"camera": 0}]}]}
+    assert measure.disc_radii(rep, P, 10.0)[0] == pytest.approx(5.0 * depth / f, rel=1e-9)
+    square = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0]], float)
+    assert measure.edge_distance(square, [0, 1, 2, 3], np.array([0.8, 0.4, 0])) == pytest.approx(0.4)
+
+
+def test_batched_covariances_are_the_planners():
+    rng = np.random.default_rng(10)
+    P = _cameras(5, rng)
+    X = rng.uniform(-0.5, 0.5, (4, 3))
+    t = np.array([0, 0, 0, 1, 1, 2, 2, 2, 2, 3])
+    c = np.array([0, 2, 4, 1, 3, 0, 1, 2, 3, 4])
+    s = rng.uniform(0.01, 0.1, len(t))
+    for model in (cov.LINEAR, cov.ML):
+        L = measure.predicted_covariances(P, X, t, c, s, model)
+        for k in range(3):
+            ref = cov.point_covariance(P[c[t == k]], X[k], s[t == k], model)
+            assert np.allclose(L[k], ref, rtol=1e-9, atol=0)
+        # target 3 has one observation: not reconstructable for the planner either
+        assert cov.point_covariance(P[c[t == 3]], X[3], s[t == 3], model) is None
+        assert np.isnan(L[3]).all()
