@@ -247,3 +247,120 @@ def test_batched_covariances_are_the_planners():
         # target 3 has one observation: not reconstructable for the planner either
         assert cov.point_covariance(P[c[t == 3]], X[3], s[t == 3], model) is None
         assert np.isnan(L[3]).all()
+
+
+# ---------------------------------------------------------------- end to end, in Blender
+
+def _scene_state(bpy, scene):
+    r, sh, vs = scene.render, scene.display.shading, scene.view_settings
+    data = {k: sorted(x.name for x in getattr(bpy.data, k)) for k in
+            ("objects", "collections", "meshes", "materials", "cameras", "scenes", "worlds",
+             "lights")}
+    # Blender itself keeps a "Render Result" image after any render; nothing else may stay
+    data["images"] = sorted(i.name for i in bpy.data.images if i.name != "Render Result")
+    data["render"] = (scene.camera.name if scene.camera else None, r.engine, r.resolution_x,
+                      r.resolution_y, r.resolution_percentage, r.filepath, r.film_transparent,
+                      r.image_settings.file_format, r.image_settings.color_mode,
+                      r.image_settings.color_depth, r.dither_intensity)
+    data["look"] = (sh.light, sh.color_type, sh.show_shadows, sh.show_cavity,
+                    sh.show_specular_highlight, scene.display.render_aa, vs.view_transform,
+                    vs.look, vs.exposure, vs.gamma)
+    data["colors"] = {o.name: tuple(round(v, 6) for v in o.color) for o in scene.objects}
+    data["children"] = sorted(c.name for c in scene.collection.children_recursive)
+    return data
+
+
+@pytest.fixture(scope="module")
+def small_plan():
+    """A small plan of the built-in object (6 cameras, 640x360, about 150 targets)."""
+    bpy = pytest.importorskip("bpy")
+    from parisian_addon.blender import mesh as bmesh
+    from parisian_addon.core import planner
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    obj = bmesh.create_default_object(bpy.context)
+    s = planner.PlanSettings(cameras=6, population=12, generations=4, max_targets=150,
+                             resolution=(640, 360), seed=3)
+    _, report = planner.plan(bmesh.mesh_data(obj), s)
+    from parisian_addon.core import summary_plot
+    summary_plot.add_precision_summary(report)
+    return report
+
+
+def test_validation_passes_leaves_the_scene_and_catches_a_focal_error(small_plan, tmp_path):
+    bpy = pytest.importorskip("bpy")
+    from parisian_addon.blender import mesh as bmesh
+    from parisian_addon.blender import scene as bscene
+    from parisian_addon.blender import targets
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    obj = bmesh.create_default_object(bpy.context)
+    bscene.build_result(scene, obj.name, copy.deepcopy(small_plan))
+    obj.color = (0.3, 0.6, 0.9, 1.0)
+    scene.render.engine = "CYCLES"
+    scene.render.filepath = "//mine_"
+    scene.display.shading.light = "STUDIO"
+    before = _scene_state(bpy, scene)
+    steps = []
+    res = targets.validate_plan(scene, obj.name, small_plan, str(tmp_path),
+                                progress=lambda f, s: steps.append(f))
+    assert _scene_state(bpy, scene) == before
+    assert steps[-1] == 1.0 and all(0 <= a <= b <= 1 for a, b in zip(steps, steps[1:]))
+    o = res["observations"]
+    n_obs = sum(len(t["observations"]) for t in small_plan["targets"])
+    assert o["planned"] == n_obs and o["measured"] >= 0.95 * n_obs
+    assert res["decision"]["pass"], res["decision"]
+    assert 2 <= res["normalised_error"]["mean"] <= 4.5
+    # the same measurements with the validator's focal lengths 1 % off: caught
+    P = measure.scaled_projections(small_plan, focal_scale=1.01)
+    ref = np.array([t["position"] for t in res["targets"]])
+    full = np.array([t["position"] for t in small_plan["targets"]], float)
+    full[[t["target"] for t in res["targets"]]] = ref
+    meas = copy.deepcopy(res["measurements"])
+    bad = measure.analyse(small_plan, P, meas, full, res["mm_per_unit"])
+    assert not bad["decision"]["pass"]
+    # cancelling between slices also restores the scene
+    gen = targets.validate_steps(scene, obj.name, small_plan, str(tmp_path / "c"))
+    for _ in range(4):
+        next(gen)
+    gen.close()
+    assert _scene_state(bpy, scene) == before
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("validate_plan", ROOT / "scripts" /
+                                                  "validate_plan.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_script_fails_for_a_target_moved_by_one_millimetre(small_plan, tmp_path, capsys):
+    pytest.importorskip("bpy")
+    from parisian_addon.core import export
+    plan = tmp_path / "plan.json"
+    export.write_report(str(plan), small_plan)
+    out = tmp_path / "out"
+    rc = _script().main([str(plan), "--out", str(out), "--target-offset-mm", "1", "--quiet"])
+    assert rc == 1
+    res = json.loads((out / "validation.json").read_text())
+    assert not res["decision"]["checks"]["max_e"]["pass"]
+    moved = res["settings"]["moved_targets"][0]
+    worst = max(res["targets"], key=lambda t: t["e"])
+    assert worst["target"] == moved and worst["error"] * res["mm_per_unit"] > 0.8
+    assert (out / "validation.png").stat().st_size > 10000
+    assert "FAIL" in capsys.readouterr().out
+
+
+def test_script_bad_input_is_a_one_line_error(tmp_path, capsys):
+    pytest.importorskip("bpy")
+    mod = _script()
+    assert mod.main([str(tmp_path / "missing.json"), "--out", str(tmp_path / "o")]) == 2
+    plan = tmp_path / "empty.json"
+    plan.write_text(json.dumps({"format": "parisian-camera-plan", "version": 1,
+                                "settings": {"lens": 50, "sensor_width": 36, "sensor_height": 24,
+                                             "sensor_fit": "AUTO", "resolution": [64, 36]},
+                                "object": {"name": "x"}, "cameras": [], "targets": []}))
+    assert mod.main([str(plan), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "not found" in err[0] and "no observed targets" in err[1]
+    assert not (tmp_path / "o").exists()
