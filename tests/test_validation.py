@@ -228,6 +228,8 @@ def test_disc_radii_and_edge_distance_closed_form():
     f = cam.Intrinsics(width=1920, height=1080).K()[0, 0]
     rep = {"targets": [{"position": X.tolist(), "observations": [{"camera": 0}]}]}
     assert measure.disc_radii(rep, P, 10.0)[0] == pytest.approx(5.0 * depth / f, rel=1e-9)
+    pts = np.array([[0, 0, 0], [3, 0, 0], [0, 4, 0], [0, 4, 1.5]], float)
+    assert np.allclose(measure.nearest_distance(pts, chunk=3), [3, 3, 1.5, 1.5])
     square = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0]], float)
     assert measure.edge_distance(square, [0, 1, 2, 3], np.array([0.8, 0.4, 0])) == pytest.approx(0.4)
 

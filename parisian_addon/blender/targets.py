@@ -8,7 +8,8 @@ timer drives it and cancels with ``gen.close()``; ``validate_plan`` runs it to c
 Targets: a disc (``SEGMENTS``-gon fan) per plan target, on the plane of its face through the
 target point, lifted along the normal by ``LIFT`` times its radius (no depth fighting; the lifted
 centre is the reference position the errors are measured from), sized by
-``measure.disc_radii`` and kept inside its face. All discs are one mesh object in their own
+``measure.disc_radii``, kept inside its face and at most a quarter of the distance to the
+nearest other target (neighbouring blobs stay apart at low resolutions). All discs are one mesh object in their own
 collection, removed afterwards.
 
 Rendering reuses ``render.render_steps`` (camera objects, resolution, restoring its settings).
@@ -36,6 +37,7 @@ TAG = "parisian_validation_temp"
 SEGMENTS = 32
 LIFT = 0.05            # disc lift along the normal, in disc radii
 EDGE_SHARE = 0.8       # a disc's radius at most this share of its distance to the face's edges
+SPACING_SHARE = 0.25   # ... and this share of the distance to the nearest other target
 DARK = (0.05, 0.05, 0.05, 1.0)
 WHITE = (1.0, 1.0, 1.0, 1.0)
 ENGINES = ("BLENDER_WORKBENCH", "CYCLES")
@@ -317,7 +319,8 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     n = np.array([t["normal"] for t in targets], float)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     md = bmesh.mesh_data(obj)
-    radii = measure.disc_radii(report, P_true, target_px, disc_limits(md, report))
+    limit = np.minimum(disc_limits(md, report), SPACING_SHARE * measure.nearest_distance(X))
+    radii = measure.disc_radii(report, P_true, target_px, limit)
     ref = X + (LIFT * np.nan_to_num(radii))[:, None] * n
     drawn = ref.copy()
     moved = [i for i, t in enumerate(targets) if t.get("observations")][:int(offset_targets)]

@@ -29,7 +29,7 @@ MEAN_E_RANGE = (2.0, 4.5)          # mean of e = d^T Sigma^-1 d (chi-square(3) h
 RMS_RATIO_RANGE = (1 / 1.5, 1.5)   # measured RMS 3D error / predicted RMS
 VARIANCE_FACTOR_RANGE = (0.5, 2.0)  # reprojection chi-square / its degrees of freedom
 MIN_DETECTED = 0.95                # share of the plan's observations that must be measured
-OUTLIER_FAMILY_RATE = 0.01         # max e tested at the chi-square(3) quantile 1 - rate / n
+OUTLIER_FAMILY_RATE = 0.001        # max e tested at the chi-square(3) quantile 1 - rate / n
 PAPER_A = cov.PAPER_NOISE["a"]
 
 
@@ -200,6 +200,17 @@ def edge_distance(vertices, polygon, point):
     t = np.clip(np.einsum("ij,ij->i", np.asarray(point) - A, AB)
                 / np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-300), 0.0, 1.0)
     return float(np.min(np.linalg.norm(A + t[:, None] * AB - point, axis=1)))
+
+
+def nearest_distance(X, chunk=512):
+    """Distance (T,) from each point of X (T, 3) to its nearest other point (inf when alone)."""
+    X = np.asarray(X, float)
+    out = np.full(len(X), np.inf)
+    for s in range(0, len(X), chunk):
+        d = np.linalg.norm(X[s:s + chunk, None] - X[None], axis=2)
+        d[np.arange(len(d)), np.arange(s, s + len(d))] = np.inf
+        out[s:s + chunk] = d.min(axis=1)
+    return out
 
 
 def disc_radii(report, P, target_px=10.0, limit=None):
@@ -512,15 +523,18 @@ def decide(result):
     - detected: share of the plan's observations measured >= MIN_DETECTED;
     - mean_e: mean of e within MEAN_E_RANGE (chi-square(3) mean 3);
     - rms_ratio: measured RMS 3D error / predicted RMS within 1/1.5 .. 1.5;
-    - max_e: the largest e below the chi-square(3) quantile 1 - 0.01 / n (a single target off:
-      false alarm 1 % for the whole set when the prediction is right);
+    - max_e: the largest e below the chi-square(3) quantile 1 - 0.001 / n (a single target off:
+      false alarm 0.1 % for the whole set when the prediction is right) times
+      max(1, median e / 2.366), the robust scale of e (this check looks for one target that
+      disagrees with the others; the overall scale is mean_e's and rms_ratio's business);
     - variance_factor: the reprojection chi-square of the ML-triangulated points over its degrees
       of freedom within 0.5 .. 2 (the images agree with the cameras as the validator knows them:
       catches an intrinsics error that the fitted noise would otherwise absorb).
     """
     o, st = result["observations"], result["normalised_error"]
     n = st["n"]
-    q = chi2_3_quantile(1.0 - OUTLIER_FAMILY_RATE / n)
+    kappa = max(1.0, st["median"] / chi2_3_quantile(0.5))
+    q = kappa * chi2_3_quantile(1.0 - OUTLIER_FAMILY_RATE / n)
     checks = {
         "detected": {"value": o["measured"] / max(o["planned"], 1), "range": [MIN_DETECTED, 1.0]},
         "mean_e": {"value": st["mean"], "range": list(MEAN_E_RANGE)},

@@ -18,6 +18,7 @@ def write_validation_png(result, path, dpi=100):
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
+        from matplotlib.ticker import NullFormatter
     except ImportError as exc:
         raise MatplotlibMissing(f"matplotlib is not available ({exc})") from None
     mm = result["mm_per_unit"]
@@ -35,8 +36,12 @@ def write_validation_png(result, path, dpi=100):
     s = np.array([x["sigma_predicted"] for x in tg]) * mm
     err = np.maximum(np.array([x["error"] for x in tg]) * mm, 1e-9)
     ax.loglog(s, err, ".", ms=3, alpha=0.6, color="#1b9e77")
-    lo, hi = min(s.min(), err.min()), max(s.max(), err.max())
+    lo, hi = min(s.min(), err.min()) / 1.3, max(s.max(), err.max()) * 1.3
     ax.plot([lo, hi], [lo, hi], "k-", lw=1, label="error = sigma")
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(lo, hi)
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("predicted sigma = sqrt(trace Sigma) (mm)")
     ax.set_ylabel("measured 3D error |d| (mm)")
     ax.set_title("per target")
