@@ -58,6 +58,21 @@ def test_centroid_of_antialiased_discs_and_ellipses():
     # a blob cut by the window edge and an empty window are reported, not measured
     assert measure.measure_target(img, (26.0, 20.6), 6)["status"] == "truncated"
     assert measure.measure_target(np.full((30, 30), 0.05), (15, 15), 10)["status"] == "no_blob"
+    assert measure.measure_target(img, (35.0, 21.0), 24, max_offset=3)["status"] == "far"
+
+
+def test_partly_covered_discs_are_flagged_by_their_area():
+    full = draw_ellipse((30, 30), (15.2, 14.7), (5, 5))
+    cut = full.copy()
+    cut[:, 17:] = 0.05  # the right part of the disc hidden
+    ms = []
+    for img in [full] * 5 + [cut]:
+        m = measure.measure_target(img, (15.2, 14.7), 12)
+        m["area_expected"] = math.pi * 25
+        ms.append(m)
+    assert measure.flag_partial(ms) == 1
+    assert [m["status"] for m in ms] == ["ok"] * 5 + ["partial"]
+    assert ms[-1]["uv"][0] < 15.2 - 0.5  # why: the centroid of a cut disc is far off
 
 
 def test_centroid_error_with_image_noise_and_blur():
@@ -274,14 +289,15 @@ def _scene_state(bpy, scene):
 
 @pytest.fixture(scope="module")
 def small_plan():
-    """A small plan of the built-in object (6 cameras, 640x360, about 150 targets)."""
+    """A small plan of the built-in object (6 cameras, 480x270, 150 targets); the validations
+    below use 8 anti-aliasing samples (software GL renders cost about a second each)."""
     bpy = pytest.importorskip("bpy")
     from parisian_addon.blender import mesh as bmesh
     from parisian_addon.core import planner
     bpy.ops.wm.read_factory_settings(use_empty=True)
     obj = bmesh.create_default_object(bpy.context)
     s = planner.PlanSettings(cameras=6, population=12, generations=4, max_targets=150,
-                             resolution=(640, 360), seed=3)
+                             resolution=(480, 270), seed=3)
     _, report = planner.plan(bmesh.mesh_data(obj), s)
     from parisian_addon.core import summary_plot
     summary_plot.add_precision_summary(report)
@@ -303,7 +319,7 @@ def test_validation_passes_leaves_the_scene_and_catches_a_focal_error(small_plan
     scene.display.shading.light = "STUDIO"
     before = _scene_state(bpy, scene)
     steps = []
-    res = targets.validate_plan(scene, obj.name, small_plan, str(tmp_path),
+    res = targets.validate_plan(scene, obj.name, small_plan, str(tmp_path), aa="8",
                                 progress=lambda f, s: steps.append(f))
     assert _scene_state(bpy, scene) == before
     assert steps[-1] == 1.0 and all(0 <= a <= b <= 1 for a, b in zip(steps, steps[1:]))
@@ -321,8 +337,8 @@ def test_validation_passes_leaves_the_scene_and_catches_a_focal_error(small_plan
     bad = measure.analyse(small_plan, P, meas, full, res["mm_per_unit"])
     assert not bad["decision"]["pass"]
     # cancelling between slices also restores the scene
-    gen = targets.validate_steps(scene, obj.name, small_plan, str(tmp_path / "c"))
-    for _ in range(4):
+    gen = targets.validate_steps(scene, obj.name, small_plan, str(tmp_path / "c"), aa="8")
+    for _ in range(3):  # calibration, targets, first render
         next(gen)
     gen.close()
     assert _scene_state(bpy, scene) == before
@@ -342,7 +358,8 @@ def test_script_fails_for_a_target_moved_by_one_millimetre(small_plan, tmp_path,
     plan = tmp_path / "plan.json"
     export.write_report(str(plan), small_plan)
     out = tmp_path / "out"
-    rc = _script().main([str(plan), "--out", str(out), "--target-offset-mm", "1", "--quiet"])
+    rc = _script().main([str(plan), "--out", str(out), "--target-offset-mm", "1", "--aa", "8",
+                           "--quiet"])
     assert rc == 1
     res = json.loads((out / "validation.json").read_text())
     assert not res["decision"]["checks"]["max_e"]["pass"]

@@ -371,7 +371,8 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
             for i, o in by_cam.get(c, []):
                 r_px = radii[i] * f[c] / depth[i, c]
                 area = math.pi * r_px ** 2 * math.cos(math.radians(o["incidence_deg"]))
-                m = measure.measure_target(img, pred[i, c] + shift, half)
+                m = measure.measure_target(img, pred[i, c] + shift, half,
+                                           max_offset=0.5 * target_px)
                 if hidden[i, c] and m["status"] == "ok":
                     m["status"] = "partial"
                 if m["uv"] is not None:
@@ -393,6 +394,7 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
         look.restore()
         remove_targets(coll)
     t3 = time.perf_counter()
+    measure.flag_partial(measurements)
     result = measure.analyse(report, P_known, measurements, ref, mm)
     extras = [e for es in extra for e in es]
     result["observations"]["extra"] = len(extras)

@@ -129,15 +129,15 @@ def _dilate(mask, r):
     return out
 
 
-def measure_target(image, uv, half_window, min_contrast=0.1):
+def measure_target(image, uv, half_window, min_contrast=0.1, max_offset=np.inf):
     """Measure the bright blob nearest the predicted image point ``uv`` (pixels).
 
     In the square window of half-size ``half_window`` pixels around ``uv``: background = the
     window's median, threshold halfway between it and the window's peak; the 8-connected blob
     whose centroid is nearest ``uv`` is taken, grown by two pixels (the anti-aliased rim), and its
     intensity-weighted centroid (weights: intensity above the background) is the measurement.
-    Returns a dict: ``status`` ("ok", "no_blob", "truncated": the blob touches the window edge),
-    ``uv`` (measured, or None), ``area`` (px, the weight sum over the contrast), ``n_blobs`` (in
+    Returns a dict: ``status`` ("ok", "no_blob", "truncated": the blob touches the window edge,
+    "far": its centroid is more than ``max_offset`` px from ``uv``, another target's), ``uv`` (measured, or None), ``area`` (px, the weight sum over the contrast), ``n_blobs`` (in
     the window)."""
     img = np.asarray(image, float)
     h, w = img.shape
@@ -172,8 +172,25 @@ def measure_target(image, uv, half_window, min_contrast=0.1):
     edge = np.zeros_like(blob)
     edge[0] = edge[-1] = True
     edge[:, 0] = edge[:, -1] = True
-    res["status"] = "truncated" if (grown & edge).any() else "ok"
+    far = math.hypot(res["uv"][0] - u, res["uv"][1] - v) > max_offset
+    res["status"] = "truncated" if (grown & edge).any() else "far" if far else "ok"
     return res
+
+
+def flag_partial(measurements, share=0.85):
+    """Mark as "partial" the "ok" measurements whose blob area over its expected area
+    (``area_expected``: the disc's projected area, px) is below ``share`` times the median of
+    that ratio: a disc partly hidden or sunk into a curved surface has a biased centroid (the
+    rim ray test misses some). Returns the number flagged."""
+    ok = [m for m in measurements if m["status"] == "ok" and m.get("area_expected")]
+    if not ok:
+        return 0
+    ratio = np.array([m["area"] / m["area_expected"] for m in ok])
+    lim = share * float(np.median(ratio))
+    for m, q in zip(ok, ratio):
+        if q < lim:
+            m["status"] = "partial"
+    return int(np.sum(ratio < lim))
 
 
 def bright_blobs(image, threshold, min_area=3):
