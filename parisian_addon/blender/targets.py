@@ -6,10 +6,13 @@ and returning the result dict of ``core.measure.analyse`` with the detection boo
 timer drives it and cancels with ``gen.close()``; ``validate_plan`` runs it to completion.
 
 Targets: a disc (``SEGMENTS``-gon fan) per plan target, on the plane of its face through the
-target point, lifted along the normal by ``LIFT`` times its radius (no depth fighting; the lifted
-centre is the reference position the errors are measured from), sized by
-``measure.disc_radii``, kept inside its face and at most a quarter of the distance to the
-nearest other target (neighbouring blobs stay apart at low resolutions). All discs are one mesh object in their own
+target point, lifted along the normal onto the surface under it plus ``LIFT`` times its radius
+(``disc_lifts``: no depth fighting, no part sunk into a curved surface; the lifted centre is the
+reference position the errors are measured from), sized by
+``measure.disc_radii``, kept inside its face (but not below half its size: small faces would
+give invisible discs; a disc that overhangs onto a rising surface is lifted, one partly hidden
+is not measured) and at most a quarter of the distance to the nearest other target
+(neighbouring blobs stay apart at low resolutions). All discs are one mesh object in their own
 collection, removed afterwards.
 
 Rendering reuses ``render.render_steps`` (camera objects, resolution, restoring its settings).
@@ -38,6 +41,8 @@ SEGMENTS = 32
 LIFT = 0.05            # disc lift along the normal, in disc radii
 EDGE_SHARE = 0.8       # a disc's radius at most this share of its distance to the face's edges
 SPACING_SHARE = 0.25   # ... and this share of the distance to the nearest other target
+MIN_SHARE = 0.5        # the face-edge cap never makes a disc smaller than this share of its size;
+                       # a disc the spacing cap makes smaller is not measured ("crowded")
 DARK = (0.05, 0.05, 0.05, 1.0)
 WHITE = (1.0, 1.0, 1.0, 1.0)
 ENGINES = ("BLENDER_WORKBENCH", "CYCLES")
@@ -106,6 +111,30 @@ def disc_limits(md, report):
         f = t.get("face")
         if f is not None and 0 <= f < len(md.polygons):
             out[i] = EDGE_SHARE * measure.edge_distance(md.vertices, md.polygons[f], t["position"])
+    return out
+
+
+def disc_lifts(md, centers, normals, radii, points=8):
+    """Per disc, how far (scene units) to lift it along its normal so that it lies on top of the
+    surface under it: the highest point of the mesh above the disc's plane under its centre and
+    ``points`` points on each of two rings (half and full radius), found by casting rays down
+    the normal from one radius above, plus LIFT radii. Curved or non-planar faces would
+    otherwise hide part of a flat disc."""
+    tree = md.blocked.tree
+    ang = 2 * np.pi * np.arange(points) / points
+    out = np.zeros(len(centers))
+    for i, (c, n, r) in enumerate(zip(centers, normals, radii)):
+        if not np.isfinite(r):
+            continue
+        t1, t2 = _tangents(n)
+        ring = np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2
+        pts = np.vstack([c[None], c + 0.5 * r * ring, c + r * ring]) + r * n
+        top = 0.0
+        for p in pts:
+            hit = tree.ray_cast(tuple(p), tuple(-n), 2 * r)
+            if hit[0] is not None:
+                top = max(top, r - hit[3])
+        out[i] = top + LIFT * r
     return out
 
 
@@ -319,9 +348,11 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     n = np.array([t["normal"] for t in targets], float)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     md = bmesh.mesh_data(obj)
-    limit = np.minimum(disc_limits(md, report), SPACING_SHARE * measure.nearest_distance(X))
-    radii = measure.disc_radii(report, P_true, target_px, limit)
-    ref = X + (LIFT * np.nan_to_num(radii))[:, None] * n
+    nominal = measure.disc_radii(report, P_true, target_px)
+    edge = np.maximum(disc_limits(md, report), MIN_SHARE * nominal)
+    radii = np.minimum(nominal, np.minimum(edge, SPACING_SHARE * measure.nearest_distance(X)))
+    lifts = disc_lifts(md, X, n, radii)
+    ref = X + lifts[:, None] * n
     drawn = ref.copy()
     moved = [i for i, t in enumerate(targets) if t.get("observations")][:int(offset_targets)]
     if target_offset_mm:
@@ -371,8 +402,11 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
             for i, o in by_cam.get(c, []):
                 r_px = radii[i] * f[c] / depth[i, c]
                 area = math.pi * r_px ** 2 * math.cos(math.radians(o["incidence_deg"]))
-                m = measure.measure_target(img, pred[i, c] + shift, half,
-                                           max_offset=0.5 * target_px)
+                if radii[i] < MIN_SHARE * nominal[i]:  # too close to another target
+                    m = {"status": "crowded", "uv": None, "area": 0.0, "n_blobs": 0}
+                else:
+                    m = measure.measure_target(img, pred[i, c] + shift, half,
+                                               max_offset=0.5 * target_px)
                 if hidden[i, c] and m["status"] == "ok":
                     m["status"] = "partial"
                 if m["uv"] is not None:
@@ -408,9 +442,10 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
                           "samples": samples, "noise": noise, "blur": blur,
                           "focal_scale": focal_scale, "target_offset_mm": target_offset_mm,
                           "moved_targets": moved if target_offset_mm else [], "seed": seed,
-                          "disc_lift_radii": LIFT, "half_window_px": half, "aa": aa,
+                          "half_window_px": half, "aa": aa,
                           "calibrate": calibrate}
     result["calibration"] = calib
+    result["disc_lift"] = {"median": float(np.median(lifts)), "max": float(np.max(lifts))}
     result["disc_radius"] = {"min": float(np.nanmin(radii)), "median": float(np.nanmedian(radii)),
                              "max": float(np.nanmax(radii))}
     result["timing"] = {"render_s": t_render, "measure_s": t_measure,

@@ -537,7 +537,9 @@ def analyse(report, P, measurements, reference, mm_per_unit=1000.0, model=None):
 def decide(result):
     """The pass/fail rules (docs/validation.md): every check has a value, its range and a verdict.
 
-    - detected: share of the plan's observations measured >= MIN_DETECTED;
+    - detected: share of the plan's observations measured >= MIN_DETECTED, not counting the
+      "crowded" ones (targets too close to another for a disc of the chosen size: a limit of the
+      validation, not of the plan);
     - mean_e: mean of e within MEAN_E_RANGE (chi-square(3) mean 3);
     - rms_ratio: measured RMS 3D error / predicted RMS within 1/1.5 .. 1.5;
     - max_e: the largest e below the chi-square(3) quantile 1 - 0.001 / n (a single target off:
@@ -553,7 +555,8 @@ def decide(result):
     kappa = max(1.0, st["median"] / chi2_3_quantile(0.5))
     q = kappa * chi2_3_quantile(1.0 - OUTLIER_FAMILY_RATE / n)
     checks = {
-        "detected": {"value": o["measured"] / max(o["planned"], 1), "range": [MIN_DETECTED, 1.0]},
+        "detected": {"value": o["measured"] / max(o["planned"] - o["by_status"].get("crowded", 0), 1),
+                     "range": [MIN_DETECTED, 1.0]},
         "mean_e": {"value": st["mean"], "range": list(MEAN_E_RANGE)},
         "rms_ratio": {"value": result["triangulation"]["rms_ratio"], "range": list(RMS_RATIO_RANGE)},
         "max_e": {"value": st["max"], "range": [0.0, q]},
