@@ -282,7 +282,8 @@ def _scene_state(bpy, scene):
     data["look"] = (sh.light, sh.color_type, sh.show_shadows, sh.show_cavity,
                     sh.show_specular_highlight, scene.display.render_aa, vs.view_transform,
                     vs.look, vs.exposure, vs.gamma)
-    data["colors"] = {o.name: tuple(round(v, 6) for v in o.color) for o in scene.objects}
+    data["colors"] = {o.name: (tuple(round(v, 6) for v in o.color), o.is_holdout)
+                      for o in scene.objects}
     data["children"] = sorted(c.name for c in scene.collection.children_recursive)
     return data
 

@@ -19,7 +19,7 @@ Rendering reuses ``render.render_steps`` (camera objects, resolution, restoring 
 Workbench (default; it runs in the ``bpy`` wheel in background mode): flat lighting, object
 colours, targets white on objects made dark, the Raw view transform, no dithering, 32-sample
 anti-aliasing, transparent film (intensity = linear grey times alpha). Cycles: the targets are
-emissive, the objects keep their own materials. Every display, colour-management and object
+emissive and the scene's meshes holdouts (they occlude, but render transparent). Every display, colour-management and object
 colour setting changed is restored, and everything added is removed, also on cancel or error.
 """
 from __future__ import annotations
@@ -62,6 +62,7 @@ class _LookState:
         self.view = {k: getattr(vs, k) for k in ("view_transform", "look", "exposure", "gamma")}
         self.dither = scene.render.dither_intensity
         self.colors = {ob.name: tuple(ob.color) for ob in scene.objects if ob.type == 'MESH'}
+        self.holdout = {name: scene.objects[name].is_holdout for name in self.colors}
 
     def apply_workbench(self, aa):
         s = self.scene
@@ -73,6 +74,13 @@ class _LookState:
         self.apply_common()
         for name in self.colors:
             s.objects[name].color = DARK
+
+    def apply_cycles(self):
+        """The scene's meshes as holdouts: they hide what is behind them but render transparent,
+        so the emissive discs are the only thing in the image."""
+        self.apply_common()
+        for name in self.colors:
+            self.scene.objects[name].is_holdout = True
 
     def apply_common(self):
         vs = self.scene.view_settings
@@ -92,6 +100,7 @@ class _LookState:
             ob = s.objects.get(name)
             if ob is not None:
                 ob.color = c
+                ob.is_holdout = self.holdout[name]
 
 
 def _tangents(n):
@@ -200,7 +209,7 @@ def add_targets(scene, centers, normals, radii, engine="BLENDER_WORKBENCH"):
         nodes = mat.node_tree.nodes
         out = next(n for n in nodes if n.type == 'OUTPUT_MATERIAL')
         emit = nodes.new("ShaderNodeEmission")
-        emit.inputs["Strength"].default_value = 5.0
+        emit.inputs["Strength"].default_value = 1.0  # Raw view: white, linear in coverage
         mat.node_tree.links.new(emit.outputs[0], out.inputs["Surface"])
     me.materials.append(mat)
     ob = bpy.data.objects.new(COLLECTION, me)
@@ -383,7 +392,7 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
         if engine == "BLENDER_WORKBENCH":
             look.apply_workbench(aa)
         else:
-            look.apply_common()
+            look.apply_cycles()
         gen = render.render_steps(scene, object_name, report, img_dir, samples=samples,
                                   engine=engine, resolution=resolution, transparent=True,
                                   denoise=False)
