@@ -123,12 +123,13 @@ def disc_limits(md, report):
     return out
 
 
-def disc_lifts(md, centers, normals, radii, points=8):
+def disc_lifts(md, report, centers, normals, radii, points=8):
     """Per disc, how far (scene units) to lift it along its normal so that it lies on top of the
     surface under it: the highest point of the mesh above the disc's plane under its centre and
     ``points`` points on each of two rings (half and full radius), found by casting rays down
-    the normal from one radius above, plus LIFT radii. Curved or non-planar faces would
-    otherwise hide part of a flat disc."""
+    the normal from one radius above, and at least the highest vertex of its own face above that
+    plane (a twisted quad is rendered along a diagonal that the BVH may not share), plus LIFT
+    radii. Curved or non-planar faces would otherwise hide part of a flat disc."""
     tree = md.blocked.tree
     ang = 2 * np.pi * np.arange(points) / points
     out = np.zeros(len(centers))
@@ -138,7 +139,10 @@ def disc_lifts(md, centers, normals, radii, points=8):
         t1, t2 = _tangents(n)
         ring = np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2
         pts = np.vstack([c[None], c + 0.5 * r * ring, c + r * ring]) + r * n
+        f = report["targets"][i].get("face")
         top = 0.0
+        if f is not None and 0 <= f < len(md.polygons):
+            top = max(0.0, float(np.max((md.vertices[md.polygons[f]] - c) @ n)))
         for p in pts:
             hit = tree.ray_cast(tuple(p), tuple(-n), 2 * r)
             if hit[0] is not None:
@@ -360,7 +364,7 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     nominal = measure.disc_radii(report, P_true, target_px)
     edge = np.maximum(disc_limits(md, report), MIN_SHARE * nominal)
     radii = np.minimum(nominal, np.minimum(edge, SPACING_SHARE * measure.nearest_distance(X)))
-    lifts = disc_lifts(md, X, n, radii)
+    lifts = disc_lifts(md, report, X, n, radii)
     ref = X + lifts[:, None] * n
     drawn = ref.copy()
     moved = [i for i, t in enumerate(targets) if t.get("observations")][:int(offset_targets)]
