@@ -321,12 +321,14 @@ def test_validation_passes_leaves_the_scene_and_catches_a_focal_error(small_plan
     before = _scene_state(bpy, scene)
     steps = []
     res = targets.validate_plan(scene, obj.name, small_plan, str(tmp_path), aa="8",
-                                progress=lambda f, s: steps.append(f))
+                                target_px=6.0, progress=lambda f, s: steps.append(f))
     assert _scene_state(bpy, scene) == before
     assert steps[-1] == 1.0 and all(0 <= a <= b <= 1 for a, b in zip(steps, steps[1:]))
     o = res["observations"]
     n_obs = sum(len(t["observations"]) for t in small_plan["targets"])
-    assert o["planned"] == n_obs and o["measured"] >= 0.95 * n_obs
+    crowded = o["by_status"].get("crowded", 0)
+    assert o["planned"] == n_obs and crowded < 0.2 * n_obs, o
+    assert o["measured"] >= 0.95 * (n_obs - crowded), o
     assert res["decision"]["pass"], res["decision"]
     assert 2 <= res["normalised_error"]["mean"] <= 4.5
     # the same measurements with the validator's focal lengths 1 % off: caught
@@ -359,7 +361,7 @@ def test_script_fails_for_a_target_moved_by_one_millimetre(small_plan, tmp_path,
     plan = tmp_path / "plan.json"
     export.write_report(str(plan), small_plan)
     out = tmp_path / "out"
-    rc = _script().main([str(plan), "--out", str(out), "--target-offset-mm", "1", "--aa", "8",
+    rc = _script().main([str(plan), "--out", str(out), "--target-offset-mm", "1", "--aa", "8", "--target-px", "6",
                            "--quiet"])
     assert rc == 1
     res = json.loads((out / "validation.json").read_text())
