@@ -10,7 +10,7 @@ DIST := dist
 # Blender's own extension CLI (what `blender --command extension ...` runs), from the bpy wheel.
 BLENDER_EXT = $(shell $(PY) -c "import importlib.util, pathlib; print(pathlib.Path(importlib.util.find_spec('bpy').origin).parent / '5.0/scripts/addons_core/bl_pkg/cli/blender_ext.py')")
 
-.PHONY: venv test test-gui demo zip validate clean distclean
+.PHONY: venv test test-gui demo zip validate mutation clean distclean
 
 venv: $(STAMP)
 
@@ -31,6 +31,11 @@ demo: $(STAMP)
 
 validate: $(STAMP)
 	$(PY) $(BLENDER_EXT) validate .
+
+# Mutation testing of the numpy core (minutes; not run by CI). Scores: docs/mutation.md.
+mutation: $(STAMP)
+	$(PY) -m pip install -q mutmut==3.8.1
+	scripts/mutation.sh results/mutation
 
 zip: $(STAMP)
 	mkdir -p $(DIST)

@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 
 from parisian_addon.blender import mesh as bmesh  # noqa: E402
 from parisian_addon.blender import targets  # noqa: E402
-from parisian_addon.core import planner, summary_plot  # noqa: E402
+from parisian_addon.core import planner  # noqa: E402
 
 
 def main(argv=None):
@@ -33,7 +33,6 @@ def main(argv=None):
     obj = bmesh.create_default_object(bpy.context)
     t0 = time.perf_counter()
     _, report = planner.plan(bmesh.mesh_data(obj), planner.PlanSettings(seed=3, resolution=res))
-    summary_plot.add_precision_summary(report)
     t_plan = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         t1 = time.perf_counter()

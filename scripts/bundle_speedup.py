@@ -49,14 +49,14 @@ def setup_problem():
 
 def exact(problem, network):
     """Exact global fitness (bundle criterion) and worst target sigma (mm) of a network."""
-    from parisian_addon.core import planner
+    from parisian_addon.core import planner, report
     from parisian_addon.core.bundle import bundle_covariances
     cams = planner.cameras_from_network(problem, network)
-    ev = planner.evaluate_cameras(problem, cams)
+    ev = report.evaluate_cameras(problem, cams)
     Q = bundle_covariances(ev["P"], problem.X, ev["mask"], ev["sigma"])
     d = np.diagonal(Q, axis1=1, axis2=2)
     f1 = np.where(np.isnan(d[:, 0]) | problem.excluded, np.inf, d.max(axis=1))
-    _, glob = planner.region_fitness(problem, f1)
+    _, glob = report.region_fitness(problem, f1)
     sigma = np.sqrt(d.sum(axis=1))
     worst = float(np.nanmax(np.where(problem.excluded, np.nan, sigma))) * 1000.0
     return float(glob), worst

@@ -69,17 +69,17 @@ def _plan_from_blend(path, max_targets):
     """Open a .blend with a plan collection and re-evaluate its cameras (method none)."""
     import bpy
 
+    from parisian_addon.blender import attributes
     from parisian_addon.blender import mesh as bmesh
     from parisian_addon.blender import scene as bscene
     from parisian_addon.core import planner
-    from parisian_addon.core import summary_plot
 
     bscene.load_mesh_file(path)
-    plans = [c for c in bpy.data.collections if c.get(bscene.PLAN_PROPERTY)]
+    plans = [c for c in bpy.data.collections if c.get(attributes.PLAN_FOR)]
     if not plans:
         raise UsageError(f"{path} has no camera plan collection (save it with --save-blend)")
-    name = plans[0][bscene.PLAN_PROPERTY]
-    obj = bscene.pick_object(bpy.context.scene, name)
+    name = plans[0][attributes.PLAN_FOR]
+    obj, _ = bscene.pick_object(bpy.context.scene, name)
     cams = bscene.result_cameras(name)
     if len(cams) < 2:
         raise UsageError(f"{path}: the plan for {name!r} has fewer than two cameras")
@@ -88,10 +88,9 @@ def _plan_from_blend(path, max_targets):
     s = planner.PlanSettings(method="none", lens=d.lens, sensor_width=d.sensor_width,
                              sensor_height=d.sensor_height, sensor_fit=d.sensor_fit,
                              resolution=res, **({"max_targets": max_targets} if max_targets else {}))
-    entries = [{"name": c.name, "subnetwork": int(c.get(bscene.SUBNET_PROPERTY, -1)),
+    entries = [{"name": c.name, "subnetwork": int(c.get(attributes.SUBNETWORK, -1)),
                 "matrix_world": [list(r) for r in c.matrix_world]} for c in cams]
     _, report = planner.plan(bmesh.mesh_data(obj), s, entries)
-    summary_plot.add_precision_summary(report)
     return obj, report
 
 
@@ -110,7 +109,7 @@ def _plan_from_json(args):
     if args.mesh:
         bscene.load_mesh_file(args.mesh)
         scene = bpy.context.scene
-        obj = bscene.pick_object(scene, args.object or (name if name in scene.objects else None))
+        obj, _ = bscene.pick_object(scene, args.object or (name if name in scene.objects else None))
     elif name == default_object.NAME:
         bpy.ops.wm.read_factory_settings(use_empty=True)
         obj = bmesh.create_default_object(bpy.context)

@@ -57,7 +57,7 @@ def _wall_hits(X, C, x0, y_range, z_range):
 def test_a_wall_beside_the_object_removes_exactly_the_views_it_hides():
     verts, faces, _ = default_object.build(cell=0.1)
     target = _object(verts, faces, "target")
-    wall = _object([(0.9, -1.5, -0.5), (0.9, 1.5, -0.5), (0.9, 1.5, 0.6), (0.9, -1.5, 0.6)],
+    _object([(0.9, -1.5, -0.5), (0.9, 1.5, -0.5), (0.9, 1.5, 0.6), (0.9, -1.5, 0.6)],
                    [(0, 1, 2, 3)], "wall")
     s = PlanSettings(method="none", min_targets=1, retag_regions=True, regions=3, occluders="all")
     occ = bm.scene_occluders(bpy.context.scene, target, "all")

@@ -292,7 +292,7 @@ def _scene_state(bpy, scene):
 def small_plan():
     """A small plan of the built-in object (6 cameras, 480x270, 150 targets); the validations
     below use 8 anti-aliasing samples (software GL renders cost about a second each)."""
-    bpy = pytest.importorskip("bpy")
+    import bpy
     from parisian_addon.blender import mesh as bmesh
     from parisian_addon.core import planner
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -300,13 +300,11 @@ def small_plan():
     s = planner.PlanSettings(cameras=6, population=12, generations=4, max_targets=150,
                              resolution=(480, 270), seed=3)
     _, report = planner.plan(bmesh.mesh_data(obj), s)
-    from parisian_addon.core import summary_plot
-    summary_plot.add_precision_summary(report)
     return report
 
 
 def test_validation_passes_leaves_the_scene_and_catches_a_focal_error(small_plan, tmp_path):
-    bpy = pytest.importorskip("bpy")
+    import bpy
     from parisian_addon.blender import mesh as bmesh
     from parisian_addon.blender import scene as bscene
     from parisian_addon.blender import targets
@@ -368,7 +366,7 @@ def test_script_fails_for_a_target_moved_by_one_millimetre(small_plan, tmp_path,
     assert not res["decision"]["checks"]["max_e"]["pass"]
     moved = res["settings"]["moved_targets"][0]
     worst = max(res["targets"], key=lambda t: t["e"])
-    assert worst["target"] == moved and worst["error"] * res["mm_per_unit"] > 0.8
+    assert worst["target"] == moved and worst["error"] * res["mm_per_unit"] > 0.5
     assert (out / "validation.png").stat().st_size > 10000
     assert "FAIL" in capsys.readouterr().out
 

@@ -287,7 +287,7 @@ def calibrate_offset(engine, aa, samples, target_px, out_dir, size=(320, 240), g
         path = os.path.join(out_dir, "calibration.png")
         os.makedirs(out_dir, exist_ok=True)
         rs.filepath = path
-        with render._stdout_silenced(True):
+        with render.stdout_silenced(True):
             bpy.ops.render.render(write_still=True, scene=sc.name)
         img = load_intensity(path)
         pred, _ = measure.project(P[None], C)

@@ -1,14 +1,14 @@
 """The validation figure (docs/validation.md): predicted sigma vs measured error per target
 (log-log), the histogram of e against the chi-square(3) density, and the image residuals vs
 incidence angle with the fitted noise model. numpy at import, matplotlib lazily (no pyplot
-state), like ``summary_plot``."""
+state), like ``summary_png``."""
 from __future__ import annotations
 
 import numpy as np
 
 from . import covariance as cov
 from .measure import chi2_3_pdf
-from .summary_plot import MatplotlibMissing
+from .summary_png import MatplotlibMissing
 
 __all__ = ["write_validation_png", "MatplotlibMissing"]
 

@@ -322,6 +322,16 @@ class PARISIAN_PT_export(_Panel, bpy.types.Panel):
         col.operator("parisian.export_colmap", icon='EXPORT')
         col.prop(props, "nerf_path")
         col.operator("parisian.export_nerf", icon='EXPORT')
+        col = layout.column()
+        job = runner.active("validate")
+        if job is not None and job.running:
+            col.operator("parisian.cancel_validation", text="Cancel (Esc)", icon='CANCEL',
+                         depress=True)
+            col.progress(factor=job.progress, type='BAR', text="Validating")
+            wrapped_label(col, context, job.message, icon='CHECKMARK')
+        else:
+            col.operator("parisian.validate_plan", icon='CHECKMARK')
+            _draw_last(col, context, runner.last("validate"))
         layout.operator("parisian.import_plan", icon='IMPORT')
 
 

@@ -489,6 +489,87 @@ class RenderJob(Job):
             traceback.print_exc()
 
 
+class ValidateJob(Job):
+    """Validates a plan (``blender.targets.validate_steps``: a calibration render, the targets
+    added, then one render and its measurements per tick, then the analysis). A cancel or an
+    abort closes the generator: the targets are removed and the scene restored. At the end the
+    result is written as validation.json (and validation.png where matplotlib exists) into
+    ``out_dir``."""
+
+    kind = "validate"
+    label = "a validation"
+    expected_errors = (ValueError, OSError, RuntimeError)
+
+    def __init__(self, *, scene_name, object_name, steps, out_dir):
+        super().__init__(scene_name, object_name)
+        self.steps = steps
+        self.out_dir = out_dir
+        self.fraction = 0.0
+        self.result = None
+        self.message = "validating: calibration render"
+
+    @property
+    def progress(self):
+        return self.fraction
+
+    def tick(self, budget=None):
+        """One slice (a render and its measurements); False once the job has ended."""
+        if not self.running:
+            return False
+        t0 = time.perf_counter()
+        try:
+            if bpy.data.scenes.get(self.scene_name) is None:
+                self.abort(f"scene {self.scene_name!r} was deleted")
+                return False
+            try:
+                self.fraction, label = next(self.steps)
+                self.message = f"validating: {label}"
+            except StopIteration as stop:
+                self.result = stop.value
+                self._write()
+                d = self.result["decision"]
+                failed = [k for k, c in d["checks"].items() if not c["pass"]]
+                self._end("FINISHED", "validation passed: the measured errors agree with the "
+                          "prediction" if d["pass"] else
+                          f"validation FAILED ({', '.join(failed)}): see validation.json")
+        except Exception as exc:  # a timer must never raise: report and clean up
+            self.fail(exc)
+        finally:
+            self.ticks += 1
+            self.slice_times.append(time.perf_counter() - t0)
+        return self.running
+
+    def _write(self):
+        import json
+
+        from ..core import export, summary_png, validation_plot
+        os.makedirs(self.out_dir, exist_ok=True)
+        with open(os.path.join(self.out_dir, "validation.json"), "w") as f:
+            json.dump(export.plain(self.result), f, indent=1)
+        try:
+            validation_plot.write_validation_png(self.result,
+                                                 os.path.join(self.out_dir, "validation.png"))
+        except summary_png.MatplotlibMissing as exc:
+            self.notes.append(f"validation.png skipped: {exc}")
+
+    def request_cancel(self):
+        if not self.running:
+            return
+        self.cancel_requested = True
+        self.steps.close()   # removes the targets, restores the scene
+        self._end("CANCELLED", "validation cancelled: the targets were removed")
+
+    def stopped_text(self):
+        return "validation stopped, the targets were removed"
+
+    def _close(self):
+        try:
+            self.steps.close()
+        except Exception:  # the scene went away: nothing left to restore
+            import traceback
+            traceback.print_exc()
+
+
 # ---------------------------------------------------------------- the active run
 
 def active(kind=None):
@@ -516,7 +597,7 @@ def _retire(run):
 
 
 def start(run, use_timer=True):
-    """Make ``run`` (a PlanRun or a RenderJob) the active job; with ``use_timer`` drive it from
+    """Make ``run`` (a PlanRun, RenderJob or ValidateJob) the active job; with ``use_timer`` drive it from
     ``bpy.app.timers``.  One job at a time."""
     global _ACTIVE
     if is_running():
