@@ -164,3 +164,50 @@ def test_crossover_probability_is_the_share_of_pairs_crossed(pc):
     copies = {tuple(r) for r in pop}
     new = np.mean([tuple(r) not in copies for r in children])
     assert new == pytest.approx(pc * (1 - 0.5 ** 6), abs=0.03)
+
+
+class _Scripted:
+    """An rng whose ``random(shape)`` hands out preset uniforms, in order."""
+
+    def __init__(self, values):
+        self.values = list(values)
+
+    def random(self, shape):
+        n = int(np.prod(shape)) if shape != () else 1
+        out, self.values = np.array(self.values[:n]), self.values[n:]
+        return out.reshape(shape) if shape != () else out[0]
+
+
+def _deap_with(monkeypatch, values):
+    it = iter(values)
+    monkeypatch.setattr(random, "random", lambda: next(it))
+
+
+def test_operators_equal_deap_for_the_same_random_numbers(monkeypatch):
+    """Exact agreement, gene by gene, when both draw the same uniforms (DEAP draws them from
+    ``random.random``: crossover choice, spread, swap per gene; choice, spread per mutation)."""
+    u = np.random.default_rng(5).random((300, 2))
+    parents = np.random.default_rng(6).uniform([0, 0], [80, 80], (300, 2))
+    for (r, s), (p1, p2) in zip(u, parents):
+        eta = 15.0
+        _deap_with(monkeypatch, [0.0, r, s])            # cross this gene, spread r, swap s
+        d1, d2 = tools.cxSimulatedBinaryBounded([p1], [p2], eta, 0.0, 80.0)
+        o1, o2 = ops.sbx_bounded(np.array([p1]), np.array([p2]), eta, 0.0, 80.0, _Scripted([r, s]))
+        np.testing.assert_allclose([o1[0], o2[0]], [d1[0], d2[0]], rtol=1e-12, atol=1e-12)
+        _deap_with(monkeypatch, [r])
+        d1, d2 = tools.cxSimulatedBinary([p1 * 4.0], [p2 * 4.0], eta)
+        o1, o2 = ops.sbx_unbounded(np.array([p1 * 4.0]), np.array([p2 * 4.0]), eta, _Scripted([r]))
+        np.testing.assert_allclose([o1[0], o2[0]], [d1[0], d2[0]], rtol=1e-12, atol=1e-12)
+        _deap_with(monkeypatch, [0.0, r])               # mutate this gene, then the draw r
+        d = tools.mutPolynomialBounded([p1], 20.0, 0.0, 80.0, 1.0)[0]
+        o = ops.polynomial_bounded(np.array([p1]), 20.0, 0.0, 80.0, _Scripted([r]))
+        np.testing.assert_allclose(o[0], d[0], rtol=1e-12, atol=1e-12)
+
+
+def test_symmetric_storage_round_trips_on_batches():
+    from parisian_addon.core import covariance as cov
+    A = np.random.default_rng(7).normal(size=(4, 5, 3, 3))
+    S = A + np.swapaxes(A, -1, -2)
+    s6 = cov.sym6(S)
+    assert s6.shape == (4, 5, 6)
+    np.testing.assert_array_equal(cov.full3(s6), S)
