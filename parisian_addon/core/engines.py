@@ -1,17 +1,25 @@
 """Optimisers of camera networks, steppable one generation at a time (DESIGN 3).
 
-- ``ParisianEngine``: a population of N-camera subnetworks, J = M / N of them aggregated;
+- ``ParisianEngine``: a population of N-camera subnetworks, J = M / N of them aggregated, in two
+  variants: "paper" (the procedure of DESIGN 3 exactly) and "improved" (the default: the aggregate
+  is the best complementing combination of sharing-separated leaders, evaluated from cached
+  per-subnetwork sums, the lambda1 ratio clipped, the graded criterion; docs/design.md, section
+  Engines);
 - ``CanonicalGA``: each individual is a whole network of M cameras, fitness f_global;
 - ``RingHeuristic``: one or two evenly spaced rings, the best over a grid of elevations;
 - ``RandomSearch``: uniform random networks on the allowed band, with the GA's evaluation budget.
 
 All of them look the criterion up in a ``NetworkEvaluator`` at the nearest grid direction of each
 camera and keep continuous angles as genes; the networks they return stand at those grid
-directions (the phenotype), so the exact report evaluates what the search evaluated. ``step()`` runs one generation and returns False once
-the run is finished; ``result()`` is the best network so far, so a cancelled run still has one.
+directions (the phenotype), so the exact report evaluates what the search evaluated. ``step()``
+runs one generation and returns False once the run is finished; ``result()`` is the best network
+so far, so a cancelled run still has one. Every engine but the paper variant keeps no two cameras of its result closer than ``min_camera_spacing_deg``
+(angle seen from the sphere's centre) and ranks networks with the graded criterion
+(``fitness`` module) unless ``criterion == "paper"``.
 """
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 
@@ -33,13 +41,16 @@ class EngineSettings:
     generations: int = 100
     lambda1: float = 1.0              # reward/punishment of the aggregate's members (eq. 7)
     lambda2: float = 1.0              # boost of individuals covering what the aggregate misses
-    sharing_radius: float = 0.75      # sigma_sh, Hausdorff distance on the unit sphere
+    sharing_radius: float | None = None  # sigma_sh on the unit sphere; None: 0.75 paper, 1.0 improved
     crossover_probability: float = 0.95
     mutation_probability: float = 0.05  # per gene
     sbx_eta: float = ops.SBX_ETA
     mutation_eta: float = ops.MUTATION_ETA
     elitism: bool = True              # carry the best network's genes into the next generation
     seed: int = 0
+    parisian_variant: str = "improved"  # or "paper": DESIGN 3 exactly (flat criterion, no spacing)
+    min_camera_spacing_deg: float = 10.0  # no two cameras closer (seen from the centre); 0: off
+    criterion: str = "graded"         # or "paper": incomplete networks score 1, empty subnetworks 0
 
     def validate(self):
         if self.cameras < 2:
@@ -49,8 +60,45 @@ class EngineSettings:
                              f"subnetwork size N={self.subnet_size} (N >= 2)")
         if self.population < 2 or self.generations < 1:
             raise ValueError("population must be >= 2 and generations >= 1")
-        if self.sharing_radius <= 0:
+        if self.sharing_radius is not None and self.sharing_radius <= 0:
             raise ValueError("the sharing radius must be positive")
+        if self.parisian_variant not in VARIANTS:
+            raise ValueError(f"unknown Parisian variant {self.parisian_variant!r} (paper or improved)")
+        if not 0 <= self.min_camera_spacing_deg < 90:
+            raise ValueError("the minimum camera spacing must be in [0, 90) degrees")
+        if self.criterion not in ("graded", "paper"):
+            raise ValueError(f"unknown criterion {self.criterion!r} (graded or paper)")
+
+    @property
+    def paper(self) -> bool:
+        """The paper's exact Parisian procedure (DESIGN 3)."""
+        return self.parisian_variant == "paper"
+
+    @property
+    def radius(self) -> float:
+        """The sharing radius in use."""
+        if self.sharing_radius is not None:
+            return self.sharing_radius
+        return 0.75 if self.paper else 1.0
+
+
+VARIANTS = ("improved", "paper")
+# proportional selection weight of a network per pair of cameras closer than the minimum spacing
+SPACING_PENALTY = 1e-3
+# the improved aggregate: leaders beyond J considered, and at most this many combinations
+EXTRA_LEADERS = 3
+MAX_COMBINATIONS = 40
+RATIO_CLIP = (0.5, 2.0)
+
+
+def spacing_violations(units, min_deg):
+    """Pairs of cameras closer than ``min_deg`` (angle between unit directions) per network:
+    units (B, n, 3) -> (B,) int."""
+    if min_deg <= 0:
+        return np.zeros(len(units), np.int64)
+    g = np.einsum("bik,bjk->bij", units, units)
+    iu = np.triu_indices(units.shape[1], 1)
+    return (g[:, iu[0], iu[1]] > np.cos(np.radians(min_deg)) - 1e-12).sum(axis=1)
 
 
 @dataclass
@@ -69,6 +117,7 @@ class _Record:
     history: list = field(default_factory=list)
     best: Network | None = None
     best_key: tuple = ()
+    best_genes: np.ndarray | None = None
 
 
 class _Engine:
@@ -82,6 +131,9 @@ class _Engine:
         self.limits = (grid.elevation_min_deg, grid.elevation_max_deg)
         self.rng = np.random.default_rng(settings.seed)
         self.grid_angles = grid.angles()
+        self.grid_units = sphere_positions(*self.grid_angles, (0.0, 0.0, 0.0), 1.0)
+        self.graded = settings.criterion == "graded"
+        self.spacing = settings.min_camera_spacing_deg
         self.generation = 0
         self.elapsed_s = 0.0
         self.record = _Record()
@@ -117,14 +169,20 @@ class _Engine:
         """Grid directions (K, n) of individuals' genes (K, 2n)."""
         return self.grid.nearest(genes[:, 0::2], genes[:, 1::2])
 
-    def _keep(self, genes, subnetwork, fitness, n_captured):
+    def violations(self, dirs):
+        """Camera pairs closer than the minimum spacing in networks of grid directions (B, n)."""
+        return spacing_violations(self.grid_units[dirs], self.spacing)
+
+    def _keep(self, genes, subnetwork, fitness, n_captured, violations=0):
         """Keep the network if it is the best so far, at its grid directions: the cameras are
         placed where the criterion was evaluated, so the exact report agrees with the search.
-        Ties (every incomplete network scores 1) go to the one capturing more targets."""
+        Networks that respect the spacing come first; ties (every incomplete network scores 1
+        under the paper's criterion) go to the one capturing more targets."""
         best = self.record.best
-        key = (float(fitness), int(n_captured))
+        key = (-int(violations), float(fitness), int(n_captured))
         if best is None or key > self.record.best_key:
             self.record.best_key = key
+            self.record.best_genes = np.array(genes, float)
             az, el = self.grid_angles
             d = self.grid.nearest(genes[0::2], genes[1::2])
             self.record.best = Network(az[d], el[d], np.asarray(subnetwork, int), float(fitness))
@@ -162,15 +220,46 @@ class _Engine:
         return self.result()
 
 
-def _best_index(evaluation):
-    """The best network of a batch: highest fitness, then most targets in captured regions."""
-    return int(np.lexsort((evaluation.n_visible, evaluation.fitness))[-1])
+def _best_index(evaluation, violations=None):
+    """The best network of a batch: fewest spacing violations, then highest fitness, then most
+    targets in captured regions."""
+    keys = (evaluation.n_visible, evaluation.fitness)
+    if violations is not None:
+        keys += (-np.asarray(violations),)
+    return int(np.lexsort(keys)[-1])
+
+
+def _penalised(fitness, violations):
+    """Selection weights: fitness x SPACING_PENALTY per violating pair of cameras."""
+    return fitness * SPACING_PENALTY ** np.asarray(violations, float)
 
 
 def hausdorff(points):
     """Symmetric Hausdorff distances (K, K) between point sets (K, n, 3)."""
     d = np.linalg.norm(points[:, None, :, None, :] - points[None, :, None, :, :], axis=-1)
     return np.maximum(d.min(axis=3).max(axis=2), d.min(axis=2).max(axis=2))
+
+
+def hausdorff_unit(points):
+    """``hausdorff`` for points on the unit sphere (K, n, 3), from one matrix product: the
+    chord is sqrt(2 - 2 cos), and the nearest point is the one of largest cosine."""
+    K, n, _ = points.shape
+    c = (points.reshape(K * n, 3) @ points.reshape(K * n, 3).T).reshape(K, n, K, n)
+    near = np.minimum(c.max(axis=3).min(axis=1), c.max(axis=1).min(axis=2).T)  # (K, K)
+    return np.sqrt(np.clip(2.0 - 2.0 * near, 0.0, None))
+
+
+def combinations(n_leaders, J, rng, limit=MAX_COMBINATIONS):
+    """Index sets (C, J) into the leaders: all J-subsets, or ``limit`` of them drawn at random
+    (always including the first J leaders) when there are more."""
+    total = 1
+    for i in range(J):
+        total = total * (n_leaders - i) // (i + 1)
+    if total <= limit:
+        return np.array(list(itertools.combinations(range(n_leaders), J)), np.int64)
+    out = [np.arange(J)]
+    out += [np.sort(rng.choice(n_leaders, J, replace=False)) for _ in range(limit - 1)]
+    return np.unique(np.array(out, np.int64), axis=0)
 
 
 def sharing_divisor(distances, radius):
@@ -230,20 +319,77 @@ class ParisianEngine(_Engine):
         return sphere_positions(genes[:, 0::2], genes[:, 1::2], (0.0, 0.0, 0.0), 1.0)
 
     def _generation(self):
+        if self.settings.paper:
+            self._generation_paper()
+        else:
+            self._generation_improved()
+
+    def _generation_improved(self):
+        """One generation of the improved variant (docs/design.md, section Engines)."""
+        s = self.settings
+        ev = self.evaluator
+        pop = self.population
+        dirs = self.directions(pop)
+        acc, cnt = ev.sums(dirs)
+        local = ev.evaluate_sums(acc, cnt, graded=self.graded)
+        f_loc = _penalised(local.fitness, self.violations(dirs))
+        distances = hausdorff_unit(self.unit_positions(pop))
+        lead = aggregate(f_loc, distances, min(len(pop), self.J + EXTRA_LEADERS), s.radius)
+        combos = lead[combinations(len(lead), self.J, self.rng)]           # (C, J)
+        glob = ev.evaluate_sums(acc[combos].sum(axis=1), cnt[combos].sum(axis=1),
+                                penalise_incomplete=True, graded=self.graded)
+        ev.pairs_evaluated += combos.size * s.subnet_size * ev.n_targets  # the unions' sums
+        viol = self.violations(dirs[combos].reshape(len(combos), -1))
+        b = _best_index(glob, viol)
+        members = combos[b]
+        f_global = float(glob.fitness[b])
+        ratio = 1.0 if not self.previous_global else np.clip(f_global / self.previous_global,
+                                                              *RATIO_CLIP)
+        context = self._context(acc, cnt, dirs, members, distances)
+        missing = ~glob.captured[b] & ev.required
+        helps = (local.captured & missing[None, :]).any(axis=1)
+        adjusted = redistribute(context, members, helps, ratio, s.lambda1, s.lambda2)
+        shared = adjusted / sharing_divisor(distances, s.radius)
+        self._keep(pop[members].ravel(), np.repeat(np.arange(self.J), s.subnet_size), f_global,
+                   glob.n_visible[b], viol[b])
+        self.previous_global = f_global
+        self._log(f_loc, f_global)
+        children = ops.reproduce(pop, shared, self.limits, self.rng, s.crossover_probability,
+                                 s.mutation_probability, s.sbx_eta, s.mutation_eta)
+        elite = self.record.best_genes.reshape(self.J, -1)
+        self.population = self._carry_elite(children, elite)
+
+    def _context(self, acc, cnt, dirs, members, distances):
+        """Context fitness (K,): the global fitness of the aggregate with the individual in place
+        of the member nearest to it (Hausdorff distance), from the cached sums."""
+        ev = self.evaluator
+        slot = np.argmin(distances[:, members], axis=1)                # (K,)
+        slot[members] = np.arange(len(members))
+        base_acc = acc[members].sum(axis=0)[None] - acc[members]      # (J, k, T)
+        base_cnt = cnt[members].sum(axis=0)[None] - cnt[members]
+        g = ev.evaluate_sums(base_acc[slot] + acc, base_cnt[slot] + cnt, penalise_incomplete=True,
+                             graded=self.graded)
+        ev.pairs_evaluated += 2 * len(acc) * ev.n_targets
+        others = np.stack([np.delete(dirs[members], j, axis=0).ravel() for j in range(len(members))])
+        viol = self.violations(np.concatenate([others[slot], dirs], axis=1))
+        return _penalised(g.fitness, viol)
+
+    def _generation_paper(self):
+        """One generation exactly as DESIGN 3 (and the code that produced docs/results.md)."""
         s = self.settings
         pop = self.population
         dirs = self.directions(pop)
         local = self.evaluator.evaluate(dirs)
         f_loc = local.fitness
         distances = hausdorff(self.unit_positions(pop))
-        members = aggregate(f_loc, distances, self.J, s.sharing_radius)
+        members = aggregate(f_loc, distances, self.J, s.radius)
         glob = self.evaluator.evaluate(dirs[members].reshape(1, -1), penalise_incomplete=True)
         f_global = float(glob.fitness[0])
         ratio = 1.0 if not self.previous_global else f_global / self.previous_global
         missing = ~glob.captured[0] & self.evaluator.required
         helps = (local.captured & missing[None, :]).any(axis=1)
         adjusted = redistribute(f_loc, members, helps, ratio, s.lambda1, s.lambda2)
-        shared = adjusted / sharing_divisor(distances, s.sharing_radius)
+        shared = adjusted / sharing_divisor(distances, s.radius)
         self._keep(pop[members].ravel(), np.repeat(np.arange(self.J), s.subnet_size), f_global,
                    glob.n_visible[0])
         self.previous_global = f_global
@@ -270,12 +416,15 @@ class CanonicalGA(_Engine):
     def _generation(self):
         s = self.settings
         pop = self.population
-        ev = self.evaluator.evaluate(self.directions(pop), penalise_incomplete=True)
+        dirs = self.directions(pop)
+        ev = self.evaluator.evaluate(dirs, penalise_incomplete=True, graded=self.graded)
         f = ev.fitness
-        best = _best_index(ev)
-        self._keep(pop[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best])
+        viol = self.violations(dirs)
+        best = _best_index(ev, viol)
+        self._keep(pop[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best],
+                   viol[best])
         self._log(f, f[best])
-        children = ops.reproduce(pop, f, self.limits, self.rng, s.crossover_probability,
+        children = ops.reproduce(pop, _penalised(f, viol), self.limits, self.rng, s.crossover_probability,
                                  s.mutation_probability, s.sbx_eta, s.mutation_eta)
         best = self.record.best
         elite = self.interleave(best.azimuth_deg, best.elevation_deg)[None]
@@ -289,10 +438,13 @@ class RandomSearch(_Engine):
         s = self.settings
         az, el = self.random_angles((s.population, s.cameras))
         genes = self.interleave(az, el)
-        ev = self.evaluator.evaluate(self.directions(genes), penalise_incomplete=True)
+        dirs = self.directions(genes)
+        ev = self.evaluator.evaluate(dirs, penalise_incomplete=True, graded=self.graded)
         f = ev.fitness
-        best = _best_index(ev)
-        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best])
+        viol = self.violations(dirs)
+        best = _best_index(ev, viol)
+        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best],
+                   viol[best])
         self._log(f, self.record.best.fitness)
 
 
@@ -332,10 +484,13 @@ class RingHeuristic(_Engine):
         if len(els) == 0:
             els = np.array([0.5 * (lo + hi)])
         genes = ring_networks(s.cameras, els, self.limits)
-        ev = self.evaluator.evaluate(self.directions(genes), penalise_incomplete=True)
+        dirs = self.directions(genes)
+        ev = self.evaluator.evaluate(dirs, penalise_incomplete=True, graded=self.graded)
         f = ev.fitness
-        best = _best_index(ev)
-        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best])
+        viol = self.violations(dirs)
+        best = _best_index(ev, viol)
+        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best],
+                   viol[best])
         self._log(f, f[best])
 
 

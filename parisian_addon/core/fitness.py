@@ -11,6 +11,12 @@ rule, default 1.0: the paper's). ``fitness = #V / max f1`` over the captured reg
 counts the reconstructable targets of the captured regions and f1 is taken over those targets;
 0 when none is captured. The global fitness
 is the same expression for a whole network, and exactly 1 when it misses a region.
+
+``graded=True`` replaces the flat values (0 for a subnetwork capturing nothing, 1 for an
+incomplete network) by a positive value below every network that captures more, ordered first by
+the number of captured regions, then by target credit (1 per target seen once, 2 per
+reconstructable target), then by precision; the values of eq. 5-6 themselves are unchanged
+(docs/design.md, section Engines, "A criterion that never goes flat").
 """
 from __future__ import annotations
 
@@ -20,6 +26,11 @@ import numpy as np
 
 from . import covariance as cov
 
+# graded values live below GUARD x reference, where reference = #targets / (worst f1 when every
+# grid direction observes the targets): a network whose worst f1 is 1e9 times that (sigma 3e4
+# times worse) would be the first complete network to fall below an incomplete one
+GUARD = 1e-9
+
 
 @dataclass
 class Evaluation:
@@ -27,6 +38,7 @@ class Evaluation:
     captured: np.ndarray       # (B, R) bool
     region_f1: np.ndarray      # (B, R) scene units^2, inf where not captured
     n_visible: np.ndarray      # (B,) targets in captured regions
+    complete: np.ndarray       # (B,) bool: every required region captured
 
 
 class NetworkEvaluator:
@@ -55,13 +67,20 @@ class NetworkEvaluator:
         self.needed = np.ceil(capture_fraction * self.region_sizes - 1e-9).astype(np.int64)
         self.needed = np.maximum(self.needed, 1)
         self.pairs_evaluated = 0
+        every = np.asarray(self.terms.sum(axis=0, dtype=np.float64))
+        f1_all = cov.criterion(every, self.counts.sum(axis=0, dtype=np.int64), model, axis=0)
+        f1_all = f1_all[np.isfinite(f1_all)] / term_scale
+        # fitness scale of the object (1/units^2): see GUARD
+        self.reference = float(self.n_targets / f1_all.max()) if len(f1_all) else 1.0
+        self.floor = GUARD * self.reference
 
     @property
     def n_targets(self):
         return self.terms.shape[2]
 
-    def target_f1(self, networks):
-        """f1 of every target (B, T) (scene units^2, inf when not reconstructable)."""
+    def sums(self, networks):
+        """Summed terms (B, k, T) float32 and observation counts (B, T) of networks (B, n) of grid
+        directions: what a network adds up over its cameras, reusable for unions of networks."""
         networks = np.asarray(networks, dtype=np.int64)
         acc = self.terms[networks[:, 0]].copy()
         cnt = self.counts[networks[:, 0]].copy()
@@ -69,18 +88,37 @@ class NetworkEvaluator:
             acc += self.terms[networks[:, j]]
             cnt += self.counts[networks[:, j]]
         self.pairs_evaluated += networks.size * self.n_targets
+        return acc, cnt
+
+    def f1_from_sums(self, acc, cnt):
+        """f1 (B, T) in scene units^2 (inf when not reconstructable) from ``sums``."""
         f1 = cov.criterion(acc, cnt, self.model, axis=1)
         f1 *= np.float32(1.0 / self.term_scale)
         return f1
 
-    def evaluate(self, networks, penalise_incomplete=False) -> Evaluation:
-        """Local fitness (eq. 5), or global fitness (eq. 6) with ``penalise_incomplete``."""
-        f1 = self.target_f1(networks)
+    def target_f1(self, networks):
+        """f1 of every target (B, T) (scene units^2, inf when not reconstructable)."""
+        return self.f1_from_sums(*self.sums(networks))
+
+    def evaluate(self, networks, penalise_incomplete=False, graded=False) -> Evaluation:
+        """Local fitness (eq. 5), or global fitness (eq. 6) with ``penalise_incomplete``;
+        ``graded``: the criterion that never goes flat (module docstring)."""
+        acc, cnt = self.sums(networks)
+        return self.evaluate_sums(acc, cnt, penalise_incomplete, graded)
+
+    def evaluate_sums(self, acc, cnt, penalise_incomplete=False, graded=False) -> Evaluation:
+        """``evaluate`` from summed terms and counts (``sums``, or sums of them)."""
+        return self.evaluate_f1(self.f1_from_sums(acc, cnt), cnt, penalise_incomplete, graded)
+
+    def evaluate_f1(self, f1, seen, penalise_incomplete=False, graded=False) -> Evaluation:
+        """``evaluate`` from per-target f1 (B, T) and observation counts (B, T), targets in the
+        evaluator's order (``order``): also used on exact f1 at off-grid cameras."""
+        f1 = np.atleast_2d(f1)
         B, R = len(f1), self.n_regions
         region_f1 = np.full((B, R), np.inf)
         n_ok = np.zeros((B, R), np.int64)
+        ok = np.isfinite(f1)
         if len(self.starts):
-            ok = np.isfinite(f1)
             n_ok[:, self.required] = np.add.reduceat(ok, self.starts, axis=1)
             region_f1[:, self.required] = np.maximum.reduceat(np.where(ok, f1, 0.0), self.starts, axis=1)
         captured = (n_ok >= self.needed[None, :]) & self.required[None, :]
@@ -89,7 +127,16 @@ class NetworkEvaluator:
         worst = np.where(captured, region_f1, 0.0).max(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             fitness = np.where(n_visible > 0, n_visible / worst, 0.0)
-        if penalise_incomplete:
-            complete = captured[:, self.required].all(axis=1)
+        complete = captured[:, self.required].all(axis=1)
+        if graded:
+            n_cap = captured.sum(axis=1)
+            credit = (np.atleast_2d(seen) > 0).sum(axis=1) + ok.sum(axis=1)
+            x = fitness / self.reference
+            precision = x / (1.0 + x)
+            rank = (n_cap + (credit + precision + 1.0) / (2.0 * self.n_targets + 2.0)) / (
+                self.required.sum() + 1.0)
+            flat = ~complete if penalise_incomplete else n_cap == 0
+            fitness = np.where(flat, self.floor * rank, fitness)
+        elif penalise_incomplete:
             fitness = np.where(complete, fitness, 1.0)
-        return Evaluation(fitness, captured, region_f1, n_visible)
+        return Evaluation(fitness, captured, region_f1, n_visible, complete)
