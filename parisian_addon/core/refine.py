@@ -1,0 +1,186 @@
+"""Refinement of a camera network after any engine (docs/design.md, section Engines).
+
+Two stages, each a coordinate search that moves one camera at a time and keeps a move only when it
+improves the network's key ``(-spacing violations, graded global fitness)``:
+
+1. grid climb: each camera tries the grid directions within ``GRID_REACH`` steps of its own in
+   azimuth and elevation, evaluated from the visibility database (per-camera sums: the network's
+   sum minus the camera's terms plus the candidate's);
+2. continuous polish: each camera tries azimuth and elevation steps of half a grid step, then a
+   quarter and an eighth (``POLISH_LEVELS``), evaluated exactly: fresh ray casts
+   (``visibility.observe`` with the mesh's ray caster) and float64 covariance terms at the new
+   position, as ``planner.evaluate_cameras`` does.
+
+The elevation band of the viewing sphere is a hard limit (moves are clipped to it); the minimum
+camera spacing is the first part of the key, so a network that respects it never gets a move
+that breaks it, and a network that does not is repaired first (its fitness may then drop). The
+result is never worse, by that key and evaluated exactly, than the network it started from.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import camera as cam
+from . import covariance as cov
+from . import visibility as vis
+from .engines import Network, spacing_violations
+
+GRID_REACH = 3          # grid steps a camera may move per trial in the grid climb
+MAX_PASSES = 8          # sweeps over the cameras in the grid climb
+POLISH_PASSES = 2       # sweeps over the cameras per step length in the polish
+POLISH_LEVELS = 3       # step lengths grid_step / 2, / 4, / 8
+MIN_GAIN = 1e-9         # relative improvement a move needs (float32 noise of the grid stage)
+
+
+def _units(az, el):
+    return cam.sphere_positions(np.asarray(az, float), np.asarray(el, float), (0.0, 0.0, 0.0), 1.0)
+
+
+def _better(a, b):
+    """Key a = (-violations, fitness) beats key b by more than rounding."""
+    if a[0] != b[0]:
+        return a[0] > b[0]
+    return a[1] > b[1] * (1.0 + MIN_GAIN)
+
+
+class _Exact:
+    """Exact per-camera terms of one network, updated one camera at a time."""
+
+    def __init__(self, problem):
+        self.p = problem
+        s = problem.settings
+        self.K = problem.intrinsics.K()
+        self.valid = ~problem.excluded
+        self.order = problem.evaluator.order
+        self.model = s.covariance
+        self.rays = 0
+
+    def camera(self, az, el):
+        """(terms (T, k) float64, mask (T,)) of one camera at azimuth/elevation (degrees)."""
+        p, s = self.p, self.p.settings
+        intr = p.intrinsics
+        _, P = p.sphere.cameras([az], [el], self.K)
+        C = p.sphere.positions(np.array([az]), np.array([el]))
+        mask, inc, nr = vis.observe(P, C, p.X, p.n, intr.width, intr.height, s.max_incidence,
+                                    p.mesh.blocked, p.offset, p.target_faces)
+        self.rays += nr
+        sigma = cov.sigma_incidence(np.where(mask, inc, 0.0), scale=s.sigma_scale, **s.noise())
+        G, w = cov.observation_terms(P, p.X)
+        t = cov.model_terms(G, w, sigma, self.model)[:, 0]
+        return np.where(mask[:, 0, None], t, 0.0), mask[:, 0]
+
+    def fitness(self, sums, counts):
+        """Graded global fitness (``NetworkEvaluator.evaluate_f1``) from exact sums."""
+        f1 = cov.criterion(sums, counts, self.model)
+        sel = np.nonzero(self.valid)[0][self.order]
+        ev = self.p.evaluator.evaluate_f1(f1[sel][None], counts[sel][None],
+                                          penalise_incomplete=True, graded=True)
+        return float(ev.fitness[0])
+
+
+def exact_key(problem, azimuth_deg, elevation_deg, min_spacing_deg):
+    """(-violations, graded global fitness) of a network evaluated exactly."""
+    ex = _Exact(problem)
+    parts = [ex.camera(a, e) for a, e in zip(azimuth_deg, elevation_deg)]
+    sums = sum(t for t, _ in parts)
+    counts = sum(m.astype(np.int64) for _, m in parts)
+    viol = int(spacing_violations(_units(azimuth_deg, elevation_deg)[None], min_spacing_deg)[0])
+    return (-viol, ex.fitness(sums, counts))
+
+
+def _grid_climb(problem, dirs, min_spacing, share):
+    """Stage 1 on grid directions (M,); yields progress in [0, share]."""
+    ev, grid = problem.evaluator, problem.database.grid
+    units = _units(*grid.angles())
+    na, ne = grid.n_azimuth, grid.n_elevation
+    M = len(dirs)
+    dirs = np.array(dirs, np.int64)
+
+    def key_of(nets):
+        acc, cnt = ev.sums(nets)
+        g = ev.evaluate_sums(acc, cnt, penalise_incomplete=True, graded=True)
+        return -spacing_violations(units[nets], min_spacing), g.fitness
+
+    v, f = key_of(dirs[None])
+    current = (int(v[0]), float(f[0]))
+    steps = np.arange(-GRID_REACH, GRID_REACH + 1)
+    for sweep in range(MAX_PASSES):
+        moved = False
+        for j in range(M):
+            ie, ia = divmod(int(dirs[j]), na)
+            cand = (np.clip(ie + steps, 0, ne - 1)[:, None] * na + (ia + steps[None, :]) % na).ravel()
+            cand = np.unique(cand[cand != dirs[j]])
+            nets = np.repeat(dirs[None], len(cand), axis=0)
+            nets[:, j] = cand
+            v, f = key_of(nets)
+            b = int(np.lexsort((f, v))[-1])
+            if _better((int(v[b]), float(f[b])), current):
+                dirs[j], current, moved = cand[b], (int(v[b]), float(f[b])), True
+            yield share * min(1.0, (sweep + (j + 1) / M) / 3.0)
+        if not moved:
+            break
+    return dirs
+
+
+def _polish(problem, az, el, min_spacing, start, share):
+    """Stage 2 on continuous angles; yields progress in [start, start + share]."""
+    ex = _Exact(problem)
+    lo, hi = problem.sphere.elevation_min_deg, problem.sphere.elevation_max_deg
+    az, el = np.array(az, float), np.array(el, float)
+    M = len(az)
+    parts = [ex.camera(a, e) for a, e in zip(az, el)]
+    terms = [t for t, _ in parts]
+    masks = [m.astype(np.int64) for _, m in parts]
+    sums, counts = sum(terms), sum(masks)
+
+    def viol(a, e):
+        return -int(spacing_violations(_units(a, e)[None], min_spacing)[0])
+
+    current = (viol(az, el), ex.fitness(sums, counts))
+    step0 = problem.database.grid.step_deg / 2.0
+    for level in range(POLISH_LEVELS):
+        h = step0 / 2 ** level
+        for _ in range(POLISH_PASSES):
+            moved = False
+            for j in range(M):
+                slow = h / max(np.cos(np.radians(el[j])), 0.25)   # about h of arc in azimuth
+                for da, de in ((slow, 0.0), (-slow, 0.0), (0.0, h), (0.0, -h)):
+                    a2, e2 = az.copy(), el.copy()
+                    a2[j] = np.mod(az[j] + da, 360.0)
+                    e2[j] = np.clip(el[j] + de, lo, hi)
+                    if e2[j] == el[j] and da == 0.0:
+                        continue
+                    v = viol(a2, e2)
+                    if v < current[0]:
+                        continue
+                    t, m = ex.camera(a2[j], e2[j])
+                    s2, c2 = sums - terms[j] + t, counts - masks[j] + m
+                    key = (v, ex.fitness(s2, c2))
+                    if _better(key, current):
+                        az, el, current, moved = a2, e2, key, True
+                        terms[j], masks[j] = t, m.astype(np.int64)
+                        sums, counts = sum(terms), sum(masks)
+                        break
+            if not moved:
+                break
+        yield start + share * (level + 1) / POLISH_LEVELS
+    return az, el, current
+
+
+def refine_steps(problem, network: Network, settings):
+    """Refine ``network`` for ``problem`` (a ``planner.Problem``): a generator yielding the
+    fraction done in [0, 1], returning the refined ``Network`` (continuous angles in degrees, the
+    same subnetwork membership, ``fitness`` the exact graded global fitness). ``settings``: any
+    object with ``min_camera_spacing_deg`` (``EngineSettings`` or ``PlanSettings``)."""
+    spacing = float(settings.min_camera_spacing_deg)
+    grid = problem.database.grid
+    az0 = np.asarray(network.azimuth_deg, float)
+    el0 = np.asarray(network.elevation_deg, float)
+    start = exact_key(problem, az0, el0, spacing)
+    dirs = yield from _grid_climb(problem, grid.nearest(az0, el0), spacing, 0.3)
+    gaz, gel = grid.angles()
+    az, el, key = yield from _polish(problem, gaz[dirs], gel[dirs], spacing, 0.3, 0.7)
+    if not key > start:   # never worse than the start, evaluated the same exact way
+        az, el, key = az0, el0, start
+    yield 1.0
+    return Network(az, el, np.asarray(network.subnetwork, int), key[1])
