@@ -86,9 +86,11 @@ VARIANTS = ("improved", "paper")
 # proportional selection weight of a network per pair of cameras closer than the minimum spacing
 SPACING_PENALTY = 1e-3
 # the improved aggregate: leaders beyond J considered, and at most this many combinations
-EXTRA_LEADERS = 3
+EXTRA_LEADERS = 1
 MAX_COMBINATIONS = 40
 RATIO_CLIP = (0.5, 2.0)
+WINDOW_FLOOR = 0.1
+CONTEXT_SLOTS = "nearest"
 
 
 def spacing_violations(units, min_deg):
@@ -193,6 +195,7 @@ class _Engine:
         if self.settings.elitism and elite_rows is not None:
             slots = self.rng.choice(len(children), len(elite_rows), replace=False)
             children[slots] = elite_rows
+            self.elite_slots = slots
         return children
 
     def _log(self, local, aggregate):
@@ -227,6 +230,16 @@ def _best_index(evaluation, violations=None):
     if violations is not None:
         keys += (-np.asarray(violations),)
     return int(np.lexsort(keys)[-1])
+
+
+def _window(f):
+    """Windowed selection weights: f - min f, plus WINDOW_FLOOR of the spread so that every
+    individual keeps a chance (all equal when the spread is zero)."""
+    f = np.asarray(f, float)
+    spread = f.max() - f.min()
+    if not spread > 0:
+        return np.ones_like(f)
+    return f - f.min() + WINDOW_FLOOR * spread
 
 
 def _penalised(fitness, violations):
@@ -314,6 +327,7 @@ class ParisianEngine(_Engine):
             rows = seeds[: (len(seeds) // N) * N].reshape(-1, 2 * N)[:K]
             self.population[: len(rows)] = rows
         self.previous_global = None
+        self.elite_slots = None     # rows of the population holding the best aggregate's members
 
     def unit_positions(self, genes):
         return sphere_positions(genes[:, 0::2], genes[:, 1::2], (0.0, 0.0, 0.0), 1.0)
@@ -336,6 +350,8 @@ class ParisianEngine(_Engine):
         distances = hausdorff_unit(self.unit_positions(pop))
         lead = aggregate(f_loc, distances, min(len(pop), self.J + EXTRA_LEADERS), s.radius)
         combos = lead[combinations(len(lead), self.J, self.rng)]           # (C, J)
+        if self.elite_slots is not None:   # the best aggregate so far is always a candidate
+            combos = np.concatenate([combos, self.elite_slots[None]])
         glob = ev.evaluate_sums(acc[combos].sum(axis=1), cnt[combos].sum(axis=1),
                                 penalise_incomplete=True, graded=self.graded)
         ev.pairs_evaluated += combos.size * s.subnet_size * ev.n_targets  # the unions' sums
@@ -345,34 +361,50 @@ class ParisianEngine(_Engine):
         f_global = float(glob.fitness[b])
         ratio = 1.0 if not self.previous_global else np.clip(f_global / self.previous_global,
                                                               *RATIO_CLIP)
-        context = self._context(acc, cnt, dirs, members, distances)
+        context, (i, j, f_sub, n_sub, v_sub) = self._context(acc, cnt, dirs, members, distances)
         missing = ~glob.captured[b] & ev.required
         helps = (local.captured & missing[None, :]).any(axis=1)
         adjusted = redistribute(context, members, helps, ratio, s.lambda1, s.lambda2)
         shared = adjusted / sharing_divisor(distances, s.radius)
-        self._keep(pop[members].ravel(), np.repeat(np.arange(self.J), s.subnet_size), f_global,
-                   glob.n_visible[b], viol[b])
+        subnetwork = np.repeat(np.arange(self.J), s.subnet_size)
+        self._keep(pop[members].ravel(), subnetwork, f_global, glob.n_visible[b], viol[b])
+        swapped = members.copy()
+        swapped[j] = i
+        self._keep(pop[swapped].ravel(), subnetwork, f_sub, n_sub, v_sub)
         self.previous_global = f_global
         self._log(f_loc, f_global)
-        children = ops.reproduce(pop, shared, self.limits, self.rng, s.crossover_probability,
-                                 s.mutation_probability, s.sbx_eta, s.mutation_eta)
+        children = ops.reproduce(pop, _window(shared), self.limits, self.rng,
+                                 s.crossover_probability, s.mutation_probability, s.sbx_eta,
+                                 s.mutation_eta)
         elite = self.record.best_genes.reshape(self.J, -1)
         self.population = self._carry_elite(children, elite)
 
     def _context(self, acc, cnt, dirs, members, distances):
         """Context fitness (K,): the global fitness of the aggregate with the individual in place
-        of the member nearest to it (Hausdorff distance), from the cached sums."""
+        of one of its members (the best over all J slots, or the slot of the member nearest to
+        it: ``CONTEXT_SLOTS``), from the cached sums; also the best such substitution
+        (individual, slot, fitness, targets in captured regions, violations), a candidate for
+        the best network."""
         ev = self.evaluator
-        slot = np.argmin(distances[:, members], axis=1)                # (K,)
-        slot[members] = np.arange(len(members))
+        K, J = len(acc), len(members)
+        if CONTEXT_SLOTS == "all":
+            slots = np.broadcast_to(np.arange(J), (K, J))
+        else:
+            slots = np.argmin(distances[:, members], axis=1)[:, None]
+        S = slots.shape[1]
         base_acc = acc[members].sum(axis=0)[None] - acc[members]      # (J, k, T)
         base_cnt = cnt[members].sum(axis=0)[None] - cnt[members]
-        g = ev.evaluate_sums(base_acc[slot] + acc, base_cnt[slot] + cnt, penalise_incomplete=True,
-                             graded=self.graded)
-        ev.pairs_evaluated += 2 * len(acc) * ev.n_targets
-        others = np.stack([np.delete(dirs[members], j, axis=0).ravel() for j in range(len(members))])
-        viol = self.violations(np.concatenate([others[slot], dirs], axis=1))
-        return _penalised(g.fitness, viol)
+        g = ev.evaluate_sums((base_acc[slots] + acc[:, None]).reshape(K * S, *acc.shape[1:]),
+                             (base_cnt[slots] + cnt[:, None]).reshape(K * S, -1),
+                             penalise_incomplete=True, graded=self.graded)
+        ev.pairs_evaluated += 2 * K * S * ev.n_targets
+        others = np.stack([np.delete(dirs[members], j, axis=0).ravel() for j in range(J)])
+        sub = np.concatenate([others[slots], np.broadcast_to(dirs[:, None], (K, S, dirs.shape[1]))],
+                             axis=2)
+        viol = self.violations(sub.reshape(K * S, -1))
+        b = _best_index(g, viol)
+        best = (b // S, int(slots.ravel()[b]), g.fitness[b], g.n_visible[b], viol[b])
+        return _penalised(g.fitness, viol).reshape(K, S).max(axis=1), best
 
     def _generation_paper(self):
         """One generation exactly as DESIGN 3 (and the code that produced docs/results.md)."""
