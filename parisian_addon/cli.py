@@ -63,6 +63,12 @@ def build_parser():
     a("--lambda1", type=float, default=d.lambda1)
     a("--lambda2", type=float, default=d.lambda2)
     a("--sharing-radius", type=float, default=d.sharing_radius, help="sigma_sh on the unit sphere")
+    a("--parisian-variant", choices=("improved", "paper"), default=d.parisian_variant,  # [engine branch]
+      help="improved (default) or the paper's exact procedure")
+    a("--refine", action=argparse.BooleanOptionalAction, default=d.refine,  # [engine branch]
+      help="refine the engine's network (grid climb, exact polish); default on")
+    a("--min-spacing", type=float, default=d.min_camera_spacing_deg,  # [engine branch]
+      help="minimum angle between two cameras, degrees, seen from the centre (0: off)")
     a("--max-incidence", type=float, default=d.max_incidence, help="degrees")
     a("--capture-fraction", type=float, default=d.capture_fraction,
       help="share of a region's targets that must be reconstructable (paper: 1.0)")
@@ -106,7 +112,8 @@ def settings_from_args(args) -> PlanSettings:
         center=args.center, elevation_min=args.elevation_min, elevation_max=args.elevation_max,
         grid_step=args.grid_step, covariance=args.covariance, lens=args.lens,
         sensor_width=args.sensor_width, resolution=args.resolution, max_targets=args.max_targets,
-        retag_regions=args.retag)
+        retag_regions=args.retag, parisian_variant=args.parisian_variant,  # [engine branch]
+        refine=args.refine, min_camera_spacing_deg=args.min_spacing)
     s.validate()
     return s
 

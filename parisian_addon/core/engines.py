@@ -358,19 +358,21 @@ class ParisianEngine(_Engine):
         viol = self.violations(dirs[combos].reshape(len(combos), -1))
         b = _best_index(glob, viol)
         members = combos[b]
-        f_global = float(glob.fitness[b])
+        best = (-int(viol[b]), float(glob.fitness[b]), int(glob.n_visible[b]), glob.captured[b])
+        context, (i, j, sub) = self._context(acc, cnt, dirs, members, distances)
+        if sub[:3] > best[:3]:             # one substitution beats every combination: adopt it
+            members = members.copy()
+            members[j] = i
+            best = sub
+        f_global = best[1]
         ratio = 1.0 if not self.previous_global else np.clip(f_global / self.previous_global,
                                                               *RATIO_CLIP)
-        context, (i, j, f_sub, n_sub, v_sub) = self._context(acc, cnt, dirs, members, distances)
-        missing = ~glob.captured[b] & ev.required
+        missing = ~best[3] & ev.required
         helps = (local.captured & missing[None, :]).any(axis=1)
         adjusted = redistribute(context, members, helps, ratio, s.lambda1, s.lambda2)
         shared = adjusted / sharing_divisor(distances, s.radius)
-        subnetwork = np.repeat(np.arange(self.J), s.subnet_size)
-        self._keep(pop[members].ravel(), subnetwork, f_global, glob.n_visible[b], viol[b])
-        swapped = members.copy()
-        swapped[j] = i
-        self._keep(pop[swapped].ravel(), subnetwork, f_sub, n_sub, v_sub)
+        self._keep(pop[members].ravel(), np.repeat(np.arange(self.J), s.subnet_size), f_global,
+                   best[2], -best[0])
         self.previous_global = f_global
         self._log(f_loc, f_global)
         children = ops.reproduce(pop, _window(shared), self.limits, self.rng,
@@ -383,8 +385,8 @@ class ParisianEngine(_Engine):
         """Context fitness (K,): the global fitness of the aggregate with the individual in place
         of one of its members (the best over all J slots, or the slot of the member nearest to
         it: ``CONTEXT_SLOTS``), from the cached sums; also the best such substitution
-        (individual, slot, fitness, targets in captured regions, violations), a candidate for
-        the best network."""
+        (individual, slot, key (-violations, fitness, targets in captured regions, captured)),
+        a candidate aggregate."""
         ev = self.evaluator
         K, J = len(acc), len(members)
         if CONTEXT_SLOTS == "all":
@@ -403,8 +405,8 @@ class ParisianEngine(_Engine):
                              axis=2)
         viol = self.violations(sub.reshape(K * S, -1))
         b = _best_index(g, viol)
-        best = (b // S, int(slots.ravel()[b]), g.fitness[b], g.n_visible[b], viol[b])
-        return _penalised(g.fitness, viol).reshape(K, S).max(axis=1), best
+        key = (-int(viol[b]), float(g.fitness[b]), int(g.n_visible[b]), g.captured[b])
+        return _penalised(g.fitness, viol).reshape(K, S).max(axis=1), (b // S, int(slots.ravel()[b]), key)
 
     def _generation_paper(self):
         """One generation exactly as DESIGN 3 (and the code that produced docs/results.md)."""

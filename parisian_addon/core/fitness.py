@@ -38,7 +38,7 @@ class Evaluation:
     captured: np.ndarray       # (B, R) bool
     region_f1: np.ndarray      # (B, R) scene units^2, inf where not captured
     n_visible: np.ndarray      # (B,) targets in captured regions
-    complete: np.ndarray       # (B,) bool: every required region captured
+    complete: np.ndarray | None = None  # (B,) bool: every required region captured
 
 
 class NetworkEvaluator:

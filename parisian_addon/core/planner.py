@@ -14,6 +14,7 @@ import numpy as np
 from . import camera as cam
 from . import covariance as cov
 from . import regions as reg
+from . import refine as refine_mod  # [engine branch]
 from . import visibility as vis
 from .engines import ENGINES, EngineSettings, Network
 from .fitness import NetworkEvaluator
@@ -37,7 +38,7 @@ class PlanSettings:
     seed: int = 0
     lambda1: float = 1.0
     lambda2: float = 1.0
-    sharing_radius: float = 0.75
+    sharing_radius: float | None = None   # [engine branch] None: 0.75 paper, 1.0 improved
     crossover_probability: float = 0.95
     mutation_probability: float = 0.05
     sbx_eta: float = EngineSettings.sbx_eta
@@ -64,6 +65,9 @@ class PlanSettings:
     noise_g: float = cov.PAPER_NOISE["g"]
     sigma_scale: float = 1.0
     retag_regions: bool = False
+    parisian_variant: str = EngineSettings.parisian_variant        # [engine branch]
+    min_camera_spacing_deg: float = EngineSettings.min_camera_spacing_deg  # [engine branch]
+    refine: bool = True                                             # [engine branch]
 
     def validate(self):
         """Raise ValueError naming the first impossible setting."""
@@ -411,6 +415,7 @@ def plan(mesh: MeshData, s: PlanSettings, seed_cameras=None, progress=None):
     t_vis = time.perf_counter() - t0
     history = []
     t1 = time.perf_counter()
+    t_ref = 0.0                             # [engine branch]
     if s.method == "none":
         if not seed_cameras:
             raise PlanError("method 'none' needs cameras to evaluate (--cameras-from)")
@@ -423,9 +428,14 @@ def plan(mesh: MeshData, s: PlanSettings, seed_cameras=None, progress=None):
         engine = make_engine(problem, seed_angles)
         engine.run(progress)
         history = engine.history
-        cameras = cameras_from_network(problem, engine.result())
-    t_opt = time.perf_counter() - t1
+        network = engine.result()
+        if s.refine:                        # [engine branch] refinement, timed on its own
+            t2 = time.perf_counter()
+            network = vis.run_steps(refine_mod.refine_steps(problem, network, s))
+            t_ref = time.perf_counter() - t2
+        cameras = cameras_from_network(problem, network)
+    t_opt = time.perf_counter() - t1 - t_ref  # [engine branch] the engine alone
     report = build_report(problem, cameras, history,
-                          {"visibility_s": t_vis, "optimise_s": t_opt})
+                          {"visibility_s": t_vis, "optimise_s": t_opt, "refine_s": t_ref})
     report["timing"]["total_s"] = time.perf_counter() - t0
     return problem, report
