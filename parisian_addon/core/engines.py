@@ -360,10 +360,6 @@ class ParisianEngine(_Engine):
         members = combos[b]
         best = (-int(viol[b]), float(glob.fitness[b]), int(glob.n_visible[b]), glob.captured[b])
         context, (i, j, sub) = self._context(acc, cnt, dirs, members, distances)
-        if sub[:3] > best[:3]:             # one substitution beats every combination: adopt it
-            members = members.copy()
-            members[j] = i
-            best = sub
         f_global = best[1]
         ratio = 1.0 if not self.previous_global else np.clip(f_global / self.previous_global,
                                                               *RATIO_CLIP)
@@ -371,10 +367,16 @@ class ParisianEngine(_Engine):
         helps = (local.captured & missing[None, :]).any(axis=1)
         adjusted = redistribute(context, members, helps, ratio, s.lambda1, s.lambda2)
         shared = adjusted / sharing_divisor(distances, s.radius)
-        self._keep(pop[members].ravel(), np.repeat(np.arange(self.J), s.subnet_size), f_global,
-                   best[2], -best[0])
+        subnetwork = np.repeat(np.arange(self.J), s.subnet_size)
+        self._keep(pop[members].ravel(), subnetwork, f_global, best[2], -best[0])
+        # the best substitution is an aggregate of J individuals too: a candidate for the result
+        # (it enters the next generation's combinations through elitism; adopting it at once
+        # for the redistribution measured worse: 0.74 against 0.82 of the best known, 20 seeds)
+        swapped = members.copy()
+        swapped[j] = i
+        self._keep(pop[swapped].ravel(), subnetwork, sub[1], sub[2], -sub[0])
         self.previous_global = f_global
-        self._log(f_loc, f_global)
+        self._log(f_loc, max(best[:3], sub[:3])[1])  # the better aggregate, by the same key
         children = ops.reproduce(pop, _window(shared), self.limits, self.rng,
                                  s.crossover_probability, s.mutation_probability, s.sbx_eta,
                                  s.mutation_eta)
