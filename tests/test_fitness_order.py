@@ -1,0 +1,108 @@
+"""The graded criterion: eq. 5-6 unchanged where they are defined, coverage first elsewhere
+(hand-computed case), the same ranking at any scene scale, and on the built-in object every
+complete network above every incomplete one."""
+import bpy
+import numpy as np
+import pytest
+
+from parisian_addon.blender import mesh as bm
+from parisian_addon.core import covariance as cov
+from parisian_addon.core import planner
+from parisian_addon.core.fitness import GUARD, NetworkEvaluator
+
+
+def _diag(a, b, c):
+    return [a, b, c, 0.0, 0.0, 0.0]
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    """4 targets (regions 0, 0, 1, 1), 4 directions, ML terms diagonal so that every f1 is
+    1 / (the smallest summed diagonal entry)."""
+    T, D = 4, 4
+    terms = np.zeros((D, T, 6), np.float32)
+    vis = np.zeros((D, T), bool)
+    for d, targets, diag in [(0, (0, 1), (1, 2, 4)), (1, (0, 1), (3, 2, 1)),
+                             (2, (2, 3), (2, 2, 2)), (3, (0, 2, 3), (1, 1, 1))]:
+        for t in targets:
+            terms[d, t] = _diag(*diag)
+            vis[d, t] = True
+    return NetworkEvaluator(terms, vis, np.array([0, 0, 1, 1]), 2, cov.ML, 1.0)
+
+
+def test_hand_computed_case(tiny):
+    # every direction: t0 diag(5,5,6) -> f1 0.2, t1 diag(4,4,5) -> 0.25, t2 = t3 diag(3,3,3) -> 1/3
+    assert tiny.reference == pytest.approx(4 / (1 / 3), rel=1e-6)
+    floor = GUARD * 12.0
+
+    def both(nets, glob):
+        nets = np.array(nets)
+        return (tiny.evaluate(nets, penalise_incomplete=glob).fitness,
+                tiny.evaluate(nets, penalise_incomplete=glob, graded=True).fitness)
+
+    # complete: eq. 6 = #V / max f1 = 4 / (1/3) = 12, bit for bit the paper's value
+    paper, graded = both([[0, 1, 2, 3]], True)
+    assert graded[0] == paper[0] == pytest.approx(12.0, rel=1e-6)
+    # incomplete: the paper's 1; graded (n_captured + (credit + x / (1 + x) + 1) / (2T + 2)) / (R + 1)
+    # with x = eq. 5 / reference. [0, 1]: region 0 (f1 0.25 on t0, t1), credit 2 + 2, x = 8 / 12;
+    # [2, 3]: region 1 (f1 1/3), t0 seen once: credit 2 + 2 + 1, x = 6 / 12
+    paper, graded = both([[0, 1], [2, 3]], True)
+    np.testing.assert_array_equal(paper, 1.0)
+    r = lambda n, c, x: floor * (n + (c + x / (1 + x) + 1) / 10) / 3
+    np.testing.assert_allclose(graded, [r(1, 4, 8 / 12), r(1, 5, 6 / 12)], rtol=1e-6)
+    assert graded[1] > graded[0]   # seeing t0 once counts, although [0, 1] is more precise
+    # local fitness (eq. 5): unchanged wherever a region is captured ...
+    paper, graded = both([[0, 1], [2, 3]], False)
+    np.testing.assert_array_equal(graded, paper)
+    np.testing.assert_allclose(paper, [8.0, 6.0], rtol=1e-6)
+    # ... graded where none is: [0] sees t0, t1 once (credit 2), [3] sees t0, t2, t3 (credit 3)
+    paper, graded = both([[0], [3]], False)
+    np.testing.assert_array_equal(paper, 0.0)
+    np.testing.assert_allclose(graded, [r(0, 2, 0), r(0, 3, 0)], rtol=1e-6)
+
+
+def test_same_ranking_at_any_scene_scale(tiny):
+    """A millimetre scene has f1 1e6 times a metre scene's: every value scales by 1e-6."""
+    terms = np.transpose(tiny.terms, (0, 2, 1))[:, np.argsort(tiny.order)]
+    mm = NetworkEvaluator(terms, tiny.counts[:, np.argsort(tiny.order)] > 0, np.array([0, 0, 1, 1]),
+                          2, cov.ML, 1e-6)
+    for nets in ([[0, 1, 2, 3]], [[0, 1], [2, 3], [0, 3]], [[0], [3], [2]]):
+        for glob in (False, True):
+            a = tiny.evaluate(np.array(nets), penalise_incomplete=glob, graded=True).fitness
+            b = mm.evaluate(np.array(nets), penalise_incomplete=glob, graded=True).fitness
+            np.testing.assert_allclose(b, a * 1e-6, rtol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return planner.prepare(bm.mesh_data(bm.create_default_object()), planner.PlanSettings())
+
+
+def test_coverage_always_ranks_first_on_the_builtin_object(problem):
+    ev = problem.evaluator
+    rng = np.random.default_rng(4)
+    D = problem.database.visible.shape[0]
+    nets = np.concatenate([rng.integers(0, D, (400, 9)), rng.integers(0, D, (400, 3))[:, [0, 1, 2] * 3]])
+    g = ev.evaluate(nets, penalise_incomplete=True, graded=True)
+    assert np.all(g.fitness > 0) and np.all(np.isfinite(g.fitness))
+    # coverage counted independently: from the database's visibility and f1 of each network
+    keep = ~problem.excluded
+    seen = problem.database.visible[:, keep][nets].sum(axis=1)             # (B, T) original order
+    f1 = ev.target_f1(nets)[:, np.argsort(ev.order)]
+    region = problem.target_region[keep]
+    recon = np.isfinite(f1)
+    regions = np.array([[recon[b, region == r].all() for r in range(6)] for b in range(len(nets))])
+    n_regions = regions.sum(axis=1)
+    credit = (seen > 0).sum(axis=1) + recon.sum(axis=1)
+    complete = n_regions == 6
+    assert 0 < complete.sum() < len(nets)
+    assert g.fitness[complete].min() > g.fitness[~complete].max()
+    # among incomplete networks: more regions, or as many and more credit, is higher
+    inc = np.nonzero(~complete)[0]
+    key = n_regions[inc] * 10 ** 6 + credit[inc]
+    more = key[:, None] > key[None, :]
+    assert np.all(g.fitness[inc][:, None] > g.fitness[inc][None, :], where=more)
+    # complete networks keep eq. 6 exactly
+    paper = ev.evaluate(nets, penalise_incomplete=True)
+    np.testing.assert_array_equal(g.fitness[complete], paper.fitness[complete])
