@@ -1,0 +1,63 @@
+"""Refinement: never worse (evaluated by the report's own exact path), inside the elevation band,
+cameras at least the minimum spacing apart, a network that breaks the spacing repaired."""
+import bpy
+import numpy as np
+import pytest
+
+from parisian_addon.blender import mesh as bm
+from parisian_addon.core import planner, refine, visibility as vis
+from parisian_addon.core.engines import ENGINES, EngineSettings, Network
+
+
+@pytest.fixture(scope="module")
+def problem():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return planner.prepare(bm.mesh_data(bm.create_default_object()), planner.PlanSettings())
+
+
+def _exact(problem, net):
+    ev = planner.evaluate_cameras(problem, planner.cameras_from_network(problem, net))
+    regions, glob = planner.region_fitness(problem, np.where(problem.excluded, np.inf, ev["f1"]))
+    return glob, all(r["captured"] for r in regions if r["n_targets"])
+
+
+def _angles(net):
+    a, e = np.radians(net.azimuth_deg), np.radians(net.elevation_deg)
+    u = np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], 1)
+    return np.degrees(np.arccos(np.clip(u @ u.T, -1, 1)[np.triu_indices(len(u), 1)]))
+
+
+def _refine(problem, net, spacing):
+    steps = refine.refine_steps(problem, net, EngineSettings(min_camera_spacing_deg=spacing))
+    fractions = []
+    while True:
+        try:
+            fractions.append(next(steps))
+        except StopIteration as stop:
+            return stop.value, fractions
+
+
+@pytest.mark.parametrize("method, kw", [
+    ("parisian", dict(parisian_variant="paper", criterion="paper", min_camera_spacing_deg=0, seed=1)),
+    ("canonical", dict(seed=0))])
+def test_refinement_improves_within_the_constraints(problem, method, kw):
+    start = ENGINES[method](problem.evaluator, problem.database.grid,
+                            EngineSettings(generations=30, **kw)).run()
+    f0, complete0 = _exact(problem, start)
+    out, fractions = _refine(problem, start, 10.0)
+    f1, complete1 = _exact(problem, out)
+    assert complete1 and f1 >= f0 and f1 > 1.05 * f0  # a 30-generation run leaves room
+    # the refined value is the exact global fitness the report computes
+    assert out.fitness == pytest.approx(f1, rel=1e-9)
+    assert _angles(out).min() >= 10.0 - 1e-9
+    assert np.all(out.elevation_deg >= 0.0) and np.all(out.elevation_deg <= 80.0)
+    np.testing.assert_array_equal(out.subnetwork, start.subnetwork)
+    assert fractions[-1] == 1.0 and all(0 <= a <= b <= 1 for a, b in zip(fractions, fractions[1:]))
+
+
+def test_a_network_closer_than_the_spacing_is_repaired(problem):
+    az = np.array([0.0, 2.0, 120.0, 125.0, 240.0, 240.0, 60.0, 180.0, 300.0])
+    el = np.array([20.0, 20.0, 40.0, 40.0, 10.0, 10.0, 60.0, 60.0, 60.0])
+    net = Network(az, el, np.arange(9) // 3, 0.0)
+    out, _ = _refine(problem, net, 15.0)
+    assert _angles(net).min() < 15.0 and _angles(out).min() >= 15.0 - 1e-9
