@@ -88,7 +88,7 @@ def exact_key(problem, azimuth_deg, elevation_deg, min_spacing_deg):
     return (-viol, ex.fitness(sums, counts))
 
 
-def _grid_climb(problem, dirs, min_spacing, share):
+def _grid_climb(problem, dirs, min_spacing, share, reach):
     """Stage 1 on grid directions (M,); yields progress in [0, share]."""
     ev, grid = problem.evaluator, problem.database.grid
     units = _units(*grid.angles())
@@ -96,14 +96,14 @@ def _grid_climb(problem, dirs, min_spacing, share):
     M = len(dirs)
     dirs = np.array(dirs, np.int64)
 
-    def key_of(nets):
-        acc, cnt = ev.sums(nets)
-        g = ev.evaluate_sums(acc, cnt, penalise_incomplete=True, graded=True)
-        return -spacing_violations(units[nets], min_spacing), g.fitness
+    def key_of(nets, chunk=64):
+        f = np.concatenate([ev.evaluate(nets[i:i + chunk], penalise_incomplete=True, graded=True).fitness
+                            for i in range(0, len(nets), chunk)])
+        return -spacing_violations(units[nets], min_spacing), f
 
     v, f = key_of(dirs[None])
     current = (int(v[0]), float(f[0]))
-    steps = np.arange(-GRID_REACH, GRID_REACH + 1)
+    steps = np.arange(-reach, reach + 1)
     for sweep in range(MAX_PASSES):
         moved = False
         for j in range(M):
@@ -167,17 +167,19 @@ def _polish(problem, az, el, min_spacing, start, share):
     return az, el, current
 
 
-def refine_steps(problem, network: Network, settings):
+def refine_steps(problem, network: Network, settings, grid_reach=GRID_REACH):
     """Refine ``network`` for ``problem`` (a ``planner.Problem``): a generator yielding the
     fraction done in [0, 1], returning the refined ``Network`` (continuous angles in degrees, the
     same subnetwork membership, ``fitness`` the exact graded global fitness). ``settings``: any
-    object with ``min_camera_spacing_deg`` (``EngineSettings`` or ``PlanSettings``)."""
+    object with ``min_camera_spacing_deg`` (``EngineSettings`` or ``PlanSettings``);
+    ``grid_reach``: grid steps a camera may move per trial (a large value tries every direction:
+    the best-known search of scripts/reproduce_paper.py)."""
     spacing = float(settings.min_camera_spacing_deg)
     grid = problem.database.grid
     az0 = np.asarray(network.azimuth_deg, float)
     el0 = np.asarray(network.elevation_deg, float)
     start = exact_key(problem, az0, el0, spacing)
-    dirs = yield from _grid_climb(problem, grid.nearest(az0, el0), spacing, 0.3)
+    dirs = yield from _grid_climb(problem, grid.nearest(az0, el0), spacing, 0.3, grid_reach)
     gaz, gel = grid.angles()
     az, el, key = yield from _polish(problem, gaz[dirs], gel[dirs], spacing, 0.3, 0.7)
     if not key > start:   # never worse than the start, evaluated the same exact way
