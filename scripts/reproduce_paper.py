@@ -2,6 +2,14 @@
 
     python scripts/reproduce_paper.py [--quick] [--jobs N] [--runs 20] [--out results/paper]
                                       [--docs docs/results.md]
+    python scripts/reproduce_paper.py --best-known [--jobs N]      # the long multi-start search
+    python scripts/reproduce_paper.py --engines [--jobs N] [--docs docs/results.md]
+
+The paper's experiments run the paper's procedure exactly (``parisian_variant="paper"``, the flat
+criterion, no camera spacing), so they reproduce as published. ``--engines`` measures the improved
+engine, the refinement and the baselines against the best known networks (``BEST_KNOWN``, found by
+``--best-known``) and writes its own section of the docs page (between ENGINES_BEGIN/END markers,
+kept when the paper's part is regenerated).
 
 Writes ``results.json``, PNG plots and ``summary.md`` into the results folder; with ``--docs`` the
 summary also goes to that Markdown page (what docs/results.md is made from). Every run optimises on
@@ -27,6 +35,8 @@ PAPER_TABLE1 = {2: (1666.43, 29.72), 3: (1630.21, 21.41), 4: (1310.84, 11.48), 6
                 12: (1702.05, 1.0)}
 LAMBDAS = [(1.0, 1.0), (0.8, 0.2), (0.0, 1.5)]
 _PROBLEM = None  # set in the parent before the worker processes fork
+# the paper's procedure exactly: what produced the published figures of docs/results.md
+PAPER_ENGINE = dict(parisian_variant="paper", criterion="paper", min_camera_spacing_deg=0.0)
 
 
 def setup_problem():
@@ -61,7 +71,8 @@ def one_run(job):
                             population=pop, generations=gens, seed=seed, lambda1=l1, lambda2=l2)
     problem = dataclasses.replace(_PROBLEM, settings=s)
     problem.evaluator.pairs_evaluated = 0
-    engine = planner.make_engine(problem)
+    engine = planner.ENGINES[method](problem.evaluator, problem.database.grid,
+                                     dataclasses.replace(s.engine_settings(), **PAPER_ENGINE))
     t = time.perf_counter()
     engine.run()
     wall = time.perf_counter() - t
@@ -187,7 +198,13 @@ def main():
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--out", default="results/paper")
     p.add_argument("--docs", help="also write the Markdown summary here (docs/results.md)")
+    p.add_argument("--engines", action="store_true", help="the engine study (engines_study.py)")
+    p.add_argument("--best-known", action="store_true", help="the long multi-start search")
+    p.add_argument("--starts", type=int, default=12, help="starts per engine of --best-known")
     args = p.parse_args()
+    if args.engines or args.best_known:
+        import engines_study
+        return engines_study.main(args)
     runs, gens = (2, 10) if args.quick else (args.runs, args.generations)
     os.makedirs(args.out, exist_ok=True)
     t_start = time.perf_counter()
@@ -272,10 +289,26 @@ def main():
     with open(os.path.join(args.out, "summary.md"), "w") as f:
         f.write(md)
     if args.docs:
-        os.makedirs(os.path.dirname(os.path.abspath(args.docs)), exist_ok=True)
-        with open(args.docs, "w") as f:
-            f.write(md.replace("](", f"]({os.path.relpath(args.out, os.path.dirname(os.path.abspath(args.docs)))}/"))
+        md_docs = md.replace("](", f"]({os.path.relpath(args.out, os.path.dirname(os.path.abspath(args.docs)))}/")
+        write_docs(args.docs, paper=md_docs)
     print(md)
+
+
+ENGINES_BEGIN, ENGINES_END = "<!-- ENGINES_BEGIN -->", "<!-- ENGINES_END -->"
+
+
+def write_docs(path, paper=None, engines=None):
+    """Write the paper's part and/or the engines section of the docs page, keeping the other."""
+    old = open(path).read() if os.path.exists(path) else ""
+    if ENGINES_BEGIN in old:
+        a, b = old.index(ENGINES_BEGIN), old.index(ENGINES_END) + len(ENGINES_END)
+        old_paper, old_engines = old[:a].rstrip() + "\n", old[a:b]
+    else:
+        old_paper, old_engines = old, ""
+    new_engines = f"{ENGINES_BEGIN}\n{engines}{ENGINES_END}" if engines is not None else old_engines
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w") as f:
+        f.write((paper if paper is not None else old_paper) + ("\n" + new_engines + "\n" if new_engines else ""))
 
 
 def markdown(out, args, runs, gens):

@@ -1,0 +1,293 @@
+"""The engine study of docs/results.md (section "Engines"), run through scripts/reproduce_paper.py:
+
+    python scripts/reproduce_paper.py --best-known [--jobs 2] [--starts 12]
+    python scripts/reproduce_paper.py --engines [--jobs 2] [--runs 20] [--docs docs/results.md]
+
+``--best-known``: the long multi-start search (improved Parisian and canonical GA runs of 300
+generations, each followed by a grid climb that may move any camera to any grid direction and
+the exact polish); prints the best values, which go into ``BEST_KNOWN`` below.
+``--engines``: every engine on the built-in object (M 9 / N 3 and Table 1's M 12), with and
+without refinement, the canonical GA at equal generations and at equal CPU time, two organic
+objects, time to quality; writes engines.json and engines.md into the results folder.
+CPU times are ``time.process_time`` of the worker process (one thread).
+"""
+import dataclasses
+import json
+import multiprocessing
+import os
+import platform
+import sys
+import time
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import numpy as np  # noqa: E402
+
+import reproduce_paper as rp  # noqa: E402
+
+# the best networks known for the built-in object under the default settings (minimum camera
+# spacing 10 degrees, elevation 0-80), exact global fitness (1/m^2), from --best-known
+BEST_KNOWN = {"M9N3": None, "M12": None}
+IMPROVED = {}                                   # the defaults
+CANONICAL = {}
+PAPER = rp.PAPER_ENGINE
+PROBLEMS = {}                                   # name -> Problem, set before the workers fork
+
+
+def setup(names):
+    from parisian_addon.core import planner
+    PROBLEMS["built-in"] = rp.setup_problem()
+    if len(names) > 1:
+        import bench_engine
+        for label, md in bench_engine.test_meshes()[1:]:
+            planner._DATABASE_CACHE.clear()
+            PROBLEMS[label] = planner.prepare(md, planner.PlanSettings())
+
+
+def run_one(job):
+    """One engine run (and its refinement): exact final figures, CPU time per generation."""
+    from parisian_addon.core import refine, visibility as vis
+    from parisian_addon.core.engines import ENGINES
+    name, method, kw, M, N, pop, gens, seed, do_refine, budget, reach = job
+    base = PROBLEMS[name]
+    s = dataclasses.replace(base.settings, cameras=M, subnet_size=N, population=pop,
+                            generations=gens, seed=seed)
+    problem = dataclasses.replace(base, settings=s)
+    es = dataclasses.replace(s.engine_settings(), **kw)
+    engine = ENGINES[method](problem.evaluator, problem.database.grid, es)
+    t0 = time.process_time()
+    cpu, best = [], []
+    while True:
+        more = engine.step()
+        cpu.append(time.process_time() - t0)
+        best.append(engine.result().fitness)
+        if not more or (budget is not None and cpu[-1] >= budget):
+            break
+    net = engine.result()
+    out = {"job": [name, method, kw, M, N, pop, gens, seed, do_refine, budget],
+           "generations_run": engine.generation, "optimise_cpu_s": cpu[-1], "cpu": cpu,
+           "best_so_far": np.maximum.accumulate(best).tolist()}
+    out["engine_exact"], _, out["engine_complete"] = rp.exact(problem, net)
+    if do_refine:
+        t1 = time.process_time()
+        r = vis.run_steps(refine.refine_steps(problem, net, es, grid_reach=reach))
+        out["refine_cpu_s"] = time.process_time() - t1
+        out["refined_exact"], _, out["refined_complete"] = rp.exact(problem, r)
+        out["refined_network"] = [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]
+    return out
+
+
+def pool_map(jobs, n_jobs):
+    if n_jobs <= 1:
+        return [run_one(j) for j in jobs]
+    with multiprocessing.get_context("fork").Pool(n_jobs) as pool:
+        return pool.map(run_one, jobs, chunksize=1)
+
+
+def best_known(args):
+    setup(["built-in"])
+    starts = args.starts
+    out = {}
+    for key, (M, N, pop) in {"M9N3": (9, 3, 30), "M12": (12, 3, 50)}.items():
+        jobs = [("built-in", "parisian", IMPROVED, M, N, pop, 300, 1000 + s, True, None, 40)
+                for s in range(starts)]
+        jobs += [("built-in", "canonical", CANONICAL, M, N, pop, 300, 1000 + s, True, None, 40)
+                 for s in range(starts)]
+        t = time.perf_counter()
+        res = pool_map(jobs, args.jobs)
+        top = max(res, key=lambda r: r["refined_exact"])
+        out[key] = {"best": top["refined_exact"], "network": top["refined_network"],
+                    "found_by": top["job"][1], "seed": top["job"][7],
+                    "values": sorted(r["refined_exact"] for r in res), "wall_s": time.perf_counter() - t}
+        print(key, out[key]["best"], out[key]["found_by"], flush=True)
+    path = os.path.join(args.out, "best_known.json")
+    os.makedirs(args.out, exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(out, f, indent=1)
+    print(json.dumps({k: v["best"] for k, v in out.items()}))
+
+
+def _summary(runs, key, best):
+    f = np.array([r[key] for r in runs])
+    comp = "refined_complete" if key == "refined_exact" else "engine_complete"
+    return {"runs": len(runs), "mean_ratio": float(f.mean() / best), "best_ratio": float(f.max() / best),
+            "worst_ratio": float(f.min() / best), "complete": int(sum(r[comp] for r in runs)),
+            "mean_optimise_cpu_s": float(np.mean([r["optimise_cpu_s"] for r in runs])),
+            "mean_refine_cpu_s": float(np.mean([r.get("refine_cpu_s", 0.0) for r in runs])),
+            "mean_generations": float(np.mean([r["generations_run"] for r in runs]))}
+
+
+def _time_to(runs, target, refined=False):
+    """CPU time for each run's best-so-far (grid) to reach target; with ``refined``: the run's
+    total CPU (engine + refinement) when its refined network reaches it."""
+    t = []
+    for r in runs:
+        if refined:
+            if r["refined_exact"] >= target:
+                t.append(r["optimise_cpu_s"] + r["refine_cpu_s"])
+            continue
+        hit = np.nonzero(np.array(r["best_so_far"]) >= target)[0]
+        if len(hit):
+            t.append(r["cpu"][hit[0]])
+    return {"reached": len(t), "runs": len(runs), "mean_cpu_s": float(np.mean(t)) if t else None}
+
+
+def engines(args):
+    runs = 2 if args.quick else args.runs
+    gens = 10 if args.quick else 100
+    organic_runs = 2 if args.quick else max(2, runs // 2)
+    t_start = time.perf_counter()
+    setup(["built-in"] if args.quick else ["built-in", "organic"])
+    b9, b12 = BEST_KNOWN["M9N3"], BEST_KNOWN["M12"]
+    seeds = range(runs)
+    jobs = []
+    for label, method, kw in [("improved", "parisian", IMPROVED), ("paper", "parisian", PAPER),
+                              ("canonical", "canonical", CANONICAL)]:
+        jobs += [("built-in", method, kw, 9, 3, 30, gens, s, True, None, 3) for s in seeds]
+    jobs += [("built-in", "random", CANONICAL, 9, 3, 30, gens, s, False, None, 3) for s in seeds]
+    for N in (2, 3, 4, 6):
+        for kw in (IMPROVED, PAPER):
+            jobs += [("built-in", "parisian", kw, 12, N, 50, gens, s, kw is IMPROVED, None, 3) for s in seeds]
+    jobs += [("built-in", "canonical", CANONICAL, 12, 2, 50, gens, s, True, None, 3) for s in seeds]
+    organic = [n for n in PROBLEMS if n != "built-in"]
+    for name in organic:
+        for method, kw in (("parisian", IMPROVED), ("canonical", CANONICAL)):
+            jobs += [(name, method, kw, 9, 3, 30, gens, s, False, None, 3) for s in range(organic_runs)]
+    res = pool_map(jobs, args.jobs)
+    groups = {}
+    for r in res:
+        name, method, kw, M, N = r["job"][:5]
+        label = method if method != "parisian" else ("paper" if kw.get("parisian_variant") == "paper" else "improved")
+        groups.setdefault((name, label, M, N if method == "parisian" else M), []).append(r)
+    # equal CPU: the canonical GA gets each improved run's engine CPU time, same seed
+    budget_jobs = []
+    for name in ["built-in"] + organic:
+        par = sorted(groups[(name, "improved", 9, 3)], key=lambda r: r["job"][7])
+        budget_jobs += [(name, "canonical", CANONICAL, 9, 3, 30, 100000, r["job"][7], False,
+                         r["optimise_cpu_s"], 3) for r in par]
+    for r in pool_map(budget_jobs, args.jobs):
+        groups.setdefault((r["job"][0], "canonical equal CPU", 9, 9), []).append(r)
+    out = {"settings": {"runs": runs, "organic_runs": organic_runs, "generations": gens,
+                        "jobs": args.jobs, "best_known": BEST_KNOWN},
+           "objects": {n: {"targets": int(len(p.X)), "excluded": int(p.excluded.sum())} for n, p in PROBLEMS.items()}}
+    m9 = {}
+    for label in ("improved", "paper", "canonical", "random"):
+        rs = groups[("built-in", label, 9, 3 if label in ("improved", "paper") else 9)]
+        m9[label] = {"engine": _summary(rs, "engine_exact", b9)}
+        if "refined_exact" in rs[0]:
+            m9[label]["refined"] = _summary(rs, "refined_exact", b9)
+            m9[label]["max_total_cpu_s"] = float(max(r["optimise_cpu_s"] + r["refine_cpu_s"] for r in rs))
+        m9[label]["time_to"] = {f"{q}": _time_to(rs, q * b9) for q in (0.9, 0.95)}
+        if "refined_exact" in rs[0]:
+            m9[label]["time_to_refined"] = {f"{q}": _time_to(rs, q * b9, True) for q in (0.9, 0.95)}
+    m9["canonical equal CPU"] = {"engine": _summary(groups[("built-in", "canonical equal CPU", 9, 9)], "engine_exact", b9)}
+    out["m9"] = m9
+    t1 = []
+    for N in (2, 3, 4, 6, 12):
+        row = {"N": N}
+        for label in ("paper", "improved") if N < 12 else ("canonical",):
+            rs = groups[("built-in", label, 12, N if N < 12 else 12)]
+            row[label] = {"engine": _summary(rs, "engine_exact", b12)}
+            if "refined_exact" in rs[0]:
+                row[label]["refined"] = _summary(rs, "refined_exact", b12)
+            row[label]["time_to"] = {f"{q}": _time_to(rs, q * b12) for q in (0.9, 0.95)}
+        t1.append(row)
+    out["table1"] = t1
+    org = {}
+    for name in organic:
+        rs = {lab: groups[(name, lab, 9, 3 if lab == "improved" else 9)] for lab in ("improved", "canonical", "canonical equal CPU")}
+        ref = max(r["engine_exact"] for v in rs.values() for r in v)
+        org[name] = {lab: _summary(v, "engine_exact", ref) for lab, v in rs.items()}
+        org[name]["reference"] = ref
+    out["organic"] = org
+    out["elapsed_s"] = time.perf_counter() - t_start
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "engines.json"), "w") as f:
+        json.dump(out, f, indent=1)
+    md = markdown(out)
+    with open(os.path.join(args.out, "engines.md"), "w") as f:
+        f.write(md)
+    if args.docs:
+        rp.write_docs(args.docs, engines=md)
+    print(md)
+
+
+def _pct(v):
+    return f"{v * 100:.1f} %"
+
+
+def _tt(t):
+    return f"{t['mean_cpu_s']:.2f} s ({t['reached']}/{t['runs']})" if t["mean_cpu_s"] is not None else f"never (0/{t['runs']})"
+
+
+def markdown(out):
+    s = out["settings"]
+    b9, b12 = s["best_known"]["M9N3"], s["best_known"]["M12"]
+    m9 = out["m9"]
+    L = ["## Engines: the improved Parisian engine, the refinement and the best known networks", "",
+         f"Generated by `python scripts/reproduce_paper.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')}, "
+         f"{platform.platform()}, {os.cpu_count()} CPUs shared with other work, {s['jobs']} worker processes, "
+         f"{out['elapsed_s']:.0f} s in all; {s['runs']} seeds per configuration on the built-in object, "
+         f"{s['generations']} generations. Fitness is exact (fresh ray casts at the final cameras), given as a "
+         "share of the best known network; CPU times are per worker process (one thread). Default settings: "
+         "minimum camera spacing 10 degrees, graded criterion (identical to eq. 5-6 on complete networks).", "",
+         f"Best known (`python scripts/reproduce_paper.py --best-known`, multi-start improved Parisian and canonical "
+         f"runs of 300 generations, each followed by a grid climb over every grid direction and the exact polish): "
+         f"M 9 / N 3: **{b9:.4g}**; M 12: **{b12:.4g}** (1/m^2).", "",
+         "### Built-in object, M 9, N 3, population 30", "",
+         "| engine | mean / best known | best run | worst run | all regions captured | engine CPU (s) | refinement CPU (s) |",
+         "|---|---|---|---|---|---|---|"]
+    for label, title in [("improved", "improved Parisian (default)"), ("paper", "Parisian, paper procedure"),
+                         ("canonical", "canonical GA"), ("canonical equal CPU", "canonical GA, equal CPU"),
+                         ("random", "random search")]:
+        for part in ("refined", "engine"):
+            if part not in m9[label]:
+                continue
+            v = m9[label][part]
+            name = title + (" + refinement" if part == "refined" else "")
+            L.append(f"| {name} | {_pct(v['mean_ratio'])} | {_pct(v['best_ratio'])} | {_pct(v['worst_ratio'])} | "
+                     f"{v['complete']}/{v['runs']} | {v['mean_optimise_cpu_s']:.2f} | "
+                     f"{v['mean_refine_cpu_s']:.2f} |")
+    d = m9["improved"]
+    L += ["", f"Default engine with refinement: mean total CPU {d['refined']['mean_optimise_cpu_s'] + d['refined']['mean_refine_cpu_s']:.2f} s, "
+          f"slowest run {d['max_total_cpu_s']:.2f} s.", "",
+          "### Time to quality (M 9, CPU seconds to reach a share of the best known; runs reaching it)", "",
+          "| engine | 0.9 | 0.95 |", "|---|---|---|"]
+    for label in ("improved", "paper", "canonical", "random"):
+        t = m9[label]["time_to"]
+        L.append(f"| {label} (engine) | {_tt(t['0.9'])} | {_tt(t['0.95'])} |")
+        if "time_to_refined" in m9[label]:
+            t = m9[label]["time_to_refined"]
+            L.append(f"| {label} + refinement | {_tt(t['0.9'])} | {_tt(t['0.95'])} |")
+    L += ["", f"### Table 1 re-run: M 12, population 50 (share of the best known M 12, {b12:.4g})", "",
+          "| N | paper procedure | improved | improved + refinement | improved CPU (s) | paper CPU (s) |",
+          "|---|---|---|---|---|---|"]
+    for row in out["table1"]:
+        if row["N"] == 12:
+            c = row["canonical"]
+            L.append(f"| 12 (canonical GA) | | {_pct(c['engine']['mean_ratio'])} | {_pct(c['refined']['mean_ratio'])} | "
+                     f"{c['engine']['mean_optimise_cpu_s']:.2f} | |")
+            continue
+        p, i = row["paper"]["engine"], row["improved"]
+        L.append(f"| {row['N']} | {_pct(p['mean_ratio'])} ({p['complete']}/{p['runs']} complete) | "
+                 f"{_pct(i['engine']['mean_ratio'])} | {_pct(i['refined']['mean_ratio'])} | "
+                 f"{i['engine']['mean_optimise_cpu_s']:.2f} | {p['mean_optimise_cpu_s']:.2f} |")
+    if out["organic"]:
+        L += ["", f"### Organic objects (M 9, N 3, {s['organic_runs']} seeds, no refinement; share of the best run found there)", "",
+              "| object | improved Parisian | canonical GA, equal generations | canonical GA, equal CPU |", "|---|---|---|---|"]
+        for name, v in out["organic"].items():
+            L.append(f"| {name} | {_pct(v['improved']['mean_ratio'])} | {_pct(v['canonical']['mean_ratio'])} | "
+                     f"{_pct(v['canonical equal CPU']['mean_ratio'])} |")
+    L.append("")
+    return "\n".join(L) + "\n"
+
+
+def main(args):
+    if args.best_known:
+        return best_known(args)
+    if BEST_KNOWN["M9N3"] is None:
+        raise SystemExit("run --best-known first and record its values in BEST_KNOWN")
+    return engines(args)
