@@ -2,9 +2,9 @@
 
 - ``ParisianEngine``: a population of N-camera subnetworks, J = M / N of them aggregated, in two
   variants: "paper" (the procedure of DESIGN 3 exactly) and "improved" (the default: the aggregate
-  is the best complementing combination of sharing-separated leaders, evaluated from cached
-  per-subnetwork sums, the lambda1 ratio clipped, the graded criterion; docs/design.md, section
-  Engines);
+  is the best combination of sharing-separated leaders, evaluated from cached per-subnetwork
+  sums, individuals scored by the context fitness, the lambda1 ratio clipped, the graded
+  criterion; docs/design.md, section Engines);
 - ``CanonicalGA``: each individual is a whole network of M cameras, fitness f_global;
 - ``RingHeuristic``: one or two evenly spaced rings, the best over a grid of elevations;
 - ``RandomSearch``: uniform random networks on the allowed band, with the GA's evaluation budget.
@@ -13,13 +13,13 @@ All of them look the criterion up in a ``NetworkEvaluator`` at the nearest grid 
 camera and keep continuous angles as genes; the networks they return stand at those grid
 directions (the phenotype), so the exact report evaluates what the search evaluated. ``step()``
 runs one generation and returns False once the run is finished; ``result()`` is the best network
-so far, so a cancelled run still has one. Every engine but the paper variant keeps no two cameras of its result closer than ``min_camera_spacing_deg``
-(angle seen from the sphere's centre) and ranks networks with the graded criterion
-(``fitness`` module) unless ``criterion == "paper"``.
+so far, so a cancelled run still has one. Every engine but the paper variant keeps no two
+cameras of its result closer than ``min_camera_spacing_deg`` (angle seen from the sphere's
+centre) and ranks networks with the graded criterion (``fitness`` module) unless
+``criterion == "paper"``.
 """
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import dataclass, field
 
@@ -41,7 +41,7 @@ class EngineSettings:
     generations: int = 100
     lambda1: float = 1.0              # reward/punishment of the aggregate's members (eq. 7)
     lambda2: float = 1.0              # boost of individuals covering what the aggregate misses
-    sharing_radius: float | None = None  # sigma_sh on the unit sphere; None: 0.75 paper, 1.0 improved
+    sharing_radius: float | None = None  # sigma_sh (unit sphere); None: 0.75 paper, 1.0 improved
     crossover_probability: float = 0.95
     mutation_probability: float = 0.05  # per gene
     sbx_eta: float = ops.SBX_ETA
@@ -63,7 +63,8 @@ class EngineSettings:
         if self.sharing_radius is not None and self.sharing_radius <= 0:
             raise ValueError("the sharing radius must be positive")
         if self.parisian_variant not in VARIANTS:
-            raise ValueError(f"unknown Parisian variant {self.parisian_variant!r} (paper or improved)")
+            raise ValueError(f"unknown Parisian variant {self.parisian_variant!r} "
+                             "(paper or improved)")
         if not 0 <= self.min_camera_spacing_deg < 90:
             raise ValueError("the minimum camera spacing must be in [0, 90) degrees")
         if self.criterion not in ("graded", "paper"):
@@ -85,12 +86,10 @@ class EngineSettings:
 VARIANTS = ("improved", "paper")
 # proportional selection weight of a network per pair of cameras closer than the minimum spacing
 SPACING_PENALTY = 1e-3
-# the improved aggregate: leaders beyond J considered, and at most this many combinations
-EXTRA_LEADERS = 1
-MAX_COMBINATIONS = 40
+# the improved variant: J + 1 leaders (their J + 1 leave-one-out combinations are candidate
+# aggregates), the lambda1 ratio's bounds, the windowed selection's floor (share of the spread)
 RATIO_CLIP = (0.5, 2.0)
 WINDOW_FLOOR = 0.1
-CONTEXT_SLOTS = "nearest"
 
 
 def spacing_violations(units, min_deg):
@@ -139,6 +138,7 @@ class _Engine:
         self.generation = 0
         self.elapsed_s = 0.0
         self.record = _Record()
+        self.elite_slots = None     # rows of the population the elite went to
 
     @property
     def total_generations(self):
@@ -262,19 +262,6 @@ def hausdorff_unit(points):
     return np.sqrt(np.clip(2.0 - 2.0 * near, 0.0, None))
 
 
-def combinations(n_leaders, J, rng, limit=MAX_COMBINATIONS):
-    """Index sets (C, J) into the leaders: all J-subsets, or ``limit`` of them drawn at random
-    (always including the first J leaders) when there are more."""
-    total = 1
-    for i in range(J):
-        total = total * (n_leaders - i) // (i + 1)
-    if total <= limit:
-        return np.array(list(itertools.combinations(range(n_leaders), J)), np.int64)
-    out = [np.arange(J)]
-    out += [np.sort(rng.choice(n_leaders, J, replace=False)) for _ in range(limit - 1)]
-    return np.unique(np.array(out, np.int64), axis=0)
-
-
 def sharing_divisor(distances, radius):
     """sum_j sh(d_ij), sh(d) = 1 - d / radius for d < radius (self included: sh(0) = 1)."""
     return np.where(distances < radius, 1.0 - distances / radius, 0.0).sum(axis=1)
@@ -327,7 +314,6 @@ class ParisianEngine(_Engine):
             rows = seeds[: (len(seeds) // N) * N].reshape(-1, 2 * N)[:K]
             self.population[: len(rows)] = rows
         self.previous_global = None
-        self.elite_slots = None     # rows of the population holding the best aggregate's members
 
     def unit_positions(self, genes):
         return sphere_positions(genes[:, 0::2], genes[:, 1::2], (0.0, 0.0, 0.0), 1.0)
@@ -348,8 +334,9 @@ class ParisianEngine(_Engine):
         local = ev.evaluate_sums(acc, cnt, graded=self.graded)
         f_loc = _penalised(local.fitness, self.violations(dirs))
         distances = hausdorff_unit(self.unit_positions(pop))
-        lead = aggregate(f_loc, distances, min(len(pop), self.J + EXTRA_LEADERS), s.radius)
-        combos = lead[combinations(len(lead), self.J, self.rng)]           # (C, J)
+        lead = aggregate(f_loc, distances, min(len(pop), self.J + 1), s.radius)
+        combos = np.array([np.delete(lead, i) for i in range(len(lead))]) if len(lead) > self.J \
+            else lead[None]                                                 # (C, J)
         if self.elite_slots is not None:   # the best aggregate so far is always a candidate
             combos = np.concatenate([combos, self.elite_slots[None]])
         glob = ev.evaluate_sums(acc[combos].sum(axis=1), cnt[combos].sum(axis=1),
@@ -385,30 +372,23 @@ class ParisianEngine(_Engine):
 
     def _context(self, acc, cnt, dirs, members, distances):
         """Context fitness (K,): the global fitness of the aggregate with the individual in place
-        of one of its members (the best over all J slots, or the slot of the member nearest to
-        it: ``CONTEXT_SLOTS``), from the cached sums; also the best such substitution
+        of the member nearest to it (Hausdorff distance), from the cached sums (scoring every
+        slot measured no better at twice the cost); also the best such substitution
         (individual, slot, key (-violations, fitness, targets in captured regions, captured)),
         a candidate aggregate."""
         ev = self.evaluator
-        K, J = len(acc), len(members)
-        if CONTEXT_SLOTS == "all":
-            slots = np.broadcast_to(np.arange(J), (K, J))
-        else:
-            slots = np.argmin(distances[:, members], axis=1)[:, None]
-        S = slots.shape[1]
-        base_acc = acc[members].sum(axis=0)[None] - acc[members]      # (J, k, T)
+        J = len(members)
+        slot = np.argmin(distances[:, members], axis=1)                      # (K,)
+        base_acc = acc[members].sum(axis=0)[None] - acc[members]             # (J, k, T)
         base_cnt = cnt[members].sum(axis=0)[None] - cnt[members]
-        g = ev.evaluate_sums((base_acc[slots] + acc[:, None]).reshape(K * S, *acc.shape[1:]),
-                             (base_cnt[slots] + cnt[:, None]).reshape(K * S, -1),
+        g = ev.evaluate_sums(base_acc[slot] + acc, base_cnt[slot] + cnt,
                              penalise_incomplete=True, graded=self.graded)
-        ev.pairs_evaluated += 2 * K * S * ev.n_targets
+        ev.pairs_evaluated += 2 * len(acc) * ev.n_targets
         others = np.stack([np.delete(dirs[members], j, axis=0).ravel() for j in range(J)])
-        sub = np.concatenate([others[slots], np.broadcast_to(dirs[:, None], (K, S, dirs.shape[1]))],
-                             axis=2)
-        viol = self.violations(sub.reshape(K * S, -1))
+        viol = self.violations(np.concatenate([others[slot], dirs], axis=1))
         b = _best_index(g, viol)
         key = (-int(viol[b]), float(g.fitness[b]), int(g.n_visible[b]), g.captured[b])
-        return _penalised(g.fitness, viol).reshape(K, S).max(axis=1), (b // S, int(slots.ravel()[b]), key)
+        return _penalised(g.fitness, viol), (b, int(slot[b]), key)
 
     def _generation_paper(self):
         """One generation exactly as DESIGN 3 (and the code that produced docs/results.md)."""
@@ -460,8 +440,9 @@ class CanonicalGA(_Engine):
         self._keep(pop[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best],
                    viol[best])
         self._log(f, f[best])
-        children = ops.reproduce(pop, _penalised(f, viol), self.limits, self.rng, s.crossover_probability,
-                                 s.mutation_probability, s.sbx_eta, s.mutation_eta)
+        children = ops.reproduce(pop, _penalised(f, viol), self.limits, self.rng,
+                                 s.crossover_probability, s.mutation_probability, s.sbx_eta,
+                                 s.mutation_eta)
         best = self.record.best
         elite = self.interleave(best.azimuth_deg, best.elevation_deg)[None]
         self.population = self._carry_elite(children, elite)
