@@ -1,14 +1,14 @@
 """The engine study of docs/results.md (section "Engines"), run through scripts/reproduce_paper.py:
 
-    python scripts/reproduce_paper.py --best-known [--jobs 2] [--starts 12]
     python scripts/reproduce_paper.py --engines [--jobs 2] [--runs 20] [--docs docs/results.md]
 
-``--best-known``: the long multi-start search (improved Parisian and canonical GA runs of 300
-generations, each followed by a grid climb that may move any camera to any grid direction and
-the exact polish); prints the best values, which go into ``BEST_KNOWN`` below.
-``--engines``: every engine on the built-in object (M 9 / N 3 and Table 1's M 12), with and
-without refinement, the canonical GA at equal generations and at equal CPU time, two organic
-objects, time to quality; writes engines.json and engines.md into the results folder.
+Every engine on the built-in object (M 9 / N 3 and Table 1's M 12), with and without
+refinement, the canonical GA at equal generations and at equal CPU time, two organic objects,
+time to quality; writes engines.json and engines.md into the results folder. The best known
+network of each setting comes out of the same command: the multi-start search is every refined
+run of the study (all engines, all seeds), and the best ``--polish-top`` of them are refined again
+with a grid climb that may move any camera to any grid direction (``grid_reach=40``), then the
+exact polish; the best value of all is the reference of every ratio.
 CPU times are ``time.process_time`` of the worker process (one thread).
 """
 import dataclasses
@@ -28,9 +28,6 @@ import numpy as np  # noqa: E402
 
 import reproduce_paper as rp  # noqa: E402
 
-# the best networks known for the built-in object under the default settings (minimum camera
-# spacing 10 degrees, elevation 0-80), exact global fitness (1/m^2), from --best-known
-BEST_KNOWN = {"M9N3": None, "M12": None}
 IMPROVED = {}                                   # the defaults
 CANONICAL = {}
 PAPER = rp.PAPER_ENGINE
@@ -51,12 +48,22 @@ def run_one(job):
     """One engine run (and its refinement): exact final figures, CPU time per generation."""
     from parisian_addon.core import refine, visibility as vis
     from parisian_addon.core.engines import ENGINES
-    name, method, kw, M, N, pop, gens, seed, do_refine, budget, reach = job
+    name, method, kw, M, N, pop, gens, seed, do_refine, budget, reach = job[:11]
     base = PROBLEMS[name]
     s = dataclasses.replace(base.settings, cameras=M, subnet_size=N, population=pop,
                             generations=gens, seed=seed)
     problem = dataclasses.replace(base, settings=s)
     es = dataclasses.replace(s.engine_settings(), **kw)
+    if method == "polish":   # refine a given network (job[11]: angles) over the whole grid
+        from parisian_addon.core.engines import Network
+        az, el = (np.asarray(v, float) for v in job[11])
+        t1 = time.process_time()
+        r = vis.run_steps(refine.refine_steps(problem, Network(az, el, np.arange(M) // N, 0.0), es,
+                                              grid_reach=reach))
+        f, _, complete = rp.exact(problem, r)
+        return {"job": list(job[:11]), "refined_exact": f, "refined_complete": complete,
+                "refine_cpu_s": time.process_time() - t1,
+                "refined_network": [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]}
     engine = ENGINES[method](problem.evaluator, problem.database.grid, es)
     t0 = time.process_time()
     cpu, best = [], []
@@ -87,27 +94,30 @@ def pool_map(jobs, n_jobs):
         return pool.map(run_one, jobs, chunksize=1)
 
 
-def best_known(args):
-    setup(["built-in"])
-    starts = args.starts
-    out = {}
-    for key, (M, N, pop) in {"M9N3": (9, 3, 30), "M12": (12, 3, 50)}.items():
-        jobs = [("built-in", "parisian", IMPROVED, M, N, pop, 300, 1000 + s, True, None, 40)
-                for s in range(starts)]
-        jobs += [("built-in", "canonical", CANONICAL, M, N, pop, 300, 1000 + s, True, None, 40)
-                 for s in range(starts)]
-        t = time.perf_counter()
-        res = pool_map(jobs, args.jobs)
-        top = max(res, key=lambda r: r["refined_exact"])
-        out[key] = {"best": top["refined_exact"], "network": top["refined_network"],
-                    "found_by": top["job"][1], "seed": top["job"][7],
-                    "values": sorted(r["refined_exact"] for r in res), "wall_s": time.perf_counter() - t}
-        print(key, out[key]["best"], out[key]["found_by"], flush=True)
-    path = os.path.join(args.out, "best_known.json")
-    os.makedirs(args.out, exist_ok=True)
-    with open(path, "w") as f:
-        json.dump(out, f, indent=1)
-    print(json.dumps({k: v["best"] for k, v in out.items()}))
+def _label(r):
+    method, kw = r["job"][1], r["job"][2]
+    if method != "parisian":
+        return method
+    return "Parisian " + ("paper" if kw.get("parisian_variant") == "paper" else "improved") + f" N={r['job'][4]}"
+
+
+def best_known(res, M, top, n_jobs):
+    """The best refined network of the study's runs with M cameras, after a whole-grid climb of
+    the ``top`` best of them: (value, network, how it was found)."""
+    refined = sorted([r for r in res if r["job"][3] == M and "refined_exact" in r],
+                     key=lambda r: -r["refined_exact"])
+    jobs = [(r["job"][0], "polish", IMPROVED, M, r["job"][4], 30, 1, r["job"][7], True, None, 40,
+             r["refined_network"]) for r in refined[:top]]
+    polished = pool_map(jobs, n_jobs)
+    for src, r in zip(refined, polished):
+        r["source"] = _label(src) + f" seed {src['job'][7]} + refinement + whole-grid climb"
+    for r in refined:
+        r["source"] = _label(r) + f" seed {r['job'][7]} + refinement"
+    best = max(refined + polished, key=lambda r: r["refined_exact"])
+    return {"value": best["refined_exact"], "network": best["refined_network"],
+            "found_by": best["source"],
+            "study_best": refined[0]["refined_exact"],
+            "polished": [r["refined_exact"] for r in polished]}
 
 
 def _summary(runs, key, best):
@@ -141,7 +151,6 @@ def engines(args):
     organic_runs = 2 if args.quick else max(2, runs // 2)
     t_start = time.perf_counter()
     setup(["built-in"] if args.quick else ["built-in", "organic"])
-    b9, b12 = BEST_KNOWN["M9N3"], BEST_KNOWN["M12"]
     seeds = range(runs)
     jobs = []
     for label, method, kw in [("improved", "parisian", IMPROVED), ("paper", "parisian", PAPER),
@@ -170,8 +179,13 @@ def engines(args):
                          r["optimise_cpu_s"], 3) for r in par]
     for r in pool_map(budget_jobs, args.jobs):
         groups.setdefault((r["job"][0], "canonical equal CPU", 9, 9), []).append(r)
+    built_in = [r for r in res if r["job"][0] == "built-in"]
+    top = 1 if args.quick else args.polish_top
+    known = {"M9N3": best_known(built_in, 9, top, args.jobs),
+             "M12": best_known(built_in, 12, top, args.jobs)}
+    b9, b12 = known["M9N3"]["value"], known["M12"]["value"]
     out = {"settings": {"runs": runs, "organic_runs": organic_runs, "generations": gens,
-                        "jobs": args.jobs, "best_known": BEST_KNOWN},
+                        "jobs": args.jobs, "best_known": known},
            "objects": {n: {"targets": int(len(p.X)), "excluded": int(p.excluded.sum())} for n, p in PROBLEMS.items()}}
     m9 = {}
     for label in ("improved", "paper", "canonical", "random"):
@@ -225,7 +239,8 @@ def _tt(t):
 
 def markdown(out):
     s = out["settings"]
-    b9, b12 = s["best_known"]["M9N3"], s["best_known"]["M12"]
+    k9, k12 = s["best_known"]["M9N3"], s["best_known"]["M12"]
+    b9, b12 = k9["value"], k12["value"]
     m9 = out["m9"]
     L = ["## Engines: the improved Parisian engine, the refinement and the best known networks", "",
          f"Generated by `python scripts/reproduce_paper.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')}, "
@@ -234,9 +249,11 @@ def markdown(out):
          f"{s['generations']} generations. Fitness is exact (fresh ray casts at the final cameras), given as a "
          "share of the best known network; CPU times are per worker process (one thread). Default settings: "
          "minimum camera spacing 10 degrees, graded criterion (identical to eq. 5-6 on complete networks).", "",
-         f"Best known (`python scripts/reproduce_paper.py --best-known`, multi-start improved Parisian and canonical "
-         f"runs of 300 generations, each followed by a grid climb over every grid direction and the exact polish): "
-         f"M 9 / N 3: **{b9:.4g}**; M 12: **{b12:.4g}** (1/m^2).", "",
+         "Best known networks (this command: every refined run of the study is a start, the best "
+         "of them are climbed again over the whole grid, then polished exactly): "
+         f"M 9: **{b9:.5g}** ({k9['found_by']}); M 12: **{b12:.5g}** ({k12['found_by']}), 1/m^2, "
+         "with the default minimum camera spacing of 10 degrees. Cameras (azimuth, elevation, degrees) "
+         f"of the M 9 one: {', '.join(f'({a:.1f}, {e:.1f})' for a, e in zip(*k9['network']))}.", "",
          "### Built-in object, M 9, N 3, population 30", "",
          "| engine | mean / best known | best run | worst run | all regions captured | engine CPU (s) | refinement CPU (s) |",
          "|---|---|---|---|---|---|---|"]
@@ -248,9 +265,9 @@ def markdown(out):
                 continue
             v = m9[label][part]
             name = title + (" + refinement" if part == "refined" else "")
+            ref = f"{v['mean_refine_cpu_s']:.2f}" if part == "refined" else "-"
             L.append(f"| {name} | {_pct(v['mean_ratio'])} | {_pct(v['best_ratio'])} | {_pct(v['worst_ratio'])} | "
-                     f"{v['complete']}/{v['runs']} | {v['mean_optimise_cpu_s']:.2f} | "
-                     f"{v['mean_refine_cpu_s']:.2f} |")
+                     f"{v['complete']}/{v['runs']} | {v['mean_optimise_cpu_s']:.2f} | {ref} |")
     d = m9["improved"]
     L += ["", f"Default engine with refinement: mean total CPU {d['refined']['mean_optimise_cpu_s'] + d['refined']['mean_refine_cpu_s']:.2f} s, "
           f"slowest run {d['max_total_cpu_s']:.2f} s.", "",
@@ -286,8 +303,4 @@ def markdown(out):
 
 
 def main(args):
-    if args.best_known:
-        return best_known(args)
-    if BEST_KNOWN["M9N3"] is None:
-        raise SystemExit("run --best-known first and record its values in BEST_KNOWN")
     return engines(args)

@@ -2,13 +2,12 @@
 
     python scripts/reproduce_paper.py [--quick] [--jobs N] [--runs 20] [--out results/paper]
                                       [--docs docs/results.md]
-    python scripts/reproduce_paper.py --best-known [--jobs N]      # the long multi-start search
     python scripts/reproduce_paper.py --engines [--jobs N] [--docs docs/results.md]
 
 The paper's experiments run the paper's procedure exactly (``parisian_variant="paper"``, the flat
 criterion, no camera spacing), so they reproduce as published. ``--engines`` measures the improved
-engine, the refinement and the baselines against the best known networks (``BEST_KNOWN``, found by
-``--best-known``) and writes its own section of the docs page (between ENGINES_BEGIN/END markers,
+engine, the refinement and the baselines against the best known networks (found by the same
+command, see scripts/engines_study.py) and writes its own section of the docs page (between ENGINES_BEGIN/END markers,
 kept when the paper's part is regenerated).
 
 Writes ``results.json``, PNG plots and ``summary.md`` into the results folder; with ``--docs`` the
@@ -199,10 +198,10 @@ def main():
     p.add_argument("--out", default="results/paper")
     p.add_argument("--docs", help="also write the Markdown summary here (docs/results.md)")
     p.add_argument("--engines", action="store_true", help="the engine study (engines_study.py)")
-    p.add_argument("--best-known", action="store_true", help="the long multi-start search")
-    p.add_argument("--starts", type=int, default=12, help="starts per engine of --best-known")
+    p.add_argument("--polish-top", type=int, default=6,
+                   help="--engines: refined runs climbed again over the whole grid")
     args = p.parse_args()
-    if args.engines or args.best_known:
+    if args.engines:
         import engines_study
         return engines_study.main(args)
     runs, gens = (2, 10) if args.quick else (args.runs, args.generations)
