@@ -120,7 +120,8 @@ class NetworkEvaluator:
         ok = np.isfinite(f1)
         if len(self.starts):
             n_ok[:, self.required] = np.add.reduceat(ok, self.starts, axis=1)
-            region_f1[:, self.required] = np.maximum.reduceat(np.where(ok, f1, 0.0), self.starts, axis=1)
+            region_f1[:, self.required] = np.maximum.reduceat(np.where(ok, f1, 0.0), self.starts,
+                                                              axis=1)
         captured = (n_ok >= self.needed[None, :]) & self.required[None, :]
         region_f1 = np.where(captured, region_f1, np.inf)
         n_visible = (captured * n_ok).sum(axis=1)

@@ -97,8 +97,8 @@ def _grid_climb(problem, dirs, min_spacing, share, reach):
     dirs = np.array(dirs, np.int64)
 
     def key_of(nets, chunk=64):
-        f = np.concatenate([ev.evaluate(nets[i:i + chunk], penalise_incomplete=True, graded=True).fitness
-                            for i in range(0, len(nets), chunk)])
+        f = np.concatenate([ev.evaluate(nets[i:i + chunk], penalise_incomplete=True,
+                                        graded=True).fitness for i in range(0, len(nets), chunk)])
         return -spacing_violations(units[nets], min_spacing), f
 
     v, f = key_of(dirs[None])
@@ -108,7 +108,8 @@ def _grid_climb(problem, dirs, min_spacing, share, reach):
         moved = False
         for j in range(M):
             ie, ia = divmod(int(dirs[j]), na)
-            cand = (np.clip(ie + steps, 0, ne - 1)[:, None] * na + (ia + steps[None, :]) % na).ravel()
+            rows = np.clip(ie + steps, 0, ne - 1)[:, None] * na
+            cand = (rows + (ia + steps[None, :]) % na).ravel()
             cand = np.unique(cand[cand != dirs[j]])
             nets = np.repeat(dirs[None], len(cand), axis=0)
             nets[:, j] = cand
