@@ -62,7 +62,8 @@ def build_parser():
     a("--cameras-from", help="plan JSON whose cameras are evaluated (--method none) or seed the run")
     a("--lambda1", type=float, default=d.lambda1)
     a("--lambda2", type=float, default=d.lambda2)
-    a("--sharing-radius", type=float, default=d.sharing_radius, help="sigma_sh on the unit sphere")
+    a("--sharing-radius", type=float, default=d.sharing_radius,  # [engine branch] help
+      help="sigma_sh on the unit sphere (0: 0.75 paper, 1.0 improved)")
     a("--parisian-variant", choices=("improved", "paper"), default=d.parisian_variant,  # [engine branch]
       help="improved (default) or the paper's exact procedure")
     a("--refine", action=argparse.BooleanOptionalAction, default=d.refine,  # [engine branch]

@@ -41,7 +41,7 @@ class EngineSettings:
     generations: int = 100
     lambda1: float = 1.0              # reward/punishment of the aggregate's members (eq. 7)
     lambda2: float = 1.0              # boost of individuals covering what the aggregate misses
-    sharing_radius: float | None = None  # sigma_sh (unit sphere); None: 0.75 paper, 1.0 improved
+    sharing_radius: float = 0.0       # sigma_sh (unit sphere); 0: 0.75 paper, 1.0 improved
     crossover_probability: float = 0.95
     mutation_probability: float = 0.05  # per gene
     sbx_eta: float = ops.SBX_ETA
@@ -60,8 +60,8 @@ class EngineSettings:
                              f"subnetwork size N={self.subnet_size} (N >= 2)")
         if self.population < 2 or self.generations < 1:
             raise ValueError("population must be >= 2 and generations >= 1")
-        if self.sharing_radius is not None and self.sharing_radius <= 0:
-            raise ValueError("the sharing radius must be positive")
+        if self.sharing_radius < 0:
+            raise ValueError("the sharing radius must be positive (or 0: the variant's default)")
         if self.parisian_variant not in VARIANTS:
             raise ValueError(f"unknown Parisian variant {self.parisian_variant!r} "
                              "(paper or improved)")
@@ -78,7 +78,7 @@ class EngineSettings:
     @property
     def radius(self) -> float:
         """The sharing radius in use."""
-        if self.sharing_radius is not None:
+        if self.sharing_radius > 0:
             return self.sharing_radius
         return 0.75 if self.paper else 1.0
 

@@ -38,7 +38,7 @@ class PlanSettings:
     seed: int = 0
     lambda1: float = 1.0
     lambda2: float = 1.0
-    sharing_radius: float | None = None   # [engine branch] None: 0.75 paper, 1.0 improved
+    sharing_radius: float = 0.0   # [engine branch] 0: the variant's (0.75 paper, 1.0 improved)
     crossover_probability: float = 0.95
     mutation_probability: float = 0.05
     sbx_eta: float = EngineSettings.sbx_eta
