@@ -228,9 +228,10 @@ class ParisianPlannerSettings(bpy.types.PropertyGroup):
         description="Boost of individuals that capture a region the aggregate misses "
         "(dimensionless). Paper: 1.0")
     sharing_radius: FloatProperty(
-        name="Sharing radius", default=_D.sharing_radius, min=1e-3, soft_max=2.0,
+        name="Sharing radius", default=_D.sharing_radius, min=0.0, soft_max=2.0,
         description="sigma_sh of fitness sharing and aggregation: Hausdorff distance between "
-        "subnetworks on the unit sphere (0..2). Paper: 0.75")
+        "subnetworks on the unit sphere (0..2); 0: the variant's default, 1.0 for the improved "
+        "engine. Paper: 0.75")
     crossover_probability: FloatProperty(
         name="Crossover probability", default=_D.crossover_probability, min=0.0, max=1.0,
         subtype='FACTOR', description="Probability that a pair of parents is crossed (SBX). "
@@ -253,6 +254,21 @@ class ParisianPlannerSettings(bpy.types.PropertyGroup):
         "heuristic provisions). Default on")
     seed: IntProperty(name="Seed", default=_D.seed, min=0,
                       description="Random seed: the same seed and settings give the same plan")
+    # [engine branch] improved engine, refinement, minimum camera spacing
+    parisian_variant: EnumProperty(
+        name="Parisian variant", default=_D.parisian_variant,
+        items=(("improved", "Improved", "The default: best combination of leaders, context "
+                "fitness, graded criterion, camera spacing"),
+               ("paper", "Paper", "The paper's procedure exactly (reproduces its figures)")),
+        description="Which Parisian procedure runs. Default improved")
+    refine: BoolProperty(
+        name="Refine", default=_D.refine,
+        description="After the engine, move one camera at a time to a better grid direction, "
+        "then polish the angles with exact ray casts. Default on")
+    min_camera_spacing_deg: FloatProperty(
+        name="Minimum camera spacing", default=_D.min_camera_spacing_deg, min=0.0, max=89.0,
+        description="No two cameras closer than this angle seen from the centre, degrees "
+        "(0: off; the paper variant ignores it, the refinement enforces it). Default 10")
 
     # ------------------------------------------------------------- evaluation
     eval_source: EnumProperty(name="Cameras", items=EVAL_SOURCE_ITEMS, default="SELECTED",
@@ -288,7 +304,8 @@ _PLAIN = ("method", "cameras", "subnet_size", "regions", "population", "generati
           "lambda1", "lambda2", "sharing_radius", "crossover_probability", "mutation_probability",
           "sbx_eta", "mutation_eta", "elitism", "covariance", "lens", "sensor_width",
           "sensor_height", "sensor_fit", "shift_x", "shift_y", "max_targets", "noise_a", "noise_b",
-          "noise_g", "sigma_scale", "retag_regions", "capture_fraction")
+          "noise_g", "sigma_scale", "retag_regions", "capture_fraction",
+          "parisian_variant", "refine", "min_camera_spacing_deg")  # [engine branch] last three
 _ANGLES = ("max_incidence", "elevation_min", "elevation_max", "grid_step")
 
 
