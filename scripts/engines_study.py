@@ -148,7 +148,8 @@ def _time_to(runs, target, refined=False):
 def engines(args):
     runs = 2 if args.quick else args.runs
     gens = 10 if args.quick else 100
-    organic_runs = 2 if args.quick else max(2, runs // 2)
+    organic_runs = 2 if args.quick else args.organic_runs
+    table_runs = 2 if args.quick else args.table1_runs
     t_start = time.perf_counter()
     setup(["built-in"] if args.quick else ["built-in", "organic"])
     seeds = range(runs)
@@ -159,8 +160,10 @@ def engines(args):
     jobs += [("built-in", "random", CANONICAL, 9, 3, 30, gens, s, False, None, 3) for s in seeds]
     for N in (2, 3, 4, 6):
         for kw in (IMPROVED, PAPER):
-            jobs += [("built-in", "parisian", kw, 12, N, 50, gens, s, kw is IMPROVED, None, 3) for s in seeds]
-    jobs += [("built-in", "canonical", CANONICAL, 12, 2, 50, gens, s, True, None, 3) for s in seeds]
+            jobs += [("built-in", "parisian", kw, 12, N, 50, gens, s, kw is IMPROVED, None, 3)
+                     for s in range(table_runs)]
+    jobs += [("built-in", "canonical", CANONICAL, 12, 2, 50, gens, s, True, None, 3)
+             for s in range(table_runs)]
     organic = [n for n in PROBLEMS if n != "built-in"]
     for name in organic:
         for method, kw in (("parisian", IMPROVED), ("canonical", CANONICAL)):
@@ -184,7 +187,8 @@ def engines(args):
     known = {"M9N3": best_known(built_in, 9, top, args.jobs),
              "M12": best_known(built_in, 12, top, args.jobs)}
     b9, b12 = known["M9N3"]["value"], known["M12"]["value"]
-    out = {"settings": {"runs": runs, "organic_runs": organic_runs, "generations": gens,
+    out = {"settings": {"runs": runs, "organic_runs": organic_runs, "table1_runs": table_runs,
+                        "generations": gens,
                         "jobs": args.jobs, "best_known": known},
            "objects": {n: {"targets": int(len(p.X)), "excluded": int(p.excluded.sum())} for n, p in PROBLEMS.items()}}
     m9 = {}
@@ -279,7 +283,7 @@ def markdown(out):
         if "time_to_refined" in m9[label]:
             t = m9[label]["time_to_refined"]
             L.append(f"| {label} + refinement | {_tt(t['0.9'])} | {_tt(t['0.95'])} |")
-    L += ["", f"### Table 1 re-run: M 12, population 50 (share of the best known M 12, {b12:.4g})", "",
+    L += ["", f"### Table 1 re-run: M 12, population 50, {s['table1_runs']} seeds (share of the best known M 12, {b12:.4g})", "",
           "| N | paper procedure | improved | improved + refinement | improved CPU (s) | paper CPU (s) |",
           "|---|---|---|---|---|---|"]
     for row in out["table1"]:

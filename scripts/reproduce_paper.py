@@ -200,6 +200,8 @@ def main():
     p.add_argument("--engines", action="store_true", help="the engine study (engines_study.py)")
     p.add_argument("--polish-top", type=int, default=6,
                    help="--engines: refined runs climbed again over the whole grid")
+    p.add_argument("--table1-runs", type=int, default=20, help="--engines: seeds of the M 12 runs")
+    p.add_argument("--organic-runs", type=int, default=10, help="--engines: seeds per organic object")
     args = p.parse_args()
     if args.engines:
         import engines_study
