@@ -330,9 +330,11 @@ class BundleEvaluator(RegionRule):
     def from_problem(cls, problem, self_calibration=False):
         """The evaluator for a ``planner.Problem`` (its settings' noise, regions and capture)."""
         s = problem.settings
-        return cls(problem.database, problem.sphere, problem.intrinsics, problem.X,
-                   problem.target_region, s.regions, s.capture_fraction, s.noise(),
-                   s.sigma_scale, self_calibration, keep=~problem.excluded)
+        ev = cls(problem.database, problem.sphere, problem.intrinsics, problem.X,
+                 problem.target_region, s.regions, s.capture_fraction, s.noise(), s.sigma_scale,
+                 self_calibration, keep=~problem.excluded)
+        ev.set_reference(problem.evaluator.reference)   # the graded values' scale (fixed poses)
+        return ev
 
     @property
     def n_targets(self):
@@ -359,6 +361,9 @@ class BundleEvaluator(RegionRule):
         f1 = q[..., :3].max(axis=-1)
         return np.where(np.isnan(f1), np.inf, f1)
 
-    def evaluate(self, networks, penalise_incomplete=False) -> Evaluation:
-        """Local fitness (eq. 5), or global fitness (eq. 6) with ``penalise_incomplete``."""
-        return self.reduce(self.target_f1(networks), penalise_incomplete)
+    def evaluate(self, networks, penalise_incomplete=False, graded=False) -> Evaluation:
+        """Local fitness (eq. 5), or global fitness (eq. 6) with ``penalise_incomplete``;
+        ``graded``: the criterion that never goes flat (``fitness`` module)."""
+        networks = np.asarray(networks, dtype=np.int64)
+        seen = self.visible[networks].sum(axis=1)
+        return self.evaluate_f1(self.target_f1(networks), seen, penalise_incomplete, graded)

@@ -14,6 +14,10 @@ import numpy as np
 
 NAME = "ParisianTestObject"
 N_REGIONS = 6
+# the automatic sphere radius of the published reproductions (docs/results.md): the bounding
+# sphere x 1.15 / sin(half the smaller field of view) of the earlier radius rule; the experiments
+# keep it so that their figures reproduce bit for bit (the automatic radius is now 3.652)
+REPRODUCTION_RADIUS = 3.6760586138068407
 
 
 def _rect(origin, eu, ev, cell):

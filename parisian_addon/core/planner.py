@@ -7,6 +7,7 @@ UI (a timer), Evaluate and the tests share one code path and one report builder.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import time
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from . import feasibility as feas
 from . import geometry
 from . import regions as reg
 from . import visibility as vis
+from . import refine as refine_stage
 from .bundle import BUNDLE, BundleEvaluator
 from .engines import ENGINES, Network
 from .fitness import NetworkEvaluator
@@ -216,7 +218,10 @@ def make_engine(problem: Problem, seed_angles=None):
     s = problem.settings
     cls = ENGINES[s.method]
     kwargs = {"seed_angles": seed_angles} if s.method in ("parisian", "canonical") else {}
-    return cls(problem.evaluator, problem.database.grid, s.engine_settings(), **kwargs)
+    es = s.engine_settings()
+    if s.covariance == BUNDLE:   # the improved variant needs per-camera sums (PlanPipeline notes it)
+        es = dataclasses.replace(es, parisian_variant="paper")
+    return cls(problem.evaluator, problem.database.grid, es, **kwargs)
 
 
 # ---------------------------------------------------------------- cameras and the exact report
@@ -268,7 +273,9 @@ def cameras_from_entries(problem: Problem, entries):
 class PlanPipeline:
     """One plan, a slice of work per ``step()``: ``prepare`` (the visibility database, a chunk of
     directions per step), ``optimise`` (one generation per step; skipped by method "none", which
-    evaluates ``seed_cameras``), ``report`` (the exact report). ``seed_cameras``: camera entries
+    evaluates ``seed_cameras``), ``refine`` (``refine.refine_steps``: a grid climb and an exact
+    polish, one camera trial per step; with the ``refine`` setting, not for the bundle
+    criterion, whose terms do not add up per camera), ``report`` (the exact report). ``seed_cameras``: camera entries
     of a plan JSON, evaluated with method "none" or seeding the optimiser; ``mm_per_unit``:
     millimetres per scene unit. ``cancel()`` keeps the best network so far and reports it.
     Bad input raises ``PlanError`` (or ValueError) from the constructor or the first step."""
@@ -288,7 +295,11 @@ class PlanPipeline:
         self.cameras = None          # camera dicts once chosen (method none: at once)
         self.report = None
         self.cancelled = False
-        self.timing = {"visibility_s": 0.0, "optimise_s": 0.0}
+        self.timing = {"visibility_s": 0.0, "optimise_s": 0.0, "refine_s": 0.0}
+        self.notes = []              # what the run decided for the user (in the report)
+        self._refine = None
+        self.refine_fraction = 0.0
+        self.network = None          # the engine's best network, refined once refined
         self._steps = prepare_steps(mesh, settings)
 
     @property
@@ -309,11 +320,13 @@ class PlanPipeline:
 
     @property
     def progress(self):
-        """Fraction of the work done: the database counts for 30 %, the generations for 70 %."""
+        """Fraction of the work done: the database 30 %, the generations 60 %, refinement 10 %."""
         if self.phase == "prepare":
             return 0.3 * self.db_fraction
         if self.phase == "optimise":
-            return 0.3 + 0.7 * self.generation / max(self.total_generations, 1)
+            return 0.3 + 0.6 * self.generation / max(self.total_generations, 1)
+        if self.phase == "refine":
+            return 0.9 + 0.1 * self.refine_fraction
         return 1.0
 
     def best_network(self) -> Network | None:
@@ -331,8 +344,15 @@ class PlanPipeline:
             self.timing["visibility_s"] += time.perf_counter() - t0
         elif self.phase == "optimise":
             if not self.engine.step():
-                self.phase = "report"
+                self._start_refine()
             self.timing["optimise_s"] += time.perf_counter() - t0
+        elif self.phase == "refine":
+            try:
+                self.refine_fraction = next(self._refine)
+            except StopIteration as stop:
+                self.network = stop.value
+                self.phase = "report"
+            self.timing["refine_s"] += time.perf_counter() - t0
         elif self.phase == "report":
             self._build_report()
         return not self.done
@@ -348,20 +368,39 @@ class PlanPipeline:
             given = cameras_from_entries(self.problem, self.seed_cameras)
             seed_angles = [(c["azimuth_deg"], c["elevation_deg"]) for c in given]
         self.engine = make_engine(self.problem, seed_angles)
+        if s.method == "parisian" and s.parisian_variant == "improved" and s.covariance == BUNDLE:
+            self.notes.append("the improved Parisian variant adds per-camera terms, which the "
+                              "bundle criterion has not: the paper's procedure was run")
         self.phase = "optimise"
+
+    def _start_refine(self):
+        self.network = self.engine.result()
+        self.phase = "report"
+        if not self.settings.refine:
+            return
+        if self.settings.covariance == BUNDLE:
+            self.notes.append("no refinement with the bundle criterion (its terms do not add "
+                              "up per camera)")
+            return
+        self._refine = refine_stage.refine_steps(self.problem, self.network, self.settings)
+        self.phase = "refine"
 
     def _build_report(self):
         if self.cameras is None:
-            self.cameras = cameras_from_network(self.problem, self.engine.result())
+            self.cameras = cameras_from_network(self.problem,
+                                                self.network or self.engine.result())
         t0 = time.perf_counter()
         report = build_report(self.problem, self.cameras, self.history, dict(self.timing),
                               mm_per_unit=self.mm_per_unit)
         report["timing"]["report_s"] = time.perf_counter() - t0
         report["timing"]["total_s"] = sum(report["timing"].values())
         report["cancelled"] = self.cancelled
+        report["notes"] = list(self.notes)
         self.report = report
         self.phase = "done"
         self._steps.close()
+        if self._refine is not None:
+            self._refine.close()
 
     def can_keep_result(self):
         """True when a cancel now would still give a network (after the first generation)."""
@@ -373,6 +412,10 @@ class PlanPipeline:
         if self.done:
             return True
         self._steps.close()
+        if self.phase == "refine":   # the engine's network, unrefined
+            self._refine.close()
+            self.network = self.engine.result()
+            self.notes.append("cancelled during refinement: the engine's network, unrefined")
         if not self.can_keep_result():
             self.phase = "done"
             return False

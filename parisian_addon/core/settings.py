@@ -44,6 +44,13 @@ SENSOR_FIT_ITEMS = (("AUTO", "Auto", "Fit to the larger image side (Blender's de
                     ("HORIZONTAL", "Horizontal", "Sensor width fits the image width"),
                     ("VERTICAL", "Vertical", "Sensor height fits the image height"))
 
+VARIANT_ITEMS = (("improved", "Improved", "Complementary aggregates from cached sums, context "
+                  "fitness, clipped redistribution, sharing radius 1 (the default)"),
+                 ("paper", "Paper", "The published procedure exactly (Fig. 4, Table 1, Fig. 6)"))
+CRITERION_ITEMS = (("graded", "Graded", "A network that covers more always ranks higher; equal "
+                    "to the paper's eq. 5-6 when every region is captured"),
+                   ("paper", "Paper", "Exactly 1 for a network that misses a region"))
+
 # groups, in the order the command line's help lists them
 GROUPS = ("engine", "targets", "sphere", "camera", "precision")
 
@@ -84,9 +91,9 @@ class EngineSettings:
         1.0, "Boost of individuals that capture a region the aggregate misses (dimensionless). "
         "Paper: 1.0", group="engine", label="Lambda 2", min=0.0, soft_max=5.0)
     sharing_radius: float = setting(
-        0.75, "sigma_sh of fitness sharing and aggregation: Hausdorff distance between "
-        "subnetworks on the unit sphere (0..2). Paper: 0.75", group="engine", min=0.0,
-        exclusive_min=True, soft_max=2.0, ui_min=1e-3)
+        0.0, "sigma_sh of fitness sharing and aggregation: Hausdorff distance between "
+        "subnetworks on the unit sphere (0..2); 0: the variant's default (paper 0.75, "
+        "improved 1.0)", group="engine", min=0.0, soft_max=2.0)
     crossover_probability: float = setting(
         0.95, "Probability that a pair of parents is crossed (SBX). Paper: 0.95", group="engine",
         min=0.0, max=1.0)
@@ -105,6 +112,30 @@ class EngineSettings:
         "heuristic provisions). Default on", group="engine")
     seed: int = setting(0, "Random seed: the same seed and settings give the same plan",
                         group="engine", min=0)
+    parisian_variant: str = setting(
+        "improved", "The Parisian engine: improved (complementary aggregates from cached sums, "
+        "context fitness, clipped redistribution) or paper (the published procedure exactly)",
+        group="engine", label="Variant", items=VARIANT_ITEMS)
+    criterion: str = setting(
+        "graded", "Fitness of networks that miss a region: graded (ranked by coverage, then "
+        "precision: the search never goes flat) or paper (exactly 1)", group="engine",
+        items=CRITERION_ITEMS)
+    min_camera_spacing_deg: float = setting(
+        10.0, "No two cameras of a network closer than this angle seen from the centre (one "
+        "mount per camera), degrees; 0: off", group="engine", label="Min camera spacing",
+        unit="deg", min=0.0, max=90.0, exclusive_max=True, cli="--min-spacing")
+
+    @property
+    def paper(self) -> bool:
+        """The paper's exact Parisian procedure."""
+        return self.parisian_variant == "paper"
+
+    @property
+    def sharing_radius_in_use(self) -> float:
+        """The sharing radius in use (0 means the variant's default)."""
+        if self.sharing_radius > 0:
+            return self.sharing_radius
+        return 0.75 if self.paper else 1.0
 
     def engine_settings(self) -> "EngineSettings":
         """The optimiser's part of these settings."""
@@ -116,6 +147,9 @@ class PlanSettings(EngineSettings):
     """Every parameter of a run (see the module text for units). ``radius = None`` picks the
     default that fits the object in the view; ``center = None`` is the bounding-box centre."""
 
+    refine: bool = setting(
+        True, "Refine the engine's network: a grid climb, then a continuous polish with exact "
+        "visibility (its own stage, timed apart)", group="engine")
     method: str = setting("parisian", "Optimiser (none: evaluate --cameras-from). Paper: "
                           "Parisian, against the canonical GA", group="engine", items=METHOD_ITEMS)
     # ------------------------------------------------------------ targets and regions

@@ -4,7 +4,7 @@ import json
 
 import bpy
 
-from ui_helpers import default_object, fast, poll_message, props
+from ui_helpers import default_object, fast, poll_message
 
 
 def _small_plan():
