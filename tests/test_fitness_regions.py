@@ -17,10 +17,11 @@ WEIGHT = np.array([[1.0, 2.0, 0.0, 0.0, 4.0],
 REGION = np.array([1, 0, 2, 1, 0])      # deliberately not sorted: the evaluator sorts
 
 
-def evaluator(fraction=1.0):
+def evaluator(fraction=1.0, term_scale=4.0):
+    # the database stores terms divided by term_scale (its f1 comes out term_scale too large)
     terms = np.zeros((3, 5, 6))
-    terms[..., :3] = (WEIGHT * VISIBLE)[..., None]      # diag(a) as (xx, yy, zz, 0, 0, 0)
-    return NetworkEvaluator(terms, VISIBLE, REGION, 3, cov.ML, 1.0, fraction)
+    terms[..., :3] = (WEIGHT * VISIBLE)[..., None] / term_scale   # diag(a) as (xx, yy, zz, 0, 0, 0)
+    return NetworkEvaluator(terms, VISIBLE, REGION, 3, cov.ML, term_scale, fraction)
 
 
 def hand_f1(network):
