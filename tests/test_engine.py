@@ -38,8 +38,11 @@ def test_engine_is_steppable_and_deterministic(mesh):
     # the history is complete and counts the evaluation work
     h = a.history
     assert [e["generation"] for e in h] == list(range(6))
-    first = planner.make_engine(problem)
-    local = problem.evaluator.evaluate(first.directions(first.population.copy())).fitness
+    # the paper's procedure logs the local fitness of the population it evaluates
+    paper = planner.prepare(mesh, planner.PlanSettings(population=12, generations=6, seed=11,
+                                                       parisian_variant="paper"))
+    first = planner.make_engine(paper)
+    local = paper.evaluator.evaluate(first.directions(first.population.copy())).fitness
     first.step()
     e = first.history[0]
     assert (e["best_local"], e["worst_local"]) == (pytest.approx(local.max()), pytest.approx(local.min()))

@@ -31,6 +31,7 @@ def test_lambdas_and_crossover_probability_reach_the_operators(mesh, monkeypatch
     monkeypatch.setattr(engines, "redistribute", redistribute)
     monkeypatch.setattr(variation, "reproduce", reproduce)
     s = PlanSettings(population=12, generations=6, seed=2, lambda1=0.3, lambda2=1.7,
+                     parisian_variant="paper",
                      crossover_probability=0.6, mutation_probability=0.11, sbx_eta=9.0,
                      mutation_eta=31.0)
     engine = planner.make_engine(planner.prepare(mesh, s))
@@ -42,7 +43,8 @@ def test_lambdas_and_crossover_probability_reach_the_operators(mesh, monkeypatch
 
 @pytest.mark.parametrize("method", ["parisian", "canonical"])
 def test_elitism_keeps_the_best_network_in_the_population(mesh, method):
-    s = PlanSettings(method=method, population=12, generations=8, seed=4)
+    # the paper's Parisian procedure: its best network is always an aggregate of its population
+    s = PlanSettings(method=method, population=12, generations=8, seed=4, parisian_variant="paper")
     engine = planner.make_engine(planner.prepare(mesh, s))
     for _ in range(s.generations):
         engine.step()

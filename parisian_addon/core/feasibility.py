@@ -126,7 +126,7 @@ def suggestions(problem, reasons, regions, greedy_all):
     below = reasons == "below_band"
     if below.any():
         normal_el = np.degrees(np.arcsin(np.clip(problem.n[below, 2], -1.0, 1.0)))
-        want = max(-90.0, 10.0 * math.floor((float(normal_el.min()) + s.max_incidence - 5) / 10))
+        want = max(-90.0, 10.0 * math.floor((float(normal_el.min()) + s.max_incidence - 15) / 10))
         want = min(want, s.elevation_min - 10.0)
         out.append({"text": f"lower the elevation limit to {want:g} degrees: {int(below.sum())} "
                             f"targets face below the band", "setting": "elevation_min",

@@ -205,7 +205,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
         face_region, target_region = automatic_regions(mesh, s, db, target_faces, X, n, excluded)
     keep = ~excluded
     evaluator = NetworkEvaluator(db.terms[:, keep], db.visible[:, keep], target_region[keep],
-                                 s.regions, s.covariance, db.term_scale, s.capture_fraction)
+                                 s.regions, db.model, db.term_scale, s.capture_fraction)
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                       intr, db, evaluator, offset, source, check)
     if s.covariance == BUNDLE:

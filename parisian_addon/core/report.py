@@ -212,12 +212,13 @@ def summary_lines(report):
                      f"{mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}")
     lines.extend(precision_lines(report))
     lines.extend(feas.warning_lines(report["feasibility"]))
+    lines.extend(f"note: {n}" for n in report.get("notes", []))
     if o["n_targets"] < FEW_TARGETS:
         lines.append(f"warning: only {o['n_targets']} targets: too few for the figures to mean "
                      f"much (raise --min-targets)")
     t = report["timing"]
     lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
-                 f"total {t['total_s']:.2f} s")
+                 f"refine {t.get('refine_s', 0.0):.2f} s, total {t['total_s']:.2f} s")
     return lines
 
 

@@ -92,8 +92,8 @@ class EngineSettings:
         "Paper: 1.0", group="engine", label="Lambda 2", min=0.0, soft_max=5.0)
     sharing_radius: float = setting(
         0.0, "sigma_sh of fitness sharing and aggregation: Hausdorff distance between "
-        "subnetworks on the unit sphere (0..2); 0: the variant's default (paper 0.75, "
-        "improved 1.0)", group="engine", min=0.0, soft_max=2.0)
+        "subnetworks on the unit sphere (0..2); 0: the variant's default (improved 1.0; "
+        "Paper: 0.75)", group="engine", min=0.0, soft_max=2.0)
     crossover_probability: float = setting(
         0.95, "Probability that a pair of parents is crossed (SBX). Paper: 0.95", group="engine",
         min=0.0, max=1.0)
