@@ -13,6 +13,11 @@ device, denoising, film transparency, output path and file format are restored, 
 temporary world and sun (added only when the scene has no world, resp. no light, so the object
 is visible) are removed.
 
+``even_light``: photogrammetry wants the object lit evenly (no black shadow on the side away
+from a sun, which matching cannot use): the render then uses a temporary uniform white world
+(``EVEN_WORLD_STRENGTH``) and switches the scene's lights off for its images
+(``hide_render``); the world and the lights are restored afterwards.
+
 ``render_steps`` is the same as a generator (one image per ``next``), for a UI timer: closing it
 (``gen.close()``) cancels and restores the scene.
 """
@@ -36,6 +41,7 @@ from .attributes import RENDER_TEMP
 
 ENGINES = ("CYCLES", "BLENDER_EEVEE", "BLENDER_EEVEE_NEXT", "BLENDER_WORKBENCH")
 CAMERAS_JSON = "cameras.json"
+EVEN_WORLD_STRENGTH = 1.0      # the uniform world of even lighting: white at this strength
 
 
 def _np(m):
@@ -111,16 +117,16 @@ def stdout_silenced(active=True):
         os.close(devnull)
 
 
-def _temp_world():
+def _temp_world(grey=0.8, strength=1.0):
     w = bpy.data.worlds.new("Parisian render world")
     w[RENDER_TEMP] = True
-    w.color = (0.8, 0.8, 0.8)
+    w.color = (grey, grey, grey)
     if w.node_tree is None:
         w.use_nodes = True
     bg = next((n for n in w.node_tree.nodes if n.type == 'BACKGROUND'), None)
     if bg is not None:
-        bg.inputs["Color"].default_value = (0.8, 0.8, 0.8, 1.0)
-        bg.inputs["Strength"].default_value = 1.0
+        bg.inputs["Color"].default_value = (grey, grey, grey, 1.0)
+        bg.inputs["Strength"].default_value = strength
     return w
 
 
@@ -183,7 +189,7 @@ def _configure(scene, engine, samples, width, height, transparent, denoise):
 
 
 def render_steps(scene, object_name, report, out_dir, samples=16, engine="CYCLES",
-                 resolution=None, transparent=True, denoise=None, quiet=True):
+                 resolution=None, transparent=True, denoise=None, quiet=True, even_light=False):
     """Generator: renders one image per ``next`` and yields (done, total, image path); returns
     the result dict (see ``render_plan``). Closing it early cancels (cameras.json then lists the
     images done) and the scene is restored in every case."""
@@ -205,13 +211,20 @@ def render_steps(scene, object_name, report, out_dir, samples=16, engine="CYCLES
     state = _SceneState(scene)
     temps = []
     images = []
+    lights_off = []
     t0 = time.perf_counter()
     try:
         obs = bscene.result_cameras(object_name)
         if len(obs) != len(cams):
             obs = _temp_cameras(scene, report)
             temps += obs
-        if scene.world is None:
+        if even_light:
+            scene.world = _temp_world(1.0, EVEN_WORLD_STRENGTH)
+            for ob in scene.objects:
+                if ob.type == 'LIGHT' and not ob.hide_render:
+                    ob.hide_render = True
+                    lights_off.append(ob.name)
+        elif scene.world is None:
             scene.world = _temp_world()
             if not any(o.type == 'LIGHT' for o in scene.objects):
                 temps.append(_temp_sun(scene))
@@ -241,6 +254,10 @@ def render_steps(scene, object_name, report, out_dir, samples=16, engine="CYCLES
         raise
     finally:
         state.restore()
+        for name in lights_off:
+            ob = bpy.data.objects.get(name)
+            if ob is not None:
+                ob.hide_render = False
         _remove_objects(temps)
         for w in [w for w in bpy.data.worlds if w.get(RENDER_TEMP) and w.users == 0]:
             bpy.data.worlds.remove(w)
@@ -264,16 +281,17 @@ def _write_cameras_json(out_dir, images, engine, samples, transparent, cancelled
 
 
 def render_plan(scene, object_name, report, out_dir, samples=16, engine="CYCLES", resolution=None,
-                progress=None, transparent=True, denoise=None, quiet=True):
+                progress=None, transparent=True, denoise=None, quiet=True, even_light=False):
     """Render every camera of the plan into ``out_dir``; see the module text.
 
+    ``even_light``: light the object evenly (see the module text);
     ``transparent``: film transparency (RGBA, alpha 0 off the object); ``denoise``: None keeps
     the scene's Cycles denoising setting; ``quiet``: hide Blender's per-image log line.
     ``progress(done, total, path)`` is called after each image; returning False cancels (the
     images done so far stay, listed in cameras.json). Returns {"images": [per-image dicts as in
     cameras.json], "cameras_json": path, "cancelled": bool, "seconds": float}."""
     gen = render_steps(scene, object_name, report, out_dir, samples, engine, resolution,
-                       transparent, denoise, quiet)
+                       transparent, denoise, quiet, even_light)
     t0 = time.perf_counter()
     while True:
         try:
@@ -296,11 +314,9 @@ def engine_id(engine):
     return "BLENDER_EEVEE_NEXT" if bpy.app.version < (5, 0, 0) else "BLENDER_EEVEE"
 
 
-def cannot_denoise(scene, engine):
-    """True where the scene asks Cycles to denoise and this Blender cannot (builds without
-    OpenImageDenoise, such as some Linux distributions' packages): the render would fail."""
-    if engine != "CYCLES" or not getattr(getattr(scene, "cycles", None), "use_denoising", False):
-        return False
+def cannot_denoise_here():
+    """True where this Blender's Cycles cannot denoise (builds without OpenImageDenoise, such as
+    some Linux distributions' packages): a render asking for it would fail."""
     try:
         import _cycles
     except ImportError:

@@ -9,6 +9,8 @@ from mathutils import Matrix
 from .attributes import CAMERA_INDEX, PLAN_FOR, RESOLUTION, SUBNETWORK
 
 COLOR_TAGS = [f"COLOR_0{i}" for i in range(1, 9)]
+CAMERA_DISPLAY_FRACTION = 0.08   # planned cameras are drawn this fraction of the sphere radius
+# the colours of Blender's default theme for the collection colour tags COLOR_01..08
 SUBNET_RGBA = [(0.9, 0.25, 0.2, 1), (0.95, 0.6, 0.1, 1), (0.95, 0.9, 0.2, 1), (0.3, 0.8, 0.3, 1),
                (0.25, 0.55, 0.95, 1), (0.6, 0.35, 0.85, 1), (0.85, 0.45, 0.65, 1), (0.5, 0.4, 0.3, 1)]
 
@@ -46,6 +48,13 @@ def set_camera_data(cam_data, settings):
     radius = settings.get("_sphere_radius")
     if radius:
         cam_data.clip_end = max(cam_data.clip_end, 4.0 * radius)
+        cam_data.display_size = CAMERA_DISPLAY_FRACTION * radius
+
+
+def subnetwork_rgba(sub):
+    """The display colour of a subnetwork's cameras (that of its collection's colour tag); grey
+    for given cameras (sub < 0)."""
+    return SUBNET_RGBA[sub % 8] if sub >= 0 else (0.8, 0.8, 0.8, 1)
 
 
 def build_result(scene, object_name, report):
@@ -77,9 +86,11 @@ def build_result(scene, object_name, report):
         ob.matrix_world = Matrix(c["matrix_world"])
         ob[SUBNETWORK] = sub
         ob[CAMERA_INDEX] = i
-        ob.color = SUBNET_RGBA[sub % 8] if sub >= 0 else (0.8, 0.8, 0.8, 1)
+        ob.color = subnetwork_rgba(sub)
         children[sub].objects.link(ob)
         c["name"] = ob.name
+    from . import camera_draw      # planned cameras drawn in their subnetwork's colour
+    camera_draw.add_handler()
     return parent
 
 

@@ -5,6 +5,8 @@ Registration comes from the per-module class lists (``props.CLASSES``, ``ops.CLA
 """
 import bpy
 
+from ..blender import camera_draw
+
 from . import ops, panel, plot, props, runner
 
 MODULES = (props, ops, panel)
@@ -20,6 +22,7 @@ def register():
 
 def unregister():
     runner.unregister()
+    camera_draw.remove_handler()
     plot.free_previews()
     props.unregister_properties()
     for module in reversed(MODULES):

@@ -8,6 +8,7 @@ import bpy
 
 from ..blender import attributes as battr
 from ..blender import scene as bscene
+from . import outcome as uoutcome
 from . import plot, results, runner
 from . import props as uprops
 
@@ -33,10 +34,63 @@ def wrapped_label(layout, context, text, icon='NONE', alert=False):
         col.label(text=line, icon=icon if i == 0 else 'BLANK1')
 
 
+LEGEND_STEPS = 10      # swatches of the precision colour bar
+
+
 def _mm(v):
-    if v is None or v < 0 or not math.isfinite(v):
-        return "not reconstructable"
-    return f"{v:.4g} mm"
+    """A sigma in mm as text ("n/a" for the stored -1 or None: nothing reconstructed)."""
+    return uoutcome.length_text(v if v is not None and v >= 0 else None)
+
+
+def legend_values(lo_mm, hi_mm, n=LEGEND_STEPS):
+    """The sigma (mm) each swatch of the colour bar shows: log-spaced from lo to hi."""
+    if not hi_mm > lo_mm > 0:
+        return [lo_mm] * n
+    return [lo_mm * (hi_mm / lo_mm) ** (k / (n - 1)) for k in range(n)]
+
+
+def legend_rgb(lo_mm, hi_mm, n=LEGEND_STEPS):
+    """Linear RGB of the swatches: the colours the mesh shows for those sigmas."""
+    from ..core import precision
+    srgb = precision.precision_colors(legend_values(lo_mm, hi_mm, n),
+                                      (lo_mm, hi_mm) if hi_mm > lo_mm else None)
+    return precision.srgb_to_linear(srgb)
+
+
+def draw_precision_legend(layout, obj):
+    """The precision colour bar of the object's sigma range (mm), or nothing without one."""
+    rng = obj.get(battr.SIGMA_RANGE) if obj is not None else None
+    if rng is None or len(rng) != 2:
+        return
+    lo, hi = float(rng[0]), float(rng[1])
+    col = layout.column(align=True)
+    col.label(text="Precision colours (σ, log):")
+    row = col.row(align=True)
+    for rgb in legend_rgb(lo, hi):
+        row.label(text="", icon_value=plot.swatch_icon(rgb))
+    row = col.row()
+    row.label(text=f"{_mm(lo)} (best)")
+    row.label(text=f"{_mm(hi)} (worst)")
+    from ..core import precision
+    row = col.row(align=True)
+    row.label(text="not seen twice", icon_value=plot.swatch_icon(
+        precision.srgb_to_linear(precision.NOT_RECONSTRUCTED_RGB)))
+
+
+def draw_region_legend(layout, context, oc):
+    """One line per region: its colour, targets, captured or not (with the reason and a
+    button that shows its faces)."""
+    col = layout.column(align=True)
+    col.label(text="Regions:")
+    for r in oc["regions"]:
+        row = col.row(align=True)
+        row.alert = bool(r["n_targets"]) and not r["captured"]
+        state = "ok" if r["captured"] else ("no targets" if not r["n_targets"] else "MISSED")
+        row.label(text=f"{r['index']}: {r['n_targets']} targets, {state}",
+                  icon_value=plot.swatch_icon(battr.region_color(r["index"])))
+        row.operator("parisian.select_region", text="", icon='RESTRICT_SELECT_OFF').region = r["index"]
+        if r["reason"]:
+            wrapped_label(col, context, r["reason"], alert=True)
 
 
 # ---------------------------------------------------------------- panels
@@ -53,7 +107,11 @@ class PARISIAN_PT_targets(_Panel, bpy.types.Panel):
         layout.use_property_decorate = False
         layout.prop(props, "target")
         obj, reason = results.checked_target(context)
-        if reason:
+        active = getattr(context, "active_object", None)
+        if reason and active is not None and active.type == 'CAMERA' and props.target is None:
+            wrapped_label(layout, context, f"{active.name} is a camera: select the mesh to "
+                          f"plan for", icon='INFO')
+        elif reason:
             wrapped_label(layout, context, reason, icon='ERROR', alert=True)
         else:
             layout.label(text=f"{obj.name}: {len(obj.data.polygons)} faces", icon='MESH_DATA')
@@ -84,10 +142,11 @@ class PARISIAN_PT_sphere(_Panel, bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         col = layout.column()
-        col.prop(props, "auto_radius")
-        sub = col.column()
-        sub.active = not props.auto_radius
-        sub.prop(props, "radius")
+        col.prop(props, "auto_radius", text="Auto Radius")
+        if props.auto_radius:
+            col.label(text=_radius_in_use(context, props))
+        else:
+            col.prop(props, "radius")
         col.prop(props, "use_center")
         sub = col.column()
         sub.active = props.use_center
@@ -111,6 +170,16 @@ class PARISIAN_PT_sphere(_Panel, bpy.types.Panel):
         sub = col.column(align=True)
         sub.prop(props, "shift_x", text="Shift X")
         sub.prop(props, "shift_y", text="Y")
+
+
+def _radius_in_use(context, props):
+    """The automatic radius as the target's last plan used it (it depends on the object)."""
+    obj, _ = results.resolve_target(context)
+    _, entry = uprops.find_result(props, obj.name, "PLAN") if obj is not None else (-1, None)
+    oc = entry.outcome() if entry is not None else None
+    if oc is None:
+        return "Radius: set when planning"
+    return f"Radius in use: {uoutcome.scene_length_text(oc['sphere_radius'], oc['unit'])}"
 
 
 class PARISIAN_PT_noise(_Panel, bpy.types.Panel):
@@ -195,13 +264,17 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
             box = col.box().column(align=True)
             box.label(text=f"{run.object_name}: {run.settings.method}, "
                       f"M = {run.settings.cameras}", icon='OUTLINER_OB_CAMERA')
-            box.label(text=f"Best fitness: {run.best_fitness:.4g}"
+            box.label(text=f"Best fitness: {run.best_fitness:.3g}"
                       if run.best_fitness is not None else "Best fitness: -")
-            box.label(text=f"Worst sigma: {_mm(run.worst_sigma_mm)} (grid estimate)"
-                      if run.worst_sigma_mm is not None else "Worst sigma: -")
+            w = run.worst_sigma_mm
+            box.label(text=("Worst σ (estimate): -" if w is None else
+                            f"Worst σ ≈ {_mm(w)}" if math.isfinite(w) else
+                            "Worst σ: n/a, a target unseen"))
             plot.draw_plot(col, plot.live_key(run), plot.live_history(run), live=True)
             return
-        row.operator("parisian.plan_cameras", icon='OUTLINER_OB_CAMERA', depress=True)
+        # highlighted only when it can run (a disabled highlighted button looks clickable)
+        row.operator("parisian.plan_cameras", icon='OUTLINER_OB_CAMERA',
+                     depress=bpy.ops.parisian.plan_cameras.poll())
         _draw_last(col, context, runner.last("plan"))
         props = uprops.get(context.scene)
         box = layout.box()
@@ -220,24 +293,66 @@ def _draw_last(layout, context, last):
     if last is None:
         return
     icon = {'FINISHED': 'CHECKMARK', 'CANCELLED': 'CANCEL'}.get(last.status, 'ERROR')
-    wrapped_label(layout, context, last.message, icon=icon,
-                  alert=last.status in ("FAILED", "ABORTED"))
+    message, alert = last.message, last.status in ("FAILED", "ABORTED")
+    report = getattr(last, "report", None)
+    if last.kind == "plan" and report is not None:
+        oc = uoutcome.outcome(report)
+        if oc["state"] != "ok":      # a plan that misses regions is not a success
+            message, icon, alert = uoutcome.status_line(oc, message), 'ERROR', True
+    wrapped_label(layout, context, message, icon=icon, alert=alert)
     for note in last.notes:
         wrapped_label(layout, context, note, icon='INFO')
 
 
-def _draw_summary(layout, entry):
+def _draw_summary(layout, context, entry):
+    """Headline numbers, then the fitness; for a missed region the failing regions, reasons and
+    fixes."""
+    oc = entry.outcome()
     col = layout.column(align=True)
-    col.label(text=f"Global fitness: {entry.global_fitness:.5g}")
-    col.label(text=f"Worst sigma: {_mm(entry.worst_sigma_mm)}")
-    col.label(text=f"RMS sigma: {_mm(entry.rms_sigma_mm)}")
-    col.label(text=f"Coverage: {100 * entry.coverage:.1f}% of {entry.n_targets - entry.n_excluded}"
-              f" targets")
-    row = col.row()
-    row.alert = not entry.all_captured
-    row.label(text=f"Regions captured: {entry.regions_captured}/{entry.n_regions}")
-    if entry.n_excluded:
-        col.label(text=f"Excluded (no two allowed views): {entry.n_excluded}", icon='INFO')
+    if oc is None:       # a file from before outcomes were stored
+        col.label(text=f"Worst σ {_mm(entry.worst_sigma_mm)}, RMS {_mm(entry.rms_sigma_mm)}")
+        col.label(text=f"Regions captured {entry.regions_captured}/{entry.n_regions}")
+        return
+    for i, line in enumerate(uoutcome.headline(oc, entry.worst_sigma_mm
+                                               if entry.worst_sigma_mm >= 0 else None,
+                                               entry.rms_sigma_mm if entry.rms_sigma_mm >= 0
+                                               else None, entry.coverage,
+                                               entry.regions_captured, entry.n_regions)):
+        row = col.row()
+        row.alert = i == 2 and not entry.all_captured
+        row.label(text=line)
+    sub = col.row()
+    sub.active = False      # secondary
+    sub.label(text=uoutcome.fitness_text(entry.global_fitness, entry.all_captured, oc["unit"]))
+    if oc["few_targets"]:
+        wrapped_label(col, context, f"only {oc['n_targets']} targets: too few for these "
+                      f"figures to mean much (raise Min targets)", icon='ERROR', alert=True)
+    if oc["state"] != "ok":
+        box = layout.box()
+        wrapped_label(box, context, "Not every region is captured" if oc["state"] == "missed"
+                      else "Nothing is reconstructed", icon='ERROR', alert=True)
+        _draw_fixes(box, context, oc)
+    return oc
+
+
+def _draw_fixes(layout, context, oc):
+    """The suggested fixes, a button for each that is one setting."""
+    if not oc["fixes"]:
+        return
+    layout.label(text="Suggested fixes:")
+    for fix in oc["fixes"]:
+        col = layout.column(align=True)
+        wrapped_label(col, context, fix["text"], icon='LIGHT')
+        if fix.get("setting"):
+            op = col.operator("parisian.apply_fix", text=_fix_label(fix), icon='CHECKMARK')
+            op.setting, op.value = fix["setting"], float(fix["value"])
+
+
+def _fix_label(fix):
+    """The fix button's text: "Elevation min = -40°"."""
+    name, value = fix["setting"], fix["value"]
+    unit = "°" if name in ("elevation_min", "elevation_max", "max_incidence") else ""
+    return f"Set {name.replace('_', ' ')} = {value:g}{unit}"
 
 
 class PARISIAN_PT_results(_Panel, bpy.types.Panel):
@@ -264,8 +379,10 @@ class PARISIAN_PT_results(_Panel, bpy.types.Panel):
             if plan.cancelled:
                 box.label(text=f"cancelled at generation {plan.generations_run}/"
                           f"{plan.generations_total}", icon='CANCEL')
-            _draw_summary(box, plan)
+            oc = _draw_summary(box, context, plan)
             plot.draw_plot(box, f"plan:{obj.name}", plan.history())
+            if oc is not None:
+                draw_region_legend(box, context, oc)
             for parent in bscene.result_collections(obj.name):
                 children = sorted(parent.children,
                                   key=lambda c: c.get(battr.SUBNETWORK, 0))
@@ -285,10 +402,14 @@ class PARISIAN_PT_results(_Panel, bpy.types.Panel):
         if evaluation is not None:
             box = layout.box()
             box.label(text=f"Evaluation: {evaluation.n_cameras} of your cameras", icon='VIEWZOOM')
-            _draw_summary(box, evaluation)
+            _draw_summary(box, context, evaluation)
+        draw_precision_legend(layout, obj)
         row = layout.row(align=True)
         row.operator("parisian.show_colors", text="Regions", icon='COLOR').mode = 'REGIONS'
         row.operator("parisian.show_colors", text="Precision", icon='MOD_VERTEX_WEIGHT').mode = 'PRECISION'
+        row = layout.row(align=True)
+        row.operator("parisian.frame_plan", icon='ZOOM_ALL')
+        row.prop(props, "frame_after_plan", text="Auto")
         layout.operator("parisian.clear_plan", icon='TRASH')
 
 
@@ -304,8 +425,14 @@ class PARISIAN_PT_export(_Panel, bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         col = layout.column()
-        col.prop(props, "render_dir")
+        col.prop(props, "render_dir", text="Folder")
+        col.prop(props, "render_engine")
+        col.prop(props, "render_percentage")
         col.prop(props, "render_samples")
+        sub = col.column()
+        sub.active = props.render_engine == "CYCLES"
+        sub.prop(props, "render_denoise")
+        col.prop(props, "render_even_light")
         job = runner.active("render")
         if job is not None and job.running:
             # the Cancel button takes the Render button's place while the images are rendered

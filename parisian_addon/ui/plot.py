@@ -1,6 +1,11 @@
 """The convergence plot of the sidebar: best local and aggregate global fitness per generation
 on a log scale, rasterised in numpy into a preview icon (``bpy.utils.previews``), re-drawn only
-when the history changed."""
+when the history changed; and the legends: a colour bar of the precision colours and a swatch
+per region colour (docs/design.md, section "Outcomes in the sidebar").
+
+An aggregate global fitness of exactly 1 means the network missed a region (``core.fitness``):
+those generations are not part of the log curve (it would jump between 1 and 1e9) but red marks
+on the bottom axis."""
 from __future__ import annotations
 
 import time
@@ -12,6 +17,9 @@ PLOT_SCALE = 10.0          # template_icon draws in a square of scale x 20 px
 LIVE_PLOT_EVERY_S = 0.5
 BEST_RGB = (0.95, 0.55, 0.15)
 AGGREGATE_RGB = (0.30, 0.65, 1.00)
+FAILED_RGB = (0.90, 0.15, 0.15)
+LEGEND_SIZE = (256, 16)    # colour bar, pixels
+SWATCH_SIZE = (16, 16)
 
 
 _PREVIEWS = None
@@ -49,16 +57,17 @@ def plot_pixels(history, size=PLOT_SIZE):
     data = np.asarray(history, float).reshape(-1, 2) if len(history) else np.zeros((0, 2))
     if len(data) == 0:
         return img
-    with np.errstate(divide="ignore", invalid="ignore"):
-        logs = np.where(data > 0, np.log10(data), np.nan)
+    logs, failed = _log_values(data)
+    n = len(data)
+    xs = pad + (np.arange(n) / max(n - 1, 1)) * (w - 2 * pad - 1)
+    for x in xs[failed]:                               # generations whose network missed a region
+        img[0:pad - 1, int(round(x)):int(round(x)) + 2, :3] = FAILED_RGB
     finite = logs[np.isfinite(logs)]
     if finite.size == 0:
         return img
     lo, hi = float(finite.min()), float(finite.max())
     if hi - lo < 1e-9:
         lo, hi = lo - 0.5, hi + 0.5
-    n = len(data)
-    xs = pad + (np.arange(n) / max(n - 1, 1)) * (w - 2 * pad - 1)
     for col, rgb in ((1, AGGREGATE_RGB), (0, BEST_RGB)):
         ys = pad + (logs[:, col] - lo) / (hi - lo) * (h - 2 * pad - 1)
         pts = [(x, y) for x, y in zip(xs, ys) if np.isfinite(y)]
@@ -74,24 +83,52 @@ def plot_pixels(history, size=PLOT_SIZE):
     return img
 
 
+def _log_values(data):
+    """log10 of the (n, 2) history with non-positive values and failed aggregates (exactly 1)
+    as NaN; and the mask of failed generations."""
+    failed = data[:, 1] == 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logs = np.where(data > 0, np.log10(data), np.nan)
+    logs[failed, 1] = np.nan
+    return logs, failed
+
+
+def plot_range(history):
+    """(lo, hi, n_failed): the range of the plotted fitness values (None, None when nothing is
+    plotted) and how many generations missed a region."""
+    data = np.asarray(history, float).reshape(-1, 2) if len(history) else np.zeros((0, 2))
+    logs, failed = _log_values(data)
+    finite = logs[np.isfinite(logs)]
+    if finite.size == 0:
+        return None, None, int(failed.sum())
+    return 10.0 ** float(finite.min()), 10.0 ** float(finite.max()), int(failed.sum())
+
+
+def _set_icon(key, pixels, size):
+    """A preview icon ``key`` showing ``pixels`` (h, w, 4 float, bottom row first)."""
+    pcoll = _previews()
+    pv = pcoll.get(key) or pcoll.new(key)
+    if tuple(pv.image_size) != tuple(size):
+        pv.image_size = (size[0], size[1])
+    pix = np.ascontiguousarray(pixels, np.float32).ravel()
+    try:
+        pv.image_pixels_float.foreach_set(pix)
+    except (AttributeError, TypeError):
+        pv.image_pixels_float[:] = pix.tolist()
+    return pv
+
+
 def plot_icon(key, history, min_interval=0.0):
     """icon_id of a preview showing the plot (re-drawn only when the history changed, and at most
     every ``min_interval`` seconds)."""
     pcoll = _previews()
     stamp = (len(history), tuple(history[-1]) if len(history) else None)
-    pv = pcoll.get(key) or pcoll.new(key)
     old = _PLOT_KEYS.get(key)
     now = time.perf_counter()
-    if old is None or (old[0] != stamp and now - old[1] >= min_interval):
-        pix = plot_pixels(history).ravel()
-        if tuple(pv.image_size) != tuple(PLOT_SIZE):
-            pv.image_size = (PLOT_SIZE[0], PLOT_SIZE[1])
-        try:
-            pv.image_pixels_float.foreach_set(pix)
-        except (AttributeError, TypeError):
-            pv.image_pixels_float[:] = pix.tolist()
+    if old is None or key not in pcoll or (old[0] != stamp and now - old[1] >= min_interval):
+        _set_icon(key, plot_pixels(history), PLOT_SIZE)
         _PLOT_KEYS[key] = (stamp, now)
-    return pv.icon_id
+    return pcoll[key].icon_id
 
 
 def live_key(run):
@@ -118,8 +155,55 @@ def draw_plot(layout, key, history, live=False):
     # when it is missing
     icon = plot_icon(key, history, float("inf") if live else 0.0)
     col.template_icon(icon_value=icon, scale=PLOT_SCALE)
-    col.label(text="orange: best individual (local)")
-    col.label(text="blue: aggregate (global)")
-    vals = [v for pair in history for v in pair if v > 0]
-    lo, hi = (min(vals), max(vals)) if vals else (0.0, 0.0)
-    col.label(text=f"fitness, log scale {lo:.3g} .. {hi:.3g}")
+    lo, hi, n_failed = plot_range(history)
+    col.label(text=f"x: generation 1..{len(history)}")
+    col.label(text=(f"y: fitness (log) {lo:.3g} .. {hi:.3g}" if lo is not None
+                    else "y: fitness (log): nothing to plot"))
+    col.label(text="orange: best local, blue: aggregate")
+    if n_failed:
+        col.label(text=f"red: {n_failed} missed a region", icon='ERROR')
+
+
+# ---------------------------------------------------------------- legends
+
+def linear_to_srgb(rgb):
+    """Linear RGB (Blender's colour attributes) to sRGB (what an icon shows), in [0, 1]."""
+    c = np.clip(np.asarray(rgb, float), 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
+
+
+def legend_pixels(lo_mm, hi_mm, size=LEGEND_SIZE):
+    """RGBA pixels (h, w, 4) of the precision colour bar: column x shows the colour of the sigma
+    lo * (hi / lo) ** (x / (w - 1)) (``core.precision.precision_colors``, the mesh's log
+    scale), small sigma (best) on the left."""
+    from ..core import precision
+    w, h = size
+    if hi_mm > lo_mm > 0:
+        values = lo_mm * (hi_mm / lo_mm) ** (np.arange(w) / (w - 1))
+    else:
+        values = np.full(w, max(lo_mm, 1e-12))
+    rgb = precision.precision_colors(values, (lo_mm, hi_mm) if hi_mm > lo_mm else None)
+    img = np.ones((h, w, 4), np.float32)
+    img[:, :, :3] = rgb[None, :, :]
+    return img
+
+
+def legend_icon(lo_mm, hi_mm):
+    """icon_id of the colour bar for a sigma range in mm (re-drawn when the range changes)."""
+    key = "legend:sigma"
+    stamp = (round(lo_mm, 9), round(hi_mm, 9))
+    if _PLOT_KEYS.get(key) != stamp or key not in _previews():
+        _set_icon(key, legend_pixels(lo_mm, hi_mm), LEGEND_SIZE)
+        _PLOT_KEYS[key] = stamp
+    return _previews()[key].icon_id
+
+
+def swatch_icon(linear_rgb):
+    """icon_id of a square of one colour (a region's linear RGB, shown as the viewport does)."""
+    srgb = tuple(float(v) for v in np.round(linear_to_srgb(linear_rgb), 4))
+    key = "swatch:%.4f,%.4f,%.4f" % srgb
+    if key not in _previews():
+        img = np.ones((SWATCH_SIZE[1], SWATCH_SIZE[0], 4), np.float32)
+        img[:, :, :3] = srgb
+        _set_icon(key, img, SWATCH_SIZE)
+    return _previews()[key].icon_id

@@ -69,6 +69,15 @@ class ParisianResult(bpy.types.PropertyGroup):
     total_s: FloatProperty(name="Time", unit='TIME_ABSOLUTE', description="Seconds the run took")
     history_json: StringProperty(name="History", description="[[best local, aggregate global], "
                                  "...] per generation, for the convergence plot")
+    outcome_json: StringProperty(name="Outcome", description="ui.outcome.outcome(report): the "
+                                 "state, failing regions with reasons, suggested fixes, unit")
+
+    def outcome(self):
+        """The stored ``ui.outcome.outcome`` dict, or None (older files)."""
+        try:
+            return json.loads(self.outcome_json) if self.outcome_json else None
+        except ValueError:
+            return None
 
     def history(self):
         try:
@@ -185,6 +194,27 @@ class ParisianPlannerSettings(bpy.types.PropertyGroup):
                                description="Folder for one image per planned camera")
     render_samples: IntProperty(name="Samples", default=16, min=1, soft_max=4096,
                                 description="Render samples per pixel. Default 16")
+    render_engine: EnumProperty(
+        name="Engine", default="CYCLES",
+        items=[("CYCLES", "Cycles", "Cycles on the CPU (path traced)"),
+               ("EEVEE", "EEVEE", "EEVEE (rasterised, fast with a GPU)"),
+               ("BLENDER_WORKBENCH", "Workbench", "Solid shading, fastest")],
+        description="Render engine of Render Images")
+    render_percentage: IntProperty(
+        name="Size", default=100, min=1, max=100, subtype='PERCENTAGE',
+        description="Image size as a percentage of the plan's resolution (the intrinsics in "
+        "cameras.json follow the size rendered). Default 100")
+    render_denoise: BoolProperty(
+        name="Denoise", default=True,
+        description="Cycles denoising (off where this Blender has no OpenImageDenoise)")
+    render_even_light: BoolProperty(
+        name="Even lighting", default=True,
+        description="Light the object evenly for photogrammetry (a uniform white world, the "
+        "scene's lights and world switched off for the render; all restored afterwards)")
+    frame_after_plan: BoolProperty(
+        name="Frame after plan", default=True,
+        description="After a plan (and when its preview starts), fit the 3D views to the "
+        "object and the viewing sphere")
     colmap_dir: StringProperty(name="COLMAP folder", subtype='DIR_PATH', default="//colmap/",
                                description="Folder for the COLMAP text model (cameras.txt, "
                                "images.txt, points3D.txt)")

@@ -15,6 +15,7 @@ from ..blender import attributes as battr
 from ..blender import mesh as bmesh
 from ..blender import scene as bscene
 from ..core import export
+from . import outcome as uoutcome
 from . import props as uprops
 
 
@@ -35,7 +36,21 @@ def resolve_target(context):
         obj = meshes[0]
     if obj is None:
         return None, "no active object: select a mesh (or set Target)"
-    return obj, None
+    planned = plan_object_of(obj, scene)
+    return (planned or obj), None
+
+
+def plan_object_of(obj, scene):
+    """The object a planned camera belongs to (the plan's mesh in ``scene``), or None for any
+    other object: selecting one of a plan's cameras keeps that plan as the target."""
+    if obj is None or obj.type != 'CAMERA' or obj.get(battr.SUBNETWORK) is None:
+        return None
+    for parent in (c for c in bpy.data.collections if c.get(battr.PLAN_FOR)):
+        if any(obj.name in c.objects for c in (parent, *parent.children_recursive)):
+            target = scene.objects.get(parent[battr.PLAN_FOR])
+            if target is not None and target.type == 'MESH':
+                return target
+    return None
 
 
 def target_problem(obj, scene):
@@ -141,6 +156,7 @@ def store_result(scene, object_name, report, kind, *, cancelled=False, generatio
     entry.generations_total = int(generations_total)
     entry.cancelled = bool(cancelled)
     entry.total_s = float(report.get("timing", {}).get("total_s", 0.0) or 0.0)
+    entry.outcome_json = json.dumps(uoutcome.outcome(report))
     entry.history_json = json.dumps([[_finite_or(h["best_local"], 0.0),
                                       _finite_or(h["aggregate_global"], 0.0)]
                                      for h in report["history"]])

@@ -1,7 +1,7 @@
 """The add-on's operators, by feature: ``regions`` (tag, show colours), ``plan`` (plan, cancel,
 evaluate, clear, select, defaults), ``render`` (render images, cancel), ``export`` (COLMAP, NeRF,
-import plan); ``base`` holds the poll checks and the modal job base they share. Operators that
+import plan), ``view`` (apply a fix, show a region, frame the plan); ``base`` holds the poll checks and the modal job base they share. Operators that
 change data are undoable; every ``poll()`` says why an operator is disabled."""
-from . import export, plan, regions, render
+from . import export, plan, regions, render, view
 
-CLASSES = regions.CLASSES + plan.CLASSES + render.CLASSES + export.CLASSES
+CLASSES = regions.CLASSES + plan.CLASSES + render.CLASSES + export.CLASSES + view.CLASSES

@@ -14,6 +14,8 @@ from ...core import planner
 from ...core.report import summary_text
 from .. import props as uprops
 from .. import results, runner
+from .. import outcome as uoutcome
+from . import view
 from .base import MODE, CancelJob, JobOperator, fail, poll_idle, poll_target
 
 
@@ -59,11 +61,33 @@ class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
             return None
         return run
 
+    _framed = False
+
+    def modal(self, context, event):
+        # the live preview stays in view: fit the views to the sphere once it is known
+        run = self._run
+        if (not self._framed and run is not None and run.pipeline.problem is not None
+                and uprops.get(context.scene).frame_after_plan):
+            self._framed = True
+            sph = run.pipeline.problem.sphere
+            view.frame_views(context, sph.center, sph.radius)
+        return super().modal(context, event)
+
     def _report_end(self, run):
         for note in run.notes:
             self.report({'WARNING'}, note)
+        scene = bpy.context.scene
+        if run.report is not None and uprops.get(scene).frame_after_plan:
+            obj = scene.objects.get(run.object_name)
+            if obj is not None:
+                view.frame_views(bpy.context, *view.plan_sphere(obj, run.report))
         if run.status == "FINISHED":
-            self.report({'INFO'}, f"{run.object_name}: {summary_text(run.report)}")
+            oc = uoutcome.outcome(run.report)
+            text = f"{run.object_name}: {summary_text(run.report)}"
+            if oc["state"] == "ok":
+                self.report({'INFO'}, text)
+            else:
+                self.report({'WARNING'}, uoutcome.status_line(oc, text))
         elif run.status == "CANCELLED":
             self.report({'WARNING'}, run.message)
         else:
@@ -234,7 +258,8 @@ class PARISIAN_OT_reset_settings(bpy.types.Operator):
     def execute(self, context):
         props = uprops.get(context.scene)
         keep = {"target", "results", "eval_source", "eval_collection", "render_dir", "colmap_dir",
-                "nerf_path", "rna_type", "name"}
+                "nerf_path", "rna_type", "name", "render_samples", "render_engine",
+                "render_percentage", "render_denoise", "render_even_light", "frame_after_plan"}
         for name in props.bl_rna.properties.keys():
             if name not in keep:
                 props.property_unset(name)

@@ -46,14 +46,22 @@ class PARISIAN_OT_render_plan(JobOperator, PlanFileOperator, bpy.types.Operator)
         if reason:
             self.report({'ERROR'}, reason)
             return None
-        resolution = tuple(self.resolution) if min(self.resolution) > 0 else None
+        # the operator's own options (scripts) win over the panel's settings
+        if min(self.resolution) > 0:
+            resolution = tuple(self.resolution)
+        else:
+            pct = props.render_percentage / 100.0
+            resolution = tuple(max(1, int(round(v * pct))) for v in report["settings"]["resolution"])
         cams = bscene.result_cameras(name)
         names = [c.name for c in cams] if len(cams) == len(report["cameras"]) else []
-        engine = render.engine_id(self.engine)
-        no_denoise = render.cannot_denoise(scene, engine)
+        engine = render.engine_id(self.engine if self.properties.is_property_set("engine")
+                                  else props.render_engine)
+        denoise = props.render_denoise
+        no_denoise = denoise and engine == "CYCLES" and render.cannot_denoise_here()
         steps = render.render_steps(scene, name, report, out, samples=props.render_samples,
-                                 engine=engine, resolution=resolution,
-                                 denoise=False if no_denoise else None)
+                                    engine=engine, resolution=resolution,
+                                    denoise=False if no_denoise else denoise,
+                                    even_light=props.render_even_light)
         job = runner.RenderJob(scene_name=scene.name, object_name=name, steps=steps,
                                total=len(report["cameras"]), out_dir=out, camera_names=names)
         if no_denoise:
