@@ -11,8 +11,9 @@ from .attributes import CAMERA_INDEX, PLAN_FOR, RESOLUTION, SUBNETWORK
 COLOR_TAGS = [f"COLOR_0{i}" for i in range(1, 9)]
 CAMERA_DISPLAY_FRACTION = 0.08   # planned cameras are drawn this fraction of the sphere radius
 # the colours of Blender's default theme for the collection colour tags COLOR_01..08
-SUBNET_RGBA = [(0.9, 0.25, 0.2, 1), (0.95, 0.6, 0.1, 1), (0.95, 0.9, 0.2, 1), (0.3, 0.8, 0.3, 1),
-               (0.25, 0.55, 0.95, 1), (0.6, 0.35, 0.85, 1), (0.85, 0.45, 0.65, 1), (0.5, 0.4, 0.3, 1)]
+SUBNET_RGBA = [(0.886, 0.376, 0.357, 1), (0.945, 0.639, 0.333, 1), (0.945, 0.863, 0.333, 1),
+               (0.482, 0.8, 0.482, 1), (0.365, 0.714, 0.918, 1), (0.553, 0.349, 0.855, 1),
+               (0.776, 0.451, 0.722, 1), (0.478, 0.329, 0.255, 1)]
 
 
 def result_collections(object_name):

@@ -44,19 +44,23 @@ def fitness_text(value, all_captured, unit):
     return f"Fitness {value:.3g} /{unit}\u00b2 (higher: better)"
 
 
-def _region_reason(fe, captured_by_plan):
-    """Why a region was not captured: the feasibility reasons, else what the search found."""
-    why = [f"{n} {feas.REASONS.get(k, k)}" for k, n in fe.get("excluded_by_reason", {}).items()]
+def _excluded_text(fe):
+    """The region's targets excluded up front, by reason ("94 facing below ..."), or ""."""
+    return "; ".join(f"{n} {feas.REASONS.get(k, k)}" for k, n in
+                     fe.get("excluded_by_reason", {}).items())
+
+
+def _region_reason(fe):
+    """Why a region was not captured: no network of these cameras can (feasibility), or the
+    search did not find one."""
     if not fe.get("capturable_by_network"):
-        if not why:
-            k = fe.get("greedy_cameras")
-            why = [f"no network of these cameras captures it" +
-                   (f" (a greedy one needs {k})" if k else "")]
-        return "; ".join(why)
-    if not captured_by_plan:
-        return ("capturable, but the optimiser did not find such a network: more generations, "
-                "a larger population or another seed")
-    return ""
+        k = fe.get("greedy_cameras")
+        return ("no network of this many cameras captures it" +
+                (f" (a greedy one needs {k})" if k else ": its targets are not seen twice"))
+    if not fe.get("capturable_by_subnetwork"):
+        return "capturable by the network, not by one subnetwork: more regions or larger subnetworks"
+    return ("capturable, but the optimiser did not find such a network: more generations, "
+            "a larger population or another seed")
 
 
 def outcome(report):
@@ -76,8 +80,8 @@ def outcome(report):
         g = by_index.get(r["index"], {})
         captured = bool(r["captured"])
         regions.append({"index": int(r["index"]), "n_targets": int(r["n_targets"]),
-                        "captured": captured,
-                        "reason": "" if captured or not r["n_targets"] else _region_reason(g, captured)})
+                        "captured": captured, "excluded": _excluded_text(g),
+                        "reason": "" if captured or not r["n_targets"] else _region_reason(g)})
     if not s.get("n_reconstructable"):
         state = "none"
     elif s["all_regions_captured"]:

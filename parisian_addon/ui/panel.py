@@ -91,6 +91,8 @@ def draw_region_legend(layout, context, oc):
         row.operator("parisian.select_region", text="", icon='RESTRICT_SELECT_OFF').region = r["index"]
         if r["reason"]:
             wrapped_label(col, context, r["reason"], alert=True)
+        if r["excluded"]:
+            wrapped_label(col, context, f"excluded: {r['excluded']}")
 
 
 # ---------------------------------------------------------------- panels

@@ -1,7 +1,7 @@
 """The convergence plot of the sidebar: best local and aggregate global fitness per generation
 on a log scale, rasterised in numpy into a preview icon (``bpy.utils.previews``), re-drawn only
-when the history changed; and the legends: a colour bar of the precision colours and a swatch
-per region colour (docs/design.md, section "Outcomes in the sidebar").
+when the history changed; and the swatches (one-colour icons) of the legends: the precision colour
+bar and the region colours (docs/design.md, section "Outcomes in the sidebar").
 
 An aggregate global fitness of exactly 1 means the network missed a region (``core.fitness``):
 those generations are not part of the log curve (it would jump between 1 and 1e9) but red marks
@@ -18,7 +18,6 @@ LIVE_PLOT_EVERY_S = 0.5
 BEST_RGB = (0.95, 0.55, 0.15)
 AGGREGATE_RGB = (0.30, 0.65, 1.00)
 FAILED_RGB = (0.90, 0.15, 0.15)
-LEGEND_SIZE = (256, 16)    # colour bar, pixels
 SWATCH_SIZE = (16, 16)
 
 
@@ -170,32 +169,6 @@ def linear_to_srgb(rgb):
     """Linear RGB (Blender's colour attributes) to sRGB (what an icon shows), in [0, 1]."""
     c = np.clip(np.asarray(rgb, float), 0.0, 1.0)
     return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
-
-
-def legend_pixels(lo_mm, hi_mm, size=LEGEND_SIZE):
-    """RGBA pixels (h, w, 4) of the precision colour bar: column x shows the colour of the sigma
-    lo * (hi / lo) ** (x / (w - 1)) (``core.precision.precision_colors``, the mesh's log
-    scale), small sigma (best) on the left."""
-    from ..core import precision
-    w, h = size
-    if hi_mm > lo_mm > 0:
-        values = lo_mm * (hi_mm / lo_mm) ** (np.arange(w) / (w - 1))
-    else:
-        values = np.full(w, max(lo_mm, 1e-12))
-    rgb = precision.precision_colors(values, (lo_mm, hi_mm) if hi_mm > lo_mm else None)
-    img = np.ones((h, w, 4), np.float32)
-    img[:, :, :3] = rgb[None, :, :]
-    return img
-
-
-def legend_icon(lo_mm, hi_mm):
-    """icon_id of the colour bar for a sigma range in mm (re-drawn when the range changes)."""
-    key = "legend:sigma"
-    stamp = (round(lo_mm, 9), round(hi_mm, 9))
-    if _PLOT_KEYS.get(key) != stamp or key not in _previews():
-        _set_icon(key, legend_pixels(lo_mm, hi_mm), LEGEND_SIZE)
-        _PLOT_KEYS[key] = stamp
-    return _previews()[key].icon_id
 
 
 def swatch_icon(linear_rgb):
