@@ -12,6 +12,8 @@
 #    scripts/plan_cameras.py`) and checks that the operators run synchronously under `blender -b`;
 # 5. starts the GUI under Xvfb with tests/gui/gui_test.py, which installs the zip, clicks the
 #    panel's buttons with simulated events and writes verdict.json and screenshots;
+# 6. the same for an organic object through the whole flow (tests/gui/gui_scan_test.py:
+#    verdict_scan.json, scan_*.png);
 # and exits non-zero unless every check passed.  Needs root; nothing stays mounted afterwards.
 set -euo pipefail
 
@@ -81,13 +83,27 @@ in_root timeout -k 10 "$TIMEOUT" xvfb-run -a -s "-screen 0 1600x900x24" \
     -- "$WORK/dist/$ZIP" "$WORK/out" "$WORK/scene.blend" >"$OUT/gui.log" 2>&1
 rc=$?
 set -e
+# ---- 6. the organic object through the whole flow (tests/gui/gui_scan_test.py)
+in_root blender -b --factory-startup --python "$WORK/src/tests/gui/make_scan_scene.py" -- \
+    "$WORK/src" "$WORK/scan.blend" >"$OUT/make_scan_scene.log" 2>&1 \
+    || { tail -20 "$OUT/make_scan_scene.log" >&2; log "FAIL: could not make the scan scene"; exit 1; }
+rm -rf "$HOSTWORK/user"; mkdir -p "$HOSTWORK/user"
+in_root blender -b --factory-startup --python-expr "import bpy; bpy.ops.wm.save_userpref()" \
+    >>"$OUT/userpref.log" 2>&1 || true
+set +e
+in_root timeout -k 10 "$TIMEOUT" xvfb-run -a -s "-screen 0 1600x900x24" \
+    blender --enable-event-simulate "$WORK/scan.blend" --python "$WORK/src/tests/gui/gui_scan_test.py" \
+    -- "$WORK/dist/$ZIP" "$WORK/out" >"$OUT/gui_scan.log" 2>&1
+rc_scan=$?
+set -e
+[ "$rc" -ne 0 ] || rc=$rc_scan
 cp -f "$HOSTWORK/out/"* "$OUT/" 2>/dev/null || true
-log "GUI session exit status $rc; log: $OUT/gui.log"
+log "GUI sessions exit status $rc; logs: $OUT/gui.log, $OUT/gui_scan.log"
 python3 - "$OUT" "$rc" <<'PY'
 import json, os, sys
 out, rc = sys.argv[1], int(sys.argv[2])
 ok = True
-for name in ("background.json", "verdict.json"):
+for name in ("background.json", "verdict.json", "verdict_scan.json"):
     path = os.path.join(out, name)
     if not os.path.exists(path):
         print(f"run_gui_test: FAIL: {name} was not written", file=sys.stderr)

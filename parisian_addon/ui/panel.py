@@ -346,7 +346,9 @@ def _draw_fixes(layout, context, oc):
         col = layout.column(align=True)
         wrapped_label(col, context, fix["text"], icon='LIGHT')
         if fix.get("setting"):
-            op = col.operator("parisian.apply_fix", text=_fix_label(fix), icon='CHECKMARK')
+            # highlighted: the thing to do next
+            op = col.operator("parisian.apply_fix", text=_fix_label(fix), icon='CHECKMARK',
+                              depress=True)
             op.setting, op.value = fix["setting"], float(fix["value"])
 
 

@@ -1,0 +1,394 @@
+"""The real-GUI test on an organic object (tests/gui/organic.py): run inside Blender 4.3 with its
+GUI under Xvfb, after tests/gui/gui_test.py (``scripts/run_gui_test.sh`` runs both).
+
+    xvfb-run -a -s "-screen 0 1600x900x24" blender --enable-event-simulate scan.blend \
+        --python tests/gui/gui_scan_test.py -- EXTENSION.zip OUT_DIR
+
+The whole flow a user goes through on a scan: Tag Regions; Plan Cameras (clicked: the sidebar's
+highlighted button) ends with a plan that misses regions; the panel says so (alert lines on the
+screenshot, none before), lists the regions with their reasons and the suggested fixes; the fix
+"lower the elevation limit" is clicked (the highlighted button below Plan Cameras) and sets the
+setting; the re-plan no longer excludes the underside; the planned cameras are drawn in their
+subnetwork's colour inside the framed view; selecting a planned camera keeps its plan in the
+Results; the precision legend's swatches are on the screen in the colours of the mesh's scale and
+its range is the report's; Render Images with even lighting (the scene's light off, restored);
+COLMAP and NeRF exports.  Screenshots ``scan_*.png`` and ``verdict_scan.json`` in OUT_DIR.
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+import traceback
+
+import bpy
+import numpy as np
+from mathutils import Vector
+
+argv = sys.argv[sys.argv.index("--") + 1:]
+ZIP, OUT = argv[0], argv[1]
+OBJECT = "Scan"
+TAB = "Camera Planner"
+checks, timing, shots = [], {}, []
+T0 = time.perf_counter()
+
+
+def log(*a):
+    print(f"[gui_scan {time.perf_counter() - T0:6.2f}s]", *a, flush=True)
+
+
+def check(name, ok, detail=""):
+    checks.append({"name": name, "ok": bool(ok), "detail": str(detail)})
+    log("CHECK", "ok  " if ok else "FAIL", name, detail)
+    return ok
+
+
+def addon_module(name):
+    key = next((k for k in sys.modules if k.endswith(f".parisian_addon.{name}")), None)
+    return sys.modules[key] if key else None
+
+
+def win():
+    return bpy.context.window_manager.windows[0]
+
+
+def view3d():
+    return next(a for a in win().screen.areas if a.type == 'VIEW_3D')
+
+
+def region(area, kind):
+    return next(r for r in area.regions if r.type == kind)
+
+
+def ui_context():
+    area = view3d()
+    return bpy.context.temp_override(window=win(), area=area, region=region(area, 'UI'))
+
+
+def screenshot(name):
+    path = os.path.join(OUT, name)
+    subprocess.run(["import", "-window", "root", path], check=True, timeout=30)
+    shots.append(path)
+    return path
+
+
+def grab():
+    """The screen as an (H, W, 3) int array (top row first)."""
+    path = "/tmp/parisian_gui_scan_grab.ppm"
+    subprocess.run(["import", "-window", "root", "-depth", "8", f"ppm:{path}"], check=True,
+                   timeout=30)
+    data = open(path, "rb").read()
+    parts, pos = [], 0
+    while len(parts) < 4:
+        while data[pos:pos + 1].isspace():
+            pos += 1
+        end = pos
+        while not data[end:end + 1].isspace():
+            end += 1
+        parts.append(data[pos:end])
+        pos = end
+    w, h = int(parts[1]), int(parts[2])
+    return np.frombuffer(data[pos + 1:pos + 1 + w * h * 3], np.uint8).reshape(h, w, 3).astype(int)
+
+
+def crop(img, reg, right_margin=0):
+    """The pixels of a region (top row first) and the screen row of its top."""
+    H = img.shape[0]
+    top = H - (reg.y + reg.height)
+    return img[top:H - reg.y, reg.x:reg.x + reg.width - right_margin], top
+
+
+def highlighted_buttons(img):
+    """(x, y, height): window coordinates of the centres of the highlighted (blue) buttons in
+    the sidebar and their heights in pixels, top first (Plan Cameras is 1.6 rows high)."""
+    ui = region(view3d(), 'UI')
+    sub, top = crop(img, ui, 30)
+    r, g, b = sub[..., 0], sub[..., 1], sub[..., 2]
+    mask = (b > 150) & (b - r > 70) & (np.abs(g - 114) < 30)
+    rows = np.nonzero(mask.sum(axis=1) > 40)[0]
+    out = []
+    for grp in (np.split(rows, np.nonzero(np.diff(rows) > 1)[0] + 1) if len(rows) else []):
+        cols = np.nonzero(mask[grp].any(axis=0))[0]
+        out.append((ui.x + int(cols.mean()), img.shape[0] - (top + int(grp.mean())), len(grp)))
+    return out
+
+
+def alert_lines(img):
+    """Lines of text in the sidebar drawn mostly in the alert red (the panel's warnings)."""
+    ui = region(view3d(), 'UI')
+    sub, _ = crop(img, ui, 30)
+    bright = sub.max(axis=2) > 140
+    red = bright & (sub[..., 0] - np.maximum(sub[..., 1], sub[..., 2]) > 80)
+    rows = np.nonzero(bright.sum(axis=1) >= 3)[0]
+    n = 0
+    for line in (np.split(rows, np.nonzero(np.diff(rows) > 2)[0] + 1) if len(rows) else []):
+        if red[line].sum() > 0.6 * bright[line].sum() and red[line].sum() >= 20:
+            n += 1
+    return n
+
+
+def colour_pixels(img, reg, rgb, tol):
+    sub, _ = crop(img, reg)
+    return int(np.all(np.abs(sub - np.asarray(rgb)) <= tol, axis=2).sum())
+
+
+def click(x, y):
+    w = win()
+    w.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
+    yield 0.25
+    w.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y)
+    yield 0.05
+    w.event_simulate('LEFTMOUSE', 'RELEASE', x=x, y=y)
+    yield 0.25
+
+
+def scroll_sidebar(steps, down=True):
+    ui = region(view3d(), 'UI')
+    x, y = ui.x + ui.width // 2, ui.y + ui.height // 2
+    w = win()
+    w.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
+    yield 0.1
+    for _ in range(steps):
+        w.event_simulate('WHEELDOWNMOUSE' if down else 'WHEELUPMOUSE', 'PRESS', x=x, y=y)
+        yield 0.05
+    yield 0.4
+
+
+def wait_until(cond, timeout, step=0.05):
+    t = time.perf_counter()
+    while not cond():
+        if time.perf_counter() - t > timeout:
+            return False
+        yield step
+    return True
+
+
+def report_of(props):
+    entry = next(r for r in props.results if r.object_name == OBJECT and r.kind == "PLAN")
+    return entry, json.loads(bpy.data.texts[entry.text_name].as_string())
+
+
+def script():
+    yield 0.5
+    w = win()
+    with bpy.context.temp_override(window=w):
+        res = bpy.ops.extensions.package_install_files(filepath=ZIP, repo="user_default",
+                                                       enable_on_install=True)
+    if not check("extension installed", res == {'FINISHED'}
+                 and hasattr(bpy.types.Scene, "parisian_planner"), res):
+        return
+    bpy.context.preferences.system.viewport_aa = 'OFF'
+    area = view3d()
+    area.spaces.active.show_region_ui = True
+    yield 1.0
+    region(area, 'UI').active_panel_category = TAB
+    area.tag_redraw()
+    yield 0.8
+    runner, outcome, plot, panel = (addon_module(m) for m in ("ui.runner", "ui.outcome",
+                                                              "ui.plot", "ui.panel"))
+    scene = bpy.context.scene
+    props = scene.parisian_planner
+    props.population, props.generations, props.min_targets = 20, 40, 300
+    obj = bpy.data.objects[OBJECT]
+    light = next(o for o in scene.objects if o.type == 'LIGHT')
+
+    # --- tag the regions
+    with ui_context():
+        bpy.ops.parisian.tag_regions('INVOKE_DEFAULT')
+    labels = np.zeros(len(obj.data.polygons), int)
+    obj.data.attributes["parisian_region"].data.foreach_get("value", labels)
+    check("Tag Regions: every face in one of R regions",
+          set(np.unique(labels)) == set(range(props.regions)), np.bincount(labels).tolist())
+    yield 0.5
+    img = grab()
+    alerts_before = alert_lines(img)
+    screenshot("scan_1_tagged.png")
+
+    # --- plan (clicked): misses regions
+    buttons = highlighted_buttons(img)
+    if not check("Plan Cameras button found (highlighted)", buttons, buttons):
+        return
+    yield from click(*buttons[0][:2])
+    ok = yield from wait_until(lambda: runner.active() is not None, 3.0)
+    run = runner.active()
+    check("Plan Cameras started by a click", ok and run is not None)
+    yield from wait_until(lambda: run is None or not run.running, 120.0)
+    yield 1.0
+    entry, rep = report_of(props)
+    oc = entry.outcome()
+    last = runner.last("plan")
+    check("the failing plan ends with a warning, not a success",
+          oc["state"] == "missed" and "not captured" in outcome.status_line(oc, last.message),
+          outcome.status_line(oc, last.message))
+    missed = [r for r in oc["regions"] if r["n_targets"] and not r["captured"]]
+    check("every missed region has a reason",
+          missed and all(r["reason"] for r in missed), [(r["index"], r["reason"]) for r in missed])
+    check("the underside's exclusion is explained",
+          any("below the allowed elevation band" in r["excluded"] for r in oc["regions"]),
+          [r["excluded"] for r in oc["regions"]])
+    img = grab()
+    screenshot("scan_2_failed.png")
+    n_alert = alert_lines(img)
+    check("the screenshot shows the warning (alert lines in the sidebar, none before)",
+          alerts_before == 0 and n_alert >= 1, f"before {alerts_before}, after {n_alert}")
+    check("no 'inf' in the numbers a person reads",
+          not any("inf" in s for s in outcome.headline(oc, entry.worst_sigma_mm, entry.rms_sigma_mm,
+                                                       entry.coverage, entry.regions_captured,
+                                                       entry.n_regions)))
+    # --- cameras visible: coloured, inside the framed view
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+    wr = region(view3d(), 'WINDOW')
+    r3d = view3d().spaces.active.region_3d
+    cams = [o for o in scene.objects if o.type == 'CAMERA' and o.get("parisian_subnetwork") is not None]
+    pts = [location_3d_to_region_2d(wr, r3d, c.matrix_world.translation) for c in cams]
+    inside = [p is not None and 0 <= p.x <= wr.width and 0 <= p.y <= wr.height for p in pts]
+    check("after the plan the view frames every planned camera", cams and all(inside),
+          f"{sum(inside)}/{len(cams)} inside, distance {r3d.view_distance:.3g}")
+    theme = bpy.context.preferences.themes[0].collection_color
+    red = [int(round(255 * v)) for v in theme[0].color]
+    n_red = colour_pixels(img, wr, red, 12)
+    check("the cameras are drawn in their collection's colour (subnetwork 0)", n_red > 30,
+          f"{n_red} pixels of {red}")
+    check("camera display size scaled to the sphere",
+          all(abs(c.data.display_size - 0.08 * rep["object"]["sphere_radius"]) < 1e-4 for c in cams),
+          f"{cams[0].data.display_size:.3g} for radius {rep['object']['sphere_radius']:.3g}")
+
+    # --- the one-click fix (the highlighted button below Plan Cameras)
+    fix = next((f for f in oc["fixes"] if f.get("setting") == "elevation_min"), None)
+    check("an elevation fix is suggested", fix is not None, oc["fixes"])
+    def fix_buttons(shot):    # the highlighted buttons one row high (not Plan Cameras)
+        return [b for b in highlighted_buttons(shot) if b[2] <= 26]
+    found, scrolled = fix_buttons(img), 0
+    while not found and scrolled < 30:
+        yield from scroll_sidebar(5)
+        scrolled += 5
+        found = fix_buttons(grab())
+    first_fix = next(f for f in oc["fixes"] if f.get("setting"))
+    if check("fix button found on the screen", found, f"{found}, scrolled {scrolled}"):
+        yield from click(*found[0][:2])
+        yield 0.5
+    got = getattr(props, first_fix["setting"])
+    want = (math.radians(first_fix["value"]) if first_fix["setting"] in
+            ("elevation_min", "elevation_max", "max_incidence") else first_fix["value"])
+    check("one click applied the first fix", abs(got - want) < 1e-5,
+          f"{first_fix['text']}: {first_fix['setting']} = {got} (wanted {want})")
+    screenshot("scan_3_fixed.png")
+    yield from scroll_sidebar(scrolled + 10, down=False)
+    if fix is not None and abs(props.elevation_min - math.radians(fix["value"])) > 1e-5:
+        props.elevation_min = math.radians(fix["value"])
+
+    # --- re-plan with the fix
+    with ui_context():
+        bpy.ops.parisian.plan_cameras('INVOKE_DEFAULT')
+    run = runner.active()
+    yield from wait_until(lambda: run is None or not run.running, 120.0)
+    yield 1.0
+    entry, rep = report_of(props)
+    oc2 = entry.outcome()
+    check("after the fix no target is excluded below the band",
+          "below_band" not in rep["feasibility"]["excluded_by_reason"],
+          rep["feasibility"]["excluded_by_reason"])
+    check("the captured count shown is the report's",
+          entry.regions_captured == rep["summary"]["regions_captured"]
+          and entry.n_regions == rep["object"]["n_regions"],
+          f"{entry.regions_captured}/{entry.n_regions}, state {oc2['state']}")
+    timing["captured"] = {"first": f"{sum(r['captured'] for r in oc['regions'])}/{len(oc['regions'])}",
+                          "after_fix": f"{entry.regions_captured}/{entry.n_regions}"}
+
+    # --- the precision legend: swatches on screen, range = the report's
+    with ui_context():
+        bpy.ops.parisian.show_colors('INVOKE_DEFAULT', mode='PRECISION')
+    yield from scroll_sidebar(40)
+    img = grab()
+    screenshot("scan_4_legend.png")
+    sig = [t["sigma_total"] * rep["summary"]["mm_per_unit"] for t in rep["targets"]
+           if t.get("sigma_total") is not None]
+    rng = list(obj.get("parisian_sigma_range_mm", []))
+    check("the legend's range is the reconstructed targets' sigma range (mm)",
+          len(rng) == 2 and abs(rng[0] - min(sig)) < 1e-6 * max(sig)
+          and abs(rng[1] - max(sig)) < 1e-6 * max(sig), f"{rng} vs {min(sig)}, {max(sig)}")
+    ui = region(view3d(), 'UI')
+    srgb = plot.linear_to_srgb(panel.legend_rgb(rng[0], rng[1]))
+    counts = [colour_pixels(img, ui, [int(round(255 * v)) for v in c], 6) for c in srgb]
+    check("the legend's swatches are on the screen in the scale's colours (best to worst)",
+          min(counts[0], counts[-1]) >= 30, counts)
+
+    # --- a planned camera selected: the results stay those of the plan
+    for o in scene.objects:
+        o.select_set(False)
+    cam = next(o for o in scene.objects if o.type == 'CAMERA' and o.get("parisian_subnetwork") is not None)
+    cam.select_set(True)
+    bpy.context.view_layer.objects.active = cam
+    yield 0.6
+    results = addon_module("ui.results")
+    with ui_context():
+        target, reason = results.checked_target(bpy.context)
+    check("a planned camera selected keeps its plan as the target", target == obj and not reason,
+          f"{target} {reason}")
+    screenshot("scan_5_camera_selected.png")
+    obj.select_set(True)
+    cam.select_set(False)
+    bpy.context.view_layer.objects.active = obj
+
+    # --- render with even lighting, then the exports
+    props.render_percentage, props.render_samples, props.render_engine = 5, 1, 'CYCLES'
+    props.render_even_light = True
+    folder = "/tmp/parisian_gui_scan_renders"
+    world_before = scene.world
+    with ui_context():
+        bpy.ops.parisian.render_plan('INVOKE_DEFAULT', directory=folder)
+    job = runner.active()
+    lights_off = []
+    while job is not None and job.running:
+        lights_off.append(light.hide_render)
+        yield 0.05
+    data = json.load(open(os.path.join(folder, "cameras.json")))
+    check("Render Images: one image per camera at 5 % size",
+          len(data["images"]) == len(rep["cameras"])
+          and data["images"][0]["width"] == round(rep["settings"]["resolution"][0] * 0.05),
+          f"{len(data['images'])} images, {data['images'][0]['width']}x{data['images'][0]['height']}")
+    check("even lighting: the scene's light off while rendering, back on and the world back after",
+          any(lights_off) and not light.hide_render and scene.world == world_before,
+          f"light off during {sum(lights_off)}/{len(lights_off)} polls")
+    im = bpy.data.images.load(os.path.join(folder, data["images"][0]["file"]))
+    px = np.array(im.pixels[:]).reshape(-1, 4)
+    on = px[px[:, 3] > 0.5, :3]
+    dark = float((on.mean(axis=1) < 0.1).mean()) if len(on) else 1.0
+    check("even lighting: almost no black-shadow pixels on the object", len(on) and dark < 0.05,
+          f"{len(on)} object pixels, {100 * dark:.1f}% darker than 0.1")
+    with ui_context():
+        a = bpy.ops.parisian.export_colmap(directory="/tmp/parisian_gui_scan_colmap")
+        b = bpy.ops.parisian.export_nerf(filepath="/tmp/parisian_gui_scan_nerf/transforms.json")
+    check("COLMAP and NeRF exports", a == b == {'FINISHED'}
+          and os.path.isfile("/tmp/parisian_gui_scan_colmap/images.txt")
+          and os.path.isfile("/tmp/parisian_gui_scan_nerf/transforms.json"))
+    yield 0.5
+    screenshot("scan_6_rendered.png")
+
+
+def finish():
+    passed = bool(checks) and all(c["ok"] for c in checks)
+    with open(os.path.join(OUT, "verdict_scan.json"), "w") as f:
+        json.dump({"passed": passed, "checks": checks, "timing": timing, "screenshots": shots,
+                   "session_s": round(time.perf_counter() - T0, 1)}, f, indent=1)
+    log("VERDICT", "PASS" if passed else "FAIL")
+    sys.stdout.flush()
+    os._exit(0 if passed else 1)
+
+
+CORO = script()
+
+
+def drive():
+    try:
+        return max(0.0, float(next(CORO)))
+    except StopIteration:
+        finish()
+    except Exception:
+        check("no exception in the test script", False, traceback.format_exc())
+        finish()
+    return None
+
+
+bpy.app.timers.register(drive, first_interval=1.0, persistent=True)
