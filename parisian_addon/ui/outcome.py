@@ -58,9 +58,8 @@ def _region_reason(fe):
         return ("no network of this many cameras captures it" +
                 (f" (a greedy one needs {k})" if k else ": its targets are not seen twice"))
     if not fe.get("capturable_by_subnetwork"):
-        return "capturable by the network, not by one subnetwork: more regions or larger subnetworks"
-    return ("capturable, but the optimiser did not find such a network: more generations, "
-            "a larger population or another seed")
+        return "needs more than one subnetwork: more regions (R) or a larger N"
+    return "capturable, not found by the optimiser: more generations or population"
 
 
 def outcome(report):

@@ -262,7 +262,7 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
             row.operator("parisian.cancel_plan", text="Cancel (Esc)", icon='CANCEL', depress=True)
             col.progress(factor=run.progress, type='BAR',
                          text=(f"Generation {run.generation}/{run.total_generations}"
-                               if run.phase == "optimise" else run.message))
+                               if run.pipeline.phase == "optimise" else run.message))
             box = col.box().column(align=True)
             box.label(text=f"{run.object_name}: {run.settings.method}, "
                       f"M = {run.settings.cameras}", icon='OUTLINER_OB_CAMERA')

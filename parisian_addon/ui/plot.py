@@ -103,17 +103,21 @@ def plot_range(history):
     return 10.0 ** float(finite.min()), 10.0 ** float(finite.max()), int(failed.sum())
 
 
-def _set_icon(key, pixels, size):
-    """A preview icon ``key`` showing ``pixels`` (h, w, 4 float, bottom row first)."""
+def _set_icon(key, pixels, size, small=False):
+    """A preview icon ``key`` showing ``pixels`` (h, w, 4 float, bottom row first): its image
+    (what ``template_icon`` draws) and with ``small`` also its icon (what a label's
+    ``icon_value`` draws)."""
     pcoll = _previews()
     pv = pcoll.get(key) or pcoll.new(key)
-    if tuple(pv.image_size) != tuple(size):
-        pv.image_size = (size[0], size[1])
     pix = np.ascontiguousarray(pixels, np.float32).ravel()
-    try:
-        pv.image_pixels_float.foreach_set(pix)
-    except (AttributeError, TypeError):
-        pv.image_pixels_float[:] = pix.tolist()
+    for kind in ("image", "icon") if small else ("image",):
+        if tuple(getattr(pv, f"{kind}_size")) != tuple(size):
+            setattr(pv, f"{kind}_size", (size[0], size[1]))
+        buf = getattr(pv, f"{kind}_pixels_float")
+        try:
+            buf.foreach_set(pix)
+        except (AttributeError, TypeError):
+            buf[:] = pix.tolist()
     return pv
 
 
@@ -178,5 +182,5 @@ def swatch_icon(linear_rgb):
     if key not in _previews():
         img = np.ones((SWATCH_SIZE[1], SWATCH_SIZE[0], 4), np.float32)
         img[:, :, :3] = srgb
-        _set_icon(key, img, SWATCH_SIZE)
+        _set_icon(key, img, SWATCH_SIZE, small=True)
     return _previews()[key].icon_id

@@ -201,7 +201,7 @@ class ParisianPlannerSettings(bpy.types.PropertyGroup):
                ("BLENDER_WORKBENCH", "Workbench", "Solid shading, fastest")],
         description="Render engine of Render Images")
     render_percentage: IntProperty(
-        name="Size", default=100, min=1, max=100, subtype='PERCENTAGE',
+        name="Size %", default=100, min=1, max=100,
         description="Image size as a percentage of the plan's resolution (the intrinsics in "
         "cameras.json follow the size rendered). Default 100")
     render_denoise: BoolProperty(

@@ -204,3 +204,16 @@ def test_render_settings_of_the_panel_and_everything_restored(tmp_path):
     img = bpy.data.images.load(str(tmp_path / data["images"][0]["file"]))
     assert tuple(img.size) == (20, 10)               # 50 % of 40 x 20
     assert data["images"][0]["K"][0][2] == pytest.approx(10.0)   # principal point at the centre
+
+
+def test_swatch_icons_show_the_viewport_colour_of_a_linear_colour():
+    from mathutils import Color
+    rgb = (0.2, 0.05, 0.7)
+    want = Color(rgb).from_scene_linear_to_srgb()     # Blender's own display transform
+    assert np.allclose(plot.linear_to_srgb(rgb), want, atol=2e-3)
+    icon = plot.swatch_icon(rgb)
+    pv = next(p for p in plot._previews().values() if p.icon_id == icon)
+    for kind in ("icon", "image"):
+        assert tuple(getattr(pv, f"{kind}_size")) == plot.SWATCH_SIZE
+        px = np.array(getattr(pv, f"{kind}_pixels_float")[:]).reshape(-1, 4)
+        assert np.allclose(px[:, :3], want, atol=2e-3)
