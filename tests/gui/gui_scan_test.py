@@ -189,7 +189,7 @@ def script():
                                                               "ui.plot", "ui.panel"))
     scene = bpy.context.scene
     props = scene.parisian_planner
-    props.population, props.generations, props.min_targets = 20, 40, 300
+    props.population, props.generations, props.min_targets = 20, 100, 300
     obj = bpy.data.objects[OBJECT]
     light = next(o for o in scene.objects if o.type == 'LIGHT')
 
@@ -209,10 +209,24 @@ def script():
     buttons = highlighted_buttons(img)
     if not check("Plan Cameras button found (highlighted)", buttons, buttons):
         return
+    r3d = view3d().spaces.active.region_3d
+    distance_before = r3d.view_distance
     yield from click(*buttons[0][:2])
     ok = yield from wait_until(lambda: runner.active() is not None, 3.0)
     run = runner.active()
     check("Plan Cameras started by a click", ok and run is not None)
+    # the live preview stays in view: once the sphere is known the view is fitted to it
+    yield from wait_until(lambda: run is None or not run.running or run.generation >= 1, 60.0)
+    running = run is not None and run.running
+    if check("the preview seen while the run goes on", running, run and run.generation):
+        from bpy_extras.view3d_utils import location_3d_to_region_2d
+        sph = run.pipeline.problem.sphere
+        wr = region(view3d(), 'WINDOW')
+        top = Vector(sph.center) + Vector((0.0, 0.0, sph.radius))
+        p = location_3d_to_region_2d(wr, r3d, top)
+        check("during the run the view is fitted to the viewing sphere (the preview in view)",
+              r3d.view_distance > 2 * distance_before and p is not None and 0 <= p.y <= wr.height,
+              f"distance {distance_before:.3g} -> {r3d.view_distance:.3g}, sphere top at {p}")
     yield from wait_until(lambda: run is None or not run.running, 120.0)
     yield 1.0
     entry, rep = report_of(props)
