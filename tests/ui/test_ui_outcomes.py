@@ -217,3 +217,19 @@ def test_swatch_icons_show_the_viewport_colour_of_a_linear_colour():
         assert tuple(getattr(pv, f"{kind}_size")) == plot.SWATCH_SIZE
         px = np.array(getattr(pv, f"{kind}_pixels_float")[:]).reshape(-1, 4)
         assert np.allclose(px[:, :3], want, atol=2e-3)
+
+
+def test_few_targets_are_flagged_and_the_radius_in_use_is_shown():
+    # the start-up cube with one target per face: 6 targets, a plan that looks like a success
+    cube = bpy.data.objects["Cube"]
+    select_only(cube)
+    p = props()
+    p.population, p.generations, p.min_targets, p.occluder_mode = 10, 3, 1, 'NONE'
+    p.regions = 2
+    assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
+    oc = result("Cube").outcome()
+    assert oc["n_targets"] == 6 and oc["few_targets"]
+    # the greyed automatic radius shows the radius the plan used, in the scene's unit
+    r = report_of("Cube")["object"]["sphere_radius"]
+    assert panel._radius_in_use(bpy.context, p) == f"Radius in use: {r:.3g} m"
+    assert r > 3.0        # not the fixed radius' default
