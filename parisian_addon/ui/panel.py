@@ -347,15 +347,16 @@ def _draw_fixes(layout, context, oc):
         wrapped_label(col, context, fix["text"], icon='LIGHT')
         if fix.get("setting"):
             # highlighted: the thing to do next
-            op = col.operator("parisian.apply_fix", text=_fix_label(fix), icon='CHECKMARK',
-                              depress=True)
+            op = col.operator("parisian.apply_fix", text=_fix_label(uprops.get(context.scene), fix),
+                              icon='CHECKMARK', depress=True)
             op.setting, op.value = fix["setting"], float(fix["value"])
 
 
-def _fix_label(fix):
-    """The fix button's text: "Elevation min = -40°"."""
+def _fix_label(props, fix):
+    """The fix button's text: "Set elevation min = -40\u00b0" (degrees for angle settings)."""
     name, value = fix["setting"], fix["value"]
-    unit = "°" if name in ("elevation_min", "elevation_max", "max_incidence") else ""
+    rna = props.bl_rna.properties.get(name)
+    unit = "\u00b0" if rna is not None and rna.subtype == 'ANGLE' else ""
     return f"Set {name.replace('_', ' ')} = {value:g}{unit}"
 
 

@@ -4,7 +4,6 @@ follow a planned camera, camera display size and colours, the plot on failure, t
 colours, and the render settings of the panel (size, engine, even lighting, restored)."""
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from parisian_addon.blender import scene as bscene
 from parisian_addon.ui import outcome, panel, plot, results
 from parisian_addon.ui.ops import view
 
-from ui_helpers import poll_message, props, report_of, result, select_only
+from ui_helpers import props, report_of, result, select_only
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gui"))
 import organic  # noqa: E402
@@ -233,3 +232,10 @@ def test_few_targets_are_flagged_and_the_radius_in_use_is_shown():
     r = report_of("Cube")["object"]["sphere_radius"]
     assert panel._radius_in_use(bpy.context, p) == f"Radius in use: {r:.3g} m"
     assert r > 3.0        # not the fixed radius' default
+
+
+def test_fix_labels_give_degrees_for_angle_settings():
+    p = props()
+    assert panel._fix_label(p, {"setting": "elevation_min", "value": -30.0}) == \
+        "Set elevation min = -30\u00b0"
+    assert panel._fix_label(p, {"setting": "cameras", "value": 12}) == "Set cameras = 12"
