@@ -18,6 +18,7 @@ from ..core import precision
 
 REGION = "parisian_region"
 REGION_COLOR = "parisian_region_color"
+REGION_HIGHLIGHT = "parisian_region_highlight"   # one region lit, the others grey (Show Region)
 SIGMA_COLOR = "parisian_sigma"
 SIGMA_MM = "parisian_sigma_mm"
 SIGMA_RANGE = "parisian_sigma_range_mm"      # object: [lo, hi] of the colour scale, mm

@@ -103,8 +103,8 @@ def test_show_region_selects_and_lights_exactly_its_faces():
     sel = np.zeros(len(labels), bool)
     ob.data.polygons.foreach_get("select", sel)
     assert np.array_equal(sel, labels == 2) and sel.any()
-    attr = ob.data.color_attributes[view.REGION_HIGHLIGHT]
-    assert ob.data.color_attributes.active_color.name == view.REGION_HIGHLIGHT
+    attr = ob.data.color_attributes[battr.REGION_HIGHLIGHT]
+    assert ob.data.color_attributes.active_color.name == battr.REGION_HIGHLIGHT
     first_corner = [f.loop_start for f in ob.data.polygons]
     rgb = np.array([attr.data[i].color[:3] for i in first_corner])
     assert np.allclose(rgb[labels == 2], battr.region_color(2), atol=1e-6)
@@ -179,7 +179,7 @@ def _render_plan():
 
 
 def test_render_settings_of_the_panel_and_everything_restored(tmp_path):
-    ob = _render_plan()
+    _render_plan()
     scene = bpy.context.scene
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", 'SUN'))
     scene.collection.objects.link(sun)

@@ -18,7 +18,6 @@ from .. import props as uprops
 from .. import results
 from .base import fail, poll_idle
 
-REGION_HIGHLIGHT = "parisian_region_highlight"   # corner colours: one region lit, others grey
 HIGHLIGHT_OTHER_RGB = (0.05, 0.05, 0.05)         # linear
 FRAME_MARGIN = 1.1                                # the framed sphere is this much larger
 
@@ -95,7 +94,7 @@ class PARISIAN_OT_select_region(bpy.types.Operator):
             return {'CANCELLED'}
         rgb = np.tile(np.asarray(HIGHLIGHT_OTHER_RGB), (len(labels), 1))
         rgb[faces] = battr.region_color(self.region)
-        battr.write_face_colors(obj, REGION_HIGHLIGHT, rgb)
+        battr.write_face_colors(obj, battr.REGION_HIGHLIGHT, rgb)
         me = obj.data
         me.polygons.foreach_set("select", faces)
         me.update()
