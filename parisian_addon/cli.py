@@ -24,12 +24,15 @@ class UsageError(Exception):
     pass
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
+    """argparse that raises ``UsageError`` (one line, exit 2) instead of exiting."""
+
     def error(self, message):
         raise UsageError(message)
 
 
-def _resolution(text):
+def parse_resolution(text):
+    """"1920x1080" -> (1920, 1080)."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -47,7 +50,7 @@ def _center(text):
     return tuple(v)
 
 
-_TYPES = {"resolution": _resolution, "center": _center}
+_TYPES = {"resolution": parse_resolution, "center": _center}
 
 
 def _add_setting(group, f):
@@ -71,7 +74,7 @@ def _add_setting(group, f):
 
 def build_parser():
     """The options: every field of the settings schema, then inputs and outputs."""
-    p = _Parser(prog=PROG, description="Plan a photogrammetric camera network (Parisian evolution).")
+    p = Parser(prog=PROG, description="Plan a photogrammetric camera network (Parisian evolution).")
     a = p.add_argument
     a("--mesh", help=".obj .ply .stl .glb/.gltf or .blend; none: the built-in test object")
     a("--object", help="the mesh object to plan for (default: the only or active mesh)")
@@ -91,7 +94,7 @@ def build_parser():
     a("--render-engine", default="CYCLES",
       choices=("CYCLES", "BLENDER_EEVEE", "BLENDER_EEVEE_NEXT", "BLENDER_WORKBENCH"),
       help="render engine (default CYCLES, on the CPU)")
-    a("--render-resolution", type=_resolution, default=None,
+    a("--render-resolution", type=parse_resolution, default=None,
       help="WxH of the renders (default: the planning resolution; K is scaled to it)")
     a("--render-no-denoise", action="store_true",
       help="switch Cycles denoising off for the renders (default: the scene's setting)")

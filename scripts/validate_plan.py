@@ -8,35 +8,19 @@ renders in DIR/images. Exit status: 0 when the measured errors agree with the pr
 they do not, 2 with a one-line error for bad input. See docs/validation.md.
 Also runs inside Blender: ``blender -b --python scripts/validate_plan.py -- ARGS``.
 """
-import argparse
 import json
 import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from parisian_addon.cli import Parser, UsageError, parse_resolution  # noqa: E402
+
 PROG = "validate_plan"
 
 
-class UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise UsageError(message)
-
-
-def _resolution(text):
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"resolution must look like 1920x1080, not {text!r}") from None
-    return (w, h)
-
-
 def build_parser():
-    p = _Parser(prog=PROG, description="Render, measure and triangulate a plan's targets and "
+    p = Parser(prog=PROG, description="Render, measure and triangulate a plan's targets and "
                                        "compare the errors with the predicted precision.")
     a = p.add_argument
     a("plan", help="plan JSON or .blend written by plan_cameras.py")
@@ -46,7 +30,7 @@ def build_parser():
     a("--target-px", type=float, default=10.0, help="target diameter in pixels (default 10)")
     a("--engine", default="BLENDER_WORKBENCH", choices=("BLENDER_WORKBENCH", "CYCLES"))
     a("--samples", type=int, default=16, help="Cycles samples (default 16)")
-    a("--resolution", type=_resolution, default=None,
+    a("--resolution", type=parse_resolution, default=None,
       help="WxH of the renders, the plan's aspect ratio (default: the plan's resolution)")
     a("--noise", type=float, default=0.0, help="image noise, standard deviation (intensity 0..1)")
     a("--blur", type=float, default=0.0, help="Gaussian blur, standard deviation in pixels")
