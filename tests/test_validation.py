@@ -354,7 +354,7 @@ def _script():
 
 
 def test_script_fails_for_a_target_moved_by_one_millimetre(small_plan, tmp_path, capsys):
-    pytest.importorskip("bpy")
+    import bpy  # noqa: F401  (the script needs Blender)
     from parisian_addon.core import export
     plan = tmp_path / "plan.json"
     export.write_report(str(plan), small_plan)
@@ -372,7 +372,7 @@ def test_script_fails_for_a_target_moved_by_one_millimetre(small_plan, tmp_path,
 
 
 def test_script_bad_input_is_a_one_line_error(tmp_path, capsys):
-    pytest.importorskip("bpy")
+    import bpy  # noqa: F401  (the script needs Blender)
     mod = _script()
     assert mod.main([str(tmp_path / "missing.json"), "--out", str(tmp_path / "o")]) == 2
     plan = tmp_path / "empty.json"
