@@ -9,11 +9,11 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 py="${PYTHON:-$root/.venv/bin/python}"
 work="${1:-$(mktemp -d)}"
 modules="covariance fitness variation geometry camera"
-tests="test_covariance test_fitness_regions test_geometry test_planner_inputs test_variation test_camera"
+tests="test_covariance test_fitness_regions test_fitness_order test_geometry test_planner_inputs test_variation test_camera"
 mkdir -p "$work/tests"
 rm -rf "$work/parisian_addon" "$work/mutants"
 cp -r "$root/parisian_addon" "$work/"
-rm -rf "$work/parisian_addon/ui" "$work/parisian_addon/blender" "$work/parisian_addon/cli.py"
+rm -rf "$work/parisian_addon/ui" "$work/parisian_addon/cli.py"
 for t in $tests; do cp "$root/tests/$t.py" "$work/tests/"; done
 cat > "$work/tests/conftest.py" <<'PY'
 import sys
@@ -25,21 +25,53 @@ PY
   echo 'testpaths = ["tests"]'
   echo '[tool.mutmut]'
   echo 'source_paths = ["parisian_addon/core/"]'
+  echo 'also_copy = ["parisian_addon/__init__.py", "parisian_addon/blender/"]'
   printf 'only_mutate = ['; for m in $modules; do printf '"parisian_addon/core/%s.py", ' "$m"; done; echo ']'
-  echo 'pytest_add_cli_args_test_selection = ["tests/", "-k", "not monte_carlo"]'
+  echo 'pytest_add_cli_args_test_selection = ["tests/", "-k", "not monte_carlo and not builtin_object"]'
 } > "$work/pyproject.toml"
 cd "$work"
 "$py" -m mutmut run --max-children "${JOBS:-2}" > mutmut.log 2>&1 || true
 "$py" -m mutmut results --all true > results.txt 2>/dev/null || true
-"$py" - "$modules" <<'PY'
-import collections, re, sys
+"$py" - "$py" "$modules" <<'PY'
+"""Per-module scores; a survivor whose only change is a warning filter (np.errstate) or the
+dtype of an array that already has it (np.asarray/np.array/np.zeros dtype dropped or None) is
+counted as equivalent, one that only changes a message string separately."""
+import collections, re, subprocess, sys
+py, modules = sys.argv[1], sys.argv[2].split()
 counts = collections.Counter()
+survivors = []
 for line in open("results.txt"):
-    m = re.match(r"\s*parisian_addon\.core\.(\w+)\.\S+: (.+)", line)
+    m = re.match(r"\s*(parisian_addon\.core\.(\w+)\.\S+): (.+)", line)
     if m:
-        counts[m.group(1), m.group(2).strip()] += 1
-for mod in sys.argv[1].split():
+        counts[m.group(2), m.group(3).strip()] += 1
+        if m.group(3).strip() == "survived":
+            survivors.append((m.group(2), m.group(1)))
+DTYPE = re.compile(r"(dtype=(float|np\.\w+)|, (float|np\.\w+)\))")
+def kind(name):
+    diff = subprocess.run([py, "-m", "mutmut", "show", name], capture_output=True, text=True).stdout
+    old = [l[1:] for l in diff.splitlines() if l.startswith("-") and not l.startswith("---")]
+    new = [l[1:] for l in diff.splitlines() if l.startswith("+") and not l.startswith("+++")]
+    text = " ".join(old)
+    if "errstate" in text:
+        return "equivalent"
+    if DTYPE.search(text) and all(re.sub(r"dtype=\w+(\.\w+)?|, (float|np\.\w+)\)|, None\)|, \)", "", o)
+                                  == re.sub(r"dtype=\w+(\.\w+)?|, (float|np\.\w+)\)|, None\)|, \)", "", n)
+                                  for o, n in zip(old, new)):
+        return "equivalent"
+    if "XX" in " ".join(new):
+        return "message"
+    return "open"
+kinds = collections.Counter((mod, kind(name)) for mod, name in survivors)
+print(f"{'module':12s} killed survived  (equivalent, message only)  killed share  of non-equivalent")
+for mod in modules:
     k, s = counts[mod, "killed"], counts[mod, "survived"]
-    print(f"{mod:12s} killed {k:4d}  survived {s:4d}  score {k / max(k + s, 1):.2f}")
+    e, msg = kinds[mod, "equivalent"], kinds[mod, "message"]
+    print(f"{mod:12s} {k:6d} {s:8d}  ({e:3d}, {msg:3d})  {k / max(k + s, 1):12.2f}  "
+          f"{k / max(k + s - e, 1):.2f}")
+K = sum(counts[m, "killed"] for m in modules)
+S = sum(counts[m, "survived"] for m in modules)
+E = sum(kinds[m, "equivalent"] for m in modules)
+print(f"all: {K} killed, {S} survived ({E} equivalent): {K / max(K + S - E, 1):.3f} of the "
+      f"non-equivalent mutants killed")
 PY
 echo "survivors: cd $work && $py -m mutmut results; $py -m mutmut show NAME"

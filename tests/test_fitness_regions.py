@@ -68,3 +68,22 @@ def test_relaxed_capture_counts_only_the_reconstructable_targets():
     f1 = hand_f1((0, 1))
     assert r.region_f1[0, 1] == pytest.approx(f1[0], rel=1e-6)
     assert r.n_visible[0] == 3
+
+
+def test_a_batch_equals_its_networks_one_by_one_and_counts_its_work():
+    nets = [(0, 1), (1, 2), (0, 2), (2, 1)]
+    ev = evaluator()
+    batch = ev.evaluate(np.array(nets), penalise_incomplete=True)
+    assert ev.pairs_evaluated == len(nets) * 2 * 5
+    local = evaluator().evaluate(np.array(nets))
+    for i, net in enumerate(nets):
+        one = evaluator().evaluate(np.array([net]), penalise_incomplete=True)
+        alone = evaluator().evaluate(np.array([net]))
+        assert local.fitness[i] == pytest.approx(alone.fitness[0], rel=1e-6)
+        np.testing.assert_array_equal(batch.captured[i], one.captured[0])
+        np.testing.assert_allclose(batch.region_f1[i], one.region_f1[0], rtol=1e-6)
+        assert batch.fitness[i] == pytest.approx(one.fitness[0], rel=1e-6)
+        assert batch.n_visible[i] == one.n_visible[0]
+    assert len(set(np.round(local.fitness, 6))) >= 3     # the networks' local fitness differ
+    # the paper's rule: an incomplete network scores exactly 1 (none of these is complete)
+    assert not batch.captured.all(axis=1).any() and np.all(batch.fitness == 1.0)
