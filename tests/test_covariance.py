@@ -161,3 +161,22 @@ def test_relaxed_capture_fraction_on_a_hand_built_database():
     full = np.array([[0, 1, 2]])
     assert strict.evaluate(full).fitness[0] == pytest.approx(relaxed.evaluate(full).fitness[0])
     assert strict.evaluate(full, penalise_incomplete=True).fitness[0] > 1.0
+
+
+def test_diagonal_and_semi_axes_against_numpy():
+    rng = np.random.default_rng(9)
+    for model, k in ((cov.LINEAR, 12), (cov.ML, 6)):
+        A = rng.normal(size=(20, 3, 3))
+        S = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(3)
+        B = rng.normal(size=(20, 3, 3))
+        T = B @ np.swapaxes(B, 1, 2)
+        sums = np.concatenate([cov.sym6(S), cov.sym6(T)], axis=1)[:, :k]
+        diag = cov.covariance_diagonal(sums, np.full(20, 3), model)
+        for i in range(20):
+            Si = np.linalg.inv(S[i])
+            full = Si @ T[i] @ Si if model == cov.LINEAR else Si
+            np.testing.assert_allclose(diag[i], np.diag(full), rtol=1e-8)
+        assert np.all(np.isinf(cov.covariance_diagonal(sums, np.full(20, 1), model)))
+    Q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    C = Q @ np.diag([4.0, 1.0, 9.0]) @ Q.T
+    np.testing.assert_allclose(cov.ellipsoid_semi_axes(C), [3.0, 2.0, 1.0], rtol=1e-12)

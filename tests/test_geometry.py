@@ -44,6 +44,7 @@ def test_inward_cube_is_flipped():
 def test_open_or_inconsistent_meshes_are_two_sided(faces):
     c = check(CUBE_V, faces)
     assert not c.closed_consistent and c.two_sided and not c.flipped
+    assert c.orientation() == "two-sided (open or inconsistently wound mesh)"
 
 
 def test_unusable_faces_are_counted_by_kind():
@@ -53,3 +54,5 @@ def test_unusable_faces_are_counted_by_kind():
     assert (c.n_nonfinite, c.n_zero_area, c.n_duplicate) == (1, 2, 1)
     assert c.usable.tolist() == [True] * 6 + [False] * 4
     assert c.closed_consistent   # judged on the usable faces
+    assert c.to_dict() == {"dropped_nonfinite": 1, "dropped_zero_area": 2, "dropped_duplicate": 1,
+                           "normals": "outwards"}

@@ -59,3 +59,36 @@ def test_sampled_targets_are_distinct_faces(seed):
     picked = regions.sample_targets(areas, 2000, seed)
     assert len(picked) == 2000 and len(np.unique(picked)) == 2000
     assert picked.min() >= 0 and picked.max() < 3000
+
+
+def test_frustum_corners_project_to_the_image_corners():
+    intr = cam.Intrinsics(35.0, 36.0, 24.0, "AUTO", 800, 600, 0.1, -0.05)
+    K = intr.K()
+    Mw, P = cam.ViewingSphere((0.2, 0.1, 0.3), 5.0).cameras([20.0, 200.0], [10.0, 70.0], K)
+    seg = cam.frustum_segments(Mw, K, 800, 600, 1.5)
+    assert seg.shape == (2, 16, 3)
+    for c in range(2):
+        np.testing.assert_allclose(seg[c, 0:8:2], np.tile(Mw[c, :3, 3], (4, 1)), atol=1e-12)
+        corners = seg[c, 1:8:2]
+        h = P[c] @ np.c_[corners, np.ones(4)].T
+        np.testing.assert_allclose((h[:2] / h[2]).T, [[0, 0], [800, 0], [800, 600], [0, 600]],
+                                   atol=1e-6)
+        np.testing.assert_allclose(h[2], 1.5, atol=1e-9)          # depth along the axis
+        # the rectangle's edges join consecutive corners
+        np.testing.assert_allclose(seg[c, 8::2], corners, atol=1e-12)
+        np.testing.assert_allclose(seg[c, 9::2], np.roll(corners, -1, axis=0), atol=1e-12)
+
+
+def test_a_camera_given_by_location_looks_at_the_centre_upright():
+    class Problem:
+        sphere = cam.ViewingSphere((0.5, -0.2, 1.0), 4.0)
+        intrinsics = cam.Intrinsics(35.0, 36.0, 24.0, "AUTO", 800, 600)
+
+    loc = np.array([3.0, 2.0, 2.5])
+    Mw = cameras_from_entries(Problem, [{"location": loc.tolist()}])[0]["matrix_world"]
+    R = Mw[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    to_centre = np.array([0.5, -0.2, 1.0]) - loc
+    np.testing.assert_allclose(-R[:, 2], to_centre / np.linalg.norm(to_centre), atol=1e-12)
+    assert abs(R[2, 0]) < 1e-12 and R[2, 1] > 0        # image x horizontal, image up upwards
+    np.testing.assert_allclose(Mw[:3, 3], loc)

@@ -54,11 +54,6 @@ class Intrinsics:
         cy = self.height / 2.0 + self.shift_y * view_px
         return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
 
-    def half_fov_deg(self) -> float:
-        """Half of the smaller field of view (degrees), shift ignored."""
-        K = self.K()
-        return float(np.degrees(np.arctan(min(self.width, self.height) / 2.0 / K[0, 0])))
-
 
 def sphere_positions(azimuth_deg, elevation_deg, center, radius) -> np.ndarray:
     """Camera centres (..., 3) on the viewing sphere for arrays of angles in degrees."""
