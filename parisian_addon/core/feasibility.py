@@ -84,7 +84,7 @@ def analyse(problem):
     db = problem.database
     dirs = direction_vectors(db.grid)
     sep = 0.5 * db.grid.step_deg
-    reasons = exclusion_reasons(problem)
+    reasons = problem.exclusion_reasons
     valid = ~problem.excluded
     regions = []
     for r in range(s.regions):

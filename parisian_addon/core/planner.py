@@ -72,6 +72,7 @@ class Problem:
     regions_source: str          # "attribute" or "automatic"
     check: geometry.MeshCheck    # unusable faces, orientation (two-sided visibility)
     feasibility: dict = None     # ``feasibility.analyse``
+    exclusion_reasons: np.ndarray = None  # (T,) ``feasibility.exclusion_reasons``
 
     @property
     def two_sided(self):
@@ -210,6 +211,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
                       intr, db, evaluator, offset, source, check)
     if s.covariance == BUNDLE:
         problem.evaluator = BundleEvaluator.from_problem(problem, s.self_calibration)
+    problem.exclusion_reasons = feas.exclusion_reasons(problem)
     problem.feasibility = feas.analyse(problem)
     return problem
 

@@ -110,7 +110,7 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                      "P": ev["P"][i].tolist()})
     targets = []
     sig_total = []
-    reasons = feas.exclusion_reasons(problem)
+    reasons = problem.exclusion_reasons
     for t in range(len(problem.X)):
         obs_idx = np.nonzero(ev["mask"][t])[0]
         covm = None if problem.excluded[t] else ev["covariances"][t]

@@ -364,7 +364,52 @@ def preview_lines(problem, network):
     return [(s, np.concatenate(p).astype(np.float32)) for s, p in sorted(lines.items())]
 
 
-class RenderJob(Job):
+class StepsJob(Job):
+    """A job that advances a generator (``steps``) by one ``next`` per tick: the shared tick
+    frame (checks, cancel, errors reported, timing) and the closing of the generator (which
+    restores the scene). Subclasses give ``_advance(t0)`` and may give ``_gone()``."""
+
+    def __init__(self, scene_name, object_name, steps):
+        super().__init__(scene_name, object_name)
+        self.steps = steps
+
+    def _gone(self):
+        """Why the job cannot go on (something it needs was deleted), or None."""
+        if bpy.data.scenes.get(self.scene_name) is None:
+            return f"scene {self.scene_name!r} was deleted"
+        return None
+
+    def tick(self, budget=None):
+        """One ``next`` of the generator; False once the job has ended (``budget`` is not used:
+        a slice cannot be split)."""
+        if not self.running:
+            return False
+        t0 = time.perf_counter()
+        try:
+            gone = self._gone()
+            if gone:
+                self.abort(gone)
+                return False
+            if self.cancel_requested:
+                self.request_cancel()
+                return False
+            self._advance(t0)
+        except Exception as exc:  # a timer must never raise: report and clean up
+            self.fail(exc)
+        finally:
+            self.ticks += 1
+            self.slice_times.append(time.perf_counter() - t0)
+        return self.running
+
+    def _close(self):
+        try:
+            self.steps.close()
+        except Exception:  # the scene went away: nothing left to restore
+            import traceback
+            traceback.print_exc()
+
+
+class RenderJob(StepsJob):
     """Renders a plan's images, one per tick, from ``steps``: a ``render.render_steps``
     generator (yields (done, total, path); returns the result dict).  ``camera_names``: the
     planned camera objects it renders (checked by name every tick; empty when it renders
@@ -375,8 +420,7 @@ class RenderJob(Job):
     expected_errors = (ValueError, OSError, RuntimeError)
 
     def __init__(self, *, scene_name, object_name, steps, total, out_dir, camera_names=()):
-        super().__init__(scene_name, object_name)
-        self.steps = steps
+        super().__init__(scene_name, object_name, steps)
         self.total = int(total)
         self.out_dir = out_dir
         self.camera_names = list(camera_names)
@@ -426,48 +470,30 @@ class RenderJob(Job):
         return f"render failed after {self.done}/{self.total} images: {msg}"
 
     def _gone(self):
-        scene = bpy.data.scenes.get(self.scene_name)
-        if scene is None:
-            return f"scene {self.scene_name!r} was deleted"
+        gone = super()._gone()
+        if gone:
+            return gone
         missing = [n for n in self.camera_names if bpy.data.objects.get(n) is None]
         if missing:
             return f"planned camera {missing[0]!r} was deleted (or renamed)"
         return None
 
-    def tick(self, budget=None):
-        """Render one image; False once the job has ended (``budget`` is not used: an image
-        cannot be split)."""
-        if not self.running:
-            return False
-        t0 = time.perf_counter()
+    def _advance(self, t0):
+        """Render one image (the last ``next`` writes cameras.json and restores the scene)."""
+        self.started = True
         try:
-            gone = self._gone()
-            if gone:
-                self.abort(gone)
-                return False
-            if self.cancel_requested:
-                self.request_cancel()
-                return False
-            self.started = True
-            try:
-                self.done, self.total, path = next(self.steps)
-                self.images.append(path)
-                self.image_done_at.append(time.perf_counter())
-                self.image_times.append(self.image_done_at[-1] - t0)
-                self.message = f"last image: {os.path.basename(path)}"
-                if self.done >= self.total:
-                    next(self.steps)  # the last one: writes cameras.json, restores the scene
-            except StopIteration as stop:
-                self.result = stop.value
-                self.t_end = time.perf_counter()
-                self._end("FINISHED", f"rendered {len(self.result['images'])} images into "
-                          f"{self.out_dir} in {self.t_end - self.t_start:.1f} s")
-        except Exception as exc:  # a timer must never raise: report and clean up
-            self.fail(exc)
-        finally:
-            self.ticks += 1
-            self.slice_times.append(time.perf_counter() - t0)
-        return self.running
+            self.done, self.total, path = next(self.steps)
+            self.images.append(path)
+            self.image_done_at.append(time.perf_counter())
+            self.image_times.append(self.image_done_at[-1] - t0)
+            self.message = f"last image: {os.path.basename(path)}"
+            if self.done >= self.total:
+                next(self.steps)
+        except StopIteration as stop:
+            self.result = stop.value
+            self.t_end = time.perf_counter()
+            self._end("FINISHED", f"rendered {len(self.result['images'])} images into "
+                      f"{self.out_dir} in {self.t_end - self.t_start:.1f} s")
 
     def request_cancel(self):
         """Stop after the image in hand (between ticks there is none): keep the images done."""
@@ -481,15 +507,8 @@ class RenderJob(Job):
             return
         self._end("CANCELLED", f"cancelled {self._kept()}")
 
-    def _close(self):
-        try:
-            self.steps.close()
-        except Exception:  # the scene went away: nothing left to restore
-            import traceback
-            traceback.print_exc()
 
-
-class ValidateJob(Job):
+class ValidateJob(StepsJob):
     """Validates a plan (``blender.targets.validate_steps``: a calibration render, the targets
     added, then one render and its measurements per tick, then the analysis). A cancel or an
     abort closes the generator: the targets are removed and the scene restored. At the end the
@@ -501,8 +520,7 @@ class ValidateJob(Job):
     expected_errors = (ValueError, OSError, RuntimeError)
 
     def __init__(self, *, scene_name, object_name, steps, out_dir):
-        super().__init__(scene_name, object_name)
-        self.steps = steps
+        super().__init__(scene_name, object_name, steps)
         self.out_dir = out_dir
         self.fraction = 0.0
         self.result = None
@@ -512,32 +530,19 @@ class ValidateJob(Job):
     def progress(self):
         return self.fraction
 
-    def tick(self, budget=None):
-        """One slice (a render and its measurements); False once the job has ended."""
-        if not self.running:
-            return False
-        t0 = time.perf_counter()
+    def _advance(self, t0):
+        """One slice (a render and its measurements); at the end the result is written."""
         try:
-            if bpy.data.scenes.get(self.scene_name) is None:
-                self.abort(f"scene {self.scene_name!r} was deleted")
-                return False
-            try:
-                self.fraction, label = next(self.steps)
-                self.message = f"validating: {label}"
-            except StopIteration as stop:
-                self.result = stop.value
-                self._write()
-                d = self.result["decision"]
-                failed = [k for k, c in d["checks"].items() if not c["pass"]]
-                self._end("FINISHED", "validation passed: the measured errors agree with the "
-                          "prediction" if d["pass"] else
-                          f"validation FAILED ({', '.join(failed)}): see validation.json")
-        except Exception as exc:  # a timer must never raise: report and clean up
-            self.fail(exc)
-        finally:
-            self.ticks += 1
-            self.slice_times.append(time.perf_counter() - t0)
-        return self.running
+            self.fraction, label = next(self.steps)
+            self.message = f"validating: {label}"
+        except StopIteration as stop:
+            self.result = stop.value
+            self._write()
+            d = self.result["decision"]
+            failed = [k for k, c in d["checks"].items() if not c["pass"]]
+            self._end("FINISHED", "validation passed: the measured errors agree with the "
+                      "prediction" if d["pass"] else
+                      f"validation FAILED ({', '.join(failed)}): see validation.json")
 
     def _write(self):
         import json
@@ -561,13 +566,6 @@ class ValidateJob(Job):
 
     def stopped_text(self):
         return "validation stopped, the targets were removed"
-
-    def _close(self):
-        try:
-            self.steps.close()
-        except Exception:  # the scene went away: nothing left to restore
-            import traceback
-            traceback.print_exc()
 
 
 # ---------------------------------------------------------------- the active run

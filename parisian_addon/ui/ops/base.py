@@ -166,3 +166,15 @@ class PlanFileOperator:
         if report is None:
             self.report({'ERROR'}, f"no plan for {name!r}")
         return name, report
+
+    def plan_and_folder(self, context, path):
+        """(object name, report, absolute folder) for a job on the target's plan writing into
+        ``path`` (a property path), or None after reporting why not."""
+        name, report = self.plan_report(context)
+        if report is None:
+            return None
+        out, reason = abs_path(path)
+        if reason:
+            self.report({'ERROR'}, reason)
+            return None
+        return name, report, out

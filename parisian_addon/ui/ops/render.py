@@ -9,7 +9,7 @@ from ...blender import render
 from ...blender import scene as bscene
 from .. import props as uprops
 from .. import runner
-from .base import MODE, CancelJob, JobOperator, PlanFileOperator, abs_path
+from .base import MODE, CancelJob, JobOperator, PlanFileOperator
 
 
 RENDER_ENGINES = [("CYCLES", "Cycles", "Cycles on the CPU"),
@@ -37,15 +37,12 @@ class PARISIAN_OT_render_plan(JobOperator, PlanFileOperator, bpy.types.Operator)
     mode: MODE
 
     def _make_run(self, context):
-        name, report = self.plan_report(context)
-        if report is None:
-            return None
         scene = context.scene
         props = uprops.get(scene)
-        out, reason = abs_path(self.directory or props.render_dir)
-        if reason:
-            self.report({'ERROR'}, reason)
+        got = self.plan_and_folder(context, self.directory or props.render_dir)
+        if got is None:
             return None
+        name, report, out = got
         # the operator's own options (scripts) win over the panel's settings
         if min(self.resolution) > 0:
             resolution = tuple(self.resolution)

@@ -9,7 +9,7 @@ from bpy.props import FloatProperty, StringProperty
 from ...blender import targets
 from .. import props as uprops
 from .. import runner
-from .base import MODE, CancelJob, JobOperator, PlanFileOperator, abs_path
+from .base import MODE, CancelJob, JobOperator, PlanFileOperator
 
 
 class PARISIAN_OT_validate_plan(JobOperator, PlanFileOperator, bpy.types.Operator):
@@ -30,16 +30,13 @@ class PARISIAN_OT_validate_plan(JobOperator, PlanFileOperator, bpy.types.Operato
     mode: MODE
 
     def _make_run(self, context):
-        name, report = self.plan_report(context)
-        if report is None:
-            return None
         scene = context.scene
         props = uprops.get(scene)
-        out, reason = abs_path(self.directory or bpy.path.abspath(props.render_dir).rstrip("/\\")
-                               + "_validation")
-        if reason:
-            self.report({'ERROR'}, reason)
+        got = self.plan_and_folder(context, self.directory or bpy.path.abspath(
+            props.render_dir).rstrip("/\\") + "_validation")
+        if got is None:
             return None
+        name, report, out = got
         try:
             steps = targets.validate_steps(scene, name, report, out, target_px=self.target_px)
         except ValueError as exc:
