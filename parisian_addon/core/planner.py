@@ -158,8 +158,9 @@ def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
 
 
 def prepare_steps(mesh: MeshData, s: PlanSettings):
-    """``prepare`` as a generator: yields the fraction of the database built, returns the
-    ``Problem``. Bad input raises ``PlanError`` before the first yield."""
+    """``prepare`` as a generator: yields the fraction of the database built (then 1.0 between
+    the later stages, so that a UI timer gets its slices), returns the ``Problem``. Bad input
+    raises ``PlanError`` before the first yield."""
     s.validate()
     if len(mesh.polygons) == 0:
         raise PlanError(f"mesh {mesh.name!r} has no faces")
@@ -197,6 +198,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
                                                  two_sided=check.two_sided)
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
         _DATABASE_CACHE[key] = db
+    yield 1.0   # the regions and the evaluator below take a slice of their own (UI timers)
     excluded = db.visible.sum(axis=0) < 2
     face_region = painted_regions(mesh, s)
     if face_region is not None:
@@ -209,6 +211,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
                                  s.regions, db.model, db.term_scale, s.capture_fraction)
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                       intr, db, evaluator, offset, source, check)
+    yield 1.0
     if s.covariance == BUNDLE:
         problem.evaluator = BundleEvaluator.from_problem(problem, s.self_calibration)
     problem.exclusion_reasons = feas.exclusion_reasons(problem)
