@@ -223,6 +223,7 @@ def script():
         sph = run.pipeline.problem.sphere
         wr = region(view3d(), 'WINDOW')
         top = Vector(sph.center) + Vector((0.0, 0.0, sph.radius))
+        r3d.update()   # the view matrices follow the framing at the next redraw: now
         p = location_3d_to_region_2d(wr, r3d, top)
         check("during the run the view is fitted to the viewing sphere (the preview in view)",
               r3d.view_distance > 2 * distance_before and p is not None and 0 <= p.y <= wr.height,
