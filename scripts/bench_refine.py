@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 from parisian_addon.blender import mesh as bm  # noqa: E402
 from parisian_addon.core import default_object
 from parisian_addon.core import planner, refine, visibility as vis  # noqa: E402
-from parisian_addon.core.engines import ENGINES, EngineSettings  # noqa: E402
+from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
 
 
 def main():
@@ -37,11 +37,11 @@ def main():
         te, tr = [], []
         for seed in range(args.seeds):
             es = EngineSettings(seed=seed)
-            e = ENGINES[method](prob.evaluator, prob.database.grid, es)
+            e = build(method, prob.evaluator, prob.database.grid, es)
             t0 = time.process_time()
             e.run()
             t1 = time.process_time()
-            vis.run_steps(refine.refine_steps(prob, e.result(), es))
+            vis.run_steps(refine.refine_steps(prob, e.result(), es, candidates=e.candidates()))
             te.append(t1 - t0)
             tr.append(time.process_time() - t1)
         total = np.add(te, tr)

@@ -47,7 +47,7 @@ def setup(names):
 def run_one(job):
     """One engine run (and its refinement): exact final figures, CPU time per generation."""
     from parisian_addon.core import refine, visibility as vis
-    from parisian_addon.core.engines import ENGINES
+    from parisian_addon.core.engines import build
     name, method, kw, M, N, pop, gens, seed, do_refine, budget, reach = job[:11]
     base = PROBLEMS[name]
     s = dataclasses.replace(base.settings, cameras=M, subnet_size=N, population=pop,
@@ -64,7 +64,7 @@ def run_one(job):
         return {"job": list(job[:11]), "refined_exact": f, "refined_complete": complete,
                 "refine_cpu_s": time.process_time() - t1,
                 "refined_network": [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]}
-    engine = ENGINES[method](problem.evaluator, problem.database.grid, es)
+    engine = build(method, problem.evaluator, problem.database.grid, es)
     t0 = time.process_time()
     cpu, best = [], []
     while True:
@@ -81,7 +81,8 @@ def run_one(job):
     out["engine_graded"] = net.fitness   # the graded criterion at the result's grid directions
     if do_refine:
         t1 = time.process_time()
-        r = vis.run_steps(refine.refine_steps(problem, net, es, grid_reach=reach))
+        r = vis.run_steps(refine.refine_steps(problem, net, es, grid_reach=reach,
+                                              candidates=engine.candidates()))
         out["refine_cpu_s"] = time.process_time() - t1
         out["refined_exact"], _, out["refined_complete"] = rp.exact(problem, r)
         out["refined_network"] = [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]

@@ -65,14 +65,14 @@ def exact(problem, network):
 
 def one_run(job):
     """One optimisation run; returns its history and exact final figures."""
-    from parisian_addon.core import planner
+    from parisian_addon.core.engines import ENGINES
     method, M, N, pop, gens, seed, l1, l2 = job
     s = dataclasses.replace(_PROBLEM.settings, method=method, cameras=M, subnet_size=N,
                             population=pop, generations=gens, seed=seed, lambda1=l1, lambda2=l2)
     problem = dataclasses.replace(_PROBLEM, settings=s)
     problem.evaluator.pairs_evaluated = 0
-    engine = planner.ENGINES[method](problem.evaluator, problem.database.grid,
-                                     dataclasses.replace(s.engine_settings(), **PAPER_ENGINE))
+    engine = ENGINES[method](problem.evaluator, problem.database.grid,
+                             dataclasses.replace(s.engine_settings(), **PAPER_ENGINE))
     t = time.perf_counter()
     engine.run()
     wall = time.perf_counter() - t

@@ -61,3 +61,37 @@ def test_a_network_closer_than_the_spacing_is_repaired(problem):
     net = Network(az, el, np.arange(9) // 3, 0.0)
     out, _ = _refine(problem, net, 15.0)
     assert _angles(net).min() < 15.0 and _angles(out).min() >= 15.0 - 1e-9
+
+
+def test_islands_share_the_generations_and_refinement_takes_the_best_start(problem):
+    """``engines.Islands``: exactly ``generations`` generations among the islands, each island the
+    same run as a ParisianEngine with its stream, the result the best of them; the refinement of
+    several starts ends at least as good (exactly evaluated) as every start."""
+    from parisian_addon.core.engines import Islands, ParisianEngine, build
+    es = EngineSettings(population=12, generations=8, islands=3, seed=4)
+    isl = build("parisian", problem.evaluator, problem.database.grid, es)
+    assert isinstance(isl, Islands)
+    isl.run()
+    assert isl.generation == 8 and [i.generation for i in isl.islands] == [3, 3, 2]
+    assert len(isl.history) == 8
+    alone = ParisianEngine(problem.evaluator, problem.database.grid,
+                           EngineSettings(population=12, generations=2,
+                                          seed=isl.islands[2].settings.seed))
+    alone.run()
+    np.testing.assert_array_equal(alone.result().azimuth_deg, isl.islands[2].result().azimuth_deg)
+    starts = isl.candidates()
+    assert len(starts) == 3
+    assert isl.result().fitness == max(n.fitness for n in starts)
+    assert len({round(n.fitness, 3) for n in starts}) > 1   # independent islands differ
+    spacing = EngineSettings(min_camera_spacing_deg=10.0)
+    out = refine.refine_steps(problem, isl.result(), spacing, candidates=starts)
+    out = planner.vis.run_steps(out)
+    f_out = _exact(problem, out)[0]
+    for start in starts:
+        assert f_out >= _exact(problem, start)[0] * (1 - 1e-6)
+    assert _angles(out).min() >= 10.0 - 1e-9
+    # one island is the plain engine; the paper variant never splits
+    assert type(build("parisian", problem.evaluator, problem.database.grid,
+                      EngineSettings(islands=1))) is ParisianEngine
+    assert type(build("parisian", problem.evaluator, problem.database.grid,
+                      EngineSettings(parisian_variant="paper"))) is ParisianEngine

@@ -21,6 +21,7 @@ centre) and ranks networks with the graded criterion (``fitness`` module) unless
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -102,6 +103,10 @@ class _Engine:
 
     def result(self) -> Network | None:
         return self.record.best
+
+    def candidates(self):
+        """Networks the refinement starts from: the result (``Islands``: one per island)."""
+        return [] if self.record.best is None else [self.record.best]
 
     def random_angles(self, shape):
         """Uniform on the allowed band of the sphere: (..., n) azimuths and elevations."""
@@ -365,6 +370,41 @@ class ParisianEngine(_Engine):
         self.population = self._carry_elite(children, elite)
 
 
+class Islands(_Engine):
+    """The improved Parisian engine as ``islands`` independent populations (docs/design.md,
+    section Engines, "Islands"): each has its own random stream and an even share of the
+    ``generations`` (together exactly that many); one step runs one generation of one island, in
+    turn. ``result()`` is the best network of all islands by the engines' key, ``candidates()``
+    the best of each (the starts of the refinement). The seed angles go to the first island."""
+
+    def __init__(self, evaluator, grid, settings: EngineSettings, seed_angles=None):
+        super().__init__(evaluator, grid, settings)
+        k = min(settings.islands, settings.generations)
+        shares = [settings.generations // k + (i < settings.generations % k) for i in range(k)]
+        streams = np.random.SeedSequence(settings.seed).generate_state(k)
+        self.islands = [ParisianEngine(evaluator, grid, dataclasses.replace(
+            settings, generations=g, seed=int(st)), seed_angles if i == 0 else None)
+            for i, (g, st) in enumerate(zip(shares, streams))]
+        self.turns = [i for r in range(shares[0]) for i in range(k) if r < shares[i]]
+
+    def candidates(self):
+        """The best network of each island that has run."""
+        return [i.result() for i in self.islands if i.result() is not None]
+
+    def _generation(self):
+        island = self.islands[self.turns[self.generation]]
+        island.step()
+        if self.record.best is None or island.record.best_key > self.record.best_key:
+            self.record.best = island.record.best
+            self.record.best_key = island.record.best_key
+            self.record.best_genes = island.record.best_genes
+        entry = dict(island.history[-1])
+        entry.update(generation=self.generation, aggregate_global=float(self.record.best.fitness),
+                     evaluations=int(self.evaluator.pairs_evaluated),
+                     elapsed_s=round(self.elapsed_s, 6))
+        self.record.history.append(entry)
+
+
 class CanonicalGA(_Engine):
     """The canonical GA: an individual is the whole network, fitness f_global."""
 
@@ -461,3 +501,13 @@ class RingHeuristic(_Engine):
 
 ENGINES = {"parisian": ParisianEngine, "canonical": CanonicalGA, "ring": RingHeuristic,
            "random": RandomSearch}
+
+
+def build(method, evaluator, grid, settings: EngineSettings, seed_angles=None):
+    """The engine ``method`` as a plan runs it: the improved Parisian variant with more than one
+    island is ``Islands``; ``seed_angles`` ((M, 2) degrees) start the GAs' populations."""
+    cls = ENGINES[method]
+    if method == "parisian" and not settings.paper and settings.islands > 1:
+        cls = Islands
+    kwargs = {"seed_angles": seed_angles} if method in ("parisian", "canonical") else {}
+    return cls(evaluator, grid, settings, **kwargs)

@@ -22,7 +22,8 @@ from . import regions as reg
 from . import visibility as vis
 from . import refine as refine_stage
 from .bundle import BUNDLE, BundleEvaluator
-from .engines import ENGINES, Network
+from . import engines
+from .engines import Network
 from .fitness import NetworkEvaluator
 from .report import build_report
 from .settings import PlanSettings
@@ -221,12 +222,10 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
 
 def make_engine(problem: Problem, seed_angles=None):
     s = problem.settings
-    cls = ENGINES[s.method]
-    kwargs = {"seed_angles": seed_angles} if s.method in ("parisian", "canonical") else {}
     es = s.engine_settings()
     if s.covariance == BUNDLE:   # the improved variant needs per-camera sums (PlanPipeline notes it)
         es = dataclasses.replace(es, parisian_variant="paper")
-    return cls(problem.evaluator, problem.database.grid, es, **kwargs)
+    return engines.build(s.method, problem.evaluator, problem.database.grid, es, seed_angles)
 
 
 # ---------------------------------------------------------------- cameras and the exact report
@@ -387,7 +386,8 @@ class PlanPipeline:
             self.notes.append("no refinement with the bundle criterion (its terms do not add "
                               "up per camera)")
             return
-        self._refine = refine_stage.refine_steps(self.problem, self.network, self.settings)
+        self._refine = refine_stage.refine_steps(self.problem, self.network, self.settings,
+                                                 candidates=self.engine.candidates())
         self.phase = "refine"
 
     def _build_report(self):

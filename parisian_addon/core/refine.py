@@ -89,19 +89,20 @@ def exact_key(problem, azimuth_deg, elevation_deg, min_spacing_deg):
 
 
 def _grid_climb(problem, dirs, min_spacing, share, reach):
-    """Stage 1 on grid directions (M,); yields progress in [0, share]."""
+    """Stage 1 on grid directions (M,); yields progress in [0, share]. A candidate's sums are the
+    network's sums minus the moving camera's terms plus the candidate direction's."""
     ev, grid = problem.evaluator, problem.database.grid
     units = _units(*grid.angles())
     na, ne = grid.n_azimuth, grid.n_elevation
     M = len(dirs)
     dirs = np.array(dirs, np.int64)
+    acc, cnt = ev.sums(dirs[None])
 
-    def key_of(nets, chunk=64):
-        f = np.concatenate([ev.evaluate(nets[i:i + chunk], penalise_incomplete=True,
-                                        graded=True).fitness for i in range(0, len(nets), chunk)])
+    def key_of(nets, a, c):
+        f = ev.evaluate_sums(a, c, penalise_incomplete=True, graded=True).fitness
         return -spacing_violations(units[nets], min_spacing), f
 
-    v, f = key_of(dirs[None])
+    v, f = key_of(dirs[None], acc, cnt)
     current = (int(v[0]), float(f[0]))
     steps = np.arange(-reach, reach + 1)
     for sweep in range(MAX_PASSES):
@@ -113,10 +114,21 @@ def _grid_climb(problem, dirs, min_spacing, share, reach):
             cand = np.unique(cand[cand != dirs[j]])
             nets = np.repeat(dirs[None], len(cand), axis=0)
             nets[:, j] = cand
-            v, f = key_of(nets)
-            b = int(np.lexsort((f, v))[-1])
-            if _better((int(v[b]), float(f[b])), current):
-                dirs[j], current, moved = cand[b], (int(v[b]), float(f[b])), True
+            base_acc = acc[0] - ev.terms[dirs[j]]
+            base_cnt = cnt[0] - ev.counts[dirs[j]]
+            best_key, best_c = None, None
+            for s in range(0, len(cand), 256):
+                c = cand[s:s + 256]
+                v, f = key_of(nets[s:s + 256], base_acc[None] + ev.terms[c],
+                              base_cnt[None] + ev.counts[c])
+                b = int(np.lexsort((f, v))[-1])
+                k = (int(v[b]), float(f[b]))
+                if best_key is None or k > best_key:
+                    best_key, best_c = k, int(c[b])
+            ev.pairs_evaluated += len(cand) * ev.n_targets
+            if _better(best_key, current):
+                dirs[j], current, moved = best_c, best_key, True
+                acc, cnt = ev.sums(dirs[None])   # afresh: no float32 drift over many moves
             yield share * min(1.0, (sweep + (j + 1) / M) / 3.0)
         if not moved:
             break
@@ -168,22 +180,43 @@ def _polish(problem, az, el, min_spacing, start, share):
     return az, el, current
 
 
-def refine_steps(problem, network: Network, settings, grid_reach=GRID_REACH):
+def refine_steps(problem, network: Network, settings, grid_reach=GRID_REACH, candidates=None):
     """Refine ``network`` for ``problem`` (a ``planner.Problem``): a generator yielding the
     fraction done in [0, 1], returning the refined ``Network`` (continuous angles in degrees, the
-    same subnetwork membership, ``fitness`` the exact graded global fitness). ``settings``: any
-    object with ``min_camera_spacing_deg`` (``EngineSettings`` or ``PlanSettings``);
-    ``grid_reach``: grid steps a camera may move per trial (a large value tries every direction:
-    the best-known search of scripts/reproduce_paper.py)."""
+    subnetwork membership of the start it came from, ``fitness`` the exact graded global
+    fitness). ``settings``: any object with ``min_camera_spacing_deg`` (``EngineSettings`` or
+    ``PlanSettings``); ``grid_reach``: grid steps a camera may move per trial (a large value
+    tries every direction: the best-known search of scripts/reproduce_paper.py);
+    ``candidates``: networks to start from (default ``[network]``, e.g. the best of each island
+    of ``engines.Islands``): each is climbed on the grid, the best climbed one is polished."""
     spacing = float(settings.min_camera_spacing_deg)
     grid = problem.database.grid
+    starts = list(candidates) if candidates else [network]
     az0 = np.asarray(network.azimuth_deg, float)
     el0 = np.asarray(network.elevation_deg, float)
     start = exact_key(problem, az0, el0, spacing)
-    dirs = yield from _grid_climb(problem, grid.nearest(az0, el0), spacing, 0.3, grid_reach)
+    climb_share = 0.3 * len(starts) / (0.3 * len(starts) + 0.7)
+    best = None
+    for k, cand in enumerate(starts):
+        part = climb_share / len(starts)
+        dirs0 = grid.nearest(np.asarray(cand.azimuth_deg, float),
+                             np.asarray(cand.elevation_deg, float))
+        climb = _grid_climb(problem, dirs0, spacing, 1.0, grid_reach)
+        try:
+            while True:
+                yield part * (k + next(climb))
+        except StopIteration as stop:
+            dirs = stop.value
+        ev = problem.evaluator.evaluate(dirs[None], penalise_incomplete=True, graded=True)
+        key = (-int(spacing_violations(_units(*grid.angles())[dirs][None], spacing)[0]),
+               float(ev.fitness[0]))
+        if best is None or _better(key, best[0]):
+            best = (key, dirs, np.asarray(cand.subnetwork, int))
+    _, dirs, subnetwork = best
     gaz, gel = grid.angles()
-    az, el, key = yield from _polish(problem, gaz[dirs], gel[dirs], spacing, 0.3, 0.7)
+    az, el, key = yield from _polish(problem, gaz[dirs], gel[dirs], spacing, climb_share,
+                                     1.0 - climb_share)
     if not key > start:   # never worse than the start, evaluated the same exact way
-        az, el, key = az0, el0, start
+        az, el, key, subnetwork = az0, el0, start, np.asarray(network.subnetwork, int)
     yield 1.0
-    return Network(az, el, np.asarray(network.subnetwork, int), key[1])
+    return Network(az, el, subnetwork, key[1])

@@ -116,6 +116,11 @@ class EngineSettings:
         "improved", "The Parisian engine: improved (complementary aggregates from cached sums, "
         "context fitness, clipped redistribution) or paper (the published procedure exactly)",
         group="engine", label="Variant", items=VARIANT_ITEMS)
+    islands: int = setting(
+        3, "Independent populations of the improved Parisian engine; the generations are shared "
+        "among them (each runs generations / islands) and the refinement starts from the best "
+        "network of each. 1: one population (the paper variant always runs one)",
+        group="engine", min=1, soft_max=10)
     criterion: str = setting(
         "graded", "Fitness of networks that miss a region: graded (ranked by coverage, then "
         "precision: the search never goes flat) or paper (exactly 1)", group="engine",
