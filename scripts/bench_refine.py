@@ -1,9 +1,13 @@
-"""Time the default engine and the refinement on the built-in object (M 9, N 3, paper settings).
+"""Time and score the default engine and the refinement on the built-in object (M 9, N 3, paper
+settings).
 
-    python scripts/bench_refine.py [--seeds 6]
+    python scripts/bench_refine.py [--seeds 6] [--methods parisian canonical]
 
 Prints, per engine, the mean CPU seconds (``time.process_time``, one thread) of the engine alone,
-of the refinement, and of both, and the slowest run; the issue 11 target is at most 1.5 s in all.
+of the refinement, and of both, and the slowest run (the issue 11 target is at most 1.5 s in all),
+and the exact global fitness of the refined network as a share of the best known network
+recorded by the engine study (docs/results/engines.json): mean, worst, and the runs that capture
+every region.
 """
 import os
 
@@ -21,34 +25,51 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 from parisian_addon.blender import mesh as bm  # noqa: E402
-from parisian_addon.core import default_object
-from parisian_addon.core import planner, refine, visibility as vis  # noqa: E402
+from parisian_addon.core import default_object  # noqa: E402
+from parisian_addon.core import planner, refine, report, visibility as vis  # noqa: E402
 from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=6)
+    p.add_argument("--methods", nargs="+", default=["parisian", "canonical"])
+    p.add_argument("--islands", type=int, default=EngineSettings.islands,
+                   help="islands of the improved Parisian engine (1: one population)")
     args = p.parse_args()
     bpy.ops.wm.read_factory_settings(use_empty=True)
     prob = planner.prepare(bm.mesh_data(bm.create_default_object()), planner.PlanSettings(radius=default_object.REPRODUCTION_RADIUS))
     out = {"load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
-    for method in ("parisian", "canonical"):
-        te, tr = [], []
+    study = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs",
+                         "results", "engines.json")
+    with open(study) as f:
+        best = json.load(f)["settings"]["best_known"]["M9N3"]["value"]
+    out["best_known"] = best
+    out["islands"] = args.islands
+    for method in args.methods:
+        te, tr, share, complete = [], [], [], 0
         for seed in range(args.seeds):
-            es = EngineSettings(seed=seed)
+            es = EngineSettings(seed=seed, islands=args.islands)
             e = build(method, prob.evaluator, prob.database.grid, es)
             t0 = time.process_time()
             e.run()
             t1 = time.process_time()
-            vis.run_steps(refine.refine_steps(prob, e.result(), es, candidates=e.candidates()))
+            r = vis.run_steps(refine.refine_steps(prob, e.result(), es, candidates=e.candidates()))
             te.append(t1 - t0)
             tr.append(time.process_time() - t1)
+            cams = planner.cameras_from_network(prob, r)
+            f1 = np.where(prob.excluded, np.inf, report.evaluate_cameras(prob, cams)["f1"])
+            regions, glob = report.region_fitness(prob, f1)
+            share.append(glob / best)
+            complete += all(g["captured"] for g in regions if g["n_targets"])
         total = np.add(te, tr)
         out[method] = {"engine_cpu_s": round(float(np.mean(te)), 3),
                        "refine_cpu_s": round(float(np.mean(tr)), 3),
                        "total_cpu_s": round(float(total.mean()), 3),
-                       "slowest_total_cpu_s": round(float(total.max()), 3)}
+                       "slowest_total_cpu_s": round(float(total.max()), 3),
+                       "mean_share_of_best_known": round(float(np.mean(share)), 4),
+                       "worst_share_of_best_known": round(float(np.min(share)), 4),
+                       "all_regions_captured": f"{complete}/{args.seeds}"}
     print(json.dumps(out, indent=1))
 
 

@@ -95,3 +95,36 @@ def test_islands_share_the_generations_and_refinement_takes_the_best_start(probl
                       EngineSettings(islands=1))) is ParisianEngine
     assert type(build("parisian", problem.evaluator, problem.database.grid,
                       EngineSettings(parisian_variant="paper"))) is ParisianEngine
+
+
+def test_the_climb_relocates_a_camera_anywhere_on_the_sphere(problem, monkeypatch):
+    """A camera of a good network moved far from where it helps: the climb (local moves plus
+    screened relocations) ends at least as high as the best single move of that camera found by
+    brute force over every grid direction; local moves alone end lower."""
+    grid, ev = problem.database.grid, problem.evaluator
+    az = np.array([0.0, 80.0, 270.0, 230.0, 310.0, 150.0, 50.0, 130.0, 210.0])
+    el = np.array([45.0, 45.0, 45.0, 5.0, 0.0, 40.0, 0.0, 5.0, 35.0])
+    dirs = grid.nearest(az, el)
+    dirs[0] = grid.nearest(np.array([180.0]), np.array([80.0]))[0]   # far from where it was
+    units = refine._units(*grid.angles())
+
+    def key(nets):
+        v = -refine.spacing_violations(units[nets], 10.0)
+        return v, ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness
+
+    every = np.repeat(dirs[None], grid.n_azimuth * grid.n_elevation, axis=0)
+    every[:, 0] = np.arange(len(every))
+    v, f = key(every)
+    brute = f[v == 0].max()
+    start = key(dirs[None])[1][0]
+    assert brute > 1.2 * start
+
+    def climb():
+        out = planner.vis.run_steps(refine._grid_climb(problem, dirs, 10.0, 1.0, refine.GRID_REACH))
+        return key(out[None])
+
+    v, f = climb()
+    assert v[0] == 0 and f[0] >= brute * (1 - 1e-6)
+    monkeypatch.setattr(refine, "RELOCATE_TOP", 0)
+    v, f_local = climb()
+    assert f_local[0] < 0.99 * f[0]

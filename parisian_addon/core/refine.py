@@ -29,6 +29,8 @@ GRID_REACH = 3          # grid steps a camera may move per trial in the grid cli
 MAX_PASSES = 8          # sweeps over the cameras in the grid climb
 POLISH_PASSES = 2       # sweeps over the cameras per step length in the polish
 POLISH_LEVELS = 3       # step lengths grid_step / 2, / 4, / 8
+RELOCATE_TOP = 8        # screened directions anywhere on the sphere a camera also tries per trial
+RELOCATE_WORST = 32     # worst targets the relocations are screened on
 MIN_GAIN = 1e-9         # relative improvement a move needs (float32 noise of the grid stage)
 
 
@@ -88,15 +90,39 @@ def exact_key(problem, azimuth_deg, elevation_deg, min_spacing_deg):
     return (-viol, ex.fitness(sums, counts))
 
 
+def _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt, cos_sep):
+    """Up to ``RELOCATE_TOP`` of the ``coarse`` grid directions (every second azimuth and
+    elevation: the local moves then refine them) anywhere on the sphere for camera j of ``dirs``:
+    screened by what they do to the ``RELOCATE_WORST`` worst targets of the network without
+    camera j (most of them reconstructed, then the smallest worst f1 among them), at least the
+    minimum spacing from the other cameras."""
+    f1 = ev.f1_from_sums(base_acc[None], base_cnt[None])[0]
+    worst = np.argsort(-np.where(np.isfinite(f1), f1, np.float32(np.finfo(np.float32).max)),
+                       kind="stable")[:RELOCATE_WORST]
+    others = np.delete(dirs, j)
+    cand = coarse[(units[coarse] @ units[others].T < cos_sep).all(axis=1)]
+    c = base_cnt[None, worst] + ev.counts[np.ix_(cand, worst)]
+    k = np.arange(ev.terms.shape[1])
+    f = ev.f1_from_sums(base_acc[None][:, :, worst] + ev.terms[np.ix_(cand, k, worst)], c)
+    ev.pairs_evaluated += len(cand) * len(worst)
+    order = np.lexsort((f.max(axis=1), -(c >= 2).sum(axis=1)))[:RELOCATE_TOP]
+    return cand[order]
+
+
 def _grid_climb(problem, dirs, min_spacing, share, reach):
-    """Stage 1 on grid directions (M,); yields progress in [0, share]. A candidate's sums are the
-    network's sums minus the moving camera's terms plus the candidate direction's."""
+    """Stage 1 on grid directions (M,); yields progress in [0, share]. Camera j's candidates are
+    the directions within ``reach`` grid steps and the screened relocations anywhere
+    (``_relocations``); a candidate's sums are the network's minus camera j's terms plus the
+    candidate direction's."""
     ev, grid = problem.evaluator, problem.database.grid
     units = _units(*grid.angles())
     na, ne = grid.n_azimuth, grid.n_elevation
     M = len(dirs)
     dirs = np.array(dirs, np.int64)
     acc, cnt = ev.sums(dirs[None])
+    cos_sep = np.cos(np.radians(min_spacing)) if min_spacing > 0 else 2.0
+    ie, ia = np.divmod(np.arange(na * ne), na)
+    coarse = np.nonzero((ie % 2 == 0) & (ia % 2 == 0))[0]
 
     def key_of(nets, a, c):
         f = ev.evaluate_sums(a, c, penalise_incomplete=True, graded=True).fitness
@@ -110,12 +136,14 @@ def _grid_climb(problem, dirs, min_spacing, share, reach):
         for j in range(M):
             ie, ia = divmod(int(dirs[j]), na)
             rows = np.clip(ie + steps, 0, ne - 1)[:, None] * na
-            cand = (rows + (ia + steps[None, :]) % na).ravel()
+            base_acc = acc[0] - ev.terms[dirs[j]]
+            base_cnt = cnt[0] - ev.counts[dirs[j]]
+            cand = np.concatenate([(rows + (ia + steps[None, :]) % na).ravel(),
+                                   _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt,
+                                                cos_sep)])
             cand = np.unique(cand[cand != dirs[j]])
             nets = np.repeat(dirs[None], len(cand), axis=0)
             nets[:, j] = cand
-            base_acc = acc[0] - ev.terms[dirs[j]]
-            base_cnt = cnt[0] - ev.counts[dirs[j]]
             best_key, best_c = None, None
             for s in range(0, len(cand), 256):
                 c = cand[s:s + 256]
