@@ -12,11 +12,17 @@ setting; the re-plan no longer excludes the underside; the planned cameras are d
 subnetwork's colour inside the framed view; selecting a planned camera keeps its plan in the
 Results; the precision legend's swatches are on the screen in the colours of the mesh's scale and
 its range is the report's; Render Images with even lighting (the scene's light off, restored);
-COLMAP and NeRF exports.  Screenshots ``scan_*.png`` and ``verdict_scan.json`` in OUT_DIR.
+COLMAP and NeRF exports; the remaining failure's "use more cameras" fix clicked and re-planned.
+The captured count ("Regions captured k/R") and the legend's range ("46.4 µm (best)", ...) are
+read off the screenshots' pixels with Blender's own font (tests/gui/screen_text.py) and compared
+with the report; controls show the reading follows the pixels (the panel made to show another
+count, the legend drawn 10x larger: read as such, rejected).  Screenshots ``scan_*.png`` and
+``verdict_scan.json`` in OUT_DIR.
 """
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -26,12 +32,18 @@ import bpy
 import numpy as np
 from mathutils import Vector
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import screen_text  # noqa: E402
+
 argv = sys.argv[sys.argv.index("--") + 1:]
 ZIP, OUT = argv[0], argv[1]
 OBJECT = "Scan"
 TAB = "Camera Planner"
 checks, timing, shots = [], {}, []
 T0 = time.perf_counter()
+COUNT_LABEL = "Regions captured "            # the Results headline line (ui/outcome.py)
+LEGEND_ALPHABET = "0123456789.\u00b5m ()bestwor"
+MM_PER_UNIT = {"\u00b5m": 1e-3, "mm": 1.0, "m": 1e3}
 
 
 def log(*a):
@@ -128,6 +140,57 @@ def alert_lines(img):
     return n
 
 
+def sidebar_pixels(img):
+    return crop(img, region(view3d(), 'UI'), 30)[0]
+
+
+def read_count(img, render):
+    """The regions-captured count the sidebar shows, read off the screenshot's pixels with the
+    renderer ``render`` (tests/gui/screen_text.py): ``((k, R) or None, detail)``; None when the
+    line is not on the screen or a glyph does not match well (NCC below 0.9)."""
+    score, sig, _, pen = screen_text.find_line(sidebar_pixels(img), render, COUNT_LABEL)
+    if sig is None or score < 0.95:
+        return None, f"no '{COUNT_LABEL.strip()}' line on the screen (best match {score:.3f})"
+    text, scores = screen_text.read(sig, render, pen, COUNT_LABEL, "0123456789/")
+    m = re.fullmatch(r"(\d+)/(\d+)", text)
+    worst = min((sc for sc, _ in scores), default=0.0)
+    other = max((r for _, r in scores), default=0.0)
+    detail = (f"read '{COUNT_LABEL}{text}' (label match {score:.3f}; glyphs: worst match "
+              f"{worst:.3f}, best other candidate {other:.3f})")
+    return ((int(m[1]), int(m[2])) if m and worst >= 0.9 else None), detail
+
+
+def read_legend(img, render):
+    """The precision legend's range as the sidebar shows it, read off the screenshot's pixels:
+    ``([(lo_mm, tol_mm), (hi_mm, tol_mm)] or None, detail)``, ``tol_mm`` half a unit of the
+    last digit drawn (the labels have 3 significant digits)."""
+    score, sig, _, pen = screen_text.find_line(sidebar_pixels(img), render, "(best)")
+    if sig is None:
+        return None, "no text in the sidebar"
+    texts, worst = [], 1.0
+    for cols in screen_text.clusters(sig, 12):
+        text, scores = screen_text.read_cluster(sig, render, cols, LEGEND_ALPHABET, pen[1])
+        texts.append(text)
+        worst = min([worst] + [sc for sc, _ in scores])
+    detail = f"read {texts} ('(best)' match {score:.3f}; glyphs: worst match {worst:.3f})"
+    got = [re.fullmatch(r"(\d+(?:\.(\d+))?) (\u00b5m|mm|m) \((best|worst)\)", t) for t in texts]
+    if len(got) != 2 or not all(got) or [g[4] for g in got] != ["best", "worst"] or worst < 0.9:
+        return None, detail
+    return [(float(g[1]) * MM_PER_UNIT[g[3]], 0.5 * 10.0 ** -len(g[2] or "") * MM_PER_UNIT[g[3]])
+            for g in got], detail
+
+
+def legend_matches(read, lo, hi):
+    """Whether a legend read off the screen is ``lo .. hi`` (mm) to its printed digits."""
+    return read is not None and all(abs(v - want) <= tol * (1 + 1e-9)
+                                    for (v, tol), want in zip(read, (lo, hi)))
+
+
+def redraw_sidebar():
+    region(view3d(), 'UI').tag_redraw()
+    yield 0.6
+
+
 def colour_pixels(img, reg, rgb, tol):
     sub, _ = crop(img, reg)
     return int(np.all(np.abs(sub - np.asarray(rgb)) <= tol, axis=2).sum())
@@ -155,6 +218,20 @@ def scroll_sidebar(steps, down=True):
     yield 0.4
 
 
+def find_on_screen(reader, steps=5, tries=8):
+    """Scroll the sidebar down until ``reader(screen)`` reads something (a generator: yield
+    from it).  Returns ``(value, detail, img, scrolled)``; the sidebar stays where it was
+    read."""
+    scrolled = 0
+    while True:
+        img = grab()
+        value, detail = reader(img)
+        if value is not None or scrolled >= steps * tries:
+            return value, detail, img, scrolled
+        yield from scroll_sidebar(steps)
+        scrolled += steps
+
+
 def wait_until(cond, timeout, step=0.05):
     t = time.perf_counter()
     while not cond():
@@ -179,14 +256,19 @@ def script():
                  and hasattr(bpy.types.Scene, "parisian_planner"), res):
         return
     bpy.context.preferences.system.viewport_aa = 'OFF'
+    # Blender's own font at the UI's text size, to read the screenshots with
+    render = screen_text.blf_renderer(screen_text.ui_text_size(bpy.context.preferences))
+
+    def count_on_screen(img):
+        return read_count(img, render)
     area = view3d()
     area.spaces.active.show_region_ui = True
     yield 1.0
     region(area, 'UI').active_panel_category = TAB
     area.tag_redraw()
     yield 0.8
-    runner, outcome, plot, panel = (addon_module(m) for m in ("ui.runner", "ui.outcome",
-                                                              "ui.plot", "ui.panel"))
+    runner, outcome, plot, panel, attributes = (addon_module(m) for m in (
+        "ui.runner", "ui.outcome", "ui.plot", "ui.panel", "blender.attributes"))
     scene = bpy.context.scene
     props = scene.parisian_planner
     props.population, props.generations, props.min_targets = 20, 100, 300
@@ -247,6 +329,13 @@ def script():
     n_alert = alert_lines(img)
     check("the screenshot shows the warning (alert lines in the sidebar, none before)",
           alerts_before == 0 and n_alert >= 1, f"before {alerts_before}, after {n_alert}")
+    shown, detail, _, scrolled = yield from find_on_screen(count_on_screen)
+    want = (rep["summary"]["regions_captured"], rep["object"]["n_regions"])
+    check("the screenshot shows the report's captured count (read off the pixels)",
+          shown == want == (sum(r["captured"] for r in rep["regions"]), len(rep["regions"])),
+          f"{detail}; report {want[0]}/{want[1]}")
+    if scrolled:
+        yield from scroll_sidebar(scrolled + 10, down=False)
     check("no 'inf' in the numbers a person reads",
           not any("inf" in s for s in outcome.headline(oc, entry.worst_sigma_mm, entry.rms_sigma_mm,
                                                        entry.coverage, entry.regions_captured,
@@ -304,10 +393,31 @@ def script():
     check("after the fix no target is excluded below the band",
           "below_band" not in rep["feasibility"]["excluded_by_reason"],
           rep["feasibility"]["excluded_by_reason"])
-    check("the captured count shown is the report's",
+    check("the captured count stored is the report's",
           entry.regions_captured == rep["summary"]["regions_captured"]
           and entry.n_regions == rep["object"]["n_regions"],
           f"{entry.regions_captured}/{entry.n_regions}, state {oc2['state']}")
+    shown, detail, img, scrolled = yield from find_on_screen(count_on_screen)
+    want = (rep["summary"]["regions_captured"], rep["object"]["n_regions"])
+    check("after the fix the screenshot shows the report's captured count (read off the pixels)",
+          shown == want, f"{detail}; report {want[0]}/{want[1]}")
+    screenshot("scan_3b_replanned.png")
+    # the reader follows the pixels: the panel made to show another count is read as that
+    # count, which the comparison with the report rejects (then put back)
+    k = entry.regions_captured
+    entry.regions_captured = k + 1 if k < entry.n_regions else k - 1
+    yield from redraw_sidebar()
+    screenshot("scan_control_count.png")
+    other, detail = read_count(grab(), render)
+    check("control: the panel showing another count is read as that count (not the report's)",
+          other == (entry.regions_captured, entry.n_regions) and other != want,
+          f"panel set to {entry.regions_captured}/{entry.n_regions}: {detail}")
+    entry.regions_captured = k
+    yield from redraw_sidebar()
+    back, detail = read_count(grab(), render)
+    check("control: put back, the report's count is read again", back == want, detail)
+    if scrolled:
+        yield from scroll_sidebar(scrolled + 10, down=False)
     timing["captured"] = {"first": f"{sum(r['captured'] for r in oc['regions'])}/{len(oc['regions'])}",
                           "after_fix": f"{entry.regions_captured}/{entry.n_regions}"}
 
@@ -328,6 +438,23 @@ def script():
     counts = [colour_pixels(img, ui, [int(round(255 * v)) for v in c], 6) for c in srgb]
     check("the legend's swatches are on the screen in the scale's colours (best to worst)",
           min(counts[0], counts[-1]) >= 30, counts)
+    shown, detail = read_legend(img, render)
+    check("the screenshot's legend shows the report's sigma range (read off the pixels)",
+          legend_matches(shown, min(sig), max(sig)),
+          f"{detail}; report {min(sig):.6g} .. {max(sig):.6g} mm")
+    # control: the range drawn ten times larger is read as such and rejected
+    obj[attributes.SIGMA_RANGE] = [10 * rng[0], 10 * rng[1]]
+    yield from redraw_sidebar()
+    screenshot("scan_control_legend.png")
+    other, detail = read_legend(grab(), render)
+    check("control: a legend drawn 10x larger is read as such (not the report's range)",
+          legend_matches(other, 10 * min(sig), 10 * max(sig))
+          and not legend_matches(other, min(sig), max(sig)), detail)
+    obj[attributes.SIGMA_RANGE] = rng
+    yield from redraw_sidebar()
+    back, detail = read_legend(grab(), render)
+    check("control: put back, the report's range is read again",
+          legend_matches(back, min(sig), max(sig)), detail)
 
     # --- a planned camera selected: the results stay those of the plan
     for o in scene.objects:
@@ -380,6 +507,41 @@ def script():
           and os.path.isfile("/tmp/parisian_gui_scan_nerf/transforms.json"))
     yield 0.5
     screenshot("scan_6_rendered.png")
+
+    # --- the remaining failure's "more cameras" fix, clicked: what it gives is reported
+    more = next((f for f in oc2["fixes"] if f.get("setting") == "cameras"), None)
+    if more is None:
+        timing["captured"]["more_cameras"] = ("not suggested after the first fix: "
+                                              f"{[f['text'] for f in oc2['fixes']]}")
+        return
+    with_setting = [f for f in oc2["fixes"] if f.get("setting")]
+    yield from scroll_sidebar(60, down=False)
+    found, scrolled = fix_buttons(grab()), 0
+    while len(found) < len(with_setting) and scrolled < 30:
+        yield from scroll_sidebar(5)
+        scrolled += 5
+        found = fix_buttons(grab())
+    if not check("the 'more cameras' fix button found on the screen",
+                 len(found) == len(with_setting), f"{found} for {len(with_setting)} fixes"):
+        return
+    yield from click(*found[with_setting.index(more)][:2])
+    yield 0.5
+    check("one click applied the 'more cameras' fix", props.cameras == more["value"],
+          f"{more['text']}: cameras = {props.cameras}")
+    yield from scroll_sidebar(scrolled + 10, down=False)
+    with ui_context():
+        bpy.ops.parisian.plan_cameras('INVOKE_DEFAULT')
+    run = runner.active()
+    yield from wait_until(lambda: run is None or not run.running, 120.0)
+    yield 1.0
+    entry, rep = report_of(props)
+    want = (rep["summary"]["regions_captured"], rep["object"]["n_regions"])
+    shown, detail, _, scrolled = yield from find_on_screen(count_on_screen)
+    check(f"with {props.cameras} cameras the screenshot shows the report's captured count "
+          f"(read off the pixels)", shown == want, f"{detail}; report {want[0]}/{want[1]}")
+    timing["captured"]["more_cameras"] = (f"{want[0]}/{want[1]} with "
+                                          f"{rep['settings']['cameras']} cameras ({more['text']})")
+    screenshot("scan_7_more_cameras.png")
 
 
 def finish():
