@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+BOUND_ITERATIONS = 150   # subgradient steps of ``coverage_bound``
+
 REASONS = {
     "occluded": "blocked by the mesh or other objects from every allowed direction but one",
     "grazing": "seen only at grazing angles beyond the incidence limit",
@@ -54,6 +56,43 @@ def greedy_network(visible, limit, directions, needed=None, min_separation_deg=2
         counts += vis[d]
         allowed &= directions @ directions[d] < cos_sep
     return chosen, int((counts >= 2).sum())
+
+
+def coverage_bound(visible, cameras, lower=0.0, iterations=BOUND_ITERATIONS):
+    """An upper bound on the targets that any network of ``cameras`` grid directions observes at
+    least twice (so on the targets it can reconstruct), from ``visible`` (D, T).
+
+    Lagrangian relaxation of: maximise sum_t y_t subject to 2 y_t <= sum_d V_dt x_d, y_t in
+    [0, 1], x in {0, 1}^D, sum_d x_d = cameras. For any lambda >= 0 the relaxed value
+    sum_t max(0, 1 - 2 lambda_t) + (sum of the ``cameras`` largest c_d = sum_t V_dt lambda_t)
+    bounds it (weak duality); lambda is improved by projected subgradient steps (Polyak's step
+    towards ``lower``, a value some network reaches, e.g. the greedy one) and the smallest value
+    met is returned. The minimum spacing and the non-parallel-rays test only lower the true
+    maximum, so the bound holds for them too."""
+    V = np.asarray(visible, np.float32)
+    D, T = V.shape
+    if T == 0:
+        return 0.0
+    k = min(int(cameras), D)
+    lam = np.full(T, 0.25, np.float32)
+    best, theta, stall = np.inf, 1.0, 0
+    for _ in range(iterations):
+        c = V @ lam
+        top = np.argpartition(-c, k - 1)[:k]
+        value = float(np.maximum(0.0, 1.0 - 2.0 * lam).sum() + c[top].sum())
+        if value < best - 1e-6:
+            best, stall = value, 0
+        else:
+            stall += 1
+            if stall >= 10:
+                theta, stall = theta / 2.0, 0
+        g = V[top].sum(axis=0) - np.float32(2.0) * (lam < 0.5).astype(np.float32)
+        norm = float(g @ g)
+        if norm == 0.0 or best - lower < 1e-3:
+            break
+        step = np.float32(theta * max(value - lower, 1e-3) / norm)
+        lam = np.clip(lam - step * g, np.float32(0.0), np.float32(0.5))
+    return min(best, float(T))
 
 
 def exclusion_reasons(problem):
@@ -109,18 +148,30 @@ def analyse(problem):
     all_vis = db.visible[:, valid]
     every, got = greedy_network(all_vis, 6 * s.cameras + 12, dirs, int(valid.sum()), sep)
     greedy_all = len(every) if got >= int(valid.sum()) else None
+    _, got_m = greedy_network(all_vis, s.cameras, dirs, int(valid.sum()), sep)
+    bound = coverage_bound(all_vis, s.cameras, lower=got_m)
+    n_valid = int(valid.sum())
     total = {k: int(np.sum(reasons == k)) for k in REASONS}
     return {"regions": regions,
             "greedy_cameras_for_all_targets": greedy_all,
+            "coverage_bound": {
+                "cameras": s.cameras, "targets": int(math.floor(bound + 1e-6)),
+                "share": (math.floor(bound + 1e-6) / n_valid) if n_valid else None,
+                "greedy_targets": got_m,
+                "note": f"no network of {s.cameras} cameras reconstructs more of the "
+                        f"{n_valid} reconstructable targets (a Lagrangian bound); the greedy "
+                        f"network reconstructs greedy_targets"},
             "excluded_by_reason": {k: v for k, v in total.items() if v},
-            "suggestions": suggestions(problem, reasons, regions, greedy_all),
+            "suggestions": suggestions(problem, reasons, regions, greedy_all,
+                                       bound / n_valid if n_valid else 1.0),
             "note": "capture tests are greedy: 'capturable' is certain, a failure means no "
                     "network was found; greedy camera counts are upper bounds"}
 
 
-def suggestions(problem, reasons, regions, greedy_all):
+def suggestions(problem, reasons, regions, greedy_all, bound_share=1.0):
     """Settings that would let more targets or regions be captured: dicts with a ``text`` and,
-    where it is one setting, ``setting`` and ``value``."""
+    where it is one setting, ``setting`` and ``value``. ``bound_share``: ``coverage_bound`` as a
+    share of the reconstructable targets."""
     s = problem.settings
     out = []
     below = reasons == "below_band"
@@ -154,8 +205,11 @@ def suggestions(problem, reasons, regions, greedy_all):
         k = max([g["greedy_cameras"] for g in need] + [greedy_all or 0])
         k = int(math.ceil(k / s.subnet_size) * s.subnet_size)
         if k > s.cameras:
+            limit = (f"; no network of {s.cameras} reconstructs more than "
+                     f"{100 * bound_share:.1f}% of the targets" if bound_share < 1 else "")
             out.append({"text": f"use more cameras: a greedy network of {k} reconstructs every "
-                                f"region ({s.cameras} now)", "setting": "cameras", "value": k})
+                                f"region ({s.cameras} now{limit})", "setting": "cameras",
+                        "value": k})
     split = [g["index"] for g in regions if g["n_targets"] and g["capturable_by_network"]
              and not g["capturable_by_subnetwork"]]
     if split:

@@ -1,0 +1,43 @@
+"""Feasibility figures against brute force on small random instances (core/feasibility.py)."""
+import itertools
+
+import numpy as np
+import pytest
+
+from parisian_addon.core import feasibility as fe
+
+
+def _best_twice_seen(V, M):
+    """The most targets any M of the D directions observe at least twice (every subset)."""
+    best = 0
+    for S in itertools.combinations(range(len(V)), M):
+        best = max(best, int((V[list(S)].sum(axis=0) >= 2).sum()))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_coverage_bound_is_never_below_the_best_network(seed):
+    rng = np.random.default_rng(seed)
+    D, T, M = 12, 60, 4
+    # directions see overlapping patches of targets: no network of 4 sees every target twice
+    centre = rng.uniform(0, T, D)
+    width = rng.uniform(6, 16, D)
+    idx = np.arange(T)
+    V = np.abs((idx[None, :] - centre[:, None] + T / 2) % T - T / 2) < width[:, None] / 2
+    best = _best_twice_seen(V, M)
+    dirs = np.eye(D)     # orthogonal: no spacing rule in the greedy
+    _, greedy = fe.greedy_network(V, M, dirs)
+    bound = fe.coverage_bound(V, M, lower=greedy)
+    assert greedy <= best <= bound + 1e-6
+    assert bound < T                 # informative: it proves that not every target is reachable
+    assert bound <= 1.5 * best + 2   # and not far above the truth on these instances
+
+
+def test_coverage_bound_equals_the_relaxations_optimum_on_closed_form_cases():
+    V = np.zeros((6, 10), bool)
+    V[0] = V[1] = True               # two directions see everything: every target is reachable
+    assert fe.coverage_bound(V, 2) == pytest.approx(10.0)
+    # one camera: the relaxation's optimum is y_t = 1/2 for every target (x split over the two
+    # directions), T / 2, although no target can be seen twice; the bound is that value
+    assert fe.coverage_bound(V, 1) == pytest.approx(5.0, abs=0.05)
+    assert fe.coverage_bound(V[2:], 3) == pytest.approx(0.0, abs=1e-6)   # nothing is seen
