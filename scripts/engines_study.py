@@ -29,6 +29,7 @@ import numpy as np  # noqa: E402
 import reproduce_paper as rp  # noqa: E402
 
 IMPROVED = {}                                   # the defaults
+ONE_ISLAND = {"islands": 1}                     # the improved engine as one population
 CANONICAL = {}
 PAPER = rp.PAPER_ENGINE
 PROBLEMS = {}                                   # name -> Problem, set before the workers fork
@@ -156,8 +157,8 @@ def engines(args):
     setup(["built-in"] if args.quick else ["built-in", "organic"])
     seeds = range(runs)
     jobs = []
-    for label, method, kw in [("improved", "parisian", IMPROVED), ("paper", "parisian", PAPER),
-                              ("canonical", "canonical", CANONICAL)]:
+    for label, method, kw in [("improved", "parisian", IMPROVED), ("one island", "parisian", ONE_ISLAND),
+                              ("paper", "parisian", PAPER), ("canonical", "canonical", CANONICAL)]:
         jobs += [("built-in", method, kw, 9, 3, 30, gens, s, True, None, 3) for s in seeds]
     jobs += [("built-in", "random", CANONICAL, 9, 3, 30, gens, s, False, None, 3) for s in seeds]
     for N in (2, 3, 4, 6):
@@ -174,7 +175,9 @@ def engines(args):
     groups = {}
     for r in res:
         name, method, kw, M, N = r["job"][:5]
-        label = method if method != "parisian" else ("paper" if kw.get("parisian_variant") == "paper" else "improved")
+        label = method if method != "parisian" else (
+            "paper" if kw.get("parisian_variant") == "paper" else
+            "one island" if kw.get("islands") == 1 else "improved")
         groups.setdefault((name, label, M, N if method == "parisian" else M), []).append(r)
     # equal CPU: the canonical GA gets each improved run's engine CPU time, same seed
     budget_jobs = []
@@ -194,8 +197,8 @@ def engines(args):
                         "jobs": args.jobs, "best_known": known},
            "objects": {n: {"targets": int(len(p.X)), "excluded": int(p.excluded.sum())} for n, p in PROBLEMS.items()}}
     m9 = {}
-    for label in ("improved", "paper", "canonical", "random"):
-        rs = groups[("built-in", label, 9, 3 if label in ("improved", "paper") else 9)]
+    for label in ("improved", "one island", "paper", "canonical", "random"):
+        rs = groups[("built-in", label, 9, 3 if label in ("improved", "one island", "paper") else 9)]
         m9[label] = {"engine": _summary(rs, "engine_exact", b9)}
         if "refined_exact" in rs[0]:
             m9[label]["refined"] = _summary(rs, "refined_exact", b9)
@@ -265,7 +268,9 @@ def markdown(out):
          "### Built-in object, M 9, N 3, population 30", "",
          "| engine | mean / best known | best run | worst run | all regions captured | engine CPU (s) | refinement CPU (s) |",
          "|---|---|---|---|---|---|---|"]
-    for label, title in [("improved", "improved Parisian (default)"), ("paper", "Parisian, paper procedure"),
+    for label, title in [("improved", "improved Parisian (default: 3 islands)"),
+                         ("one island", "improved Parisian, one island"),
+                         ("paper", "Parisian, paper procedure"),
                          ("canonical", "canonical GA"), ("canonical equal CPU", "canonical GA, equal CPU"),
                          ("random", "random search")]:
         for part in ("refined", "engine"):
@@ -281,7 +286,7 @@ def markdown(out):
           f"slowest run {d['max_total_cpu_s']:.2f} s.", "",
           "### Time to quality (M 9, CPU seconds to reach a share of the best known; runs reaching it)", "",
           "| engine | 0.9 | 0.95 |", "|---|---|---|"]
-    for label in ("improved", "paper", "canonical", "random"):
+    for label in ("improved", "one island", "paper", "canonical", "random"):
         t = m9[label]["time_to"]
         L.append(f"| {label} (engine) | {_tt(t['0.9'])} | {_tt(t['0.95'])} |")
         if "time_to_refined" in m9[label]:
@@ -326,7 +331,7 @@ def recommendation(out):
         first, second = "improved", "canonical"
     a, b = m9[first]["refined"], m9[second]["refined"]
     total = a["mean_optimise_cpu_s"] + a["mean_refine_cpu_s"]
-    eng = {k: m9[k]["engine"]["mean_ratio"] for k in ("improved", "canonical")}
+    eng = {k: m9[k]["engine"]["mean_ratio"] for k in ("improved", "one island", "canonical")}
     eq = m9["canonical equal CPU"]["engine"]["mean_ratio"]
     why = []
     if tie:
@@ -346,7 +351,8 @@ def recommendation(out):
             f"{_pct(a['mean_ratio'])} of the best known network on average (worst seed {_pct(a['worst_ratio'])}, "
             f"{a['complete']}/{a['runs']} seeds capture every region) in {total:.2f} s of CPU, against "
             f"{_pct(b['mean_ratio'])} for {names[second]} with the refinement. Without the refinement the improved "
-            f"Parisian engine reaches {_pct(eng['improved'])}, the canonical GA {_pct(eng['canonical'])} at equal "
+            f"Parisian engine reaches {_pct(eng['improved'])} (its best island; one population of 100 generations: "
+            f"{_pct(eng['one island'])}), the canonical GA {_pct(eng['canonical'])} at equal "
             f"generations and {_pct(eq)} at equal CPU time. Keep the refinement on whatever the engine: it is the "
             "largest single gain. Use `--parisian-variant paper` only to reproduce the paper's figures.", ""]
 

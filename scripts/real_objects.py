@@ -1,12 +1,13 @@
 """Plans with the default settings on objects nobody tuned for (tests/objects.py): the Parisian
 engine (with refinement) against the ring heuristic and random search of the same budget.
 
-    python scripts/real_objects.py [--seeds 0 1] [--out docs/results/real_objects.json]
-                                   [--docs docs/results.md]
+    python scripts/real_objects.py [--seeds 0 1] [--objects scan ...] [--cameras M]
+                                   [--out docs/results/real_objects.json] [--docs docs/results.md]
 
 Per object and method: regions the feasibility step calls capturable by the network, regions
 captured, coverage of the reconstructable targets (targets that some pair of allowed directions
-reconstructs), the exact graded fitness (``refine.exact_key``: eq. 5-6 when every region is
+reconstructs) beside the feasibility step's upper bound on it for M cameras, the exact graded
+fitness (``refine.exact_key``: eq. 5-6 when every region is
 captured, below every complete network otherwise) and the worst and RMS sigma. The table goes
 into docs/results.md between REAL_OBJECTS markers.
 """
@@ -22,7 +23,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [ROOT, os.path.join(ROOT, "tests")]
 
 import bpy  # noqa: E402
-import numpy as np  # noqa: E402
 
 import objects  # noqa: E402
 from parisian_addon.blender import mesh as bm  # noqa: E402
@@ -34,12 +34,13 @@ METHODS = ("parisian", "ring", "random")
 BEGIN, END = "<!-- REAL_OBJECTS_BEGIN -->", "<!-- REAL_OBJECTS_END -->"
 
 
-def run(name, method, seed):
+def run(name, method, seed, cameras=None):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     v, f = objects.BUILDERS[name]()
     obj = objects.link(name, v, f)
     t0 = time.perf_counter()
-    problem, rep = planner.plan(bm.mesh_data(obj), PlanSettings(method=method, seed=seed))
+    extra = {} if cameras is None else {"cameras": cameras}
+    problem, rep = planner.plan(bm.mesh_data(obj), PlanSettings(method=method, seed=seed, **extra))
     wall = time.perf_counter() - t0
     cams = rep["cameras"]
     key = refine.exact_key(problem, [c["azimuth_deg"] for c in cams],
@@ -54,18 +55,23 @@ def run(name, method, seed):
                                        for g, r in zip(feas, rep["regions"]) if g["n_targets"]),
             "regions_captured": s["regions_captured"], "regions_required": s["regions_required"],
             "coverage": s["coverage"], "graded_fitness": key[1], "spacing_violations": -key[0],
+            "cameras": len(cams), "coverage_bound": rep["feasibility"]["coverage_bound"]["share"],
+            "greedy_cameras_for_all": rep["feasibility"]["greedy_cameras_for_all_targets"],
             "worst_sigma_mm": s["worst_sigma_total_mm"], "rms_sigma_mm": s["rms_sigma_total_mm"],
             "wall_s": round(wall, 2)}
 
 
 def table(rows):
-    lines = ["| object | method | regions captured (capturable) | coverage of reconstructable | "
-             "graded fitness | worst / RMS sigma (mm) |", "|---|---|---|---|---|---|"]
+    lines = ["| object | M | method | regions captured (capturable) | coverage of reconstructable "
+             "(bound) | graded fitness | worst / RMS sigma (mm) |", "|---|---|---|---|---|---|---|"]
     fmt = lambda v: "n/a" if v is None else f"{v:.3g}"
     for r in rows:
-        lines.append(f"| {r['object']} ({r['faces']} faces, {r['normals']}) | {r['method']} | "
+        bound = r["coverage_bound"]
+        lines.append(f"| {r['object']} ({r['faces']} faces, {r['normals']}) | {r['cameras']} | "
+                     f"{r['method']} | "
                      f"{r['regions_captured']}/{r['regions_required']} ({r['captured_capturable']}"
-                     f" of {r['capturable']}) | {100 * r['coverage']:.1f} % | "
+                     f" of {r['capturable']}) | {100 * r['coverage']:.1f} % "
+                     f"({'n/a' if bound is None else f'<= {100 * bound:.1f} %'}) | "
                      f"{r['graded_fitness']:.4g} | {fmt(r['worst_sigma_mm'])} / "
                      f"{fmt(r['rms_sigma_mm'])} |")
     return "\n".join(lines)
@@ -75,6 +81,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--objects", nargs="+", default=list(OBJECTS))
+    p.add_argument("--cameras", type=int, default=None,
+                   help="M for every object (default: the planner's default)")
     p.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "real_objects.json"))
     p.add_argument("--docs", default=None, help="update this markdown file's table")
     a = p.parse_args(argv)
@@ -82,7 +90,7 @@ def main(argv=None):
     for name in a.objects:
         for seed in a.seeds:
             for method in METHODS:
-                rows.append(run(name, method, seed))
+                rows.append(run(name, method, seed, a.cameras))
                 print(json.dumps(rows[-1]), flush=True)
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
     with open(a.out, "w") as f:

@@ -41,3 +41,24 @@ def test_coverage_bound_equals_the_relaxations_optimum_on_closed_form_cases():
     # directions), T / 2, although no target can be seen twice; the bound is that value
     assert fe.coverage_bound(V, 1) == pytest.approx(5.0, abs=0.05)
     assert fe.coverage_bound(V[2:], 3) == pytest.approx(0.0, abs=1e-6)   # nothing is seen
+
+
+def test_spread_enough_against_all_pairs():
+    """A target counts when some two of its observing directions are the spacing apart: checked
+    against every pair of every target on random directions and visibility."""
+    rng = np.random.default_rng(3)
+    dirs = rng.normal(size=(40, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    # targets seen from small caps around random axes, some narrower than the spacing
+    axes = rng.normal(size=(300, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    half = rng.uniform(5, 60, 300)
+    V = (dirs @ axes.T) > np.cos(np.radians(half))[None, :]
+    for spacing in (0.0, 10.0, 35.0):
+        got = fe.spread_enough(V, dirs, spacing)
+        for t in range(V.shape[1]):
+            d = dirs[V[:, t]]
+            ang = np.degrees(np.arccos(np.clip(d @ d.T, -1, 1)))
+            want = len(d) >= 2 and (ang.max() >= spacing if spacing > 0 else True)
+            assert got[t] == want, (spacing, t)
+        assert 0 < got.sum() < V.shape[1] or spacing == 0.0

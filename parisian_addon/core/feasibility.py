@@ -1,9 +1,10 @@
 """What a plan can achieve before it is optimised (docs/design.md, "Feasibility").
 
 From the visibility database alone: why a target can never be reconstructed (fewer than two
-allowed directions observe it), whether each region can be captured by one N-camera subnetwork
-and by the whole M-camera network, how many cameras a greedy network needs to reconstruct every
-target that can be reconstructed, and the settings that would help.
+allowed directions observe it, or no two of them as far apart as the minimum camera spacing),
+whether each region can be captured by one N-camera subnetwork and by the whole M-camera network,
+how many cameras a greedy network needs to reconstruct every target that can be reconstructed,
+an upper bound on how many of them M cameras can reconstruct, and the settings that would help.
 
 The capture tests are greedy constructions, so "capturable" is certain (a network was built) and
 "not capturable" means "no network found": the greedy count is an upper bound on the fewest
@@ -25,6 +26,7 @@ REASONS = {
     "below_band": "facing below the allowed elevation band",
     "above_band": "facing above the allowed elevation band",
     "out_of_view": "outside the image from the allowed directions",
+    "narrow": "seen only from directions closer together than the minimum camera spacing",
 }
 
 
@@ -32,6 +34,24 @@ def direction_vectors(grid):
     """Unit vectors (D, 3) of the grid directions."""
     az, el = np.radians(grid.angles())
     return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+
+
+def spread_enough(visible, directions, min_separation_deg):
+    """(T,) bool: some two of the directions that observe a target are at least
+    ``min_separation_deg`` apart (two cameras of a network that keeps that spacing can observe
+    it). visible (D, T) bool, directions (D, 3) unit vectors."""
+    V = np.asarray(visible, bool)
+    if min_separation_deg <= 0:
+        return V.sum(axis=0) >= 2
+    cos_sep = math.cos(math.radians(min_separation_deg))
+    first = np.argmax(V, axis=0)                                   # one observing direction
+    far = (V & (directions @ directions[first].T <= cos_sep)).any(axis=0)
+    out = far.copy()
+    # the rest lie within the spacing of that direction: look at their pairs
+    for t in np.nonzero(~far & (V.sum(axis=0) >= 2))[0]:
+        d = directions[V[:, t]]
+        out[t] = bool((d @ d.T <= cos_sep).any())
+    return out
 
 
 def greedy_network(visible, limit, directions, needed=None, min_separation_deg=2.5):
@@ -102,6 +122,7 @@ def exclusion_reasons(problem):
     out = np.full(len(problem.X), None, object)
     normal_el = np.degrees(np.arcsin(np.clip(problem.n[:, 2], -1.0, 1.0)))
     slack = s.max_incidence
+    out[problem.excluded & (n_vis >= 2)] = "narrow"
     for t in np.nonzero(n_vis < 2)[0]:
         if db.n_unoccluded[t] >= 2:
             out[t] = "occluded"
@@ -122,7 +143,7 @@ def analyse(problem):
     s = problem.settings
     db = problem.database
     dirs = direction_vectors(db.grid)
-    sep = 0.5 * db.grid.step_deg
+    sep = max(0.5 * db.grid.step_deg, s.min_camera_spacing_deg)   # the networks' own spacing
     reasons = problem.exclusion_reasons
     valid = ~problem.excluded
     regions = []
@@ -194,6 +215,13 @@ def suggestions(problem, reasons, regions, greedy_all, bound_share=1.0):
         out.append({"text": f"raise the incidence limit to {want:g} degrees: {int(grazing.sum())} "
                             f"targets are seen only at grazing angles", "setting": "max_incidence",
                     "value": want})
+    narrow = reasons == "narrow"
+    if narrow.any():
+        want = math.floor(s.min_camera_spacing_deg / 2.0)
+        out.append({"text": f"lower the minimum camera spacing to {want:g} degrees: "
+                            f"{int(narrow.sum())} targets are seen only from directions closer "
+                            f"together than {s.min_camera_spacing_deg:g} degrees",
+                    "setting": "min_camera_spacing_deg", "value": want})
     if (reasons == "occluded").any():
         out.append({"text": f"{int((reasons == 'occluded').sum())} targets are occluded from "
                             f"every allowed direction but one: they cannot be reconstructed "

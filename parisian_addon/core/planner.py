@@ -64,7 +64,8 @@ class Problem:
     X: np.ndarray                # (T, 3)
     n: np.ndarray                # (T, 3)
     target_region: np.ndarray    # (T,)
-    excluded: np.ndarray         # (T,) bool: fewer than two allowed positions observe it
+    excluded: np.ndarray         # (T,) bool: no two allowed positions, the minimum camera
+    #                              spacing apart, observe it (feasibility.spread_enough)
     sphere: cam.ViewingSphere
     intrinsics: cam.Intrinsics
     database: vis.VisibilityDatabase
@@ -200,7 +201,8 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
         _DATABASE_CACHE[key] = db
     yield 1.0   # the regions and the evaluator below take a slice of their own (UI timers)
-    excluded = db.visible.sum(axis=0) < 2
+    excluded = ~feas.spread_enough(db.visible, feas.direction_vectors(grid),
+                                   s.min_camera_spacing_deg)
     face_region = painted_regions(mesh, s)
     if face_region is not None:
         source, target_region = "attribute", face_region[target_faces]
