@@ -50,7 +50,8 @@ def main(argv=None):
             "targets": len(report["targets"]), "observations": r["observations"]["planned"],
             "plan_s": round(t_plan, 2), "total_s": round(wall, 2),
             "render_s": round(t["render_s"], 2), "measure_s": round(t["measure_s"], 2),
-            "analyse_s": round(t["analyse_s"], 2),
+            "analyse_s": round(t["analyse_s"], 2), "bundle_s": round(t["bundle_s"], 2),
+            "bundle_iterations": r["bundle"].get("iterations"),
             "per_image_s": round((t["render_s"] + t["measure_s"]) / t["images"], 2),
             "passed": r["decision"]["pass"]},
     }

@@ -5,7 +5,8 @@ PLAN is a plan JSON (``plan_cameras.py --out``) or a .blend saved by ``plan_came
 stored with them). A plan JSON of the built-in object rebuilds it; for other objects give
 ``--mesh FILE`` (and ``--object NAME``). Writes DIR/validation.json, DIR/validation.png and the
 renders in DIR/images. Exit status: 0 when the measured errors agree with the prediction, 1 when
-they do not, 2 with a one-line error for bad input. See docs/validation.md.
+they do not, 2 with a one-line error for bad input (the bundle adjustment from approximate poses
+is reported beside the decision, not in it). See docs/validation.md.
 Also runs inside Blender: ``blender -b --python scripts/validate_plan.py -- ARGS``.
 """
 import json
@@ -15,6 +16,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from parisian_addon.cli import Parser, UsageError, parse_resolution  # noqa: E402
+from parisian_addon.core.adjust import START_CENTRE_SHARE, START_ROTATION_DEG  # noqa: E402
 
 PROG = "validate_plan"
 
@@ -43,7 +45,16 @@ def build_parser():
       help="Workbench anti-aliasing samples (default 16)")
     a("--no-calibrate", action="store_true",
       help="do not measure and subtract the renderer's constant sub-pixel image shift")
-    a("--seed", type=int, default=0, help="seed of the image noise")
+    a("--no-bundle", action="store_true",
+      help="skip the bundle adjustment from approximate poses")
+    a("--pose-error-deg", type=float, default=START_ROTATION_DEG,
+      help="bundle adjustment: the approximate poses turned by this angle "
+           f"(degrees, default {START_ROTATION_DEG:g})")
+    a("--pose-error-pct", type=float, default=100 * START_CENTRE_SHARE,
+      help="bundle adjustment: ... and moved by this share of their distance to the targets "
+           f"(percent, default {100 * START_CENTRE_SHARE:g})")
+    a("--seed", type=int, default=0,
+      help="seed of the image noise and of the approximate poses' directions")
     a("--max-targets", type=int, default=None, help=".blend input: targets to evaluate")
     a("--quiet", action="store_true", help="print only the verdict line")
     return p
@@ -126,14 +137,38 @@ def verdict_lines(result):
         f"e = d^T Sigma^-1 d: mean {e['mean']:.2f} (chi2(3): 3), median {e['median']:.2f} "
         f"(2.37), KS {e['ks']:.3f}; variance factor {result['variance_factor']['value']:.2f}",
     ]
+    b = result.get("bundle")
+    if b is not None:
+        lines.append(_bundle_line(b))
     d = result["decision"]
-    bad = [k for k, c in d["checks"].items() if not c["pass"]]
-    why = ", ".join(f"{k} {d['checks'][k]['value']:.3g} not in "
-                    f"[{d['checks'][k]['range'][0]:.3g}, {d['checks'][k]['range'][1]:.3g}]"
-                    for k in bad)
     lines.append("PASS: the measured errors agree with the prediction" if d["pass"] else
-                 f"FAIL: {why}")
+                 f"FAIL: {_failed(d)}")
     return lines
+
+
+def _failed(decision):
+    """The failing checks of a decision, with their values and ranges."""
+    out = []
+    for k, c in decision["checks"].items():
+        if not c["pass"]:
+            out.append(f"{k} {c['value']:.3g} not in [{c['range'][0]:.3g}, {c['range'][1]:.3g}]"
+                       if "range" in c else k)
+    return ", ".join(out)
+
+
+def _bundle_line(b):
+    """One line for the bundle adjustment from approximate poses (the result's "bundle")."""
+    if b["status"] == "failed":
+        return f"bundle adjustment from approximate poses: not done ({b['message']})"
+    e, j = b["normalised_error"], b["joint_error"]
+    verdict = "agrees" if b["decision"]["pass"] else f"disagrees ({_failed(b['decision'])})"
+    return (f"bundle adjustment from approximate poses ({b['start']['rotation_deg']:g} deg, "
+            f"{100 * b['start']['centre_share']:g} %; {b['iterations']} iterations"
+            f"{'' if b['converged'] else ', NOT converged'}): RMS {b['rms_error_mm']:.4f} mm, "
+            f"predicted {b['predicted_rms_mm']:.4f} mm (ratio {b['rms_ratio']:.2f}); mean e "
+            f"{e['mean']:.2f} (model sd {e['mean_sd']:.2f}), joint {j['ratio']:.3f} "
+            f"(sd {j['sd_ratio']:.3f}); variance factor {b['variance_factor']['value']:.2f}: "
+            f"{verdict}")
 
 
 def run(argv):
@@ -143,6 +178,8 @@ def run(argv):
     from parisian_addon.core import export, validation_plot
 
     args = build_parser().parse_args(argv)
+    if not (0 <= args.pose_error_deg < 90 and 0 <= args.pose_error_pct < 100):
+        raise UsageError("--pose-error-deg must be in [0, 90) and --pose-error-pct in [0, 100)")
     if not os.path.isfile(args.plan):
         raise UsageError(f"plan file not found: {args.plan}")
     if os.path.exists(args.out) and not os.path.isdir(args.out):
@@ -158,7 +195,8 @@ def run(argv):
         engine=args.engine, resolution=args.resolution, samples=args.samples, noise=args.noise,
         blur=args.blur, focal_scale=args.focal_scale, target_offset_mm=args.target_offset_mm,
         offset_targets=args.offset_targets, seed=args.seed, aa=args.aa,
-        calibrate=not args.no_calibrate)
+        calibrate=not args.no_calibrate, bundle=not args.no_bundle,
+        pose_rotation_deg=args.pose_error_deg, pose_centre_share=args.pose_error_pct / 100.0)
     result["plan"] = {"file": os.path.abspath(args.plan), "object": obj.name,
                       "method": report["settings"]["method"], "cameras": len(report["cameras"]),
                       "targets": len(report["targets"])}

@@ -2,8 +2,10 @@
 
 ``validate_steps`` is the whole validation as a generator (one slice per ``next``: adding the
 targets, one render + its measurements per camera, the analysis), yielding ``(fraction, label)``
-and returning the result dict of ``core.measure.analyse`` with the detection bookkeeping; a UI
-timer drives it and cancels with ``gen.close()``; ``validate_plan`` runs it to completion.
+and returning the result dict of ``core.measure.analyse`` with the detection bookkeeping and
+the bundle adjustment from approximate poses (``core.adjust.analyse_bundle``, the "bundle"
+section); a UI timer drives it and cancels with ``gen.close()``; ``validate_plan`` runs it to
+completion.
 
 Targets: a disc (``SEGMENTS``-gon fan) per plan target, on the plane of its face through the
 target point, lifted along the normal onto the surface under it plus ``LIFT`` times its radius
@@ -31,7 +33,8 @@ import time
 import bpy
 import numpy as np
 
-from ..core import measure
+from ..core import adjust, measure
+from ..core import camera as cam
 from . import mesh as bmesh
 from . import render
 
@@ -329,7 +332,8 @@ def load_intensity(path):
 def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
                    engine="BLENDER_WORKBENCH", resolution=None, samples=16, noise=0.0, blur=0.0,
                    focal_scale=1.0, target_offset_mm=0.0, offset_targets=1, seed=0, aa="16",
-                   calibrate=True):
+                   calibrate=True, bundle=True, pose_rotation_deg=adjust.START_ROTATION_DEG,
+                   pose_centre_share=adjust.START_CENTRE_SHARE):
     """Generator: validate ``report`` (a plan) for the scene object ``object_name``; yields
     ``(fraction in [0, 1], label)`` after each slice and returns the result dict.
 
@@ -341,12 +345,19 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     ``offset_targets`` observed targets rendered that far from their plan position, along their
     face). aa: Workbench anti-aliasing samples ("8", "11", "16", "32"); calibrate: measure the
     renderer's constant image shift first (``calibrate_offset``) and subtract it from every
-    measurement. Renders go to ``out_dir``/images. Raises ValueError for bad input before the first
-    yield."""
+    measurement. bundle: also adjust the measurements from approximate poses (the true ones
+    turned by ``pose_rotation_deg`` and moved by ``pose_centre_share`` of their distance to the
+    targets, directions seeded by ``seed``) and compare with the bundle criterion
+    (``core.adjust.analyse_bundle``, the result's "bundle" section). Renders go to
+    ``out_dir``/images. Raises ValueError for bad input before the first yield."""
     if engine not in ENGINES:
         raise ValueError(f"unknown validation engine {engine!r} (one of {', '.join(ENGINES)})")
     if target_px <= 0:
         raise ValueError("the target size must be positive (pixels)")
+    if not (0 <= pose_rotation_deg < 90 and 0 <= pose_centre_share < 1):
+        raise ValueError("the approximate poses' errors must be below 90 degrees and below their "
+                         f"distance to the targets (got {pose_rotation_deg:g} degrees, "
+                         f"{100 * pose_centre_share:g} %)")
     targets = report.get("targets") or []
     if not targets or not any(t.get("observations") for t in targets):
         raise ValueError("the plan has no observed targets to validate")
@@ -443,6 +454,18 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     t3 = time.perf_counter()
     measure.flag_partial(measurements)
     result = measure.analyse(report, P_known, measurements, ref, mm)
+    t4 = time.perf_counter()
+    if bundle:
+        poses = [cam.world_to_camera_cv(c["matrix_world"]) for c in report["cameras"]]
+        try:
+            result["bundle"] = adjust.analyse_bundle(
+                measure.scaled_intrinsics(report, resolution, focal_scale),
+                np.array([p[0] for p in poses]), cam_centers, measurements, ref,
+                result["noise"]["fit"], mm, pose_rotation_deg, pose_centre_share,
+                np.random.default_rng([seed, 1]))
+        except (adjust.AdjustmentError, np.linalg.LinAlgError) as exc:
+            result["bundle"] = {"status": "failed", "message": str(exc),
+                                "decision": {"pass": False, "checks": {}}}
     extras = [e for es in extra for e in es]
     result["observations"]["extra"] = len(extras)
     result["observations"]["extra_near_unlisted_target"] = sum(e["near_target"] is not None
@@ -456,13 +479,16 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
                           "focal_scale": focal_scale, "target_offset_mm": target_offset_mm,
                           "moved_targets": moved if target_offset_mm else [], "seed": seed,
                           "half_window_px": half, "aa": aa,
-                          "calibrate": calibrate}
+                          "calibrate": calibrate, "bundle": bundle,
+                          "pose_rotation_deg": pose_rotation_deg,
+                          "pose_centre_share": pose_centre_share}
     result["calibration"] = calib
     result["disc_lift"] = {"median": float(np.median(lifts)), "max": float(np.max(lifts))}
     result["disc_radius"] = {"min": float(np.nanmin(radii)), "median": float(np.nanmedian(radii)),
                              "max": float(np.nanmax(radii))}
     result["timing"] = {"render_s": t_render, "measure_s": t_measure,
-                        "analyse_s": time.perf_counter() - t3, "total_s": time.perf_counter() - t0,
+                        "analyse_s": time.perf_counter() - t3,
+                        "bundle_s": time.perf_counter() - t4, "total_s": time.perf_counter() - t0,
                         "images": len(report["cameras"])}
     yield 1.0, "analysed"
     return result

@@ -91,10 +91,11 @@ def _inverse3(s):
 
 def _skew(x):
     """Cross-product matrices [x]_x (..., 3, 3)."""
-    z = np.zeros(x.shape[:-1])
-    return np.stack([np.stack([z, -x[..., 2], x[..., 1]], -1),
-                     np.stack([x[..., 2], z, -x[..., 0]], -1),
-                     np.stack([-x[..., 1], x[..., 0], z], -1)], -2)
+    out = np.zeros(x.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -x[..., 2], x[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = x[..., 2], -x[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -x[..., 1], x[..., 0]
+    return out
 
 
 def _participants(H, visible):
@@ -110,6 +111,16 @@ def _participants(H, visible):
             break
         active &= enough
     return ok, active
+
+
+def members(P, X, visible, sigma_px):
+    """The targets (T,) and cameras (M,) that take part in the adjustment (module docstring,
+    "Who takes part"), as bool masks; arguments as ``bundle_covariances``."""
+    visible = np.asarray(visible, bool)
+    sigma = np.where(visible, np.asarray(sigma_px, float), np.inf).T
+    H, _, _ = observation_blocks(P, X, sigma)
+    ok, active = _participants(H[None], visible.T[None])
+    return ok[0], active[0]
 
 
 def _cholesky(S):

@@ -43,11 +43,10 @@ def project(P, X):
         return x[..., :2] / x[..., 2:3], x[..., 2]
 
 
-def scaled_projections(report, resolution=None, focal_scale=1.0):
-    """The plan's P (C, 3, 4) for images of ``resolution`` (W, H) (default: the plan's; the
-    aspect ratio must be the plan's, K then scales with the width), with the focal lengths
+def scaled_intrinsics(report, resolution=None, focal_scale=1.0):
+    """The plan's K (C, 3, 3) (pixels) for images of ``resolution`` (W, H) (default: the plan's;
+    the aspect ratio must be the plan's, K then scales with the width), with the focal lengths
     multiplied by ``focal_scale`` (a deliberate intrinsics error for testing the check)."""
-    from .camera import projection_matrix
     out = []
     for c in report["cameras"]:
         K = np.array(c["K"], float)
@@ -59,8 +58,15 @@ def scaled_projections(report, resolution=None, focal_scale=1.0):
         K = np.diag([s, s, 1.0]) @ K
         K[0, 0] *= focal_scale
         K[1, 1] *= focal_scale
-        out.append(projection_matrix(K, c["matrix_world"]))
+        out.append(K)
     return np.stack(out)
+
+
+def scaled_projections(report, resolution=None, focal_scale=1.0):
+    """The plan's P (C, 3, 4) with the intrinsics of ``scaled_intrinsics`` (same arguments)."""
+    from .camera import projection_matrix
+    K = scaled_intrinsics(report, resolution, focal_scale)
+    return np.stack([projection_matrix(k, c["matrix_world"]) for k, c in zip(K, report["cameras"])])
 
 
 def degrade(image, noise=0.0, blur=0.0, rng=None):
@@ -534,6 +540,13 @@ def analyse(report, P, measurements, reference, mm_per_unit=1000.0, model=None):
     return result
 
 
+def max_e_limit(stats):
+    """The largest e allowed (``decide``, max_e) for the statistics of ``e_statistics``: the
+    chi-square(3) quantile at 1 - OUTLIER_FAMILY_RATE / n times max(1, median e / 2.366)."""
+    kappa = max(1.0, stats["median"] / chi2_3_quantile(0.5))
+    return kappa * chi2_3_quantile(1.0 - OUTLIER_FAMILY_RATE / stats["n"])
+
+
 def decide(result):
     """The pass/fail rules (docs/validation.md): every check has a value, its range and a verdict.
 
@@ -551,15 +564,12 @@ def decide(result):
       catches an intrinsics error that the fitted noise would otherwise absorb).
     """
     o, st = result["observations"], result["normalised_error"]
-    n = st["n"]
-    kappa = max(1.0, st["median"] / chi2_3_quantile(0.5))
-    q = kappa * chi2_3_quantile(1.0 - OUTLIER_FAMILY_RATE / n)
     checks = {
         "detected": {"value": o["measured"] / max(o["planned"] - o["by_status"].get("crowded", 0), 1),
                      "range": [MIN_DETECTED, 1.0]},
         "mean_e": {"value": st["mean"], "range": list(MEAN_E_RANGE)},
         "rms_ratio": {"value": result["triangulation"]["rms_ratio"], "range": list(RMS_RATIO_RANGE)},
-        "max_e": {"value": st["max"], "range": [0.0, q]},
+        "max_e": {"value": st["max"], "range": [0.0, max_e_limit(st)]},
         "variance_factor": {"value": result["variance_factor"]["value"],
                             "range": list(VARIANCE_FACTOR_RANGE)},
     }

@@ -1,8 +1,11 @@
 """The validation figure (docs/validation.md): predicted sigma vs measured error per target
-(log-log), the histogram of e against the chi-square(3) density, and the image residuals vs
-incidence angle with the fitted noise model. numpy at import, matplotlib lazily (no pyplot
-state), like ``summary_png``."""
+(log-log), the histogram of e against the chi-square(3) density, the image residuals vs
+incidence angle with the fitted noise model, and the same per-target comparison for the bundle
+adjustment from approximate poses (the result's "bundle" section; its e histogram is drawn over
+the second panel's). numpy at import, matplotlib lazily (no pyplot state), like ``summary_png``."""
 from __future__ import annotations
+
+import textwrap
 
 import numpy as np
 
@@ -23,9 +26,11 @@ def write_validation_png(result, path, dpi=100):
         raise MatplotlibMissing(f"matplotlib is not available ({exc})") from None
     mm = result["mm_per_unit"]
     tg = result["targets"]
-    fig = Figure(figsize=(15, 4.6), dpi=dpi)
+    fig = Figure(figsize=(20, 4.6), dpi=dpi)
     FigureCanvasAgg(fig)
-    axs = fig.subplots(1, 3)
+    axs = fig.subplots(1, 4)
+    b = result.get("bundle") or {"status": "failed", "message": "not run"}
+    done = b["status"] != "failed"
     t, e, d = result["triangulation"], result["normalised_error"], result["decision"]
     plan = result.get("plan", {})
     fig.suptitle(f"{plan.get('object', '')} ({plan.get('method', '')}, {plan.get('cameras', '?')} "
@@ -52,6 +57,10 @@ def write_validation_png(result, path, dpi=100):
     ax.hist(np.clip(ev, 0, top), bins=40, range=(0, top), density=True, color="#7570b3",
             alpha=0.7, label=f"e (n = {len(ev)}, mean {ev.mean():.2f})")
     xs = np.linspace(0, top, 300)
+    if done:
+        be = np.array([x["e"] for x in b["targets"]])
+        ax.hist(np.clip(be, 0, top), bins=40, range=(0, top), density=True, histtype="step",
+                color="#e7298a", lw=1.5, label=f"e, bundle adjustment (mean {be.mean():.2f})")
     ax.plot(xs, chi2_3_pdf(xs), "k-", lw=1.5, label="chi-square(3)")
     ax.set_xlabel("e = d^T Sigma^-1 d (clipped at the right edge)")
     ax.set_ylabel("density")
@@ -78,5 +87,35 @@ def write_validation_png(result, path, dpi=100):
     ax.set_ylabel("image residual to the true projection (px)")
     ax.set_title("image noise")
     ax.legend(fontsize=8)
+    _bundle_panel(axs[3], b, mm, NullFormatter)
     fig.tight_layout()
     fig.savefig(path)
+
+
+def _bundle_panel(ax, b, mm, NullFormatter):
+    """Predicted (bundle criterion) sigma vs the error after the bundle adjustment from
+    approximate poses and the alignment to the truth, per target; the message when not done."""
+    ax.set_title("bundle adjustment from approximate poses")
+    if b["status"] == "failed":
+        ax.text(0.5, 0.5, "not done:\n" + textwrap.fill(b["message"], 45), ha="center",
+                va="center", transform=ax.transAxes, fontsize=9)
+        ax.set_axis_off()
+        return
+    s = np.array([x["sigma_predicted"] for x in b["targets"]]) * mm
+    err = np.maximum(np.array([x["error"] for x in b["targets"]]) * mm, 1e-9)
+    ax.loglog(s, err, ".", ms=3, alpha=0.6, color="#e7298a")
+    lo, hi = min(s.min(), err.min()) / 1.3, max(s.max(), err.max()) * 1.3
+    ax.plot([lo, hi], [lo, hi], "k-", lw=1, label="error = sigma")
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(lo, hi)
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("predicted sigma, bundle criterion (mm)")
+    ax.set_ylabel("3D error after adjustment and alignment (mm)")
+    e, j = b["normalised_error"], b["joint_error"]
+    ax.legend(loc="upper left", title=(
+        f"start {b['start']['rotation_deg']:g} deg, {100 * b['start']['centre_share']:g} %: "
+        f"{b['iterations']} iterations\nRMS {b['rms_error_mm']:.4f} mm, predicted "
+        f"{b['predicted_rms_mm']:.4f} mm\nmean e {e['mean']:.2f} (model sd {e['mean_sd']:.2f}), "
+        f"joint {j['ratio']:.3f}\n{'PASS' if b['decision']['pass'] else 'FAIL'}"),
+        title_fontsize=8, fontsize=8)

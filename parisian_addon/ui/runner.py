@@ -508,6 +508,17 @@ class RenderJob(StepsJob):
         self._end("CANCELLED", f"cancelled {self._kept()}")
 
 
+def _bundle_note(bundle):
+    """The end of a validation's message: the bundle adjustment from approximate poses."""
+    if bundle is None:
+        return ""
+    if bundle["status"] == "failed":
+        return f"; no bundle adjustment ({bundle['message']})"
+    return (f"; bundle adjustment from approximate poses: mean e "
+            f"{bundle['normalised_error']['mean']:.2f}, "
+            f"{'agrees' if bundle['decision']['pass'] else 'disagrees'}")
+
+
 class ValidateJob(StepsJob):
     """Validates a plan (``blender.targets.validate_steps``: a calibration render, the targets
     added, then one render and its measurements per tick, then the analysis). A cancel or an
@@ -540,9 +551,10 @@ class ValidateJob(StepsJob):
             self._write()
             d = self.result["decision"]
             failed = [k for k, c in d["checks"].items() if not c["pass"]]
-            self._end("FINISHED", "validation passed: the measured errors agree with the "
+            self._end("FINISHED", ("validation passed: the measured errors agree with the "
                       "prediction" if d["pass"] else
                       f"validation FAILED ({', '.join(failed)}): see validation.json")
+                      + _bundle_note(self.result.get("bundle")))
 
     def _write(self):
         import json

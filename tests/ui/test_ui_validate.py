@@ -34,6 +34,7 @@ def test_validate_plan_writes_its_verdict_and_restores_the_scene(tmp_path):
     res = json.loads((out / "validation.json").read_text())
     assert res["decision"]["pass"] is True
     assert res["observations"]["measured"] > 0.9 * res["observations"]["planned"]
+    assert res["bundle"]["status"] in ("ok", "not converged", "failed")  # reported either way
     assert _state() == before
 
 
