@@ -147,6 +147,7 @@ class PARISIAN_PT_sphere(_Panel, bpy.types.Panel):
         col.prop(props, "auto_radius", text="Auto Radius")
         if props.auto_radius:
             col.label(text=_radius_in_use(context, props))
+            col.prop(props, "frame_margin")
         else:
             col.prop(props, "radius")
         col.prop(props, "use_center")
@@ -196,6 +197,9 @@ class PARISIAN_PT_noise(_Panel, bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         layout.prop(props, "covariance")
+        row = layout.row()
+        row.active = props.covariance == "bundle"
+        row.prop(props, "self_calibration")
         col = layout.column(align=True)
         col.prop(props, "noise_a")
         col.prop(props, "noise_b")
@@ -215,6 +219,16 @@ class PARISIAN_PT_optimiser(_Panel, bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         layout.prop(props, "method")
+        col = layout.column(align=True)
+        col.active = props.method == "parisian"
+        col.prop(props, "parisian_variant")
+        sub = col.row()
+        sub.active = props.method == "parisian" and props.parisian_variant == "improved"
+        sub.prop(props, "islands")
+        col = layout.column()
+        col.prop(props, "refine")
+        col.prop(props, "min_camera_spacing_deg")
+        col.prop(props, "criterion")
         col = layout.column(align=True)
         col.prop(props, "cameras")
         col.prop(props, "subnet_size")
