@@ -300,17 +300,21 @@ ENGINES_BEGIN, ENGINES_END = "<!-- ENGINES_BEGIN -->", "<!-- ENGINES_END -->"
 
 
 def write_docs(path, paper=None, engines=None):
-    """Write the paper's part and/or the engines section of the docs page, keeping the other."""
+    """Write the paper's part and/or the engines section of the docs page, keeping the other and
+    everything after the engines section (the pages other scripts write there)."""
     old = open(path).read() if os.path.exists(path) else ""
+    tail = ""
     if ENGINES_BEGIN in old:
         a, b = old.index(ENGINES_BEGIN), old.index(ENGINES_END) + len(ENGINES_END)
-        old_paper, old_engines = old[:a].rstrip() + "\n", old[a:b]
+        old_paper, old_engines, tail = old[:a].rstrip() + "\n", old[a:b], old[b:].strip()
     else:
         old_paper, old_engines = old, ""
     new_engines = f"{ENGINES_BEGIN}\n{engines}{ENGINES_END}" if engines is not None else old_engines
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     with open(path, "w") as f:
-        f.write((paper if paper is not None else old_paper) + ("\n" + new_engines + "\n" if new_engines else ""))
+        f.write((paper if paper is not None else old_paper) +
+                ("\n" + new_engines + "\n" if new_engines else "") +
+                ("\n" + tail + "\n" if tail else ""))
 
 
 def markdown(out, args, runs, gens):

@@ -57,3 +57,20 @@ def test_curves_and_tables_are_consistent(results):
     assert set(methods) == {"Parisian N=3", "canonical GA", "random search", "ring heuristic"}
     ring = methods["ring heuristic"]["summary"]
     assert ring["runs"] == 1 and ring["complete_fraction"] == 1.0 and ring["median_worst_sigma_mm"] > 0
+
+
+def test_writing_the_docs_keeps_the_other_sections(tmp_path):
+    """The paper part and the engines section are rewritten; what other scripts wrote after the
+    engines section (the objects table) stays."""
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    import reproduce_paper as rp
+    page = tmp_path / "results.md"
+    page.write_text(f"# old paper\n\n{rp.ENGINES_BEGIN}\nold engines\n{rp.ENGINES_END}\n\n"
+                    "## Objects nobody tuned for\n\ntable\n")
+    rp.write_docs(str(page), engines="new engines\n")
+    text = page.read_text()
+    assert "old engines" not in text and "new engines" in text and "# old paper" in text
+    assert text.rstrip().endswith("## Objects nobody tuned for\n\ntable")
+    rp.write_docs(str(page), paper="# new paper\n")
+    text = page.read_text()
+    assert text.startswith("# new paper") and "new engines" in text and "table" in text

@@ -181,9 +181,11 @@ def _polish(problem, az, el, min_spacing, start, share):
     step0 = problem.database.grid.step_deg / 2.0
     for level in range(POLISH_LEVELS):
         h = step0 / 2 ** level
-        for _ in range(POLISH_PASSES):
+        for sweep in range(POLISH_PASSES):
             moved = False
             for j in range(M):
+                # a slice per camera: up to four ray casts of one camera (UI timers)
+                yield start + share * (level + (sweep + j / M) / POLISH_PASSES) / POLISH_LEVELS
                 slow = h / max(np.cos(np.radians(el[j])), 0.25)   # about h of arc in azimuth
                 for da, de in ((slow, 0.0), (-slow, 0.0), (0.0, h), (0.0, -h)):
                     a2, e2 = az.copy(), el.copy()
