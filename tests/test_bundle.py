@@ -9,6 +9,8 @@
 - PSD bounds against the fixed-pose ML covariance of ``covariance.point_covariance``;
 - ``BundleEvaluator`` against ``bundle_covariances`` and ``NetworkEvaluator``.
 """
+import copy
+
 import numpy as np
 import pytest
 
@@ -132,6 +134,19 @@ class Network:
         return bundle.bundle_covariances(self.P, self.X, self.visible, self.sigma, self.K,
                                          self.sc)
 
+    def adjustment(self):
+        """``bundle.bundle_adjustment``: covariances and the cameras that took part."""
+        return bundle.bundle_adjustment(self.P, self.X, self.visible, self.sigma, self.K, self.sc)
+
+    def without_camera(self, j):
+        """The same targets and observations with camera j removed from the network."""
+        net = copy.copy(self)
+        rest = np.arange(self.M) != j
+        net.P, net.R0, net.C0 = self.P[rest], self.R0[rest], self.C0[rest]
+        net.visible, net.sigma = self.visible[:, rest], self.sigma[:, rest]
+        net.M = self.M - 1
+        return net
+
 
 @pytest.mark.parametrize("self_calibration", [False, True])
 def test_matches_dense_numerical_jacobians(self_calibration):
@@ -234,23 +249,64 @@ def nullity(net, targets):
     return int(np.sum(sv < 1e-7 * sv[0]))
 
 
-def test_no_common_datum_gives_nan():
-    """Three cameras hinged on camera 0 (targets seen by cameras 0 and 1, or 0 and 2, none by all
-    three): the scale of one pair is not tied to the other's, the dense normal matrix has 8 null
-    directions, not 7, and the bundle reports nothing; one target seen by all three ties them."""
+def relative_error(fast, dense):
+    return (np.linalg.norm(fast - dense, axis=(1, 2)) / np.linalg.norm(dense, axis=(1, 2))).max()
+
+
+def participants(net):
+    """The cameras that the participation rules (before any solve) keep."""
+    H = bundle.observation_blocks(net.P, net.X, np.where(net.visible, net.sigma, np.inf).T)[0]
+    return bundle._participants(H.transpose(0, 2, 1)[None], net.visible.T[None],
+                                np.ones((1, net.M), bool))[1][0]
+
+
+def test_a_camera_hinged_on_another_is_left_out():
+    """Three cameras hinged on camera 0 (16 targets seen by cameras 0 and 1, 8 by 0 and 2, none by
+    all three): camera 2 and its targets can be scaled about camera 0 without changing an image
+    point, so the dense normal matrix has 8 null directions, not 7. The lighter side (camera 2)
+    leaves the adjustment; the rest equals the dense covariances of the network without it. One
+    target seen by all three ties them: every camera takes part."""
     net = Network(3, 24, seed=9)
     net.visible[:] = False
-    net.visible[:12, :2] = True
-    net.visible[12:, 0] = net.visible[12:, 2] = True
+    net.visible[:16, :2] = True
+    net.visible[16:, 0] = net.visible[16:, 2] = True
     every = np.arange(net.T)
     assert nullity(net, every) == 8
-    assert np.isnan(net.fast()).all()
+    assert participants(net).tolist() == [True, True, False]   # the rules see it: no solve needed
+    fast, used = net.adjustment()
+    assert used.tolist() == [True, True, False]
+    assert np.isnan(fast[16:]).all()             # seen by camera 0 alone once camera 2 is out
+    pair = net.without_camera(2)
+    assert nullity(pair, every[:16]) == 7
+    assert relative_error(fast[:16], pair.dense_covariances(every[:16])) < 1e-6
     net.visible[5, 2] = True
     assert nullity(net, every) == 7
-    fast = net.fast()
-    dense = net.dense_covariances(every)
-    err = np.linalg.norm(fast - dense, axis=(1, 2)) / np.linalg.norm(dense, axis=(1, 2))
-    assert err.max() < 1e-6
+    fast, used = net.adjustment()
+    assert used.all()
+    assert relative_error(fast, net.dense_covariances(every)) < 1e-6
+
+
+@pytest.mark.parametrize("self_calibration", [False, True])
+def test_a_camera_on_collinear_targets_is_left_out(self_calibration):
+    """Camera 5 sees only four targets, on one line (each also seen by cameras 0 and 1): it can
+    turn about that line without changing an image point, so its pose is undetermined (the dense
+    normal matrix has 8 null directions, 9 when its focal length is estimated too: moving along
+    its axis trades against the focal length) although it passes the participation rules. Its
+    pivot fails, it is dropped and the network solved again: the result equals the dense
+    covariances of the network without camera 5, within 1e-6."""
+    net = Network(6, 24, seed=3, self_calibration=self_calibration)
+    line = np.array([0.1, -0.2, 0.05]) + np.linspace(-0.4, 0.4, 4)[:, None] * [0.6, 0.3, -0.74]
+    net.X[20:] = line
+    net.visible[:, 5] = False
+    net.visible[20:, 5] = True
+    every = np.arange(net.T)
+    assert nullity(net, every) == (9 if self_calibration else 8)
+    assert participants(net).all()
+    fast, used = net.adjustment()
+    assert used.tolist() == [True] * 5 + [False]
+    rest = net.without_camera(5)
+    assert nullity(rest, every) == 7
+    assert relative_error(fast, rest.dense_covariances(every)) < 1e-6
 
 
 @pytest.fixture(scope="module")

@@ -15,20 +15,27 @@ fixed-pose ML term of ``covariance``), W = H [I, -[x]_x] (+ J^T (u - c) / sigma^
 block of the normal matrix J_c^T J_c / sigma^2.
 
 Datum: inner constraints on the targets (minimum trace of their covariance; 7 parameters: 3
-translations, 3 rotations, scale), over the targets of the adjustment. Computation: the reduced
-camera system S = U - sum_t W_t^T V_t^-1 W_t (Schur complement over the 3x3 target blocks V_t) has
-the similarity motions of the cameras, E_c, as null space; (S + a E_c E_c^T)^-1 is a generalised
-inverse of S, its back-substituted target covariance Q_tt = V_t^-1 + Y_t S^- Y_t^T
-(Y_t = V_t^-1 W_t) is that of one solution of the normal equations, and the inner-constraint
-covariance is its projection P Q P with P = I - G (G^T G)^-1 G^T, G the similarity motions of the
-targets; only each target's own 3x3 block of P Q P is formed (from per-target 3x7 products).
+translations, 3 rotations, scale), over the targets of the adjustment.
+
+Computation (``_solve_once``): the constraints are added to the normal matrix (N + k^2 C C^T, C the similarity motions G of the
+targets), its target blocks are eliminated (a Schur complement over the 3x3 blocks V_t, with 7
+auxiliary unknowns carrying the constraints) into a positive definite reduced camera system, and
+each target's covariance is recovered from its own blocks; the inner-constraint covariance is the
+inverse less k^-2 G (G^T G)^-2 G^T. The similarity motions of the cameras, E_c, are only needed
+to diagnose a singular network (``_weakest_camera``).
 
 Who takes part: a target is in the adjustment when at least two of the cameras that take part see
 it with non-parallel rays (the test of ``covariance.criterion``); a camera takes part when it sees
-at least ``MIN_RESECTION_POINTS`` such targets (fewer leave its pose undetermined and add nothing);
-both rules are applied until they agree. Targets left out get NaN covariances. A network whose
-reduced system is still singular (its cameras split into groups sharing no target, so there is no
-common datum) gets NaN everywhere.
+at least ``MIN_RESECTION_POINTS`` such targets (fewer leave its pose undetermined and add nothing)
+and when it is not cut off: cameras that share a target are joined, and where the cameras fall
+apart into groups, with all of them or once any one camera r is removed, every group but the
+heaviest leaves (a group tied to the rest through camera r alone can be scaled about r's centre
+with its targets, a group not tied at all moved by any similarity: no image point changes). The
+rules are applied until they agree. A network whose reduced system is still singular (a relative
+Cholesky pivot below ``SINGULAR_REL_PIVOT``: a camera on collinear targets, nearly parallel rays,
+...) loses the camera that its near-null direction points at and is solved again, until it solves
+or fewer than two cameras are left. Targets left out get NaN covariances; the others are exactly
+those of the network without the cameras left out.
 """
 from __future__ import annotations
 
@@ -42,10 +49,11 @@ DATUM = "inner constraints on the targets (minimum trace; 3 translations, 3 rota
 MIN_RESECTION_POINTS = 3
 # relative Cholesky pivot of the regularised reduced system below which a network is singular
 SINGULAR_REL_PIVOT = 1e-12
-# elements of the largest per-chunk array (B x 3T x camera parameters) the evaluator builds:
-# small chunks (one 9-camera network) run faster than big batches (padding, cache)
+# elements of the largest per-chunk array (B x 3T x (camera parameters + 7)) the evaluator builds:
+# small chunks (one 9-camera network, four 3-camera ones) run as fast per network as big batches
+# (padding, cache) and no slower than one network at a time
 CHUNK_ELEMENTS = 300_000
-_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # the order of covariance.sym6
+_FULL = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])  # covariance.sym6 index of entry (i, j)
 
 
 def observation_blocks(P, X, sigma, K=None):
@@ -83,12 +91,6 @@ def observation_blocks(P, X, sigma, K=None):
     return H, b, c
 
 
-def _inverse3(s):
-    """Inverses (..., 3, 3) of symmetric 3x3 matrices given as 6-vectors (..., 6)."""
-    adj, det = cov._adjugate(*np.moveaxis(s, -1, 0))
-    return cov.full3(np.stack(adj, axis=-1) / det[..., None])
-
-
 def _skew(x):
     """Cross-product matrices [x]_x (..., 3, 3)."""
     z = np.zeros(x.shape[:-1])
@@ -97,19 +99,81 @@ def _skew(x):
                      np.stack([-x[..., 1], x[..., 0], z], -1)], -2)
 
 
-def _participants(H, visible):
-    """Targets (B, T) and cameras (B, M) that take part in the adjustment (module docstring)."""
-    B, M, T = visible.shape
-    active = np.ones((B, M), bool)
-    for _ in range(M + 1):
+# A_t = [I, -[x_t]_x] = sum_m a_m E_m with a = (1, x, y, z), so a camera block
+# U_j = sum_t A_t^T H_tj A_t = sum_{m,n} E_m^T (sum_t a_m a_n H_tj) E_n is a fixed linear map of the
+# per-camera moments sum_t a_m a_n H_tj (16 x 6 numbers): _U_MAP (6 x 16 -> 36), and the focal
+# column sum_t A_t^T b_tj = sum_m E_m^T (sum_t a_m b_tj): _B_MAP (3 x 4 -> 6)
+_E = np.zeros((4, 3, 6))
+_E[0, :, :3] = np.eye(3)
+_E[1:, :, 3:] = -_skew(np.eye(3))
+_U_MAP = np.zeros((6, 4, 4, 6, 6))
+for _a in range(3):
+    for _b in range(3):
+        _U_MAP[_FULL[_a, _b]] += np.einsum("mi,nl->mnil", _E[:, _a], _E[:, _b])
+_U_MAP = _U_MAP.reshape(96, 36)
+_B_MAP = _E.transpose(1, 0, 2).reshape(12, 6)
+
+
+def target_terms(x):
+    """Per-target constants of ``solve`` for targets x (T, 3) (centred and scaled): the products
+    a_m a_n of a = (1, x) (T, 16) and the targets' similarity motions G_t^T = [I, -[x]_x, x]^T
+    (7, 3, T)."""
+    x = np.asarray(x, float)
+    a = np.concatenate([np.ones((len(x), 1)), x], axis=1)
+    aa = (a[:, :, None] * a[:, None, :]).reshape(len(x), 16)
+    G = np.concatenate([np.broadcast_to(np.eye(3), (len(x), 3, 3)), -_skew(x), x[..., None]],
+                       axis=2)
+    return aa, np.ascontiguousarray(G.transpose(2, 1, 0))
+
+
+def _cut_off(obs, active):
+    """Cameras (B, M) to leave out because their part of the network hinges on one camera or is
+    not joined to the rest: obs (B, M, T) bool, the observations of the adjusted targets by the
+    active cameras (B, M).
+
+    Two cameras are joined when they see a common target. Where the cameras without camera r
+    (r = none or any active camera) fall into several groups, each group but the heaviest (the
+    most observations) can be moved on its own: scaled about camera r's centre, with the targets
+    only it and r see (or, without r, moved by any similarity), which changes no image point. Those
+    groups leave the adjustment."""
+    B, M, _ = obs.shape
+    f = obs.astype(np.float32)
+    joined = np.matmul(f, f.transpose(0, 2, 1)) > 0                     # (B, M, M)
+    joined &= active[:, :, None] & active[:, None, :]
+    # r = 0..M-1 without camera r, r = M with all cameras; paths of up to M - 1 steps
+    keep = ~np.eye(M + 1, M, dtype=bool)
+    steps = joined[:, None] & keep[None, :, :, None] & keep[None, :, None, :]    # (B, R, M, M)
+    steps |= np.eye(M, dtype=bool)
+    reach = np.linalg.matrix_power(steps.astype(np.float32), max(M - 1, 1)) > 0
+    size = np.matmul(reach.astype(np.float32), (f.sum(axis=2)[:, None, :] * keep)[..., None])
+    kept = np.take_along_axis(reach, np.argmax(size, axis=2)[..., None], axis=2)[:, :, 0]
+    return (active[:, None] & ~kept & keep[None]).any(axis=1)
+
+
+def _two_rays(V, count):
+    """The reconstructability test of ``covariance.criterion`` (at least two rays, not parallel:
+    relative determinant above ``covariance.DEGENERATE_REL_DET``) on summed H (B, 6, T)."""
+    xx, yy, zz, xy, xz, yz = np.moveaxis(V, 1, 0)
+    det = xx * (yy * zz - yz * yz) - xy * (xy * zz - xz * yz) + xz * (xy * yz - xz * yy)
+    tr = (xx + yy + zz) / 3.0
+    return (det > cov.DEGENERATE_REL_DET * tr * tr * tr) & (count >= 2)
+
+
+def _participants(H, visible, allowed):
+    """Targets ok (B, T) and cameras active (B, M) of the adjustment (module docstring, "Who takes
+    part"), starting from the allowed cameras (B, M), and the targets' sums V (B, 6, T) of the
+    active cameras' H (B, M, 6, T)."""
+    active = allowed.copy()
+    while True:
+        V = np.einsum("bmkt,bm->bkt", H, active.astype(float))
         seen = visible & active[:, :, None]
-        sums = np.einsum("bmts,bm->bts", H, active.astype(float))
-        ok = np.isfinite(cov.criterion(sums, seen.sum(axis=1), cov.ML))
-        enough = (seen & ok[:, None, :]).sum(axis=2) >= MIN_RESECTION_POINTS
-        if np.array_equal(enough, active):
-            break
-        active &= enough
-    return ok, active
+        ok = _two_rays(V, seen.sum(axis=1))
+        obs = seen & ok[:, None, :]
+        now = active & (obs.sum(axis=2) >= MIN_RESECTION_POINTS)
+        now &= ~_cut_off(obs & now[:, :, None], now)
+        if np.array_equal(now, active):
+            return ok, active, V
+        active = now
 
 
 def _cholesky(S):
@@ -129,135 +193,205 @@ def _cholesky(S):
     return L, bad
 
 
-def _mul3(a, b):
-    """Batched products a @ b of (..., 3, 3) and (..., 3, k) matrices (numpy's matmul is slow
-    on many tiny matrices)."""
-    return (a[..., :, :, None] * b[..., None, :, :]).sum(axis=-2)
-
-
-def _times_skew(out, x):
-    """out[..., 3:6] = -out[..., :3] [x]_x in place: out (..., 3, >= 6), its first three columns
-    a 3x3 matrix; x (..., 3): x[..., k] broadcasts against out[..., 0] (one column)."""
-    h0, h1, h2 = out[..., 0], out[..., 1], out[..., 2]
-    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
-    out[..., 3] = h2 * x1 - h1 * x2
-    out[..., 4] = h0 * x2 - h2 * x0
-    out[..., 5] = h1 * x0 - h0 * x1
-
-
-def _cholesky3(Vi):
-    """Lower-triangular R (..., 3, 3) with R R^T = Vi for symmetric positive definite Vi."""
-    R = np.zeros_like(Vi)
-    R[..., 0, 0] = np.sqrt(Vi[..., 0, 0])
-    R[..., 1, 0] = Vi[..., 1, 0] / R[..., 0, 0]
-    R[..., 2, 0] = Vi[..., 2, 0] / R[..., 0, 0]
-    R[..., 1, 1] = np.sqrt(Vi[..., 1, 1] - R[..., 1, 0] ** 2)
-    R[..., 2, 1] = (Vi[..., 2, 1] - R[..., 2, 0] * R[..., 1, 0]) / R[..., 1, 1]
-    R[..., 2, 2] = np.sqrt(Vi[..., 2, 2] - R[..., 2, 0] ** 2 - R[..., 2, 1] ** 2)
+def _whitening(V):
+    """R (B, 3, 3, T), R[:, k, i] = R_ki, lower triangular with R R^T = V^-1, for the symmetric
+    positive definite V (B, 6, T) (``covariance.sym6`` order in axis 1)."""
+    adj, det = cov._adjugate(*np.moveaxis(V, 1, 0))
+    i00, i11, i22, i01, i02, i12 = (a / det for a in adj)
+    R = np.zeros((V.shape[0], 3, 3, V.shape[2]))
+    R[:, 0, 0] = np.sqrt(i00)
+    R[:, 1, 0] = i01 / R[:, 0, 0]
+    R[:, 2, 0] = i02 / R[:, 0, 0]
+    R[:, 1, 1] = np.sqrt(i11 - R[:, 1, 0] ** 2)
+    R[:, 2, 1] = (i12 - R[:, 2, 0] * R[:, 1, 0]) / R[:, 1, 1]
+    R[:, 2, 2] = np.sqrt(i22 - R[:, 2, 0] ** 2 - R[:, 2, 1] ** 2)
     return R
 
 
-def solve(H, visible, x, centres, b=None, c=None):
+def _gram3(A):
+    """Per target t the 3x3 Gram matrices sum_g A[:, i, t, g] A[:, k, t, g] (B, 3, 3, T) of the
+    rows i of A (B, 3, T, m)."""
+    out = np.empty(A.shape[:1] + (3, 3) + A.shape[2:3])
+    for i in range(3):
+        for k in range(i, 3):
+            out[:, i, k] = out[:, k, i] = np.einsum("btg,btg->bt", A[:, i], A[:, k])
+    return out
+
+
+def _sandwich(R, S):
+    """R S R^T per column t of (B, 3, 3, T) arrays."""
+    RS = (R[:, :, :, None] * S[:, None, :, :]).sum(axis=2)
+    return (RS[:, :, None, :] * R[:, None, :, :]).sum(axis=3)
+
+
+def _weakest_camera(S, centres, active, p):
+    """The camera (B,) whose removal best explains the near-null direction of the singular
+    reduced systems S (B, n, n), -1 where no two cameras would stay: the null vector v, less the
+    similarity motion of the other active cameras fitted to it (least squares), leaves the least
+    behind when camera j is left out of the fit."""
+    B, M = active.shape
+    E = np.zeros((B, M, p, 7))           # the similarity motions of the cameras (module docstring)
+    E[:, :, 0:3, 0:3] = -np.eye(3)
+    E[:, :, 3:6, 3:6] = -np.eye(3)
+    E[:, :, 0:3, 6] = -centres
+    v = np.linalg.eigh(S)[1][:, :, 0].reshape(B, M, p)
+    out = np.full(B, -1)
+    for b in range(B):
+        if active[b].sum() < 3:
+            continue
+        left = np.full(M, np.inf)
+        for j in np.nonzero(active[b])[0]:
+            rest = active[b].copy()
+            rest[j] = False
+            A, y = E[b, rest].reshape(-1, 7), v[b, rest].ravel()
+            left[j] = np.sum((y - A @ np.linalg.lstsq(A, y, rcond=None)[0]) ** 2)
+        out[b] = int(np.argmin(left))
+    return out
+
+
+def solve(H, visible, x, centres, b=None, c=None, terms=None):
     """Inner-constraint covariances (B, T, 6) (``covariance.sym6`` order, scene units^2) of a batch
-    of networks, NaN for the targets not in the adjustment.
+    of networks, NaN for the targets not in the adjustment, and the cameras that took part
+    (B, M) bool.
 
-    H (B, M, T, 6), b (B, M, T, 3), c (B, M, T): ``observation_blocks`` of each network's cameras;
-    visible (B, M, T) bool; x (T, 3): targets centred and scaled, (X - c) / L; centres (B, M, 3):
-    camera centres in the same normalisation. b, c given: self-calibration of the focal lengths.
+    H (B, M, 6, T), b (B, M, 3, T), c (B, M, T): ``observation_blocks`` of each network's cameras,
+    components first; visible (B, M, T) bool; x (T, 3): targets centred and scaled, (X - c) / L;
+    centres (B, M, 3): camera centres in the same normalisation; terms: ``target_terms(x)``
+    (computed when not given). b, c given: self-calibration of the focal lengths.
 
-    With V_t^-1 = R_t R_t^T (Cholesky), the whitened blocks Wh_t = R_t^T W_t give
-    S = U - Wh^T Wh and Y_t S^- Y_t^T = R_t Z_t Z_t^T R_t^T with Z = Wh L^-T, L L^T the
-    regularised S.
+    A network whose reduced system is singular once the participants are chosen loses the camera
+    that ``_weakest_camera`` names and is solved again, until it solves or fewer than two cameras
+    are left (then everything is NaN).
     """
-    B, M, T_all, _ = H.shape
+    B, M = visible.shape[:2]
+    terms = target_terms(x) if terms is None else terms
+    out = np.full((B, visible.shape[2], 6), np.nan)
+    used = np.zeros((B, M), bool)
+    allowed = np.ones((B, M), bool)
+    todo = np.arange(B)
+    while len(todo):
+        pick = slice(None) if len(todo) == B else todo
+        sel = (lambda a: None if a is None else a[pick])
+        q, active, weakest = _solve_once(H[pick], visible[pick], terms, centres[pick], sel(b),
+                                         sel(c), allowed[todo])
+        done = weakest < 0
+        out[todo[done]], used[todo[done]] = q[done], active[done]
+        allowed[todo[~done], weakest[~done]] = False
+        todo = todo[~done]
+    return out, used
+
+
+def _solve_once(H, visible, terms, centres, b, c, allowed):
+    """``solve`` for the cameras allowed (B, M): covariances (B, T, 6), the cameras that took part
+    (B, M) and, per network, the camera to leave out before solving again (-1: done).
+
+    Method (docs/design.md, "Bundle covariance", Computation). The inner-constraint covariance is
+    Q = N~^-1 - k^-2 G Gamma^2 G^T on the targets, N~ = N + k^2 C C^T with C the targets' similarity
+    motions G (on the target rows), Gamma = (G^T G)^-1 and k^2 a scale (the constrained inverse of
+    a matrix with null space E: N~^-1 = Q + E (E^T C C^T E)^-1 E^T, and E's target rows are G).
+    N~'s target block V + k^2 G G^T is eliminated with 7 auxiliary unknowns: the target-reduced
+    system of [[V, W, kG], [W^T, U, 0], [kG^T, 0, -I]] is [[S, -Wh^T Gh], [-Gh^T Wh, -C7]] with the
+    whitened blocks Wh_t = R_t^T W_t, Gh_t = k R_t^T G_t (V_t^-1 = R_t R_t^T), S = U - Wh^T Wh and
+    C7 = I + Gh^T Gh; one product Y Y^T of Y = [Wh, Gh]^T gives all three. Eliminating the auxiliary
+    unknowns leaves Sr = S + Wh^T Gh C7^-1 Gh^T Wh (positive definite, L L^T), and a target's block
+    of N~^-1 is R_t (I + Z_t Z_t^T - Gc_t Gc_t^T) R_t^T with Z_t = (Wh_t - Gh_t K) L^-T,
+    K = C7^-1 Gh^T Wh and Gc_t = Gh_t Lc^-T (Lc Lc^T = C7).
+    """
+    aa_all, G_all = terms
+    B, M, _, T_all = H.shape
     p = 6 if b is None else 7
     n = M * p
-    ok_all, active = _participants(H, visible)
-    # keep each network's adjusted targets only, padded to the batch's largest count
+    ok_all, active, V_all = _participants(H, visible, allowed)
+    # each network's adjusted targets only, padded to the batch's largest count
     T = max(1, int(ok_all.sum(axis=1).max()))
-    rows = np.argsort(~ok_all, axis=1, kind="stable")[:, :T]                      # (B, T)
+    rows = np.argsort(~ok_all, axis=1, kind="stable")[:, :T]                       # (B, T)
     ok = np.take_along_axis(ok_all, rows, axis=1)
-    H = np.take_along_axis(H, rows[:, None, :, None], axis=2)
-    visible = np.take_along_axis(visible, rows[:, None, :], axis=2)
-    if b is not None:
-        b = np.take_along_axis(b, rows[:, None, :, None], axis=2)
-        c = np.take_along_axis(c, rows[:, None, :], axis=2)
-    x = x[rows]                                                                    # (B, T, 3)
-    use = visible & active[:, :, None] & ok[:, None, :]
-    Hm = H * use[..., None]
-    V = Hm.sum(axis=1)
-    V[~ok] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
-    R = _cholesky3(_inverse3(V))                                    # V_t^-1 = R_t R_t^T
-    R[~ok] = 0.0
-    # HA_tj = H_tj [A_t, b_tj] (B, T, 3, M, p), A_t = [I, -[x_t]_x]: rows of the normal matrix
-    HA = np.empty((B, T, 3, M, p))
-    Ht = Hm.transpose(0, 2, 1, 3)                                   # (B, T, M, 6)
-    for k, (i, j) in enumerate(_PAIRS):
-        HA[:, :, i, :, j] = Ht[..., k]
-        HA[:, :, j, :, i] = Ht[..., k]
-    _times_skew(HA, x[:, :, None, None, :])
-    if b is not None:
-        HA[..., 6] = (b * use[..., None]).transpose(0, 2, 3, 1)
-    A = np.concatenate([np.broadcast_to(np.eye(3), (B, T, 3, 3)), -_skew(x)], axis=3)
-    # rows 0..5 of every camera block U_j = [A_t, b]^T H [A_t, b] summed over the targets
-    U = np.matmul(A.reshape(B, 3 * T, 6).transpose(0, 2, 1), HA.reshape(B, 3 * T, n))
-    # whitened Wh_t = R_t^T HA_t: S = U - Wh^T Wh
-    Wh = np.empty_like(HA)
-    for i in range(3):
-        np.multiply(R[:, :, i, i, None, None], HA[:, :, i], out=Wh[:, :, i])
-        for l in range(i + 1, 3):
-            Wh[:, :, i] += R[:, :, l, i, None, None] * HA[:, :, l]
-    Wr = Wh.reshape(B, 3 * T, n)
-    S = np.matmul(Wr.transpose(0, 2, 1), Wr)  # A^T A: numpy's syrk path
-    np.negative(S, out=S)
-    inactive = ~active
-    for j in range(M):
-        o = j * p
-        S[:, o:o + 6, o:o + p] += U[:, :, o:o + p]
-        if p == 7:
-            S[:, o + 6, o:o + 6] += U[:, :, o + 6]
-            S[:, o + 6, o + 6] += (c * use)[:, j].sum(axis=1)
-        S[inactive[:, j], o:o + p, o:o + p] += np.eye(p)  # cameras left out: an identity block
-    # null space of S: the similarity motions of the cameras (tau, omega, scale)
-    Ec = np.zeros((B, M, p, 7))
-    Ec[:, :, 0:3, 0:3] = -np.eye(3)
-    Ec[:, :, 3:6, 3:6] = -np.eye(3)
-    Ec[:, :, 0:3, 6] = -centres
-    Ec *= active[:, :, None, None]
-    Ec = Ec.reshape(B, n, 7)
-    EEt = np.matmul(Ec, Ec.transpose(0, 2, 1))
-    scale = np.trace(S, axis1=1, axis2=2) / np.maximum(np.trace(EEt, axis1=1, axis2=2), 1e-300)
-    L, bad = _cholesky(S + scale[:, None, None] * EEt)
-    Z = np.matmul(Wr, np.linalg.inv(L).transpose(0, 2, 1))
-    Zf = Z.reshape(B, T, 3, n)
-    # the datum: targets' similarity motions G_t = [I, -[x]_x, x], over the adjusted targets
-    G = np.concatenate([np.broadcast_to(np.eye(3), (B, T, 3, 3)), -_skew(x), x[..., None]], axis=3)
-    Gm = G * ok[:, :, None, None]                                       # (B, T, 3, 7)
-    Gh = _mul3(R.transpose(0, 1, 3, 2), Gm)                             # R_t^T G_t
-    F = np.matmul(Z.transpose(0, 2, 1), Gh.reshape(B, 3 * T, 7))        # sum_s Z_s^T Gh_s
-    ZF = np.matmul(Z, F).reshape(B, T, 3, 7)
-    Kt = _mul3(R, Gh + ZF)                                  # (Q G)_t = Vi G_t + R_t Z_t F
-    Gr = Gm.reshape(B, 3 * T, 7)
-    Kr = Kt.reshape(B, 3 * T, 7)
-    omega = np.matmul(Gr.transpose(0, 2, 1), Kr)
-    gtg = np.matmul(Gr.transpose(0, 2, 1), Gr)
+    use = (np.take_along_axis(visible, rows[:, None, :], axis=2) & active[:, :, None]
+           & ok[:, None, :])                                                       # (B, M, T)
+    h = np.take_along_axis(H, rows[:, None, None, :], axis=3)
+    h *= use[:, :, None, :]
+    V = np.take_along_axis(V_all, rows[:, None, :], axis=2)
+    V[:, :3] = np.where(ok[:, None], V[:, :3], 1.0)
+    V[:, 3:] *= ok[:, None]
+    R = _whitening(V)
+    R *= ok[:, None, None]
+    aa = aa_all[rows]                                                              # (B, T, 16)
+    Gt = G_all[:, :, rows].transpose(2, 0, 1, 3) * ok[:, None, None]              # (B, 7, 3, T)
+    x0, x1, x2 = (aa[None, :, None, :, k] for k in (1, 2, 3))                     # (1, B, 1, T)
+    # Y = [Wh, Gh]^T (B, n + 7, 3, T): camera j's column c of target t's row i at [j p + c, i, t]
+    Y = np.empty((B, n + 7, 3, T))
+    Yc = Y[:, :n].reshape(B, M, p, 3, T).transpose(3, 0, 1, 2, 4)                 # (3, B, M, p, T)
+    hf = h[:, :, _FULL]                                                            # (B, M, 3, 3, T)
+    for i in range(3):                                            # (R^T H)_ij = sum_k R_ki H_kj
+        np.multiply(R[:, None, i, i, None], hf[:, :, i], out=Yc[i, :, :, :3])
+        for k in range(i + 1, 3):
+            Yc[i, :, :, :3] += R[:, None, k, i, None] * hf[:, :, k]
+    RH = Yc[:, :, :, :3].transpose(3, 0, 1, 2, 4)               # (3 j, 3 i, B, M, T): R^T H
+    # the rotation columns -(R^T H) [x]_x: row g of R^T H gives x cross g
+    np.subtract(x1 * RH[2], x2 * RH[1], out=Yc[:, :, :, 3])
+    np.subtract(x2 * RH[0], x0 * RH[2], out=Yc[:, :, :, 4])
+    np.subtract(x0 * RH[1], x1 * RH[0], out=Yc[:, :, :, 5])
+    if p == 7:
+        bu = np.take_along_axis(b, rows[:, None, None, :], axis=3) * use[:, :, None, :]
+        c_used = np.take_along_axis(c, rows[:, None, :], axis=2)
+        for i in range(3):
+            np.multiply(R[:, None, i, i], bu[:, :, i], out=Yc[i, :, :, 6])
+            for k in range(i + 1, 3):
+                Yc[i, :, :, 6] += R[:, None, k, i] * bu[:, :, k]
+    # the datum columns k R^T G, k^2 = V's trace over G's (Gh of order one)
+    D = Y[:, n:]                                                                   # (B, 7, 3, T)
+    for i in range(3):                                            # (R^T G)_ig = sum_k R_ki G_kg
+        np.multiply(R[:, None, i, i], Gt[:, :, i], out=D[:, :, i])
+        for k in range(i + 1, 3):
+            D[:, :, i] += R[:, None, k, i] * Gt[:, :, k]
+    trace_v = ((V[:, 0] + V[:, 1] + V[:, 2]) * ok).sum(axis=1)
+    trace_g = ((3.0 + 3.0 * (aa[:, :, 5] + aa[:, :, 10] + aa[:, :, 15])) * ok).sum(axis=1)
+    kappa = np.sqrt(np.where(trace_v > 0, trace_v, 1.0) / np.maximum(trace_g, 1e-300))
+    D *= kappa[:, None, None, None]
+    Yr = Y.reshape(B, n + 7, 3 * T)
+    YY = np.matmul(Yr, Yr.transpose(0, 2, 1))                     # [Wh, Gh]^T [Wh, Gh]: syrk
+    # camera blocks U from the per-camera moments of H (and of b, c)
+    U = np.matmul(np.matmul(h, aa[:, None]).reshape(B, M, 96), _U_MAP).reshape(B, M, 6, 6)
+    C7 = YY[:, n:, n:] + np.eye(7)
+    K = np.linalg.solve(C7, YY[:, n:, :n])                                        # (B, 7, n)
+    Sr = np.matmul(YY[:, :n, n:], K)
+    Sr -= YY[:, :n, :n]
+    Sb = Sr.reshape(B, M, p, M, p)
+    cams = np.arange(M)
+    Sb[:, cams, :6, cams, :6] += U.transpose(1, 0, 2, 3)             # (M, B, 6, 6) blocks
+    if p == 7:
+        ub = np.matmul(np.matmul(bu, aa[:, None, :, :4]).reshape(B, M, 12), _B_MAP)  # (B, M, 6)
+        Sb[:, cams, :6, cams, 6] += ub.transpose(1, 0, 2)  # indices apart: (M, B, 6)
+        Sb[:, cams, 6, cams, :6] += ub                     # indices side by side: (B, M, 6)
+        Sb[:, cams, 6, cams, 6] += (c_used * use).sum(axis=2)
+    # cameras left out: a block of the system's own size on the diagonal (they see nothing)
+    scale = np.trace(Sr, axis1=1, axis2=2) / np.maximum(active.sum(axis=1) * p, 1)
+    Sb[:, cams, :, cams, :] += ((~active).T * scale)[:, :, None, None] * np.eye(p)
+    L, bad = _cholesky(Sr)
     bad |= ok.sum(axis=1) < 3
-    gtg[bad] = np.eye(7)
-    M1 = np.matmul(Gr, np.linalg.inv(gtg))                              # G_t (G^T G)^-1
-    N1 = 0.5 * np.matmul(M1, omega) - Kr
-    M1, N1 = M1.reshape(B, T, 3, 7), N1.reshape(B, T, 3, 7)
-    IZZ = np.empty((B, T, 3, 3))  # I + Z_t Z_t^T, and Q_t = R_t (I + Z_t Z_t^T) R_t^T
-    for i, j in _PAIRS:
-        IZZ[..., i, j] = IZZ[..., j, i] = np.einsum("btq,btq->bt", Zf[:, :, i], Zf[:, :, j])
-    IZZ[..., [0, 1, 2], [0, 1, 2]] += 1.0
-    Q = _mul3(_mul3(R, IZZ), R.transpose(0, 1, 3, 2))
-    Q += np.einsum("btiq,btjq->btij", N1, M1)
-    Q += np.einsum("btiq,btjq->btij", M1, N1)
-    out = np.full((B, T_all, 6), np.nan)
-    q = cov.sym6(Q)
+    # Z = (Wh - Gh K) L^-T = Y^T [L^-1, -L^-1 K^T]^T (B, 3 T, n), rows (i, t)
+    Li = np.linalg.inv(L)
+    Z = np.matmul(Yr.transpose(0, 2, 1),
+                  np.concatenate([Li, -np.matmul(Li, K.transpose(0, 2, 1))], axis=2)
+                  .transpose(0, 2, 1))
+    Gc = np.matmul(Yr[:, n:].transpose(0, 2, 1), np.linalg.inv(np.linalg.cholesky(C7))
+                   .transpose(0, 2, 1))                                           # Gh Lc^-T
+    Gr = Gt.reshape(B, 7, 3 * T)
+    Gamma = np.linalg.inv(np.matmul(Gr, Gr.transpose(0, 2, 1)) + bad[:, None, None] * np.eye(7))
+    Gg = np.matmul(Gr.transpose(0, 2, 1), Gamma) / kappa[:, None, None]        # G Gamma / k
+    inner = _gram3(Z.reshape(B, 3, T, n)) - _gram3(Gc.reshape(B, 3, T, 7))
+    inner[:, [0, 1, 2], [0, 1, 2]] += 1.0
+    Q = _sandwich(R, inner)
+    Q -= _gram3(Gg.reshape(B, 3, T, 7))
+    q = np.stack([Q[:, 0, 0], Q[:, 1, 1], Q[:, 2, 2], Q[:, 0, 1], Q[:, 0, 2], Q[:, 1, 2]], axis=-1)
     q[~ok | bad[:, None]] = np.nan
+    out = np.full((B, T_all, 6), np.nan)
     np.put_along_axis(out, rows[:, :, None], q, axis=1)  # rows past a network's count: NaN
-    return out
+    weakest = np.full(B, -1)
+    if bad.any():
+        retry = np.nonzero(bad & (ok.sum(axis=1) >= 3))[0]
+        weakest[retry] = _weakest_camera(Sr[retry], centres[retry], active[retry], p)
+    return out, active & ~bad[:, None], weakest
 
 
 def _normalisation(X):
@@ -267,9 +401,9 @@ def _normalisation(X):
     return centre, max(spread, 1e-12)
 
 
-def bundle_covariances(P, X, visible, sigma_px, K=None, self_calibration=False):
+def bundle_adjustment(P, X, visible, sigma_px, K=None, self_calibration=False):
     """Free-network bundle covariance of every target, (T, 3, 3) scene units^2, NaN blocks for the
-    targets not in the adjustment.
+    targets not in the adjustment, and the cameras that took part (M,) bool.
 
     P: (M, 3, 4) normalised projections (``camera.projection_matrix``); X: (T, 3); visible: (T, M)
     bool; sigma_px: (T, M) image noise (pixels); K: (3, 3) or (M, 3, 3), needed only with
@@ -284,11 +418,16 @@ def bundle_covariances(P, X, visible, sigma_px, K=None, self_calibration=False):
     H, b, c = observation_blocks(P, X, sigma, K if self_calibration else None)
     centre, spread = _normalisation(X)
     C = -np.linalg.solve(P[:, :, :3], P[:, :, 3])  # camera centres
-    extra = {} if b is None else {"b": b[None] * spread, "c": c[None]}
+    extra = {} if b is None else {"b": b.transpose(0, 2, 1)[None] * spread, "c": c[None]}
     # H in units of the normalised coordinates: dX = L dx
-    q = solve(H[None] * spread ** 2, visible.T[None], (X - centre) / spread,
-              ((C - centre) / spread)[None], **extra)[0]
-    return cov.full3(q * spread ** 2)
+    q, used = solve(H.transpose(0, 2, 1)[None] * spread ** 2, visible.T[None],
+                    (X - centre) / spread, ((C - centre) / spread)[None], **extra)
+    return cov.full3(q[0] * spread ** 2), used[0]
+
+
+def bundle_covariances(P, X, visible, sigma_px, K=None, self_calibration=False):
+    """The covariances of ``bundle_adjustment`` alone (T, 3, 3)."""
+    return bundle_adjustment(P, X, visible, sigma_px, K, self_calibration)[0]
 
 
 class BundleEvaluator(RegionRule):
@@ -321,9 +460,11 @@ class BundleEvaluator(RegionRule):
         sigma = cov.sigma_incidence(inc, scale=sigma_scale, **(noise or cov.PAPER_NOISE))
         sigma = np.where(self.visible, sigma, np.inf)
         H, b, c = observation_blocks(P, X, sigma, K if self_calibration else None)
-        self.H = H * self.spread ** 2
-        self.b = None if b is None else b * self.spread
+        # components first (direction, component, target): the layout ``solve`` works in
+        self.H = np.ascontiguousarray(H.transpose(0, 2, 1)) * self.spread ** 2
+        self.b = None if b is None else np.ascontiguousarray(b.transpose(0, 2, 1)) * self.spread
         self.c = c
+        self.constants = target_terms(self.x)
         self.self_calibration = self_calibration
 
     @classmethod
@@ -346,12 +487,13 @@ class BundleEvaluator(RegionRule):
         networks = np.asarray(networks, dtype=np.int64)
         B, M = networks.shape
         p = 7 if self.self_calibration else 6
-        chunk = max(1, CHUNK_ELEMENTS // (3 * self.n_targets * M * p))
+        chunk = max(1, CHUNK_ELEMENTS // (3 * self.n_targets * (M * p + 7)))
         out = np.empty((B, self.n_targets, 6))
         for s in range(0, B, chunk):
             d = networks[s:s + chunk]
             extra = {} if self.b is None else {"b": self.b[d], "c": self.c[d]}
-            out[s:s + chunk] = solve(self.H[d], self.visible[d], self.x, self.centres[d], **extra)
+            out[s:s + chunk] = solve(self.H[d], self.visible[d], self.x, self.centres[d],
+                                     terms=self.constants, **extra)[0]
         return out * self.spread ** 2
 
     def target_f1(self, networks):

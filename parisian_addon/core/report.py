@@ -51,7 +51,8 @@ def evaluate_cameras(problem, cameras):
            "counts": counts, "rays": rays}
     if s.covariance == bundle.BUNDLE:
         # the whole network at once: target covariances in the inner-constraint datum
-        Q = bundle.bundle_covariances(P, problem.X, mask, sigma, K, s.self_calibration)
+        Q, used = bundle.bundle_adjustment(P, problem.X, mask, sigma, K, s.self_calibration)
+        out["cameras_left_out"] = [int(j) for j in np.nonzero(~used)[0]]
         ok = ~np.isnan(Q[:, 0, 0])
         out["covariances"] = [Q[t] if ok[t] else None for t in range(len(Q))]
         out["f1"] = np.where(ok, np.nan_to_num(np.diagonal(Q, axis1=1, axis2=2)).max(axis=1),
@@ -180,6 +181,9 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
         "history": list(history),
         "timing": dict(timing or {}),
     }
+    if "cameras_left_out" in ev:
+        # bundle: cameras whose pose the others do not determine (docs/design.md, "Who takes part")
+        report["fitness"]["cameras_left_out"] = ev["cameras_left_out"]
     add_precision_summary(report)
     return report
 
@@ -211,6 +215,11 @@ def summary_lines(report):
                      f"{g['n_reconstructed']} reconstructed, sigma worst "
                      f"{mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}")
     lines.extend(precision_lines(report))
+    left_out = f.get("cameras_left_out")
+    if left_out:
+        names = ", ".join(report["cameras"][j]["name"] for j in left_out)
+        lines.append(f"bundle adjustment: left out {names} (pose not determined by the rest of "
+                     f"the network)")
     lines.extend(feas.warning_lines(report["feasibility"]))
     lines.extend(f"note: {n}" for n in report.get("notes", []))
     if o["n_targets"] < FEW_TARGETS:
