@@ -5,7 +5,10 @@
 On one core, on the built-in object's visibility database (the planner's default settings):
 CPU milliseconds per network of ``bundle.BundleEvaluator.evaluate`` for 3, 6, 9 and 12 cameras,
 one network at a time and in batches of 30, with and without self-calibration, next to the
-fixed-pose criterion (``fitness.NetworkEvaluator``) for the same networks.
+fixed-pose criterion (``fitness.NetworkEvaluator``) for the same networks (30 random networks of
+grid directions per size, seed 0), and how many of those networks the bundle solves (at least one
+target adjusted) and how many cameras it leaves out. ``scripts/bench_engine.py`` includes the
+same figures.
 """
 import os
 
@@ -45,31 +48,42 @@ def ms_per_network(ev, nets, batch, repeat):
     return 1e3 * best / len(nets)
 
 
+def bundle_figures(problem, repeat):
+    """The figures of the module docstring for a prepared ``planner.Problem``."""
+    from parisian_addon.core import bundle
+    evaluators = {"fixed_pose": problem.evaluator,
+                  "bundle": bundle.BundleEvaluator.from_problem(problem),
+                  "bundle_self_calibration": bundle.BundleEvaluator.from_problem(problem, True)}
+    rng = np.random.default_rng(0)
+    D = problem.database.visible.shape[0]
+    nets = {M: rng.integers(0, D, (30, M)) for M in (3, 6, 9, 12)}
+    res = {"targets": int(problem.evaluator.n_targets), "ms_per_network": {}, "participation": {}}
+    for name, ev in evaluators.items():
+        rows = {}
+        for M, n in nets.items():
+            rows[f"{M}_cameras"] = {"single": round(ms_per_network(ev, n, 1, repeat), 4),
+                                    "batch_30": round(ms_per_network(ev, n, 30, repeat), 4)}
+        rows["ratio_9_to_3_batch_30"] = round(rows["9_cameras"]["batch_30"]
+                                              / rows["3_cameras"]["batch_30"], 2)
+        res["ms_per_network"][name] = rows
+    for M, n in nets.items():
+        q, used = evaluators["bundle"].adjustment(n)
+        res["participation"][f"{M}_cameras"] = {
+            "networks_solved": int((~np.isnan(q[..., 0])).any(axis=1).sum()),
+            "networks_with_cameras_left_out": int((~used).any(axis=1).sum()),
+            "mean_adjusted_targets": round(float((~np.isnan(q[..., 0])).sum(axis=1).mean()), 1)}
+    return res
+
+
 def main():
-    from parisian_addon.core.bundle import BundleEvaluator
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--out")
     args = p.parse_args()
-    problem = default_problem()
-    evaluators = {"fixed_pose": problem.evaluator,
-                  "bundle": BundleEvaluator.from_problem(problem),
-                  "bundle_self_calibration": BundleEvaluator.from_problem(problem, True)}
-    rng = np.random.default_rng(0)
-    D = problem.database.visible.shape[0]
     res = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
                        "numpy": np.__version__, "cpus": os.cpu_count(), "threads": 1},
-           "date": time.strftime("%Y-%m-%d"), "targets": int(problem.evaluator.n_targets),
-           "ms_per_network": {}}
-    for name, ev in evaluators.items():
-        rows = {}
-        for M in (3, 6, 9, 12):
-            nets = rng.integers(0, D, (30, M))
-            rows[f"{M}_cameras"] = {"single": round(ms_per_network(ev, nets, 1, args.repeat), 4),
-                                    "batch_30": round(ms_per_network(ev, nets, 30, args.repeat), 4)}
-        rows["ratio_9_to_3_batch_30"] = round(rows["9_cameras"]["batch_30"]
-                                              / rows["3_cameras"]["batch_30"], 2)
-        res["ms_per_network"][name] = rows
+           "date": time.strftime("%Y-%m-%d")}
+    res.update(bundle_figures(default_problem(), args.repeat))
     text = json.dumps(res, indent=1)
     print(text)
     if args.out:

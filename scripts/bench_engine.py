@@ -4,8 +4,9 @@
 
 Measures, on one core: the batched criterion (point-camera pairs per second), the visibility
 database (rays per second, build time) on the built-in object, a 4,000-face torus and a subdivided
-Suzanne (about 8,000 faces), the time of one Parisian and one canonical generation, and whole runs
-with the paper's settings (M 9, N 3, population 30, 100 generations).
+Suzanne (about 8,000 faces), the time of one Parisian and one canonical generation, whole runs
+with the paper's settings (M 9, N 3, population 30, 100 generations), and the bundle criterion's
+cost per network for 3, 6, 9 and 12 cameras, single and batched (``bench_bundle.bundle_figures``).
 """
 import os
 
@@ -19,10 +20,12 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
+from bench_bundle import bundle_figures  # noqa: E402
 from parisian_addon.blender import mesh as bm  # noqa: E402
 from parisian_addon.core import planner  # noqa: E402
 
@@ -102,6 +105,7 @@ def main():
         "pairs_per_s_networks_M9_pop30": round(criterion_rate(prob, 9, 30, args.repeat)),
         "pairs_per_s_networks_M12_pop50": round(criterion_rate(prob, 12, 50, args.repeat)),
     }
+    res["bundle"] = bundle_figures(prob, args.repeat)
     gens = {}
     runs = {}
     for method in ("parisian", "canonical"):

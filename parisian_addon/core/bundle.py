@@ -281,6 +281,12 @@ def solve(H, visible, x, centres, b=None, c=None, terms=None):
     return out, used
 
 
+def _gather(a, rows):
+    """a[b, ..., rows[b]] for every network b: the entries (B, ..., T) of the targets rows (B, T)
+    from a (B, ..., T_all)."""
+    return np.stack([a[i][..., r] for i, r in enumerate(rows)])
+
+
 def _solve_once(H, visible, terms, centres, b, c, allowed):
     """``solve`` for the cameras allowed (B, M): covariances (B, T, 6), the cameras that took part
     (B, M) and, per network, the camera to leave out before solving again (-1: done).
@@ -305,12 +311,11 @@ def _solve_once(H, visible, terms, centres, b, c, allowed):
     # each network's adjusted targets only, padded to the batch's largest count
     T = max(1, int(ok_all.sum(axis=1).max()))
     rows = np.argsort(~ok_all, axis=1, kind="stable")[:, :T]                       # (B, T)
-    ok = np.take_along_axis(ok_all, rows, axis=1)
-    use = (np.take_along_axis(visible, rows[:, None, :], axis=2) & active[:, :, None]
-           & ok[:, None, :])                                                       # (B, M, T)
-    h = np.take_along_axis(H, rows[:, None, None, :], axis=3)
+    ok = _gather(ok_all, rows)
+    use = _gather(visible, rows) & active[:, :, None] & ok[:, None, :]             # (B, M, T)
+    h = _gather(H, rows)
     h *= use[:, :, None, :]
-    V = np.take_along_axis(V_all, rows[:, None, :], axis=2)
+    V = _gather(V_all, rows)
     V[:, :3] = np.where(ok[:, None], V[:, :3], 1.0)
     V[:, 3:] *= ok[:, None]
     R = _whitening(V)
@@ -318,9 +323,10 @@ def _solve_once(H, visible, terms, centres, b, c, allowed):
     aa = aa_all[rows]                                                              # (B, T, 16)
     Gt = G_all[:, :, rows].transpose(2, 0, 1, 3) * ok[:, None, None]              # (B, 7, 3, T)
     x0, x1, x2 = (aa[None, :, None, :, k] for k in (1, 2, 3))                     # (1, B, 1, T)
-    # Y = [Wh, Gh]^T (B, n + 7, 3, T): camera j's column c of target t's row i at [j p + c, i, t]
-    Y = np.empty((B, n + 7, 3, T))
-    Yc = Y[:, :n].reshape(B, M, p, 3, T).transpose(3, 0, 1, 2, 4)                 # (3, B, M, p, T)
+    # Y = [Gh, Wh]^T (B, 7 + n, 3, T): the datum's column g of target t's row i at [g, i, t],
+    # camera j's column c at [7 + j p + c, i, t]
+    Y = np.empty((B, 7 + n, 3, T))
+    Yc = Y[:, 7:].reshape(B, M, p, 3, T).transpose(3, 0, 1, 2, 4)                 # (3, B, M, p, T)
     hf = h[:, :, _FULL]                                                            # (B, M, 3, 3, T)
     for i in range(3):                                            # (R^T H)_ij = sum_k R_ki H_kj
         np.multiply(R[:, None, i, i, None], hf[:, :, i], out=Yc[i, :, :, :3])
@@ -332,14 +338,14 @@ def _solve_once(H, visible, terms, centres, b, c, allowed):
     np.subtract(x2 * RH[0], x0 * RH[2], out=Yc[:, :, :, 4])
     np.subtract(x0 * RH[1], x1 * RH[0], out=Yc[:, :, :, 5])
     if p == 7:
-        bu = np.take_along_axis(b, rows[:, None, None, :], axis=3) * use[:, :, None, :]
-        c_used = np.take_along_axis(c, rows[:, None, :], axis=2)
+        bu = _gather(b, rows) * use[:, :, None, :]
+        c_used = _gather(c, rows)
         for i in range(3):
             np.multiply(R[:, None, i, i], bu[:, :, i], out=Yc[i, :, :, 6])
             for k in range(i + 1, 3):
                 Yc[i, :, :, 6] += R[:, None, k, i] * bu[:, :, k]
     # the datum columns k R^T G, k^2 = V's trace over G's (Gh of order one)
-    D = Y[:, n:]                                                                   # (B, 7, 3, T)
+    D = Y[:, :7]                                                                   # (B, 7, 3, T)
     for i in range(3):                                            # (R^T G)_ig = sum_k R_ki G_kg
         np.multiply(R[:, None, i, i], Gt[:, :, i], out=D[:, :, i])
         for k in range(i + 1, 3):
@@ -348,14 +354,14 @@ def _solve_once(H, visible, terms, centres, b, c, allowed):
     trace_g = ((3.0 + 3.0 * (aa[:, :, 5] + aa[:, :, 10] + aa[:, :, 15])) * ok).sum(axis=1)
     kappa = np.sqrt(np.where(trace_v > 0, trace_v, 1.0) / np.maximum(trace_g, 1e-300))
     D *= kappa[:, None, None, None]
-    Yr = Y.reshape(B, n + 7, 3 * T)
-    YY = np.matmul(Yr, Yr.transpose(0, 2, 1))                     # [Wh, Gh]^T [Wh, Gh]: syrk
+    Yr = Y.reshape(B, 7 + n, 3 * T)
+    YY = np.matmul(Yr, Yr.transpose(0, 2, 1))                     # [Gh, Wh]^T [Gh, Wh]: syrk
     # camera blocks U from the per-camera moments of H (and of b, c)
     U = np.matmul(np.matmul(h, aa[:, None]).reshape(B, M, 96), _U_MAP).reshape(B, M, 6, 6)
-    C7 = YY[:, n:, n:] + np.eye(7)
-    K = np.linalg.solve(C7, YY[:, n:, :n])                                        # (B, 7, n)
-    Sr = np.matmul(YY[:, :n, n:], K)
-    Sr -= YY[:, :n, :n]
+    C7 = YY[:, :7, :7] + np.eye(7)
+    K = np.linalg.solve(C7, YY[:, :7, 7:])                                        # (B, 7, n)
+    Sr = np.matmul(YY[:, 7:, :7], K)
+    Sr -= YY[:, 7:, 7:]
     Sb = Sr.reshape(B, M, p, M, p)
     cams = np.arange(M)
     Sb[:, cams, :6, cams, :6] += U.transpose(1, 0, 2, 3)             # (M, B, 6, 6) blocks
@@ -369,12 +375,17 @@ def _solve_once(H, visible, terms, centres, b, c, allowed):
     Sb[:, cams, :, cams, :] += ((~active).T * scale)[:, :, None, None] * np.eye(p)
     L, bad = _cholesky(Sr)
     bad |= ok.sum(axis=1) < 3
-    # Z = (Wh - Gh K) L^-T = Y^T [L^-1, -L^-1 K^T]^T (B, 3 T, n), rows (i, t)
+    # Z = (Wh - Gh K) L^-T = Y^T F^T, F = [-L^-1 K^T, L^-1] (B, 3 T, n), rows (i, t); L^-1 is
+    # lower triangular: Z's columns a..b need Y's first 7 + b rows only (a third less work)
     Li = np.linalg.inv(L)
-    Z = np.matmul(Yr.transpose(0, 2, 1),
-                  np.concatenate([Li, -np.matmul(Li, K.transpose(0, 2, 1))], axis=2)
-                  .transpose(0, 2, 1))
-    Gc = np.matmul(Yr[:, n:].transpose(0, 2, 1), np.linalg.inv(np.linalg.cholesky(C7))
+    F = np.concatenate([-np.matmul(Li, K.transpose(0, 2, 1)), Li], axis=2)
+    Z = np.empty((B, 3 * T, n))
+    cut = [0, p * ((M + 2) // 3), p * ((2 * M + 2) // 3), n]
+    for a, e in zip(cut[:-1], cut[1:]):
+        if e > a:
+            np.matmul(Yr[:, :7 + e].transpose(0, 2, 1), F[:, a:e, :7 + e].transpose(0, 2, 1),
+                      out=Z[:, :, a:e])
+    Gc = np.matmul(Yr[:, :7].transpose(0, 2, 1), np.linalg.inv(np.linalg.cholesky(C7))
                    .transpose(0, 2, 1))                                           # Gh Lc^-T
     Gr = Gt.reshape(B, 7, 3 * T)
     Gamma = np.linalg.inv(np.matmul(Gr, Gr.transpose(0, 2, 1)) + bad[:, None, None] * np.eye(7))
@@ -481,20 +492,27 @@ class BundleEvaluator(RegionRule):
     def n_targets(self):
         return len(self.x)
 
-    def covariances(self, networks):
+    def adjustment(self, networks):
         """Inner-constraint covariances (B, T, 6) of the networks' targets in this evaluator's
-        (region-sorted) order, scene units^2, NaN outside the adjustment."""
+        (region-sorted) order, scene units^2, NaN outside the adjustment, and the cameras that
+        took part (B, M) bool."""
         networks = np.asarray(networks, dtype=np.int64)
         B, M = networks.shape
         p = 7 if self.self_calibration else 6
         chunk = max(1, CHUNK_ELEMENTS // (3 * self.n_targets * (M * p + 7)))
         out = np.empty((B, self.n_targets, 6))
+        used = np.empty((B, M), bool)
         for s in range(0, B, chunk):
             d = networks[s:s + chunk]
             extra = {} if self.b is None else {"b": self.b[d], "c": self.c[d]}
-            out[s:s + chunk] = solve(self.H[d], self.visible[d], self.x, self.centres[d],
-                                     terms=self.constants, **extra)[0]
-        return out * self.spread ** 2
+            out[s:s + chunk], used[s:s + chunk] = solve(self.H[d], self.visible[d], self.x,
+                                                        self.centres[d], terms=self.constants,
+                                                        **extra)
+        return out * self.spread ** 2, used
+
+    def covariances(self, networks):
+        """The covariances of ``adjustment`` alone (B, T, 6)."""
+        return self.adjustment(networks)[0]
 
     def target_f1(self, networks):
         """f1 of every target (B, T) (scene units^2, inf outside the adjustment)."""
