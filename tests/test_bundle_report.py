@@ -66,7 +66,7 @@ def test_a_camera_hinged_on_one_other_leaves_the_adjustment_not_the_network(repo
     and the other targets keep their covariances: exactly those of the ring alone, finite for
     every target that two ring cameras see."""
     rep, ring = reports["low"], reports["bundle"]
-    P, X, vis, sig = observations(rep)
+    _, X, vis, _ = observations(rep)
     low = vis[:, 9]
     assert low.sum() > 20
     partners = np.unique(np.nonzero(vis[low, :9])[1])

@@ -47,7 +47,7 @@ from .fitness import Evaluation, RegionRule
 BUNDLE = "bundle"   # the covariance setting that selects this criterion
 DATUM = "inner constraints on the targets (minimum trace; 3 translations, 3 rotations, scale)"
 MIN_RESECTION_POINTS = 3
-# relative Cholesky pivot of the regularised reduced system below which a network is singular
+# relative Cholesky pivot of the reduced camera system below which a network is singular
 SINGULAR_REL_PIVOT = 1e-12
 # elements of the largest per-chunk array (B x 3T x (camera parameters + 7)) the evaluator builds:
 # small chunks (one 9-camera network, four 3-camera ones) run as fast per network as big batches
@@ -228,9 +228,11 @@ def _weakest_camera(S, centres, active, p):
     """The camera (B,) whose removal best explains the near-null direction of the singular
     reduced systems S (B, n, n), -1 where no two cameras would stay: the null vector v, less the
     similarity motion of the other active cameras fitted to it (least squares), leaves the least
-    behind when camera j is left out of the fit."""
+    behind when camera j is left out of the fit. centres (B, M, 3): normalised camera centres C_j;
+    a similarity (tau, omega, s) of the targets moves camera j by tau_j = -tau - s C_j,
+    omega_j = -omega (its focal length stays)."""
     B, M = active.shape
-    E = np.zeros((B, M, p, 7))           # the similarity motions of the cameras (module docstring)
+    E = np.zeros((B, M, p, 7))           # those motions: E_j (p, 7) maps (tau, omega, s) to them
     E[:, :, 0:3, 0:3] = -np.eye(3)
     E[:, :, 3:6, 3:6] = -np.eye(3)
     E[:, :, 0:3, 6] = -centres
