@@ -99,19 +99,25 @@ def _skew(x):
                      np.stack([-x[..., 1], x[..., 0], z], -1)], -2)
 
 
-# A_t = [I, -[x_t]_x] = sum_m a_m E_m with a = (1, x, y, z), so a camera block
-# U_j = sum_t A_t^T H_tj A_t = sum_{m,n} E_m^T (sum_t a_m a_n H_tj) E_n is a fixed linear map of the
-# per-camera moments sum_t a_m a_n H_tj (16 x 6 numbers): _U_MAP (6 x 16 -> 36), and the focal
-# column sum_t A_t^T b_tj = sum_m E_m^T (sum_t a_m b_tj): _B_MAP (3 x 4 -> 6)
-_E = np.zeros((4, 3, 6))
-_E[0, :, :3] = np.eye(3)
-_E[1:, :, 3:] = -_skew(np.eye(3))
-_U_MAP = np.zeros((6, 4, 4, 6, 6))
-for _a in range(3):
-    for _b in range(3):
-        _U_MAP[_FULL[_a, _b]] += np.einsum("mi,nl->mnil", _E[:, _a], _E[:, _b])
-_U_MAP = _U_MAP.reshape(96, 36)
-_B_MAP = _E.transpose(1, 0, 2).reshape(12, 6)
+def _moment_maps():
+    """The linear maps from per-camera moments to the camera blocks of the normal matrix.
+
+    A_t = [I, -[x_t]_x] = sum_m a_m E_m with a = (1, x, y, z), so the camera block
+    U_j = sum_t A_t^T H_tj A_t = sum_{m,n} E_m^T (sum_t a_m a_n H_tj) E_n is a fixed linear map of
+    the moments sum_t a_m a_n H_tj (6 components x 16 products -> 36 entries), and the focal
+    column sum_t A_t^T b_tj = sum_m E_m^T (sum_t a_m b_tj) one of the moments of b (3 x 4 -> 6).
+    """
+    E = np.zeros((4, 3, 6))
+    E[0, :, :3] = np.eye(3)
+    E[1:, :, 3:] = -_skew(np.eye(3))
+    U = np.zeros((6, 4, 4, 6, 6))
+    for a in range(3):
+        for b in range(3):
+            U[_FULL[a, b]] += np.einsum("mi,nl->mnil", E[:, a], E[:, b])
+    return U.reshape(96, 36), E.transpose(1, 0, 2).reshape(12, 6)
+
+
+_U_MAP, _B_MAP = _moment_maps()
 
 
 def target_terms(x):
