@@ -128,3 +128,17 @@ def test_the_climb_relocates_a_camera_anywhere_on_the_sphere(problem, monkeypatc
     monkeypatch.setattr(refine, "RELOCATE_TOP", 0)
     v, f_local = climb()
     assert f_local[0] < 0.99 * f[0]
+
+
+def test_a_bundle_evaluator_gets_the_paper_procedure(problem):
+    """The improved variant and the islands add per-camera sums; an evaluator without them (the
+    bundle criterion swapped in, as scripts/bundle_speedup.py does) gets the paper's procedure."""
+    import dataclasses
+    from parisian_addon.core.bundle import BundleEvaluator
+    from parisian_addon.core.engines import ParisianEngine
+    s = dataclasses.replace(problem.settings, population=8, generations=2)
+    p = dataclasses.replace(problem, settings=s, evaluator=BundleEvaluator.from_problem(problem))
+    engine = planner.make_engine(p)
+    assert type(engine) is ParisianEngine and engine.settings.paper
+    engine.run()
+    assert engine.generation == 2 and engine.result() is not None

@@ -225,7 +225,8 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
 def make_engine(problem: Problem, seed_angles=None):
     s = problem.settings
     es = s.engine_settings()
-    if s.covariance == BUNDLE:   # the improved variant needs per-camera sums (PlanPipeline notes it)
+    if s.covariance == BUNDLE or isinstance(problem.evaluator, BundleEvaluator):
+        # the improved variant needs per-camera sums (PlanPipeline notes it)
         es = dataclasses.replace(es, parisian_variant="paper")
     return engines.build(s.method, problem.evaluator, problem.database.grid, es, seed_angles)
 
