@@ -181,11 +181,17 @@ def _normal_equations(JX, Jc, r, target, camera, T, M):
     return V, U, W.reshape(T, 3, 6 * M), gX, gc.ravel()
 
 
+def _inverse3(s):
+    """Inverses (..., 3, 3) of symmetric 3x3 matrices given as 6-vectors (..., 6)."""
+    adj, det = cov._adjugate(*np.moveaxis(s, -1, 0))
+    return cov.full3(np.stack(adj, axis=-1) / det[..., None])
+
+
 def _reduced(V, U, W):
     """The reduced camera system S = U - W^T V^-1 W (6M, 6M), V^-1 (T, 3, 3) and Y = V^-1 W
     (T, 3, 6M)."""
     T, _, n = W.shape
-    Vi = bundle._inverse3(cov.sym6(V))   # closed form: LAPACK is slow on many tiny matrices
+    Vi = _inverse3(cov.sym6(V))   # closed form: LAPACK is slow on many tiny matrices
     Y = Vi @ W
     S = -(W.reshape(3 * T, n).T @ Y.reshape(3 * T, n))
     for j in range(len(U)):

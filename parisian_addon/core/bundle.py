@@ -186,11 +186,8 @@ def _participants(H, visible, allowed):
 def members(P, X, visible, sigma_px):
     """The targets (T,) and cameras (M,) that take part in the adjustment (module docstring,
     "Who takes part"), as bool masks; arguments as ``bundle_covariances``."""
-    visible = np.asarray(visible, bool)
-    sigma = np.where(visible, np.asarray(sigma_px, float), np.inf).T
-    H, _, _ = observation_blocks(P, X, sigma)
-    ok, active = _participants(H[None], visible.T[None])
-    return ok[0], active[0]
+    Q, used = bundle_adjustment(P, X, visible, sigma_px)
+    return np.isfinite(Q).all(axis=(1, 2)), used
 
 
 def _cholesky(S):
