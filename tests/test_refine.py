@@ -142,3 +142,15 @@ def test_a_bundle_evaluator_gets_the_paper_procedure(problem):
     assert type(engine) is ParisianEngine and engine.settings.paper
     engine.run()
     assert engine.generation == 2 and engine.result() is not None
+
+
+def test_relocations_with_no_target_left():
+    """A problem whose targets are all excluded (a wall in front of everything): no relocation,
+    no error."""
+    from parisian_addon.core import fitness
+    ev = fitness.NetworkEvaluator(np.zeros((4, 0, 12), np.float32), np.zeros((4, 0), bool),
+                                  np.zeros(0, int), 1, "linear", 1.0)
+    units = np.eye(3)[[0, 1, 2, 0]] * np.array([1.0, 1.0, 1.0, -1.0])[:, None]
+    got = refine._relocations(ev, units, np.arange(4), np.array([0, 1]), 0,
+                              np.zeros((12, 0), np.float32), np.zeros(0, np.uint8), 0.98)
+    assert got.shape == (0,)

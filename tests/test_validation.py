@@ -382,11 +382,12 @@ def test_bundle_adjustment_from_approximate_poses_on_the_rendered_plan(small_pla
     """The rendered measurements adjusted from poses 0.5 degrees and 1 % of the distance off:
     converged, the poses recovered, and the errors agree with the bundle criterion.
 
-    Measured on these renders: joint ratio 0.967 (sd 0.067 under the model), variance factor
-    0.97, RMS ratio 1.38, mean e 4.75. The mean of e is outside the issue's [2, 4.5]: on this
-    6-camera plan the targets share the pose errors and its spread under the model is 0.62
+    Measured on these renders (the plan of the islands engine): joint ratio 0.911 (sd 0.067
+    under the model), variance factor 1.07, RMS ratio 0.90, mean e 2.55 over 149 targets, its
+    spread under the model 0.28. With the plan of the previous engine the mean of e was 4.75,
+    outside the issue's [2, 4.5], with a spread of 0.62: the targets share the pose errors
     (``adjust.covariance_spread``, checked against a dense computation and a Monte Carlo in
-    tests/test_adjust.py), so the section widens its range to 3 +- 3.5 of them; the joint
+    tests/test_adjust.py), so the section widens its range to 3 +- 3.5 spreads; the joint
     statistic of all targets is the tight test."""
     from parisian_addon.core import adjust
     _, _, res, _ = moved_run
@@ -408,7 +409,8 @@ def test_bundle_adjustment_from_approximate_poses_on_the_rendered_plan(small_pla
     assert 0.5 <= b["variance_factor"]["value"] <= 2
     assert 1 / 1.5 <= b["rms_ratio"] <= 1.5
     st = b["normalised_error"]
-    assert 0.4 < st["mean_sd"] < 1.0  # far above sqrt(6 / n) = 0.2 for independent targets
+    # above sqrt(6 / n), the spread of the mean for independent targets, and below 1
+    assert 1.2 * np.sqrt(6.0 / b["n_targets"]) < st["mean_sd"] < 1.0, (st, b["n_targets"])
     assert abs(st["mean"] - 3) < adjust.MEAN_E_SPREAD * st["mean_sd"]
     assert b["decision"]["pass"], b["decision"]
 

@@ -96,6 +96,8 @@ def _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt, cos_sep):
     screened by what they do to the ``RELOCATE_WORST`` worst targets of the network without
     camera j (most of them reconstructed, then the smallest worst f1 among them), at least the
     minimum spacing from the other cameras."""
+    if ev.n_targets == 0:
+        return np.zeros(0, np.int64)
     f1 = ev.f1_from_sums(base_acc[None], base_cnt[None])[0]
     worst = np.argsort(-np.where(np.isfinite(f1), f1, np.float32(np.finfo(np.float32).max)),
                        kind="stable")[:RELOCATE_WORST]
