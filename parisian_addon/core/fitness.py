@@ -103,22 +103,42 @@ class RegionRule:
 class NetworkEvaluator(RegionRule):
     """Fast criterion over a visibility database for batches of networks.
 
-    terms: (D, T, k) float32 from the database; visible: (D, T) bool; target_region: (T,) region
-    index of each target (any order; the evaluator sorts); n_regions: R; term_scale: see database.
+    terms: (D, T_all, k) float32 from the database; visible: (D, T_all) bool; columns: the
+    database's targets the evaluator uses (default all), target_region: (T,) region index of
+    each of them (any order; the evaluator sorts); n_regions: R; term_scale: see database.
+    ``steps=True`` leaves the tables to ``fill_steps`` (a generator, for UI timers: copying the
+    tables of a large database takes a while); otherwise they are filled at once.
     """
 
     def __init__(self, terms, visible, target_region, n_regions, model, term_scale,
-                 capture_fraction=1.0):
+                 capture_fraction=1.0, columns=None, steps=False):
         super().__init__(target_region, n_regions, capture_fraction)
-        order = self.order
-        # (D, k, T): each term is a contiguous row over the targets
-        self.terms = np.ascontiguousarray(np.transpose(terms[:, order], (0, 2, 1)), np.float32)
-        self.counts = np.ascontiguousarray(visible[:, order]).astype(np.uint8)
         self.model = model
         self.term_scale = term_scale
+        D, T_all, k = terms.shape
+        cols = np.arange(T_all) if columns is None else np.asarray(columns, np.int64)
+        # (D, k, T): each term is a contiguous row over the targets, sorted by region
+        self.terms = np.empty((D, k, len(cols)), np.float32)
+        self.counts = np.empty((D, len(cols)), np.uint8)
+        self._fill = self._fill_tables(terms, visible, cols[self.order])
+        if not steps:
+            for _ in self._fill:
+                pass
+
+    def fill_steps(self):
+        """Fill the tables (``steps=True``): yields the fraction done."""
+        yield from self._fill
+
+    def _fill_tables(self, terms, visible, cols, chunk=64):
+        D = len(terms)
+        for d in range(0, D, chunk):
+            sel = terms[d:d + chunk][:, cols]
+            self.terms[d:d + chunk] = np.transpose(sel, (0, 2, 1))
+            self.counts[d:d + chunk] = visible[d:d + chunk][:, cols]
+            yield min(1.0, (d + chunk) / D)
         every = np.asarray(self.terms.sum(axis=0, dtype=np.float64))
-        f1_all = cov.criterion(every, self.counts.sum(axis=0, dtype=np.int64), model, axis=0)
-        f1_all = f1_all[np.isfinite(f1_all)] / term_scale
+        f1_all = cov.criterion(every, self.counts.sum(axis=0, dtype=np.int64), self.model, axis=0)
+        f1_all = f1_all[np.isfinite(f1_all)] / self.term_scale
         self.set_reference(self.n_targets / f1_all.max() if len(f1_all) else 1.0)
 
     @property

@@ -125,10 +125,12 @@ def choose_targets(mesh: MeshData, check, normals, s: PlanSettings):
 VIEW_WEIGHTS = (0.0, 1.5, 3.0, 6.0)   # weights of the visibility feature tried by automatic tagging
 
 
-def automatic_regions(mesh: MeshData, s: PlanSettings, db, target_faces, X, n, excluded):
+def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X, n, excluded):
     """Target and face regions from a k-means on position, normal and where each target is seen
     from: the first weight of the visibility feature (``VIEW_WEIGHTS``) for which a greedy
-    N-camera subnetwork captures every region, else the one that captures the most."""
+    N-camera subnetwork captures every region, else the one that captures the most. A
+    generator: yields 1.0 after each weight tried (UI timers), returns (face_region,
+    target_region)."""
     valid = ~excluded if (~excluded).sum() >= s.regions else np.ones(len(X), bool)
     view = reg.visibility_features(db.visible, db.grid.n_azimuth, db.grid.n_elevation)
     dirs = feas.direction_vectors(db.grid)
@@ -146,6 +148,7 @@ def automatic_regions(mesh: MeshData, s: PlanSettings, db, target_faces, X, n, e
             best = (captured, labels)
         if captured == s.regions:
             break
+        yield 1.0
     target_region = np.empty(len(X), np.int64)
     target_region[valid] = best[1]
     if (~valid).any():  # excluded targets: the region of the nearest tagged one
@@ -208,10 +211,15 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
         source, target_region = "attribute", face_region[target_faces]
     else:
         source = "automatic"
-        face_region, target_region = automatic_regions(mesh, s, db, target_faces, X, n, excluded)
+        face_region, target_region = yield from automatic_regions_steps(
+            mesh, s, db, target_faces, X, n, excluded)
+        yield 1.0
     keep = ~excluded
-    evaluator = NetworkEvaluator(db.terms[:, keep], db.visible[:, keep], target_region[keep],
-                                 s.regions, db.model, db.term_scale, s.capture_fraction)
+    evaluator = NetworkEvaluator(db.terms, db.visible, target_region[keep], s.regions, db.model,
+                                 db.term_scale, s.capture_fraction, columns=np.nonzero(keep)[0],
+                                 steps=True)
+    for _ in evaluator.fill_steps():
+        yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                       intr, db, evaluator, offset, source, check)
     yield 1.0
