@@ -3,15 +3,18 @@
 Two stages, each a coordinate search that moves one camera at a time and keeps a move only when it
 improves the network's key ``(-spacing violations, graded global fitness)``:
 
-1. grid climb: each camera tries the grid directions within ``GRID_REACH`` steps of its own in
-   azimuth and elevation, evaluated from the visibility database (per-camera sums: the network's
+1. grid climb, from each start (the engine's ``candidates()``: one per island of
+   ``engines.Islands``): each camera tries the grid directions within ``GRID_REACH`` steps of its
+   own in azimuth and elevation and ``RELOCATE_TOP`` screened directions anywhere on the sphere
+   (``_relocations``), evaluated from the visibility database (per-camera sums: the network's
    sum minus the camera's terms plus the candidate's);
-2. continuous polish: each camera tries azimuth and elevation steps of half a grid step, then a
+2. continuous polish of the best climbed start: each camera tries azimuth and elevation steps of half a grid step, then a
    quarter and an eighth (``POLISH_LEVELS``), evaluated exactly: fresh ray casts
    (``visibility.observe`` with the mesh's ray caster) and float64 covariance terms at the new
    position, as ``report.evaluate_cameras`` does.
 
-The elevation band of the viewing sphere is a hard limit (moves are clipped to it); the minimum
+Both stages yield once per camera trial, so a UI timer's slices stay short. The elevation band
+of the viewing sphere is a hard limit (moves are clipped to it); the minimum
 camera spacing is the first part of the key, so a network that respects it never gets a move
 that breaks it, and a network that does not is repaired first (its fitness may then drop). The
 result is never worse, by that key and evaluated exactly, than the network it started from.
