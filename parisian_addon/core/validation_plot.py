@@ -16,6 +16,23 @@ from .summary_png import MatplotlibMissing
 __all__ = ["write_validation_png", "MatplotlibMissing"]
 
 
+def _error_scatter(ax, targets, mm, color, xlabel, ylabel):
+    """Log-log scatter of the targets' measured 3D error against their predicted sigma (mm:
+    millimetres per scene unit), with the line error = sigma."""
+    from matplotlib.ticker import NullFormatter
+    s = np.array([x["sigma_predicted"] for x in targets]) * mm
+    err = np.maximum(np.array([x["error"] for x in targets]) * mm, 1e-9)
+    ax.loglog(s, err, ".", ms=3, alpha=0.6, color=color)
+    lo, hi = min(s.min(), err.min()) / 1.3, max(s.max(), err.max()) * 1.3
+    ax.plot([lo, hi], [lo, hi], "k-", lw=1, label="error = sigma")
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(lo, hi)
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+
+
 def write_validation_png(result, path, dpi=100):
     """Write the three-panel PNG of a validation result; raises ``MatplotlibMissing``."""
     try:
@@ -38,17 +55,8 @@ def write_validation_png(result, path, dpi=100):
                  f"{t['predicted_rms_mm']:.4f} mm, mean e {e['mean']:.2f}: "
                  f"{'PASS' if d['pass'] else 'FAIL'}")
     ax = axs[0]
-    s = np.array([x["sigma_predicted"] for x in tg]) * mm
-    err = np.maximum(np.array([x["error"] for x in tg]) * mm, 1e-9)
-    ax.loglog(s, err, ".", ms=3, alpha=0.6, color="#1b9e77")
-    lo, hi = min(s.min(), err.min()) / 1.3, max(s.max(), err.max()) * 1.3
-    ax.plot([lo, hi], [lo, hi], "k-", lw=1, label="error = sigma")
-    ax.set_xlim(lo, hi)
-    ax.set_ylim(lo, hi)
-    ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.yaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("predicted sigma = sqrt(trace Sigma) (mm)")
-    ax.set_ylabel("measured 3D error |d| (mm)")
+    _error_scatter(ax, tg, mm, "#1b9e77", "predicted sigma = sqrt(trace Sigma) (mm)",
+                   "measured 3D error |d| (mm)")
     ax.set_title("per target")
     ax.legend(loc="upper left")
     ax = axs[1]
@@ -101,17 +109,8 @@ def _bundle_panel(ax, b, mm, NullFormatter):
                 va="center", transform=ax.transAxes, fontsize=9)
         ax.set_axis_off()
         return
-    s = np.array([x["sigma_predicted"] for x in b["targets"]]) * mm
-    err = np.maximum(np.array([x["error"] for x in b["targets"]]) * mm, 1e-9)
-    ax.loglog(s, err, ".", ms=3, alpha=0.6, color="#e7298a")
-    lo, hi = min(s.min(), err.min()) / 1.3, max(s.max(), err.max()) * 1.3
-    ax.plot([lo, hi], [lo, hi], "k-", lw=1, label="error = sigma")
-    ax.set_xlim(lo, hi)
-    ax.set_ylim(lo, hi)
-    ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.yaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("predicted sigma, bundle criterion (mm)")
-    ax.set_ylabel("3D error after adjustment and alignment (mm)")
+    _error_scatter(ax, b["targets"], mm, "#e7298a", "predicted sigma, bundle criterion (mm)",
+                   "3D error after adjustment and alignment (mm)")
     e, j = b["normalised_error"], b["joint_error"]
     ax.legend(loc="upper left", title=(
         f"start {b['start']['rotation_deg']:g} deg, {100 * b['start']['centre_share']:g} %: "
