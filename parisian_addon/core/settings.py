@@ -231,7 +231,9 @@ class PlanSettings(EngineSettings):
                               "Paper: linear", group="precision", items=COVARIANCE_ITEMS)
     self_calibration: bool = setting(
         False, "With the bundle covariance, estimate each camera's focal length as well "
-        "(self-calibration)", group="precision")
+        "(self-calibration). Cameras on one sphere all aim at its centre, so a small network "
+        "often cannot tell focal length from distance: its targets then get no covariance",
+        group="precision")
     noise_a: float = setting(
         cov.PAPER_NOISE["a"], "a of the image-noise model sigma(x) = b (exp(a/(90-x)) + "
         "exp(a/(90+x))) + g, degrees. Paper: 79.74", group="precision", label="Noise a", min=0.0,
