@@ -120,7 +120,8 @@ def test_the_climb_relocates_a_camera_anywhere_on_the_sphere(problem, monkeypatc
     assert brute > 1.2 * start
 
     def climb():
-        out = planner.vis.run_steps(refine._grid_climb(problem, dirs, 10.0, 1.0, refine.GRID_REACH))
+        out, _ = planner.vis.run_steps(refine._grid_climb(problem, dirs, 10.0, 0.0, 1.0,
+                                                          refine.GRID_REACH))
         return key(out[None])
 
     v, f = climb()

@@ -445,14 +445,10 @@ def analyse_bundle(K, R, C, measurements, reference, fit, mm_per_unit=1000.0,
     R, C = np.asarray(R, float), np.asarray(C, float)
     ref = np.asarray(reference, float)
     rng = np.random.default_rng(0) if rng is None else rng
-    ok = [m for m in measurements if m["status"] == "ok"]
+    ok, t_all, c_all, uv_all, inc_all = measure.measured(measurements)
     if not ok:
         raise AdjustmentError("bundle adjustment: no target was measured")
-    t_all = np.array([m["target"] for m in ok])
-    c_all = np.array([m["camera"] for m in ok])
-    uv_all = np.array([m["uv"] for m in ok], float)
-    sig_all = cov.sigma_incidence(np.array([m["incidence_deg"] for m in ok], float),
-                                  fit["a"], fit["b"], fit["g"])
+    sig_all = cov.sigma_incidence(inc_all, fit["a"], fit["b"], fit["g"])
     P = projections(K, R, C)
     visible = np.zeros((len(ref), len(R)), bool)
     visible[t_all, c_all] = True

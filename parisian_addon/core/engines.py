@@ -505,7 +505,11 @@ ENGINES = {"parisian": ParisianEngine, "canonical": CanonicalGA, "ring": RingHeu
 
 def build(method, evaluator, grid, settings: EngineSettings, seed_angles=None):
     """The engine ``method`` as a plan runs it: the improved Parisian variant with more than one
-    island is ``Islands``; ``seed_angles`` ((M, 2) degrees) start the GAs' populations."""
+    island is ``Islands``; an evaluator without per-camera sums (``bundle.BundleEvaluator``: its
+    criterion does not add up over cameras) gets the paper's procedure, which needs none;
+    ``seed_angles`` ((M, 2) degrees) start the GAs' populations."""
+    if not isinstance(evaluator, NetworkEvaluator):
+        settings = dataclasses.replace(settings, parisian_variant="paper")
     cls = ENGINES[method]
     if method == "parisian" and not settings.paper and settings.islands > 1:
         cls = Islands

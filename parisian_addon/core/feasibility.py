@@ -167,11 +167,12 @@ def analyse(problem):
                          greedy_cameras=None)
         regions.append(entry)
     all_vis = db.visible[:, valid]
-    every, got = greedy_network(all_vis, 6 * s.cameras + 12, dirs, int(valid.sum()), sep)
-    greedy_all = len(every) if got >= int(valid.sum()) else None
-    _, got_m = greedy_network(all_vis, s.cameras, dirs, int(valid.sum()), sep)
-    bound = coverage_bound(all_vis, s.cameras, lower=got_m)
     n_valid = int(valid.sum())
+    every, got = greedy_network(all_vis, 6 * s.cameras + 12, dirs, n_valid, sep)
+    greedy_all = len(every) if got >= n_valid else None
+    # the greedy network of M cameras is the first M of that one (the same steps)
+    got_m = int((all_vis[every[:s.cameras]].sum(axis=0) >= 2).sum())
+    bound = coverage_bound(all_vis, s.cameras, lower=got_m)
     total = {k: int(np.sum(reasons == k)) for k in REASONS}
     return {"regions": regions,
             "greedy_cameras_for_all_targets": greedy_all,

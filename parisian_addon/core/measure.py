@@ -449,6 +449,16 @@ def e_statistics(e):
 
 # ---------------------------------------------------------------- the analysis
 
+def measured(measurements):
+    """The "ok" measurements (list) and, as arrays, their target and camera indices, image points
+    uv (n, 2) in pixels and incidence angles (degrees)."""
+    ok = [m for m in measurements if m["status"] == "ok"]
+    return (ok, np.array([m["target"] for m in ok], np.int64),
+            np.array([m["camera"] for m in ok], np.int64),
+            np.array([m["uv"] for m in ok], float).reshape(-1, 2),
+            np.array([m["incidence_deg"] for m in ok], float))
+
+
 def analyse(report, P, measurements, reference, mm_per_unit=1000.0, model=None):
     """Noise fit, triangulation, errors and the decision from image measurements.
 
@@ -460,17 +470,13 @@ def analyse(report, P, measurements, reference, mm_per_unit=1000.0, model=None):
     model = model or report.get("fitness", {}).get("covariance_model", cov.LINEAR)
     model = cov.ML if model not in (cov.LINEAR, cov.ML) else model
     ref = np.asarray(reference, float)
-    ok = [m for m in measurements if m["status"] == "ok"]
+    ok, t_idx, c_idx, uv, inc = measured(measurements)
     if not ok:
         raise ValueError("no target was measured in any image")
-    t_idx = np.array([m["target"] for m in ok])
-    c_idx = np.array([m["camera"] for m in ok])
-    uv = np.array([m["uv"] for m in ok], float)
     truth, _ = project(P, ref)
     resid = uv - truth[t_idx, c_idx]
     for m, r in zip(ok, resid):
         m["residual"] = [float(r[0]), float(r[1])]
-    inc = np.array([m["incidence_deg"] for m in ok], float)
     bins = noise_by_incidence(inc, resid)
     fit = fit_noise_model(bins)
     sig = cov.sigma_incidence(inc, fit["a"], fit["b"], fit["g"])

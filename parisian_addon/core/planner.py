@@ -7,7 +7,6 @@ UI (a timer), Evaluate and the tests share one code path and one report builder.
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import time
 from dataclasses import dataclass, field
@@ -231,12 +230,9 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
 
 
 def make_engine(problem: Problem, seed_angles=None):
-    s = problem.settings
-    es = s.engine_settings()
-    if s.covariance == BUNDLE or isinstance(problem.evaluator, BundleEvaluator):
-        # the improved variant needs per-camera sums (PlanPipeline notes it)
-        es = dataclasses.replace(es, parisian_variant="paper")
-    return engines.build(s.method, problem.evaluator, problem.database.grid, es, seed_angles)
+    s = problem.settings   # with the bundle criterion: the paper's procedure (engines.build)
+    return engines.build(s.method, problem.evaluator, problem.database.grid, s.engine_settings(),
+                         seed_angles)
 
 
 # ---------------------------------------------------------------- cameras and the exact report

@@ -8,8 +8,8 @@ improves the network's key ``(-spacing violations, graded global fitness)``:
    own in azimuth and elevation and ``RELOCATE_TOP`` screened directions anywhere on the sphere
    (``_relocations``), evaluated from the visibility database (per-camera sums: the network's
    sum minus the camera's terms plus the candidate's);
-2. continuous polish of the best climbed start: each camera tries azimuth and elevation steps of half a grid step, then a
-   quarter and an eighth (``POLISH_LEVELS``), evaluated exactly: fresh ray casts
+2. continuous polish of the best climbed start: each camera tries azimuth and elevation steps
+   of half a grid step, then a quarter and an eighth (``POLISH_LEVELS``), evaluated exactly: fresh ray casts
    (``visibility.observe`` with the mesh's ray caster) and float64 covariance terms at the new
    position, as ``report.evaluate_cameras`` does.
 
@@ -114,8 +114,9 @@ def _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt, cos_sep):
     return cand[order]
 
 
-def _grid_climb(problem, dirs, min_spacing, share, reach):
-    """Stage 1 on grid directions (M,); yields progress in [0, share]. Camera j's candidates are
+def _grid_climb(problem, dirs, min_spacing, start, share, reach):
+    """Stage 1 on grid directions (M,); yields progress in [start, start + share], returns the
+    climbed directions and their key (-violations, graded fitness). Camera j's candidates are
     the directions within ``reach`` grid steps and the screened relocations anywhere
     (``_relocations``); a candidate's sums are the network's minus camera j's terms plus the
     candidate direction's."""
@@ -126,8 +127,8 @@ def _grid_climb(problem, dirs, min_spacing, share, reach):
     dirs = np.array(dirs, np.int64)
     acc, cnt = ev.sums(dirs[None])
     cos_sep = np.cos(np.radians(min_spacing)) if min_spacing > 0 else 2.0
-    ie, ia = np.divmod(np.arange(na * ne), na)
-    coarse = np.nonzero((ie % 2 == 0) & (ia % 2 == 0))[0]
+    row, column = np.divmod(np.arange(na * ne), na)
+    coarse = np.nonzero((row % 2 == 0) & (column % 2 == 0))[0]
 
     def key_of(nets, a, c):
         f = ev.evaluate_sums(a, c, penalise_incomplete=True, graded=True).fitness
@@ -162,10 +163,10 @@ def _grid_climb(problem, dirs, min_spacing, share, reach):
             if _better(best_key, current):
                 dirs[j], current, moved = best_c, best_key, True
                 acc, cnt = ev.sums(dirs[None])   # afresh: no float32 drift over many moves
-            yield share * min(1.0, (sweep + (j + 1) / M) / 3.0)
+            yield start + share * min(1.0, (sweep + (j + 1) / M) / 3.0)
         if not moved:
             break
-    return dirs
+    return dirs, current
 
 
 def _polish(problem, az, el, min_spacing, start, share):
@@ -231,20 +232,12 @@ def refine_steps(problem, network: Network, settings, grid_reach=GRID_REACH, can
     el0 = np.asarray(network.elevation_deg, float)
     start = exact_key(problem, az0, el0, spacing)
     climb_share = 0.3 * len(starts) / (0.3 * len(starts) + 0.7)
+    part = climb_share / len(starts)
     best = None
     for k, cand in enumerate(starts):
-        part = climb_share / len(starts)
         dirs0 = grid.nearest(np.asarray(cand.azimuth_deg, float),
                              np.asarray(cand.elevation_deg, float))
-        climb = _grid_climb(problem, dirs0, spacing, 1.0, grid_reach)
-        try:
-            while True:
-                yield part * (k + next(climb))
-        except StopIteration as stop:
-            dirs = stop.value
-        ev = problem.evaluator.evaluate(dirs[None], penalise_incomplete=True, graded=True)
-        key = (-int(spacing_violations(_units(*grid.angles())[dirs][None], spacing)[0]),
-               float(ev.fitness[0]))
+        dirs, key = yield from _grid_climb(problem, dirs0, spacing, part * k, part, grid_reach)
         if best is None or _better(key, best[0]):
             best = (key, dirs, np.asarray(cand.subnetwork, int))
     _, dirs, subnetwork = best
