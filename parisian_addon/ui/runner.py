@@ -83,6 +83,17 @@ class Job:
         """What an abort leaves (after its reason)."""
         return "stopped"
 
+    def _stop_if_asked(self, gone):
+        """At the start of a tick: abort when ``gone`` (why the job cannot go on) is set, cancel
+        when a cancel was asked for; True when the job stopped."""
+        if gone:
+            self.abort(gone)
+            return True
+        if self.cancel_requested:
+            self.request_cancel()
+            return True
+        return False
+
     def abort(self, reason):
         """Stop at once (another file, the add-on disabled, something it needs deleted)."""
         if self.running:
@@ -243,12 +254,7 @@ class PlanRun(Job):
                 self._tagged = None
         budget = self.slice_s if budget is None else budget
         try:
-            gone = self._object_gone()
-            if gone:
-                self.abort(gone)
-                return False
-            if self.cancel_requested:
-                self.request_cancel()
+            if self._stop_if_asked(self._object_gone()):
                 return False
             estimate = 0.0
             while self.running:
@@ -386,12 +392,7 @@ class StepsJob(Job):
             return False
         t0 = time.perf_counter()
         try:
-            gone = self._gone()
-            if gone:
-                self.abort(gone)
-                return False
-            if self.cancel_requested:
-                self.request_cancel()
+            if self._stop_if_asked(self._gone()):
                 return False
             self._advance(t0)
         except Exception as exc:  # a timer must never raise: report and clean up

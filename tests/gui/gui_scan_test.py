@@ -246,6 +246,16 @@ def report_of(props):
     return entry, json.loads(bpy.data.texts[entry.text_name].as_string())
 
 
+def replan(runner, props):
+    """Plan Cameras as the sidebar starts it, waited for; returns (results entry, report)."""
+    with ui_context():
+        bpy.ops.parisian.plan_cameras('INVOKE_DEFAULT')
+    run = runner.active()
+    yield from wait_until(lambda: run is None or not run.running, 120.0)
+    yield 1.0
+    return report_of(props)
+
+
 def script():
     yield 0.5
     w = win()
@@ -383,12 +393,7 @@ def script():
         props.elevation_min = math.radians(fix["value"])
 
     # --- re-plan with the fix
-    with ui_context():
-        bpy.ops.parisian.plan_cameras('INVOKE_DEFAULT')
-    run = runner.active()
-    yield from wait_until(lambda: run is None or not run.running, 120.0)
-    yield 1.0
-    entry, rep = report_of(props)
+    entry, rep = yield from replan(runner, props)
     oc2 = entry.outcome()
     check("after the fix no target is excluded below the band",
           "below_band" not in rep["feasibility"]["excluded_by_reason"],
@@ -529,12 +534,7 @@ def script():
     check("one click applied the 'more cameras' fix", props.cameras == more["value"],
           f"{more['text']}: cameras = {props.cameras}")
     yield from scroll_sidebar(scrolled + 10, down=False)
-    with ui_context():
-        bpy.ops.parisian.plan_cameras('INVOKE_DEFAULT')
-    run = runner.active()
-    yield from wait_until(lambda: run is None or not run.running, 120.0)
-    yield 1.0
-    entry, rep = report_of(props)
+    entry, rep = yield from replan(runner, props)
     want = (rep["summary"]["regions_captured"], rep["object"]["n_regions"])
     shown, detail, _, scrolled = yield from find_on_screen(count_on_screen)
     check(f"with {props.cameras} cameras the screenshot shows the report's captured count "
