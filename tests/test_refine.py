@@ -153,5 +153,92 @@ def test_relocations_with_no_target_left():
                                   np.zeros(0, int), 1, "linear", 1.0)
     units = np.eye(3)[[0, 1, 2, 0]] * np.array([1.0, 1.0, 1.0, -1.0])[:, None]
     got = refine._relocations(ev, units, np.arange(4), np.array([0, 1]), 0,
-                              np.zeros((12, 0), np.float32), np.zeros(0, np.uint8), 0.98)
+                              np.zeros((12, 0), np.float32), np.zeros(0, np.uint8),
+                              np.zeros(0, np.int64), 0.98)
     assert got.shape == (0,)
+
+
+def _complete_networks(problem, count, rng):
+    """Random 9-camera grid networks that capture every region, with the spacing kept."""
+    ev, grid = problem.evaluator, problem.database.grid
+    units = refine._units(*grid.angles())
+    out = []
+    while len(out) < count:
+        dirs = rng.choice(grid.n_azimuth * grid.n_elevation, 9, replace=False)
+        f = ev.evaluate(dirs[None], penalise_incomplete=True, graded=True).fitness[0]
+        if f > ev.floor and refine.spacing_violations(units[dirs][None], 10.0)[0] == 0:
+            out.append((dirs, float(f)))
+    return out
+
+
+def test_branch_and_bound_picks_the_move_a_full_evaluation_picks(problem):
+    """``_best_move`` against evaluating every candidate: whenever some candidate beats the
+    network within the spacing, the same candidate (ties to the larger direction index; those
+    that break the spacing never chosen), with most candidates
+    never evaluated in full; the bounds themselves are never below the fitness and often equal
+    to it."""
+    ev, grid = problem.evaluator, problem.database.grid
+    gaz, gel = grid.angles()
+    lo, hi = grid.elevation_min_deg, grid.elevation_max_deg
+    units = refine._units(gaz, gel)
+    rng = np.random.default_rng(7)
+    improving, evaluated, offered, tight, breaking = 0, 0, 0, 0, 0
+    for dirs, f in _complete_networks(problem, 60, rng):
+        j = int(rng.integers(9))
+        acc, cnt = ev.sums(dirs[None])
+        base_acc, base_cnt = acc[0] - ev.terms[dirs[j]], cnt[0] - ev.counts[dirs[j]]
+        base_f1 = ev.f1_from_sums(base_acc[None], base_cnt[None])[0]
+        # half of the candidates near camera j: some of them break the spacing
+        near = grid.nearest(gaz[dirs[j]] + rng.uniform(-15, 15, 24),
+                            np.clip(gel[dirs[j]] + rng.uniform(-15, 15, 24), lo, hi))
+        cand = np.setdiff1d(np.concatenate([near, rng.choice(len(ev.terms), 24)]), dirs)
+        nets = np.repeat(dirs[None], len(cand), axis=0)
+        nets[:, j] = cand
+        viol = -refine.spacing_violations(units[nets], 10.0)
+        breaking += (viol < 0).sum()
+        full = ev.evaluate_sums(base_acc[None] + ev.terms[cand], base_cnt[None] + ev.counts[cand],
+                                penalise_incomplete=True, graded=True).fitness
+        bound = refine._move_bounds(ev, cand, base_acc, base_cnt, base_f1, refine._worst(base_f1))
+        complete = full > ev.floor
+        assert (bound[complete] >= full[complete]).all()
+        tight += np.sum(bound[complete] <= full[complete] * (1 + 1e-6))
+        before = ev.pairs_evaluated
+        key, c = refine._best_move(ev, cand, viol, base_acc, base_cnt, base_f1,
+                                   refine._worst(base_f1), (0, f))
+        evaluated += (ev.pairs_evaluated - before) // ev.n_targets
+        offered += len(cand)
+        ok = viol == 0
+        if ok.any() and full[ok].max() > f * (1 + refine.MIN_GAIN):
+            improving += 1
+            best = full[ok].max()
+            assert key == (0, best) and c == cand[ok & (full == best)].max()
+        else:
+            assert key is None or not refine._better(key, (0, f))
+    assert improving >= 10 and evaluated < 0.5 * offered and tight >= 100 and breaking >= 50
+
+
+def test_the_polish_bound_is_never_below_the_exact_fitness(problem):
+    """``_Exact.bound`` of a camera moved off the grid against the exact fitness of the moved
+    network (fresh ray casts): never below it, and close enough to skip some trials."""
+    ex = refine._Exact(problem)
+    grid = problem.database.grid
+    gaz, gel = grid.angles()
+    rng = np.random.default_rng(3)
+    skipped = 0
+    for dirs, _ in _complete_networks(problem, 12, rng):
+        parts = [ex.camera(a, e) for a, e in zip(gaz[dirs], gel[dirs])]
+        sums, counts = sum(t for t, _ in parts), sum(m.astype(np.int64) for _, m in parts)
+        now = ex.fitness(sums, counts)
+        for j in rng.choice(9, 3, replace=False):
+            base_s, base_c = sums - parts[j][0], counts - parts[j][1]
+            a, e = gaz[dirs[j]] + rng.uniform(-3, 3), np.clip(gel[dirs[j]] + rng.uniform(-3, 3),
+                                                              grid.elevation_min_deg,
+                                                              grid.elevation_max_deg)
+            pairs = ex.pairs(a, e)
+            bound = ex.bound(base_s, base_c, pairs)
+            t, m = ex.camera(a, e, pairs)
+            f = ex.fitness(base_s + t, base_c + m)
+            if f > problem.evaluator.floor:
+                assert bound >= f * (1 - 1e-12)
+            skipped += bound <= now
+    assert skipped >= 3

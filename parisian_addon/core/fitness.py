@@ -120,7 +120,8 @@ class NetworkEvaluator(RegionRule):
         # (D, k, T): each term is a contiguous row over the targets, sorted by region
         self.terms = np.empty((D, k, len(cols)), np.float32)
         self.counts = np.empty((D, len(cols)), np.uint8)
-        self._fill = self._fill_tables(terms, visible, cols[self.order])
+        self._source, self._columns = terms, cols[self.order]
+        self._fill = self._fill_tables(terms, visible, self._columns)
         if not steps:
             for _ in self._fill:
                 pass
@@ -140,6 +141,12 @@ class NetworkEvaluator(RegionRule):
         f1_all = cov.criterion(every, self.counts.sum(axis=0, dtype=np.int64), self.model, axis=0)
         f1_all = f1_all[np.isfinite(f1_all)] / self.term_scale
         self.set_reference(self.n_targets / f1_all.max() if len(f1_all) else 1.0)
+
+    def terms_at(self, directions, targets):
+        """Terms (len(directions), len(targets), k) float32 of grid directions at a few of the
+        evaluator's targets, gathered from the database's table (a contiguous row per pair:
+        cheaper than from ``terms`` when the targets are few)."""
+        return self._source[np.ix_(np.asarray(directions), self._columns[np.asarray(targets)])]
 
     @property
     def n_targets(self):

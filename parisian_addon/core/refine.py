@@ -7,11 +7,13 @@ improves the network's key ``(-spacing violations, graded global fitness)``:
    ``engines.Islands``): each camera tries the grid directions within ``GRID_REACH`` steps of its
    own in azimuth and elevation and ``RELOCATE_TOP`` screened directions anywhere on the sphere
    (``_relocations``), evaluated from the visibility database (per-camera sums: the network's
-   sum minus the camera's terms plus the candidate's);
+   sum minus the camera's terms plus the candidate's), the best of them found by branch and
+   bound (``_best_move``);
 2. continuous polish of the best climbed start: each camera tries azimuth and elevation steps
-   of half a grid step, then a quarter and an eighth (``POLISH_LEVELS``), evaluated exactly: fresh ray casts
-   (``visibility.observe`` with the mesh's ray caster) and float64 covariance terms at the new
-   position, as ``report.evaluate_cameras`` does.
+   of half a grid step, then a quarter and an eighth (``POLISH_LEVELS``), evaluated exactly:
+   fresh ray casts (``visibility.observe`` with the mesh's ray caster) and float64 covariance
+   terms at the new position, as ``report.evaluate_cameras`` does, unless the same bound
+   (``_Exact.bound``) shows the trial could not be accepted.
 
 Both stages yield once per camera trial, so a UI timer's slices stay short. The elevation band
 of the viewing sphere is a hard limit (moves are clipped to it); the minimum
@@ -34,6 +36,7 @@ POLISH_PASSES = 2       # sweeps over the cameras per step length in the polish
 POLISH_LEVELS = 3       # step lengths grid_step / 2, / 4, / 8
 RELOCATE_TOP = 8        # screened directions anywhere on the sphere a camera also tries per trial
 RELOCATE_WORST = 32     # worst targets the relocations are screened on
+RELOCATE_STRIDE = 4     # the relocations are screened on every this many grid azimuths, elevations
 MIN_GAIN = 1e-9         # relative improvement a move needs (float32 noise of the grid stage)
 
 
@@ -60,14 +63,25 @@ class _Exact:
         self.model = s.covariance
         self.rays = 0
 
-    def camera(self, az, el):
-        """(terms (T, k) float64, mask (T,)) of one camera at azimuth/elevation (degrees)."""
+    def pairs(self, az, el):
+        """(P (1, 3, 4), C (1, 3), candidate pairs (mask (T, 1), incidence)) of one camera at
+        azimuth/elevation (degrees): the geometric tests before occlusion."""
         p, s = self.p, self.p.settings
         intr = p.intrinsics
         _, P = p.sphere.cameras([az], [el], self.K)
         C = p.sphere.positions(np.array([az]), np.array([el]))
+        return P, C, vis.candidate_pairs(P, C, p.X, p.n, intr.width, intr.height,
+                                         s.max_incidence, p.two_sided)
+
+    def camera(self, az, el, pairs=None):
+        """(terms (T, k) float64, mask (T,)) of one camera at azimuth/elevation (degrees);
+        ``pairs``: its ``pairs`` when already computed."""
+        p, s = self.p, self.p.settings
+        intr = p.intrinsics
+        P, C, candidates = pairs or self.pairs(az, el)
         mask, inc, nr = vis.observe(P, C, p.X, p.n, intr.width, intr.height, s.max_incidence,
-                                    p.mesh.blocked, p.offset, p.target_faces, p.two_sided)
+                                    p.mesh.blocked, p.offset, p.target_faces, p.two_sided,
+                                    candidates=candidates)
         self.rays += nr
         sigma = cov.sigma_incidence(np.where(mask, inc, 0.0), scale=s.sigma_scale, **s.noise())
         G, w = cov.observation_terms(P, p.X)
@@ -82,6 +96,36 @@ class _Exact:
                                           penalise_incomplete=True, graded=True)
         return float(ev.fitness[0])
 
+    def bound(self, base_sums, base_counts, pairs):
+        """Upper bound of the fitness of a complete network made of the network without one
+        camera (``base_sums``, ``base_counts``) plus the camera of ``pairs`` (``pairs()``), as
+        ``_move_bounds`` does on the grid: the targets it cannot observe keep their f1, the
+        ``RELOCATE_WORST`` worst targets get their exact f1 (a few ray casts), and #V is at
+        most the targets it could leave observed twice."""
+        p, s = self.p, self.p.settings
+        P, C, (in_view, inc) = pairs
+        in_view = in_view[:, 0]
+        f1 = cov.criterion(base_sums, base_counts, self.model)
+        valid = self.valid & np.isfinite(f1)
+        lower = np.where(valid & ~in_view, f1, 0.0).max(initial=0.0)
+        worst = np.nonzero(valid)[0][_worst(f1[valid])]
+        worst = worst[in_view[worst]]
+        if len(worst):
+            faces = None if p.target_faces is None else np.asarray(p.target_faces)[worst]
+            mask, _, nr = vis.observe(P, C, p.X[worst], p.n[worst], p.intrinsics.width,
+                                      p.intrinsics.height, s.max_incidence, p.mesh.blocked,
+                                      p.offset, faces, p.two_sided,
+                                      candidates=(in_view[worst, None], inc[worst]))
+            self.rays += nr
+            sigma = cov.sigma_incidence(np.where(mask, inc[worst], 0.0), scale=s.sigma_scale,
+                                        **s.noise())
+            G, w = cov.observation_terms(P, p.X[worst])
+            t = np.where(mask, cov.model_terms(G, w, sigma, self.model)[:, 0], 0.0)
+            f1w = cov.criterion(base_sums[worst] + t, base_counts[worst] + mask[:, 0], self.model)
+            lower = max(lower, np.where(np.isfinite(f1w), f1w, 0.0).max(initial=0.0))
+        twice = (self.valid & (base_counts + in_view >= 2)).sum()
+        return twice / lower if lower > 0 else np.inf
+
 
 def exact_key(problem, azimuth_deg, elevation_deg, min_spacing_deg):
     """(-violations, graded global fitness) of a network evaluated exactly."""
@@ -93,78 +137,132 @@ def exact_key(problem, azimuth_deg, elevation_deg, min_spacing_deg):
     return (-viol, ex.fitness(sums, counts))
 
 
-def _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt, cos_sep):
-    """Up to ``RELOCATE_TOP`` of the ``coarse`` grid directions (every second azimuth and
-    elevation: the local moves then refine them) anywhere on the sphere for camera j of ``dirs``:
-    screened by what they do to the ``RELOCATE_WORST`` worst targets of the network without
-    camera j (most of them reconstructed, then the smallest worst f1 among them), at least the
-    minimum spacing from the other cameras."""
+def _worst(f1):
+    """Indices of the ``RELOCATE_WORST`` worst targets by f1 (not reconstructable first)."""
+    top = np.float32(np.finfo(np.float32).max)
+    return np.argsort(-np.where(np.isfinite(f1), f1, top), kind="stable")[:RELOCATE_WORST]
+
+
+def _few_targets(ev, directions, targets, base_acc, base_cnt):
+    """f1 (len(directions), len(targets)) and counts of the network without one camera (sums
+    ``base_acc``, counts ``base_cnt``) plus a camera at each of ``directions``, at a few
+    ``targets`` only (``NetworkEvaluator.terms_at``: one gather of contiguous rows)."""
+    c = ev.counts[np.ix_(directions, targets)] + base_cnt[None, targets]
+    acc = ev.terms_at(directions, targets) + base_acc[:, targets].T[None]     # (n, W, k)
+    ev.pairs_evaluated += c.size
+    return ev.f1_from_sums(np.ascontiguousarray(np.transpose(acc, (0, 2, 1))), c), c
+
+
+def _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt, worst, cos_sep):
+    """Up to ``RELOCATE_TOP`` of the ``coarse`` grid directions (every ``RELOCATE_STRIDE``-th
+    azimuth and elevation: the local moves then refine them) anywhere on the sphere for camera j of
+    ``dirs``: screened by what they do to the ``worst`` targets of the network without camera j
+    (``base_*``: its sums and counts; most of them reconstructed, then the smallest worst f1
+    among them), at least the minimum spacing from the other cameras."""
     if ev.n_targets == 0:
         return np.zeros(0, np.int64)
-    f1 = ev.f1_from_sums(base_acc[None], base_cnt[None])[0]
-    worst = np.argsort(-np.where(np.isfinite(f1), f1, np.float32(np.finfo(np.float32).max)),
-                       kind="stable")[:RELOCATE_WORST]
-    others = np.delete(dirs, j)
-    cand = coarse[(units[coarse] @ units[others].T < cos_sep).all(axis=1)]
-    c = base_cnt[None, worst] + ev.counts[np.ix_(cand, worst)]
-    k = np.arange(ev.terms.shape[1])
-    f = ev.f1_from_sums(base_acc[None][:, :, worst] + ev.terms[np.ix_(cand, k, worst)], c)
-    ev.pairs_evaluated += len(cand) * len(worst)
+    cand = coarse[(units[coarse] @ units[np.delete(dirs, j)].T < cos_sep).all(axis=1)]
+    f, c = _few_targets(ev, cand, worst, base_acc, base_cnt)
     order = np.lexsort((f.max(axis=1), -(c >= 2).sum(axis=1)))[:RELOCATE_TOP]
     return cand[order]
+
+
+def _move_bounds(ev, cand, base_acc, base_cnt, base_f1, worst):
+    """Upper bounds of the fitness of the networks that put one camera at grid directions
+    ``cand``, valid for the networks that capture every region: their worst f1 is at least that
+    of the targets the candidate does not observe (unchanged from ``base_f1``) and of the
+    ``worst`` targets (computed exactly), and #V at most their targets observed twice."""
+    counts = ev.counts[cand]
+    kept = np.where(np.isfinite(base_f1), base_f1, np.float32(0.0))
+    lower = np.where(counts > 0, np.float32(0.0), kept[None]).max(axis=1)
+    f, _ = _few_targets(ev, cand, worst, base_acc, base_cnt)
+    lower = np.maximum(lower, np.where(np.isfinite(f), f, np.float32(0.0)).max(axis=1))
+    twice = ((base_cnt[None] + counts) >= 2).sum(axis=1)
+    with np.errstate(divide="ignore"):
+        return np.where(lower > 0, twice / lower.astype(np.float64), np.inf)
+
+
+def _best_move(ev, cand, violations, base_acc, base_cnt, base_f1, worst, current, chunk=8):
+    """The best (key, direction) among grid directions ``cand`` for one camera, whose removal
+    leaves sums ``base_acc``, counts ``base_cnt`` and f1 ``base_f1``; ``violations``: each
+    candidate network's -spacing violations; ``current``: the network's key; ties go to the
+    larger direction index; ``best_key`` is None when no candidate is evaluated.
+
+    Branch and bound, when the current network is complete (its fitness is above every graded
+    value): a candidate's key is at most (its -violations, its ``_move_bounds``); only the
+    candidates whose bound beats the current key as ``_better`` asks are evaluated exactly,
+    ``chunk`` at a time in decreasing order of it, until no bound reaches the best key found.
+    The others could not be accepted or beat it, so the move chosen is the one a full
+    evaluation would choose. Otherwise every candidate is evaluated."""
+    left = np.arange(len(cand))
+    bound = np.full(len(cand), np.inf)
+    if current[1] > ev.floor:
+        same = violations == current[0]
+        bound[same] = _move_bounds(ev, cand[same], base_acc, base_cnt, base_f1, worst)
+        left = np.nonzero((violations > current[0])
+                          | (same & (bound > current[1] * (1.0 + MIN_GAIN))))[0]
+        left = left[np.lexsort((-bound[left], -violations[left]))]
+    else:
+        chunk = 256
+    best_key, best_c = None, None
+    while len(left):
+        i, left = left[:chunk], left[chunk:]
+        c = cand[i]
+        f = ev.evaluate_sums(base_acc[None] + ev.terms[c], base_cnt[None] + ev.counts[c],
+                             penalise_incomplete=True, graded=True).fitness
+        ev.pairs_evaluated += len(c) * ev.n_targets
+        b = int(np.lexsort((c, f, violations[i]))[-1])
+        k = (int(violations[i][b]), float(f[b]))
+        if best_key is None or (k, c[b]) > (best_key, best_c):
+            best_key, best_c = k, int(c[b])
+        v = violations[left]
+        left = left[(v > best_key[0]) | ((v == best_key[0]) & (bound[left] >= best_key[1]))]
+    return best_key, best_c
 
 
 def _grid_climb(problem, dirs, min_spacing, start, share, reach):
     """Stage 1 on grid directions (M,); yields progress in [start, start + share], returns the
     climbed directions and their key (-violations, graded fitness). Camera j's candidates are
     the directions within ``reach`` grid steps and the screened relocations anywhere
-    (``_relocations``); a candidate's sums are the network's minus camera j's terms plus the
-    candidate direction's."""
+    (``_relocations``), the best of them found by ``_best_move``."""
     ev, grid = problem.evaluator, problem.database.grid
     units = _units(*grid.angles())
     na, ne = grid.n_azimuth, grid.n_elevation
+    row, column = np.divmod(np.arange(na * ne), na)
+    coarse = np.nonzero((row % RELOCATE_STRIDE == 0) & (column % RELOCATE_STRIDE == 0))[0]
     M = len(dirs)
     dirs = np.array(dirs, np.int64)
     acc, cnt = ev.sums(dirs[None])
     cos_sep = np.cos(np.radians(min_spacing)) if min_spacing > 0 else 2.0
-    row, column = np.divmod(np.arange(na * ne), na)
-    coarse = np.nonzero((row % 2 == 0) & (column % 2 == 0))[0]
-
-    def key_of(nets, a, c):
-        f = ev.evaluate_sums(a, c, penalise_incomplete=True, graded=True).fitness
-        return -spacing_violations(units[nets], min_spacing), f
-
-    v, f = key_of(dirs[None], acc, cnt)
-    current = (int(v[0]), float(f[0]))
+    f = ev.evaluate_sums(acc, cnt, penalise_incomplete=True, graded=True).fitness
+    current = (-int(spacing_violations(units[dirs][None], min_spacing)[0]), float(f[0]))
     steps = np.arange(-reach, reach + 1)
+    unmoved = 0   # trials since the last move: after M of them every camera has failed
     for sweep in range(MAX_PASSES):
-        moved = False
         for j in range(M):
+            if unmoved >= M:
+                break
             ie, ia = divmod(int(dirs[j]), na)
             rows = np.clip(ie + steps, 0, ne - 1)[:, None] * na
             base_acc = acc[0] - ev.terms[dirs[j]]
             base_cnt = cnt[0] - ev.counts[dirs[j]]
+            base_f1 = ev.f1_from_sums(base_acc[None], base_cnt[None])[0]
+            worst = _worst(base_f1)
             cand = np.concatenate([(rows + (ia + steps[None, :]) % na).ravel(),
-                                   _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt,
+                                   _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt, worst,
                                                 cos_sep)])
             cand = np.unique(cand[cand != dirs[j]])
             nets = np.repeat(dirs[None], len(cand), axis=0)
             nets[:, j] = cand
-            best_key, best_c = None, None
-            for s in range(0, len(cand), 256):
-                c = cand[s:s + 256]
-                v, f = key_of(nets[s:s + 256], base_acc[None] + ev.terms[c],
-                              base_cnt[None] + ev.counts[c])
-                b = int(np.lexsort((f, v))[-1])
-                k = (int(v[b]), float(f[b]))
-                if best_key is None or k > best_key:
-                    best_key, best_c = k, int(c[b])
-            ev.pairs_evaluated += len(cand) * ev.n_targets
-            if _better(best_key, current):
-                dirs[j], current, moved = best_c, best_key, True
+            violations = -spacing_violations(units[nets], min_spacing)
+            best_key, best_c = _best_move(ev, cand, violations, base_acc, base_cnt, base_f1,
+                                          worst, current)
+            unmoved += 1
+            if best_key is not None and _better(best_key, current):
+                dirs[j], current, unmoved = best_c, best_key, 0
                 acc, cnt = ev.sums(dirs[None])   # afresh: no float32 drift over many moves
             yield start + share * min(1.0, (sweep + (j + 1) / M) / 3.0)
-        if not moved:
+        if unmoved >= M:
             break
     return dirs, current
 
@@ -202,7 +300,12 @@ def _polish(problem, az, el, min_spacing, start, share):
                     v = viol(a2, e2)
                     if v < current[0]:
                         continue
-                    t, m = ex.camera(a2[j], e2[j])
+                    pairs = ex.pairs(a2[j], e2[j])
+                    if v == current[0] and current[1] > problem.evaluator.floor and not (
+                            ex.bound(sums - terms[j], counts - masks[j], pairs)
+                            > current[1] * (1.0 + MIN_GAIN)):
+                        continue   # no exact evaluation could be accepted (ray casts saved)
+                    t, m = ex.camera(a2[j], e2[j], pairs)
                     s2, c2 = sums - terms[j] + t, counts - masks[j] + m
                     key = (v, ex.fitness(s2, c2))
                     if _better(key, current):
