@@ -28,13 +28,14 @@ from parisian_addon.blender import mesh as bm  # noqa: E402
 from parisian_addon.core import default_object  # noqa: E402
 from parisian_addon.core import planner, refine, report, visibility as vis  # noqa: E402
 from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
+from parisian_addon.core.settings import AUTO_ISLANDS  # noqa: E402
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=6)
     p.add_argument("--methods", nargs="+", default=["parisian", "canonical"])
-    p.add_argument("--islands", type=int, default=EngineSettings.islands,
+    p.add_argument("--islands", type=int, default=AUTO_ISLANDS,
                    help="islands of the improved Parisian engine (1: one population)")
     args = p.parse_args()
     bpy.ops.wm.read_factory_settings(use_empty=True)

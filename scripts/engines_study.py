@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 
 import reproduce_paper as rp  # noqa: E402
 
-IMPROVED = {}                                   # the defaults
+IMPROVED = {}                                   # the defaults (3 islands: these plans refine)
 ONE_ISLAND = {"islands": 1}                     # the improved engine as one population
 CANONICAL = {}
 PAPER = rp.PAPER_ENGINE
@@ -104,16 +104,32 @@ def _label(r):
     return "Parisian " + ("paper" if kw.get("parisian_variant") == "paper" else "improved") + f" N={r['job'][4]}"
 
 
-def best_known(res, M, top, n_jobs):
+def recorded_best(out_dir):
+    """The best known networks of an earlier run of this command (``engines.json`` in
+    ``out_dir``), so that a re-run never records a worse one: {key: entry} or {}."""
+    try:
+        with open(os.path.join(out_dir, "engines.json")) as f:
+            return json.load(f)["settings"]["best_known"]
+    except (OSError, KeyError, ValueError):
+        return {}
+
+
+def best_known(res, M, top, n_jobs, recorded=None):
     """The best refined network of the study's runs with M cameras, after a whole-grid climb of
-    the ``top`` best of them: (value, network, how it was found)."""
+    the ``top`` best of them and of the ``recorded`` best known (``recorded_best``):
+    (value, network, how it was found)."""
     refined = sorted([r for r in res if r["job"][3] == M and "refined_exact" in r],
                      key=lambda r: -r["refined_exact"])
     jobs = [(r["job"][0], "polish", IMPROVED, M, r["job"][4], 30, 1, r["job"][7], True, None, 40,
              r["refined_network"]) for r in refined[:top]]
+    sources = [_label(r) + f" seed {r['job'][7]} + refinement + whole-grid climb" for r in refined[:top]]
+    if recorded:
+        jobs.append(("built-in", "polish", IMPROVED, M, 3, 30, 1, 0, True, None, 40, recorded["network"]))
+        tag = " (recorded by an earlier run, climbed again)"
+        sources.append(recorded["found_by"].removesuffix(tag) + tag)
     polished = pool_map(jobs, n_jobs)
-    for src, r in zip(refined, polished):
-        r["source"] = _label(src) + f" seed {src['job'][7]} + refinement + whole-grid climb"
+    for r, src in zip(polished, sources):
+        r["source"] = src
     for r in refined:
         r["source"] = _label(r) + f" seed {r['job'][7]} + refinement"
     best = max(refined + polished, key=lambda r: r["refined_exact"])
@@ -168,8 +184,8 @@ def engines(args):
     jobs += [("built-in", "canonical", CANONICAL, 12, 2, 50, gens, s, True, None, 3)
              for s in range(table_runs)]
     organic = [n for n in PROBLEMS if n != "built-in"]
-    for name in organic:
-        for method, kw in (("parisian", IMPROVED), ("canonical", CANONICAL)):
+    for name in organic:   # no refinement: the engine such a plan runs is one island
+        for method, kw in (("parisian", ONE_ISLAND), ("canonical", CANONICAL)):
             jobs += [(name, method, kw, 9, 3, 30, gens, s, False, None, 3) for s in range(organic_runs)]
     res = pool_map(jobs, args.jobs)
     groups = {}
@@ -179,18 +195,20 @@ def engines(args):
             "paper" if kw.get("parisian_variant") == "paper" else
             "one island" if kw.get("islands") == 1 else "improved")
         groups.setdefault((name, label, M, N if method == "parisian" else M), []).append(r)
-    # equal CPU: the canonical GA gets each improved run's engine CPU time, same seed
+    # equal CPU: the canonical GA gets the engine CPU time of each run, same seed, of the
+    # Parisian engine that a plan without the refinement runs (one island)
     budget_jobs = []
     for name in ["built-in"] + organic:
-        par = sorted(groups[(name, "improved", 9, 3)], key=lambda r: r["job"][7])
+        par = sorted(groups[(name, "one island", 9, 3)], key=lambda r: r["job"][7])
         budget_jobs += [(name, "canonical", CANONICAL, 9, 3, 30, 100000, r["job"][7], False,
                          r["optimise_cpu_s"], 3) for r in par]
     for r in pool_map(budget_jobs, args.jobs):
         groups.setdefault((r["job"][0], "canonical equal CPU", 9, 9), []).append(r)
     built_in = [r for r in res if r["job"][0] == "built-in"]
     top = 1 if args.quick else args.polish_top
-    known = {"M9N3": best_known(built_in, 9, top, args.jobs),
-             "M12": best_known(built_in, 12, top, args.jobs)}
+    recorded = {} if args.quick else recorded_best(args.out)
+    known = {"M9N3": best_known(built_in, 9, top, args.jobs, recorded.get("M9N3")),
+             "M12": best_known(built_in, 12, top, args.jobs, recorded.get("M12"))}
     b9, b12 = known["M9N3"]["value"], known["M12"]["value"]
     out = {"settings": {"runs": runs, "organic_runs": organic_runs, "table1_runs": table_runs,
                         "generations": gens,
@@ -221,7 +239,7 @@ def engines(args):
     out["table1"] = t1
     org = {}
     for name in organic:
-        rs = {lab: groups[(name, lab, 9, 3 if lab == "improved" else 9)] for lab in ("improved", "canonical", "canonical equal CPU")}
+        rs = {lab: groups[(name, lab, 9, 3 if lab == "one island" else 9)] for lab in ("one island", "canonical", "canonical equal CPU")}
         # some region of these objects cannot be captured (issue 9): the exact global fitness
         # is the paper's flat 1 for every run, so they are compared on the graded criterion
         ref = max(r["engine_graded"] for v in rs.values() for r in v)
@@ -261,15 +279,16 @@ def markdown(out):
          "share of the best known network; CPU times are per worker process (one thread). Default settings: "
          "minimum camera spacing 10 degrees, graded criterion (identical to eq. 5-6 on complete networks).", "",
          "Best known networks (this command: every refined run of the study is a start, the best "
-         "of them are climbed again over the whole grid, then polished exactly): "
+         "of them and the best known recorded by the previous run are climbed again over the whole "
+         "grid, then polished exactly): "
          f"M 9: **{b9:.5g}** ({k9['found_by']}); M 12: **{b12:.5g}** ({k12['found_by']}), 1/m^2, "
          "with the default minimum camera spacing of 10 degrees. Cameras (azimuth, elevation, degrees) "
          f"of the M 9 one: {', '.join(f'({a:.1f}, {e:.1f})' for a, e in zip(*k9['network']))}.", "",
          "### Built-in object, M 9, N 3, population 30", "",
          "| engine | mean / best known | best run | worst run | all regions captured | engine CPU (s) | refinement CPU (s) |",
          "|---|---|---|---|---|---|---|"]
-    for label, title in [("improved", "improved Parisian (default: 3 islands)"),
-                         ("one island", "improved Parisian, one island"),
+    for label, title in [("improved", "improved Parisian, 3 islands (default with the refinement)"),
+                         ("one island", "improved Parisian, one island (default without it)"),
                          ("paper", "Parisian, paper procedure"),
                          ("canonical", "canonical GA"), ("canonical equal CPU", "canonical GA, equal CPU"),
                          ("random", "random search")]:
@@ -282,7 +301,8 @@ def markdown(out):
             L.append(f"| {name} | {_pct(v['mean_ratio'])} | {_pct(v['best_ratio'])} | {_pct(v['worst_ratio'])} | "
                      f"{v['complete']}/{v['runs']} | {v['mean_optimise_cpu_s']:.2f} | {ref} |")
     d = m9["improved"]
-    L += ["", f"Default engine with refinement: mean total CPU {d['refined']['mean_optimise_cpu_s'] + d['refined']['mean_refine_cpu_s']:.2f} s, "
+    L += ["", "The canonical GA at equal CPU time gets, seed by seed, the engine CPU time of the one-island run.", "",
+          f"Default engine with refinement: mean total CPU {d['refined']['mean_optimise_cpu_s'] + d['refined']['mean_refine_cpu_s']:.2f} s, "
           f"slowest run {d['max_total_cpu_s']:.2f} s.", "",
           "### Time to quality (M 9, CPU seconds to reach a share of the best known; runs reaching it)", "",
           "| engine | 0.9 | 0.95 |", "|---|---|---|"]
@@ -310,9 +330,9 @@ def markdown(out):
               "Some region of each cannot be captured by 9 cameras in the elevation band (issue 9), so every "
               "exact global fitness is the paper's 1; the engines are compared on the graded criterion "
               "(coverage first) at their results, as a share of the best run found there.", "",
-              "| object | improved Parisian | canonical GA, equal generations | canonical GA, equal CPU |", "|---|---|---|---|"]
+              "| object | improved Parisian (one island) | canonical GA, equal generations | canonical GA, equal CPU |", "|---|---|---|---|"]
         for name, v in out["organic"].items():
-            L.append(f"| {name} | {_pct(v['improved']['mean_ratio'])} | {_pct(v['canonical']['mean_ratio'])} | "
+            L.append(f"| {name} | {_pct(v['one island']['mean_ratio'])} | {_pct(v['canonical']['mean_ratio'])} | "
                      f"{_pct(v['canonical equal CPU']['mean_ratio'])} |")
     L += [""] + recommendation(out)
     return "\n".join(L) + "\n"
@@ -338,7 +358,7 @@ def recommendation(out):
         t12 = {r["N"]: r for r in out["table1"]}
         imp12 = max(t12[n]["improved"]["refined"]["mean_ratio"] for n in (2, 3, 4, 6))
         can12 = t12[12]["canonical"]["refined"]["mean_ratio"]
-        org = "; ".join(f"{n}: {_pct(v['improved']['mean_ratio'])} against {_pct(v['canonical']['mean_ratio'])} "
+        org = "; ".join(f"{n}: {_pct(v['one island']['mean_ratio'])} against {_pct(v['canonical']['mean_ratio'])} "
                         f"({_pct(v['canonical equal CPU']['mean_ratio'])} at equal CPU)"
                         for n, v in out["organic"].items())
         why = [f"With the refinement the two are tied on the built-in object at M 9 (within 2 points), so "
@@ -350,10 +370,10 @@ def recommendation(out):
             f"{' --parisian-variant paper' if first == 'paper' else ''} --refine`): on the built-in object it ends at "
             f"{_pct(a['mean_ratio'])} of the best known network on average (worst seed {_pct(a['worst_ratio'])}, "
             f"{a['complete']}/{a['runs']} seeds capture every region) in {total:.2f} s of CPU, against "
-            f"{_pct(b['mean_ratio'])} for {names[second]} with the refinement. Without the refinement the improved "
-            f"Parisian engine reaches {_pct(eng['improved'])} (its best island; one population of 100 generations: "
-            f"{_pct(eng['one island'])}), the canonical GA {_pct(eng['canonical'])} at equal "
-            f"generations and {_pct(eq)} at equal CPU time. Keep the refinement on whatever the engine: it is the "
+            f"{_pct(b['mean_ratio'])} for {names[second]} with the refinement. Without the refinement (`--no-refine`) "
+            f"a plan runs the improved Parisian engine as one population of 100 generations, which reaches "
+            f"{_pct(eng['one island'])} (the best of three islands alone: {_pct(eng['improved'])}), against "
+            f"{_pct(eng['canonical'])} for the canonical GA at equal generations and {_pct(eq)} at equal CPU time. Keep the refinement on whatever the engine: it is the "
             "largest single gain. Use `--parisian-variant paper` only to reproduce the paper's figures.", ""]
 
 

@@ -97,6 +97,23 @@ def test_islands_share_the_generations_and_refinement_takes_the_best_start(probl
                       EngineSettings(parisian_variant="paper"))) is ParisianEngine
 
 
+@pytest.mark.parametrize("refine_on, islands, expected", [(True, 0, 3), (False, 0, 1),
+                                                           (False, 2, 2), (True, 1, 1)])
+def test_automatic_islands_follow_the_refinement(problem, refine_on, islands, expected):
+    """Islands 0 (the default): three when the refinement climbs their results, one population
+    without it; a number set by hand is kept. A plan builds the engine accordingly."""
+    import dataclasses
+    from parisian_addon.core.engines import Islands, ParisianEngine
+    s = dataclasses.replace(problem.settings, refine=refine_on, islands=islands, population=8,
+                            generations=6)
+    assert s.engine_settings().islands == expected
+    engine = planner.make_engine(dataclasses.replace(problem, settings=s))
+    if expected == 1:
+        assert type(engine) is ParisianEngine
+    else:
+        assert type(engine) is Islands and len(engine.islands) == expected
+
+
 def test_the_climb_relocates_a_camera_anywhere_on_the_sphere(problem, monkeypatch):
     """A camera of a good network moved far from where it helps: the climb (local moves plus
     screened relocations) ends at least as high as the best single move of that camera found by

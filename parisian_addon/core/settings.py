@@ -69,6 +69,11 @@ def setting(default, help, *, group, label=None, unit=None, min=None, max=None, 
     return field(default=default, metadata=meta)
 
 
+# islands of the improved Parisian engine when the setting is 0 and the refinement runs (and for
+# an ``EngineSettings`` used on its own, whose refinement the caller decides): docs/design.md
+AUTO_ISLANDS = 3
+
+
 @dataclass
 class EngineSettings:
     """What the optimisers read; the defaults are the paper's where it gives one."""
@@ -117,10 +122,12 @@ class EngineSettings:
         "context fitness, clipped redistribution) or paper (the published procedure exactly)",
         group="engine", label="Variant", items=VARIANT_ITEMS)
     islands: int = setting(
-        3, "Independent populations of the improved Parisian engine; the generations are shared "
+        0, "Independent populations of the improved Parisian engine; the generations are shared "
         "among them (each runs generations / islands) and the refinement starts from the best "
-        "network of each. 1: one population (the paper variant always runs one)",
-        group="engine", min=1, soft_max=10)
+        "network of each. 0 (default): 3 with the refinement, 1 without (nothing then climbs "
+        "the other islands' results, and one population of all the generations does better); "
+        "the paper variant always runs one", group="engine", label="Islands (0: auto)", min=0,
+        soft_max=10)
     criterion: str = setting(
         "graded", "Fitness of networks that miss a region: graded (ranked by coverage, then "
         "precision: the search never goes flat) or paper (exactly 1)", group="engine",
@@ -143,8 +150,11 @@ class EngineSettings:
         return 0.75 if self.paper else 1.0
 
     def engine_settings(self) -> "EngineSettings":
-        """The optimiser's part of these settings."""
-        return EngineSettings(**{f.name: getattr(self, f.name) for f in fields(EngineSettings)})
+        """The optimiser's part of these settings, with ``islands`` 0 resolved by ``refine``."""
+        es = EngineSettings(**{f.name: getattr(self, f.name) for f in fields(EngineSettings)})
+        if not es.islands:
+            es.islands = AUTO_ISLANDS if self.refine else 1
+        return es
 
 
 @dataclass
