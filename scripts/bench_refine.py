@@ -1,7 +1,7 @@
 """Time and score the default engine and the refinement on the built-in object (M 9, N 3, paper
 settings).
 
-    python scripts/bench_refine.py [--seeds 6] [--methods parisian canonical]
+    python scripts/bench_refine.py [--seeds 6] [--first 0] [--methods parisian canonical]
 
 Prints, per engine, the mean CPU seconds (``time.process_time``, one thread) of the engine alone,
 of the refinement, and of both, and the slowest run (the issue 11 target is at most 1.5 s in all),
@@ -34,6 +34,7 @@ from parisian_addon.core.settings import AUTO_ISLANDS  # noqa: E402
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=6)
+    p.add_argument("--first", type=int, default=0, help="first seed (seeds first .. first + seeds - 1)")
     p.add_argument("--methods", nargs="+", default=["parisian", "canonical"])
     p.add_argument("--islands", type=int, default=AUTO_ISLANDS,
                    help="islands of the improved Parisian engine (1: one population)")
@@ -49,7 +50,7 @@ def main():
     out["islands"] = args.islands
     for method in args.methods:
         te, tr, share, complete = [], [], [], 0
-        for seed in range(args.seeds):
+        for seed in range(args.first, args.first + args.seeds):
             es = EngineSettings(seed=seed, islands=args.islands)
             e = build(method, prob.evaluator, prob.database.grid, es)
             t0 = time.process_time()
