@@ -1,14 +1,16 @@
 """Plans with the default settings on objects nobody tuned for (tests/objects.py): the Parisian
 engine (with refinement) against the ring heuristic and random search of the same budget.
 
-    python scripts/real_objects.py [--seeds 0 1] [--objects scan ...] [--cameras M]
+    python scripts/real_objects.py [--seeds 0 1 2] [--objects scan ...] [--cameras M]
                                    [--out docs/results/real_objects.json] [--docs docs/results.md]
 
 Per object and method: regions the feasibility step calls capturable by the network, regions
 captured, coverage of the reconstructable targets (targets that some pair of allowed directions
 reconstructs) beside the feasibility step's upper bound on it for M cameras, the exact graded
 fitness (``refine.exact_key``: eq. 5-6 when every region is
-captured, below every complete network otherwise) and the worst and RMS sigma. The table goes
+captured, below every complete network otherwise) and the worst and RMS sigma; first a summary per
+object: the mean graded fitness of each method over the seeds and the seeds on which the Parisian
+plan is at least as good as both baselines. The tables go
 into docs/results.md between REAL_OBJECTS markers.
 """
 from __future__ import annotations
@@ -61,14 +63,33 @@ def run(name, method, seed, cameras=None):
             "wall_s": round(wall, 2)}
 
 
+def summary(rows):
+    """Per object: the mean graded fitness of each method over the seeds, and the seeds on which
+    the Parisian plan is ahead of (or ties) both baselines."""
+    lines = ["| object | M | seeds | " + " | ".join(f"{m}: mean graded fitness" for m in METHODS)
+             + " | seeds where parisian >= both baselines |",
+             "|---|---|---|" + "---|" * (len(METHODS) + 1)]
+    for name in dict.fromkeys(r["object"] for r in rows):
+        mine = [r for r in rows if r["object"] == name]
+        seeds = sorted({r["seed"] for r in mine})
+        by = {(r["method"], r["seed"]): r["graded_fitness"] for r in mine}
+        means = [sum(by[(m, k)] for k in seeds) / len(seeds) for m in METHODS]
+        ahead = sum(by[("parisian", k)] >= max(by[(m, k)] for m in METHODS) * (1 - 1e-9)
+                    for k in seeds)
+        lines.append(f"| {name} | {mine[0]['cameras']} | {len(seeds)} | "
+                     + " | ".join(f"{v:.4g}" for v in means) + f" | {ahead}/{len(seeds)} |")
+    return "\n".join(lines)
+
+
 def table(rows):
-    lines = ["| object | M | method | regions captured (capturable) | coverage of reconstructable "
-             "(bound) | graded fitness | worst / RMS sigma (mm) |", "|---|---|---|---|---|---|---|"]
+    lines = ["| object | M | seed | method | regions captured (capturable) | coverage of "
+             "reconstructable (bound) | graded fitness | worst / RMS sigma (mm) |",
+             "|---|---|---|---|---|---|---|---|"]
     fmt = lambda v: "n/a" if v is None else f"{v:.3g}"
     for r in rows:
         bound = r["coverage_bound"]
         lines.append(f"| {r['object']} ({r['faces']} faces, {r['normals']}) | {r['cameras']} | "
-                     f"{r['method']} | "
+                     f"{r['seed']} | {r['method']} | "
                      f"{r['regions_captured']}/{r['regions_required']} ({r['captured_capturable']}"
                      f" of {r['capturable']}) | {100 * r['coverage']:.1f} % "
                      f"({'n/a' if bound is None else f'<= {100 * bound:.1f} %'}) | "
@@ -95,7 +116,7 @@ def main(argv=None):
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
     with open(a.out, "w") as f:
         json.dump(rows, f, indent=1)
-    text = table(rows)
+    text = summary(rows) + "\n\n" + table(rows)
     print(text)
     if a.docs:
         doc = open(a.docs).read()

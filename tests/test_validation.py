@@ -290,14 +290,14 @@ def _scene_state(bpy, scene):
 
 @pytest.fixture(scope="module")
 def small_plan():
-    """A small plan of the built-in object (6 cameras, 480x270, 150 targets); the validations
+    """A small plan of the built-in object (9 cameras, 480x270, 150 targets); the validations
     below use 8 anti-aliasing samples (software GL renders cost about a second each)."""
     import bpy
     from parisian_addon.blender import mesh as bmesh
     from parisian_addon.core import planner
     bpy.ops.wm.read_factory_settings(use_empty=True)
     obj = bmesh.create_default_object(bpy.context)
-    s = planner.PlanSettings(cameras=6, population=12, generations=4, max_targets=150,
+    s = planner.PlanSettings(cameras=9, population=12, generations=4, max_targets=150,
                              resolution=(480, 270), seed=3)
     _, report = planner.plan(bmesh.mesh_data(obj), s)
     return report
@@ -335,9 +335,12 @@ def moved_run(small_plan, tmp_path_factory):
 
 
 def _without_moved(res):
-    """The result's measurements and reference positions without the moved target."""
+    """The result's measurements and reference positions without the moved target (and without
+    the targets the result has no position for: measured by one camera only)."""
     moved = set(res["settings"]["moved_targets"])
-    meas = [m for m in copy.deepcopy(res["measurements"]) if m["target"] not in moved]
+    known = {t["target"] for t in res["targets"]}   # measured by two cameras or more
+    meas = [m for m in copy.deepcopy(res["measurements"])
+            if m["target"] not in moved and m["target"] in known]
     ref = np.full((max(m["target"] for m in res["measurements"]) + 1, 3), np.nan)
     for t in res["targets"]:
         ref[t["target"]] = t["position"]
@@ -382,9 +385,11 @@ def test_bundle_adjustment_from_approximate_poses_on_the_rendered_plan(small_pla
     """The rendered measurements adjusted from poses 0.5 degrees and 1 % of the distance off:
     converged, the poses recovered, and the errors agree with the bundle criterion.
 
-    Measured on these renders (the plan of the islands engine): joint ratio 0.911 (sd 0.067
-    under the model), variance factor 1.07, RMS ratio 0.90, mean e 2.55 over 149 targets, its
-    spread under the model 0.28. With the plan of the previous engine the mean of e was 4.75,
+    Measured on these renders (9 cameras; the 6-camera plan of the previous small plan, with
+    nearly every target seen by two cameras only, left the bundle singular but for two cameras
+    once the refinement changed): joint ratio 1.13 (sd 0.067 under the model), variance factor
+    1.02, RMS ratio 1.03, mean e 3.36 over 149 targets, its spread under the model 0.27. With
+    an earlier engine's plan the mean of e was 4.75,
     outside the issue's [2, 4.5], with a spread of 0.62: the targets share the pose errors
     (``adjust.covariance_spread``, checked against a dense computation and a Monte Carlo in
     tests/test_adjust.py), so the section widens its range to 3 +- 3.5 spreads; the joint

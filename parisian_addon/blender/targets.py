@@ -34,6 +34,7 @@ import bpy
 import numpy as np
 
 from ..core import adjust, measure
+from ..core import bundle as bundle_criterion
 from ..core import camera as cam
 from . import mesh as bmesh
 from . import render
@@ -342,8 +343,9 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     noise: image noise (standard deviation, intensity units of 1) and blur (Gaussian standard
     deviation, pixels), applied to the loaded images; perturbations that the check must catch:
     focal_scale (the validator's focal lengths times this) and target_offset_mm (the first
-    ``offset_targets`` observed targets rendered that far from their plan position, along their
-    face). aa: Workbench anti-aliasing samples ("8", "11", "16", "32"); calibrate: measure the
+    ``offset_targets`` observed targets that take part in the plan's bundle adjustment, or the
+    first observed ones when none does, rendered that far from their plan position, along
+    their face). aa: Workbench anti-aliasing samples ("8", "11", "16", "32"); calibrate: measure the
     renderer's constant image shift first (``calibrate_offset``) and subtract it from every
     measurement. bundle: also adjust the measurements from approximate poses (the true ones
     turned by ``pose_rotation_deg`` and moved by ``pose_centre_share`` of their distance to the
@@ -378,7 +380,15 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     lifts = disc_lifts(md, report, X, n, radii)
     ref = X + lifts[:, None] * n
     drawn = ref.copy()
-    moved = [i for i, t in enumerate(targets) if t.get("observations")][:int(offset_targets)]
+    planned = np.zeros((len(targets), len(report["cameras"])), bool)
+    for i, t in enumerate(targets):
+        for o in t.get("observations", []):
+            planned[i, int(o["camera"])] = True
+    observed = np.nonzero(planned.any(axis=1))[0].tolist()
+    # moved targets that take part in the plan's bundle adjustment, where some do: both the
+    # known-pose and the bundle analyses must then catch them
+    in_bundle, _ = bundle_criterion.members(P_true, ref, planned, np.where(planned, 1.0, np.inf))
+    moved = ([i for i in observed if in_bundle[i]] or observed)[:int(offset_targets)]
     if target_offset_mm:
         for i in moved:
             drawn[i] += target_offset_mm / mm * _tangents(n[i])[0]
