@@ -122,7 +122,9 @@ def _quadratic(T, b0, b1, b2):
 
 
 def _diagonal(sums, count, model, axis):
-    """The three diagonal elements of Lambda_X and a mask of the points not reconstructable.
+    """The three diagonal elements of Lambda_X, unscaled, their common scale and a mask of the
+    points not reconstructable: Lambda_X's diagonal is ``scale`` times ``d`` (scale > 0 where
+    the point is reconstructable, so the largest element is the largest d times it).
 
     ``sums`` holds the summed terms along ``axis`` (12 for linear, 6 for ML). Works in the
     dtype of ``sums`` (float32 in the optimiser, float64 for reports); the singularity threshold
@@ -142,7 +144,8 @@ def _diagonal(sums, count, model, axis):
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         if model == LINEAR:
             T = c[6:12]
-            scale = 1.0 / (det * det)
+            scale = det * det
+            np.divide(1.0, scale, out=scale)
             cxx, cyy, czz, cxy, cxz, cyz = adj
             d = (_quadratic(T, cxx, cxy, cxz), _quadratic(T, cxy, cyy, cyz),
                  _quadratic(T, cxz, cyz, czz))
@@ -151,24 +154,26 @@ def _diagonal(sums, count, model, axis):
             d = adj[:3]
         else:
             raise ValueError(f"unknown covariance model {model!r} (linear or ml)")
-        d = tuple(di * scale for di in d)
-    return d, bad
+    return d, scale, bad
 
 
 def covariance_diagonal(sums, count, model=LINEAR, axis=-1):
     """Diagonal of Lambda_X (..., 3) from summed terms (12 entries for linear, 6 for ML, along
     ``axis``) and observation counts; inf where the point is not reconstructable."""
-    d, bad = _diagonal(sums, count, model, axis)
-    out = np.where(bad[..., None], np.inf, np.stack(d, axis=-1))
+    d, scale, bad = _diagonal(sums, count, model, axis)
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = np.where(bad[..., None], np.inf, np.stack([di * scale for di in d], axis=-1))
     return out[0] if np.ndim(sums) == 1 else out
 
 
 def criterion(sums, count, model=LINEAR, axis=-1):
     """f1: the largest diagonal element of Lambda_X (scene units squared), inf when not
     reconstructable."""
-    (d0, d1, d2), bad = _diagonal(sums, count, model, axis)
+    (d0, d1, d2), scale, bad = _diagonal(sums, count, model, axis)
     f1 = np.maximum(d0, d1)
     np.maximum(f1, d2, out=f1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        f1 *= scale
     np.copyto(f1, np.inf, where=bad)
     return f1[0] if np.ndim(sums) == 1 else f1
 
@@ -177,7 +182,7 @@ def covariance_matrix(sums, count, model=LINEAR):
     """Full Lambda_X (3, 3) for one point from its summed terms, or None if not reconstructable."""
     sums = np.asarray(sums, dtype=np.float64)
     S = full3(sums[:6])
-    if _diagonal(sums, count, model, -1)[1][0]:  # the criterion's own test: < 2 rays or parallel
+    if _diagonal(sums, count, model, -1)[2][0]:  # the criterion's own test: < 2 rays or parallel
         return None
     if model == LINEAR:
         Sinv = np.linalg.inv(S)

@@ -88,7 +88,7 @@ class RegionRule:
         complete = captured[:, self.required].all(axis=1)
         if graded:
             n_cap = captured.sum(axis=1)
-            credit = (np.atleast_2d(seen) > 0).sum(axis=1) + ok.sum(axis=1)
+            credit = np.count_nonzero(np.atleast_2d(seen), axis=1) + np.count_nonzero(ok, axis=1)
             x = fitness / self.reference
             precision = x / (1.0 + x)
             rank = (n_cap + (credit + precision + 1.0) / (2.0 * self.n_targets + 2.0)) / (
@@ -156,8 +156,8 @@ class NetworkEvaluator(RegionRule):
         """Summed terms (B, k, T) float32 and observation counts (B, T) of networks (B, n) of grid
         directions: what a network adds up over its cameras, reusable for unions of networks."""
         networks = np.asarray(networks, dtype=np.int64)
-        acc = self.terms[networks[:, 0]].copy()
-        cnt = self.counts[networks[:, 0]].copy()
+        acc = self.terms[networks[:, 0]]     # fancy indexing: a new array
+        cnt = self.counts[networks[:, 0]]
         for j in range(1, networks.shape[1]):
             acc += self.terms[networks[:, j]]
             cnt += self.counts[networks[:, j]]
