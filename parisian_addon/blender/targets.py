@@ -385,11 +385,16 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
         for o in t.get("observations", []):
             planned[i, int(o["camera"])] = True
     observed = np.nonzero(planned.any(axis=1))[0].tolist()
-    # moved targets that take part in the plan's bundle adjustment, where some do: both the
-    # known-pose and the bundle analyses must then catch them
-    in_bundle, _ = bundle_criterion.members(P_true, ref, planned, np.where(planned, 1.0, np.inf))
-    moved = ([i for i in observed if in_bundle[i]] or observed)[:int(offset_targets)]
+    moved = []
     if target_offset_mm:
+        # moved targets that take part in the plan's bundle adjustment, where some do: both
+        # the known-pose and the bundle analyses must then catch them
+        try:
+            in_bundle, _ = bundle_criterion.members(P_true, ref, planned,
+                                                    np.where(planned, 1.0, np.inf))
+        except np.linalg.LinAlgError:
+            in_bundle = np.zeros(len(targets), bool)
+        moved = ([i for i in observed if in_bundle[i]] or observed)[:int(offset_targets)]
         for i in moved:
             drawn[i] += target_offset_mm / mm * _tangents(n[i])[0]
     obs = [(i, o) for i, t in enumerate(targets) for o in t.get("observations", [])]
@@ -487,7 +492,7 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
                           list(report["settings"]["resolution"]),
                           "samples": samples, "noise": noise, "blur": blur,
                           "focal_scale": focal_scale, "target_offset_mm": target_offset_mm,
-                          "moved_targets": moved if target_offset_mm else [], "seed": seed,
+                          "moved_targets": moved, "seed": seed,
                           "half_window_px": half, "aa": aa,
                           "calibrate": calibrate, "bundle": bundle,
                           "pose_rotation_deg": pose_rotation_deg,

@@ -146,7 +146,8 @@ class NetworkEvaluator(RegionRule):
         """Terms (len(directions), len(targets), k) float32 of grid directions at a few of the
         evaluator's targets, gathered from the database's table (a contiguous row per pair:
         cheaper than from ``terms`` when the targets are few)."""
-        return self._source[np.ix_(np.asarray(directions), self._columns[np.asarray(targets)])]
+        rows = self._source[np.ix_(np.asarray(directions), self._columns[np.asarray(targets)])]
+        return rows.astype(np.float32, copy=False)   # as ``terms``: the same float32 criterion
 
     @property
     def n_targets(self):
