@@ -80,3 +80,16 @@ def test_a_camera_hinged_on_one_other_leaves_the_adjustment_not_the_network(repo
     Q = np.array([rep["targets"][i]["covariance"] for i in np.nonzero(got)[0]])
     Q_ring = np.array([ring["targets"][i]["covariance"] for i in np.nonzero(got)[0]])
     np.testing.assert_allclose(Q, Q_ring, rtol=1e-9, atol=1e-18)
+
+
+def test_a_parisian_plan_on_the_bundle_criterion_says_what_ran_and_what_plans_better():
+    """The improved variant cannot run on the bundle criterion: the report's notes say that the
+    paper's procedure ran, that no refinement ran, and point to the canonical GA."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    md = bm.mesh_data(bm.create_default_object())
+    s = PlanSettings(covariance="bundle", grid_step=10.0, population=6, generations=2)
+    _, rep = planner.plan(md, s)
+    notes = " ".join(rep["notes"])
+    assert "paper's procedure was run" in notes and "--method canonical" in notes
+    assert "no refinement" in notes
+    assert rep["timing"]["refine_s"] == 0.0

@@ -381,7 +381,10 @@ class PlanPipeline:
         self.engine = make_engine(self.problem, seed_angles)
         if s.method == "parisian" and s.parisian_variant == "improved" and s.covariance == BUNDLE:
             self.notes.append("the improved Parisian variant adds per-camera terms, which the "
-                              "bundle criterion has not: the paper's procedure was run")
+                              "bundle criterion has not: the paper's procedure was run; with "
+                              "this criterion it ends far below the canonical GA (about 8 % of "
+                              "its fitness at M 9, docs/design.md): --method canonical plans "
+                              "better")
         self.phase = "optimise"
 
     def _start_refine(self):
