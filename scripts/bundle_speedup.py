@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 
 CONFIGS = [(9, 3, 30), (12, 2, 50), (12, 3, 50), (12, 4, 50), (12, 6, 50)]  # M, N, population
 _PROBLEM = None  # set in the parent before the workers fork
+_PLANNED = None  # the same object prepared as a plan with --covariance bundle (its surrogate)
 
 
 def setup_problem():
@@ -45,6 +46,37 @@ def setup_problem():
     bpy.ops.wm.read_factory_settings(use_empty=True)
     problem = planner.prepare(bm.mesh_data(bm.create_default_object()), planner.PlanSettings())
     return dataclasses.replace(problem, evaluator=BundleEvaluator.from_problem(problem))
+
+
+def setup_planned():
+    """The built-in object prepared as a plan on the bundle criterion: its evaluator is the
+    bundle one, its ``surrogate`` the fixed-pose ML evaluator that the plan searches on."""
+    import bpy
+
+    from parisian_addon.blender import mesh as bm
+    from parisian_addon.core import planner
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return planner.prepare(bm.mesh_data(bm.create_default_object()),
+                           planner.PlanSettings(covariance="bundle"))
+
+
+def surrogate_run(job):
+    """What a plan with ``--covariance bundle`` runs (``planner.search_problem``): the default
+    engine and the refinement on the fixed-pose ML criterion; judged by the bundle criterion."""
+    from parisian_addon.core import planner, refine, visibility as vis
+    _, M, N, pop, gens, seed = job
+    s = dataclasses.replace(_PLANNED.settings, cameras=M, subnet_size=N, population=pop,
+                            generations=gens, seed=seed)
+    problem = dataclasses.replace(_PLANNED, settings=s)
+    search = planner.search_problem(problem)
+    c0 = time.process_time()
+    engine = planner.make_engine(problem)
+    engine.run()
+    net = vis.run_steps(refine.refine_steps(search, engine.result(), s,
+                                            candidates=engine.candidates()))
+    cpu = time.process_time() - c0
+    glob, worst = exact(problem, net)
+    return {"job": list(job), "cpu_s": cpu, "final_exact": glob, "worst_sigma_mm": worst}
 
 
 def exact(problem, network):
@@ -65,6 +97,8 @@ def exact(problem, network):
 def one_run(job):
     from parisian_addon.core import planner
     method, M, N, pop, gens, seed = job
+    if method == "surrogate":
+        return surrogate_run(job)
     s = dataclasses.replace(_PROBLEM.settings, method=method, cameras=M, subnet_size=N,
                             population=pop, generations=gens, seed=seed)
     problem = dataclasses.replace(_PROBLEM, settings=s)
@@ -118,7 +152,7 @@ def fmt(v, digits=3):
 
 
 def main():
-    global _PROBLEM
+    global _PROBLEM, _PLANNED
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--generations", type=int, default=100)
@@ -129,6 +163,7 @@ def main():
     args = p.parse_args()
     t0 = time.perf_counter()
     _PROBLEM = setup_problem()
+    _PLANNED = setup_planned()
     D = _PROBLEM.database.visible.shape[0]
     cost = evaluation_cost(_PROBLEM.evaluator, D)
     configs = CONFIGS[:1] if args.configs == "m9" else CONFIGS
@@ -139,6 +174,9 @@ def main():
     for M, pop in sorted({(M, pop) for M, _, pop in configs}):
         for seed in range(args.seeds):
             jobs.append(("canonical", M, M, pop, args.generations, seed))
+    for M, N, pop in configs:
+        for seed in range(args.seeds):
+            jobs.append(("surrogate", M, N, pop, args.generations, seed))
     if args.jobs > 1:
         with multiprocessing.get_context("fork").Pool(args.jobs) as pool:
             results = pool.map(one_run, jobs, chunksize=1)
@@ -154,6 +192,7 @@ def main():
         fp = float(np.mean([r["final_grid"] for r in par]))
         fc = float(np.mean([r["final_grid"] for r in can]))
         common = min(fp, fc)
+        sur = groups[("surrogate", M, N)]
         tp, tc = time_to(par, common), time_to(can, common)
         tpc, tcc = time_to(par, fc), time_to(can, fc)
         wp, wc = time_to(par, common, "elapsed"), time_to(can, common, "elapsed")
@@ -178,7 +217,12 @@ def main():
             "parisian_run_cpu_s": float(np.mean([r["cpu_s"] for r in par])),
             "canonical_run_cpu_s": float(np.mean([r["cpu_s"] for r in can])),
             "speedup_per_run": float(np.mean([r["cpu_s"] for r in can])
-                                     / np.mean([r["cpu_s"] for r in par]))})
+                                     / np.mean([r["cpu_s"] for r in par])),
+            "surrogate_final_exact_mean": float(np.mean([r["final_exact"] for r in sur])),
+            "surrogate_reaching_canonical_final": int(sum(
+                r["final_exact"] >= np.mean([c["final_exact"] for c in can]) for r in sur)),
+            "surrogate_run_cpu_s": float(np.mean([r["cpu_s"] for r in sur])),
+            "surrogate_worst_sigma_mm_median": float(np.median([r["worst_sigma_mm"] for r in sur]))})
     out = {"settings": {"seeds": args.seeds, "generations": args.generations, "jobs": args.jobs},
            "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
                        "numpy": np.__version__},
@@ -230,6 +274,19 @@ def markdown(out):
                  f"{fmt(tp['mean_s'])} ({tp['reached']}/{tp['runs']}) | "
                  f"{fmt(tc['mean_s'])} ({tc['reached']}/{tc['runs']}) | {sp} | {sw} | {spc} | "
                  f"{r['parisian_run_cpu_s']:.1f} / {r['canonical_run_cpu_s']:.1f} |")
+    L += ["", "What a plan with `--covariance bundle` runs by default (`--bundle-search "
+          "surrogate`): the default engine (improved Parisian, 3 islands) and the refinement on "
+          "the fixed-pose ML criterion, its final network judged exactly by the bundle "
+          "criterion, against the canonical GA searching on the bundle criterion itself:", "",
+          "| M | N | mean final fitness surrogate / canonical (exact, bundle) | surrogate runs "
+          "at or above the canonical mean | CPU s per run surrogate / canonical | CPU ratio |",
+          "|---|---|---|---|---|---|"]
+    for r in out["rows"]:
+        L.append(f"| {r['M']} | {r['N']} | {fmt(r['surrogate_final_exact_mean'], 4)} / "
+                 f"{fmt(r['canonical_final_exact_mean'], 4)} | "
+                 f"{r['surrogate_reaching_canonical_final']}/{out['settings']['seeds']} | "
+                 f"{r['surrogate_run_cpu_s']:.2f} / {r['canonical_run_cpu_s']:.1f} | "
+                 f"{r['canonical_run_cpu_s'] / r['surrogate_run_cpu_s']:.0f}x |")
     return "\n".join(L) + "\n"
 
 

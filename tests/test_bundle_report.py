@@ -82,14 +82,36 @@ def test_a_camera_hinged_on_one_other_leaves_the_adjustment_not_the_network(repo
     np.testing.assert_allclose(Q, Q_ring, rtol=1e-9, atol=1e-18)
 
 
-def test_a_parisian_plan_on_the_bundle_criterion_says_what_ran_and_what_plans_better():
-    """The improved variant cannot run on the bundle criterion: the report's notes say that the
-    paper's procedure ran, that no refinement ran, and point to the canonical GA."""
+def test_a_bundle_plan_searches_on_the_fixed_pose_surrogate_and_reports_the_bundle():
+    """By default the bundle criterion's plan is searched on the fixed-pose ML criterion with the
+    improved engine and the refinement, and reported with the bundle covariances of its own
+    cameras; searched directly, the paper's procedure runs without refinement and the notes
+    point to the canonical GA. The surrogate's plan is the better one under the bundle
+    criterion (measured on many seeds by scripts/bundle_speedup.py; here one small run)."""
+    from parisian_addon.core.engines import Islands, ParisianEngine
     bpy.ops.wm.read_factory_settings(use_empty=True)
     md = bm.mesh_data(bm.create_default_object())
-    s = PlanSettings(covariance="bundle", grid_step=10.0, population=6, generations=2)
+    s = PlanSettings(covariance="bundle", grid_step=10.0, population=10, generations=6)
+    problem = planner.prepare(md, s)
+    assert isinstance(problem.evaluator, bundle.BundleEvaluator)
+    assert type(planner.make_engine(problem)) is Islands
+    assert planner.search_problem(problem).settings.covariance == "ml"
     _, rep = planner.plan(md, s)
-    notes = " ".join(rep["notes"])
+    assert rep["fitness"]["covariance_model"] == "bundle"
+    assert rep["fitness"]["search_covariance_model"] == "ml"
+    assert "fixed-pose ML criterion" in " ".join(rep["notes"]) and rep["timing"]["refine_s"] > 0
+    P, X, vis, sig = observations(rep)
+    Q = bundle.bundle_covariances(P, X, vis, sig)
+    got = [i for i, t in enumerate(rep["targets"]) if t["covariance"] is not None]
+    np.testing.assert_allclose(np.array([rep["targets"][i]["covariance"] for i in got]), Q[got],
+                               rtol=1e-9, atol=1e-18)
+
+    direct = PlanSettings(covariance="bundle", bundle_search="direct", grid_step=10.0,
+                          population=10, generations=6)
+    assert type(planner.make_engine(planner.prepare(md, direct))) is ParisianEngine
+    _, rep_direct = planner.plan(md, direct)
+    notes = " ".join(rep_direct["notes"])
     assert "paper's procedure was run" in notes and "--method canonical" in notes
-    assert "no refinement" in notes
-    assert rep["timing"]["refine_s"] == 0.0
+    assert "no refinement" in notes and rep_direct["timing"]["refine_s"] == 0.0
+    assert rep_direct["fitness"]["search_covariance_model"] == "bundle"
+    assert rep["fitness"]["global"] > rep_direct["fitness"]["global"]

@@ -7,6 +7,7 @@ UI (a timer), Evaluate and the tests share one code path and one report builder.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import time
 from dataclasses import dataclass, field
@@ -74,6 +75,7 @@ class Problem:
     check: geometry.MeshCheck    # unusable faces, orientation (two-sided visibility)
     feasibility: dict = None     # ``feasibility.analyse``
     exclusion_reasons: np.ndarray = None  # (T,) ``feasibility.exclusion_reasons``
+    surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
 
     @property
     def two_sided(self):
@@ -223,15 +225,31 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
                       intr, db, evaluator, offset, source, check)
     yield 1.0
     if s.covariance == BUNDLE:
+        problem.surrogate = evaluator   # ML terms: the database keeps them for this criterion
         problem.evaluator = BundleEvaluator.from_problem(problem, s.self_calibration)
     problem.exclusion_reasons = feas.exclusion_reasons(problem)
     problem.feasibility = feas.analyse(problem)
     return problem
 
 
+def search_problem(problem: Problem) -> Problem:
+    """The problem the engine and the refinement search on: ``problem`` itself, or with the
+    bundle criterion and ``bundle_search`` "surrogate" the same problem on the fixed-pose ML
+    criterion (``surrogate``: additive over cameras, its covariance never larger than the bundle
+    one); the report is built from ``problem``."""
+    s = problem.settings
+    if s.covariance != BUNDLE or s.bundle_search != "surrogate" or problem.surrogate is None:
+        return problem
+    return dataclasses.replace(problem, evaluator=problem.surrogate,
+                               settings=dataclasses.replace(s, covariance=cov.ML))
+
+
 def make_engine(problem: Problem, seed_angles=None):
-    s = problem.settings   # with the bundle criterion: the paper's procedure (engines.build)
-    return engines.build(s.method, problem.evaluator, problem.database.grid, s.engine_settings(),
+    """The engine of a plan, on ``search_problem`` (the bundle criterion searched directly gets
+    the paper's procedure: engines.build)."""
+    search = search_problem(problem)
+    s = search.settings
+    return engines.build(s.method, search.evaluator, search.database.grid, s.engine_settings(),
                          seed_angles)
 
 
@@ -286,7 +304,8 @@ class PlanPipeline:
     directions per step), ``optimise`` (one generation per step; skipped by method "none", which
     evaluates ``seed_cameras``), ``refine`` (``refine.refine_steps``: a grid climb and an exact
     polish, one camera trial per step; with the ``refine`` setting, not for the bundle
-    criterion, whose terms do not add up per camera), ``report`` (the exact report). ``seed_cameras``: camera entries
+    criterion searched directly, whose terms do not add up per camera), ``report`` (the exact
+    report). Engine and refinement run on ``search_problem``. ``seed_cameras``: camera entries
     of a plan JSON, evaluated with method "none" or seeding the optimiser; ``mm_per_unit``:
     millimetres per scene unit. ``cancel()`` keeps the best network so far and reports it.
     Bad input raises ``PlanError`` (or ValueError) from the constructor or the first step."""
@@ -379,7 +398,12 @@ class PlanPipeline:
             given = cameras_from_entries(self.problem, self.seed_cameras)
             seed_angles = [(c["azimuth_deg"], c["elevation_deg"]) for c in given]
         self.engine = make_engine(self.problem, seed_angles)
-        if s.method == "parisian" and s.parisian_variant == "improved" and s.covariance == BUNDLE:
+        if s.covariance == BUNDLE and search_problem(self.problem) is not self.problem:
+            self.notes.append("the bundle criterion does not add up over cameras: the network "
+                              "was searched on the fixed-pose ML criterion (whose covariance is "
+                              "never larger), with the engine and the refinement; the report "
+                              "gives the bundle covariances of that network")
+        elif s.method == "parisian" and s.parisian_variant == "improved" and s.covariance == BUNDLE:
             self.notes.append("the improved Parisian variant adds per-camera terms, which the "
                               "bundle criterion has not: the paper's procedure was run; with "
                               "this criterion it ends far below the canonical GA (about 8 % of "
@@ -392,11 +416,12 @@ class PlanPipeline:
         self.phase = "report"
         if not self.settings.refine:
             return
-        if self.settings.covariance == BUNDLE:
+        search = search_problem(self.problem)
+        if search.settings.covariance == BUNDLE:
             self.notes.append("no refinement with the bundle criterion (its terms do not add "
                               "up per camera)")
             return
-        self._refine = refine_stage.refine_steps(self.problem, self.network, self.settings,
+        self._refine = refine_stage.refine_steps(search, self.network, self.settings,
                                                  candidates=self.engine.candidates())
         self.phase = "refine"
 

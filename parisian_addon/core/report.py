@@ -172,6 +172,11 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
         "regions": regions,
         "fitness": {"global": glob, "criterion": "max_diagonal_covariance",
                     "covariance_model": s.covariance,
+                    # what the engine and the refinement searched on (planner.search_problem);
+                    # ``history`` is in its units
+                    "search_covariance_model": "ml" if s.covariance == bundle.BUNDLE
+                    and s.bundle_search == "surrogate" and problem.surrogate is not None
+                    else s.covariance,
                     "datum": bundle.DATUM if s.covariance == bundle.BUNDLE else
                     "fixed cameras (each target triangulated with known poses)"},
         "summary": summary,

@@ -31,6 +31,13 @@ METHOD_ITEMS = (
     ("none", "None", "No optimiser: evaluate given cameras"),
 )
 METHODS = tuple(m for m, _, _ in METHOD_ITEMS)
+BUNDLE_SEARCH_ITEMS = (
+    ("surrogate", "Fixed-pose surrogate", "Search on the fixed-pose maximum-likelihood criterion "
+     "(additive over cameras: every engine and the refinement), report the bundle covariances"),
+    ("direct", "Bundle criterion", "Search on the bundle criterion itself (the paper's Parisian "
+     "procedure, no refinement)"),
+)
+
 COVARIANCE_ITEMS = (
     (cov.LINEAR, "Linear (paper)", "First-order propagation through linear least-squares "
      "triangulation, the paper's model"),
@@ -239,6 +246,13 @@ class PlanSettings(EngineSettings):
     # ------------------------------------------------------------ precision model
     covariance: str = setting(cov.LINEAR, "Reconstruction covariance model of the criterion. "
                               "Paper: linear", group="precision", items=COVARIANCE_ITEMS)
+    bundle_search: str = setting(
+        "surrogate", "With the bundle covariance, what the optimiser searches on: surrogate (the "
+        "fixed-pose maximum-likelihood criterion, which adds up over cameras, with the chosen "
+        "engine and the refinement; the report gives the bundle covariances of the network "
+        "found) or direct (the bundle criterion in the engine: the paper's Parisian procedure, "
+        "no refinement; much slower and, measured, far worse networks)", group="precision",
+        items=BUNDLE_SEARCH_ITEMS)
     self_calibration: bool = setting(
         False, "With the bundle covariance, estimate each camera's focal length as well "
         "(self-calibration). Cameras on one sphere all aim at its centre, so a small network "

@@ -197,9 +197,10 @@ class PARISIAN_PT_noise(_Panel, bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         layout.prop(props, "covariance")
-        row = layout.row()
-        row.active = props.covariance == "bundle"
-        row.prop(props, "self_calibration")
+        col = layout.column()
+        col.active = props.covariance == "bundle"
+        col.prop(props, "bundle_search")
+        col.prop(props, "self_calibration")
         col = layout.column(align=True)
         col.prop(props, "noise_a")
         col.prop(props, "noise_b")
