@@ -2,12 +2,14 @@
 settings).
 
     python scripts/bench_refine.py [--seeds 6] [--first 0] [--methods parisian canonical]
+    python scripts/bench_refine.py --equal-cpu [--seeds 40] [--first 20]
 
 Prints, per engine, the mean CPU seconds (``time.process_time``, one thread) of the engine alone,
 of the refinement, and of both, and the slowest run (the issue 11 target is at most 1.5 s in all),
 and the exact global fitness of the refined network as a share of the best known network
 recorded by the engine study (docs/results/engines.json): mean, worst, and the runs that capture
-every region.
+every region. ``--equal-cpu``: without refinement, the one-population Parisian engine against the
+canonical GA given the same CPU time, seed by seed (mean shares and the seeds each wins).
 """
 import os
 
@@ -31,6 +33,37 @@ from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
 from parisian_addon.core.settings import AUTO_ISLANDS  # noqa: E402
 
 
+def _share(prob, net, best):
+    cams = planner.cameras_from_network(prob, net)
+    f1 = np.where(prob.excluded, np.inf, report.evaluate_cameras(prob, cams)["f1"])
+    return report.region_fitness(prob, f1)[1] / best
+
+
+def equal_cpu(prob, best, seeds):
+    """Exact share of the best known of the one-population Parisian engine and of the canonical
+    GA stopped once it has used the same CPU time (same seed), without refinement."""
+    par, can, gens = [], [], []
+    for seed in seeds:
+        e = build("parisian", prob.evaluator, prob.database.grid,
+                  EngineSettings(seed=seed, islands=1))
+        t0 = time.process_time()
+        e.run()
+        budget = time.process_time() - t0
+        c = build("canonical", prob.evaluator, prob.database.grid,
+                  EngineSettings(seed=seed, generations=100000))
+        t0 = time.process_time()
+        while c.step() and time.process_time() - t0 < budget:
+            pass
+        par.append(_share(prob, e.result(), best))
+        can.append(_share(prob, c.result(), best))
+        gens.append(c.generation)
+    return {"seeds": f"{seeds[0]}-{seeds[-1]}",
+            "parisian_one_island_mean_share": round(float(np.mean(par)), 4),
+            "canonical_equal_cpu_mean_share": round(float(np.mean(can)), 4),
+            "canonical_mean_generations": round(float(np.mean(gens)), 1),
+            "seeds_parisian_ahead": f"{sum(p > q for p, q in zip(par, can))}/{len(par)}"}
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=6)
@@ -38,6 +71,10 @@ def main():
     p.add_argument("--methods", nargs="+", default=["parisian", "canonical"])
     p.add_argument("--islands", type=int, default=AUTO_ISLANDS,
                    help="islands of the improved Parisian engine (1: one population)")
+    p.add_argument("--equal-cpu", action="store_true",
+                   help="instead: the engines without refinement, the one-population Parisian "
+                        "engine (what --no-refine runs) against the canonical GA given the same "
+                        "CPU time, seed by seed")
     args = p.parse_args()
     bpy.ops.wm.read_factory_settings(use_empty=True)
     prob = planner.prepare(bm.mesh_data(bm.create_default_object()), planner.PlanSettings(radius=default_object.REPRODUCTION_RADIUS))
@@ -47,6 +84,10 @@ def main():
     with open(study) as f:
         best = json.load(f)["settings"]["best_known"]["M9N3"]["value"]
     out["best_known"] = best
+    if args.equal_cpu:
+        out.update(equal_cpu(prob, best, range(args.first, args.first + args.seeds)))
+        print(json.dumps(out, indent=1))
+        return
     out["islands"] = args.islands
     for method in args.methods:
         te, tr, share, complete = [], [], [], 0
