@@ -75,14 +75,19 @@ def bundle_figures(problem, repeat):
     return res
 
 
+def machine_header():
+    """The machine and date fields of a benchmark result (one thread per process)."""
+    return {"machine": {"platform": platform.platform(), "python": platform.python_version(),
+                        "numpy": np.__version__, "cpus": os.cpu_count(), "threads": 1},
+            "date": time.strftime("%Y-%m-%d")}
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--out")
     args = p.parse_args()
-    res = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
-                       "numpy": np.__version__, "cpus": os.cpu_count(), "threads": 1},
-           "date": time.strftime("%Y-%m-%d")}
+    res = machine_header()
     res.update(bundle_figures(default_problem(), args.repeat))
     text = json.dumps(res, indent=1)
     print(text)

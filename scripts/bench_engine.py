@@ -15,7 +15,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
@@ -25,7 +24,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bench_bundle import bundle_figures  # noqa: E402
+from bench_bundle import bundle_figures, machine_header  # noqa: E402
 from parisian_addon.blender import mesh as bm  # noqa: E402
 from parisian_addon.core import planner  # noqa: E402
 
@@ -67,9 +66,7 @@ def main():
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--out")
     args = p.parse_args()
-    res = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
-                       "numpy": np.__version__, "cpus": os.cpu_count(), "threads": 1},
-           "date": time.strftime("%Y-%m-%d")}
+    res = machine_header()
     meshes = test_meshes()
     res["visibility"] = {}
     problems = {}

@@ -22,21 +22,14 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-from parisian_addon.blender import mesh as bm  # noqa: E402
-from parisian_addon.core import default_object  # noqa: E402
-from parisian_addon.core import planner, refine, report, visibility as vis  # noqa: E402
+import reproduce_paper as rp  # noqa: E402
+from parisian_addon.core import refine, visibility as vis  # noqa: E402
 from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
 from parisian_addon.core.settings import AUTO_ISLANDS  # noqa: E402
-
-
-def _share(prob, net, best):
-    cams = planner.cameras_from_network(prob, net)
-    f1 = np.where(prob.excluded, np.inf, report.evaluate_cameras(prob, cams)["f1"])
-    return report.region_fitness(prob, f1)[1] / best
 
 
 def equal_cpu(prob, best, seeds):
@@ -54,8 +47,8 @@ def equal_cpu(prob, best, seeds):
         t0 = time.process_time()
         while c.step() and time.process_time() - t0 < budget:
             pass
-        par.append(_share(prob, e.result(), best))
-        can.append(_share(prob, c.result(), best))
+        par.append(rp.exact(prob, e.result())[0] / best)
+        can.append(rp.exact(prob, c.result())[0] / best)
         gens.append(c.generation)
     return {"seeds": f"{seeds[0]}-{seeds[-1]}",
             "parisian_one_island_mean_share": round(float(np.mean(par)), 4),
@@ -76,8 +69,7 @@ def main():
                         "engine (what --no-refine runs) against the canonical GA given the same "
                         "CPU time, seed by seed")
     args = p.parse_args()
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    prob = planner.prepare(bm.mesh_data(bm.create_default_object()), planner.PlanSettings(radius=default_object.REPRODUCTION_RADIUS))
+    prob = rp.setup_problem()
     out = {"load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
     study = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs",
                          "results", "engines.json")
@@ -100,11 +92,9 @@ def main():
             r = vis.run_steps(refine.refine_steps(prob, e.result(), es, candidates=e.candidates()))
             te.append(t1 - t0)
             tr.append(time.process_time() - t1)
-            cams = planner.cameras_from_network(prob, r)
-            f1 = np.where(prob.excluded, np.inf, report.evaluate_cameras(prob, cams)["f1"])
-            regions, glob = report.region_fitness(prob, f1)
+            glob, _, captured_all = rp.exact(prob, r)
             share.append(glob / best)
-            complete += all(g["captured"] for g in regions if g["n_targets"])
+            complete += captured_all
         total = np.add(te, tr)
         out[method] = {"engine_cpu_s": round(float(np.mean(te)), 3),
                        "refine_cpu_s": round(float(np.mean(tr)), 3),

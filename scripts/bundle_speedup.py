@@ -37,27 +37,27 @@ _PROBLEM = None  # set in the parent before the workers fork
 _PLANNED = None  # the same object prepared as a plan with --covariance bundle (its surrogate)
 
 
-def setup_problem():
-    import bpy
-
-    from parisian_addon.blender import mesh as bm
-    from parisian_addon.core import planner
-    from parisian_addon.core.bundle import BundleEvaluator
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    problem = planner.prepare(bm.mesh_data(bm.create_default_object()), planner.PlanSettings())
-    return dataclasses.replace(problem, evaluator=BundleEvaluator.from_problem(problem))
-
-
-def setup_planned():
-    """The built-in object prepared as a plan on the bundle criterion: its evaluator is the
-    bundle one, its ``surrogate`` the fixed-pose ML evaluator that the plan searches on."""
+def _prepare(**settings):
+    """The built-in object prepared by the planner with these settings."""
     import bpy
 
     from parisian_addon.blender import mesh as bm
     from parisian_addon.core import planner
     bpy.ops.wm.read_factory_settings(use_empty=True)
     return planner.prepare(bm.mesh_data(bm.create_default_object()),
-                           planner.PlanSettings(covariance="bundle"))
+                           planner.PlanSettings(**settings))
+
+
+def setup_problem():
+    from parisian_addon.core.bundle import BundleEvaluator
+    problem = _prepare()
+    return dataclasses.replace(problem, evaluator=BundleEvaluator.from_problem(problem))
+
+
+def setup_planned():
+    """The built-in object prepared as a plan on the bundle criterion: its evaluator is the
+    bundle one, its ``surrogate`` the fixed-pose ML evaluator that the plan searches on."""
+    return _prepare(covariance="bundle")
 
 
 def surrogate_run(job):

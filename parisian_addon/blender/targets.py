@@ -380,15 +380,15 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     lifts = disc_lifts(md, report, X, n, radii)
     ref = X + lifts[:, None] * n
     drawn = ref.copy()
-    planned = np.zeros((len(targets), len(report["cameras"])), bool)
-    for i, t in enumerate(targets):
-        for o in t.get("observations", []):
-            planned[i, int(o["camera"])] = True
-    observed = np.nonzero(planned.any(axis=1))[0].tolist()
+    obs = [(i, o) for i, t in enumerate(targets) for o in t.get("observations", [])]
     moved = []
     if target_offset_mm:
         # moved targets that take part in the plan's bundle adjustment, where some do: both
         # the known-pose and the bundle analyses must then catch them
+        planned = np.zeros((len(targets), len(report["cameras"])), bool)
+        for i, o in obs:
+            planned[i, int(o["camera"])] = True
+        observed = np.nonzero(planned.any(axis=1))[0].tolist()
         try:
             in_bundle, _ = bundle_criterion.members(P_true, ref, planned,
                                                     np.where(planned, 1.0, np.inf))
@@ -397,7 +397,6 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
         moved = ([i for i in observed if in_bundle[i]] or observed)[:int(offset_targets)]
         for i in moved:
             drawn[i] += target_offset_mm / mm * _tangents(n[i])[0]
-    obs = [(i, o) for i, t in enumerate(targets) for o in t.get("observations", [])]
     by_cam = {}
     for i, o in obs:
         by_cam.setdefault(int(o["camera"]), []).append((i, o))

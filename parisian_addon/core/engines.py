@@ -30,7 +30,7 @@ import numpy as np
 from . import variation
 from .camera import sphere_positions
 from .fitness import NetworkEvaluator
-from .settings import AUTO_ISLANDS, EngineSettings
+from .settings import EngineSettings
 from .visibility import DirectionGrid
 
 
@@ -370,8 +370,7 @@ class ParisianEngine(_Engine):
 
 
 class Islands(_Engine):
-    """The improved Parisian engine as ``islands`` independent populations (0: ``AUTO_ISLANDS``;
-    ``PlanSettings.engine_settings`` resolves 0 by the refinement setting; docs/design.md,
+    """The improved Parisian engine as ``islands_in_use`` independent populations (docs/design.md,
     section Engines, "Islands"): each has its own random stream and an even share of the
     ``generations`` (together exactly that many); one step runs one generation of one island, in
     turn. ``result()`` is the best network of all islands by the engines' key, ``candidates()``
@@ -379,7 +378,7 @@ class Islands(_Engine):
 
     def __init__(self, evaluator, grid, settings: EngineSettings, seed_angles=None):
         super().__init__(evaluator, grid, settings)
-        k = min(settings.islands or AUTO_ISLANDS, settings.generations)
+        k = min(settings.islands_in_use, settings.generations)
         shares = [settings.generations // k + (i < settings.generations % k) for i in range(k)]
         streams = np.random.SeedSequence(settings.seed).generate_state(k)
         self.islands = [ParisianEngine(evaluator, grid, dataclasses.replace(
@@ -511,7 +510,7 @@ def build(method, evaluator, grid, settings: EngineSettings, seed_angles=None):
     if not isinstance(evaluator, NetworkEvaluator):
         settings = dataclasses.replace(settings, parisian_variant="paper")
     cls = ENGINES[method]
-    if method == "parisian" and not settings.paper and (settings.islands or AUTO_ISLANDS) > 1:
+    if method == "parisian" and not settings.paper and settings.islands_in_use > 1:
         cls = Islands
     kwargs = {"seed_angles": seed_angles} if method in ("parisian", "canonical") else {}
     return cls(evaluator, grid, settings, **kwargs)

@@ -78,6 +78,13 @@ class Problem:
     surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
 
     @property
+    def searches_surrogate(self):
+        """The bundle criterion searched on the fixed-pose ML ``surrogate`` (``search_problem``)."""
+        s = self.settings
+        return s.covariance == BUNDLE and s.bundle_search == "surrogate" and \
+            self.surrogate is not None
+
+    @property
     def two_sided(self):
         return self.check.two_sided
 
@@ -237,11 +244,10 @@ def search_problem(problem: Problem) -> Problem:
     bundle criterion and ``bundle_search`` "surrogate" the same problem on the fixed-pose ML
     criterion (``surrogate``: additive over cameras, its covariance never larger than the bundle
     one); the report is built from ``problem``."""
-    s = problem.settings
-    if s.covariance != BUNDLE or s.bundle_search != "surrogate" or problem.surrogate is None:
+    if not problem.searches_surrogate:
         return problem
     return dataclasses.replace(problem, evaluator=problem.surrogate,
-                               settings=dataclasses.replace(s, covariance=cov.ML))
+                               settings=dataclasses.replace(problem.settings, covariance=cov.ML))
 
 
 def make_engine(problem: Problem, seed_angles=None):
@@ -398,7 +404,7 @@ class PlanPipeline:
             given = cameras_from_entries(self.problem, self.seed_cameras)
             seed_angles = [(c["azimuth_deg"], c["elevation_deg"]) for c in given]
         self.engine = make_engine(self.problem, seed_angles)
-        if s.covariance == BUNDLE and search_problem(self.problem) is not self.problem:
+        if self.problem.searches_surrogate:
             self.notes.append("the bundle criterion does not add up over cameras: the network "
                               "was searched on the fixed-pose ML criterion (whose covariance is "
                               "never larger), with the engine and the refinement; the report "

@@ -73,18 +73,23 @@ class _Exact:
         return P, C, vis.candidate_pairs(P, C, p.X, p.n, intr.width, intr.height,
                                          s.max_incidence, p.two_sided)
 
-    def camera(self, az, el, pairs=None):
-        """(terms (T, k) float64, mask (T,)) of one camera at azimuth/elevation (degrees);
-        ``pairs``: its ``pairs`` when already computed."""
+    def camera(self, az, el, pairs=None, targets=None):
+        """(terms (T, k) float64, mask (T,)) of one camera at azimuth/elevation (degrees), at
+        every target or at the indices ``targets``; ``pairs``: its ``pairs`` when already
+        computed."""
         p, s = self.p, self.p.settings
         intr = p.intrinsics
-        P, C, candidates = pairs or self.pairs(az, el)
-        mask, inc, nr = vis.observe(P, C, p.X, p.n, intr.width, intr.height, s.max_incidence,
-                                    p.mesh.blocked, p.offset, p.target_faces, p.two_sided,
-                                    candidates=candidates)
+        P, C, (in_view, inc) = pairs or self.pairs(az, el)
+        X, n, faces = p.X, p.n, p.target_faces
+        if targets is not None:
+            X, n, in_view, inc = X[targets], n[targets], in_view[targets], inc[targets]
+            faces = None if faces is None else np.asarray(faces)[targets]
+        mask, inc, nr = vis.observe(P, C, X, n, intr.width, intr.height, s.max_incidence,
+                                    p.mesh.blocked, p.offset, faces, p.two_sided,
+                                    candidates=(in_view, inc))
         self.rays += nr
         sigma = cov.sigma_incidence(np.where(mask, inc, 0.0), scale=s.sigma_scale, **s.noise())
-        G, w = cov.observation_terms(P, p.X)
+        G, w = cov.observation_terms(P, X)
         t = cov.model_terms(G, w, sigma, self.model)[:, 0]
         return np.where(mask[:, 0, None], t, 0.0), mask[:, 0]
 
@@ -102,26 +107,15 @@ class _Exact:
         ``_move_bounds`` does on the grid: the targets it cannot observe keep their f1, the
         ``RELOCATE_WORST`` worst targets get their exact f1 (a few ray casts), and #V is at
         most the targets it could leave observed twice."""
-        p, s = self.p, self.p.settings
-        P, C, (in_view, inc) = pairs
-        in_view = in_view[:, 0]
+        in_view = pairs[2][0][:, 0]
         f1 = cov.criterion(base_sums, base_counts, self.model)
         valid = self.valid & np.isfinite(f1)
         lower = np.where(valid & ~in_view, f1, 0.0).max(initial=0.0)
         worst = np.nonzero(valid)[0][_worst(f1[valid])]
         worst = worst[in_view[worst]]
         if len(worst):
-            faces = None if p.target_faces is None else np.asarray(p.target_faces)[worst]
-            mask, _, nr = vis.observe(P, C, p.X[worst], p.n[worst], p.intrinsics.width,
-                                      p.intrinsics.height, s.max_incidence, p.mesh.blocked,
-                                      p.offset, faces, p.two_sided,
-                                      candidates=(in_view[worst, None], inc[worst]))
-            self.rays += nr
-            sigma = cov.sigma_incidence(np.where(mask, inc[worst], 0.0), scale=s.sigma_scale,
-                                        **s.noise())
-            G, w = cov.observation_terms(P, p.X[worst])
-            t = np.where(mask, cov.model_terms(G, w, sigma, self.model)[:, 0], 0.0)
-            f1w = cov.criterion(base_sums[worst] + t, base_counts[worst] + mask[:, 0], self.model)
+            t, m = self.camera(None, None, pairs, worst)
+            f1w = cov.criterion(base_sums[worst] + t, base_counts[worst] + m, self.model)
             lower = max(lower, np.where(np.isfinite(f1w), f1w, 0.0).max(initial=0.0))
         twice = (self.valid & (base_counts + in_view >= 2)).sum()
         return twice / lower if lower > 0 else np.inf

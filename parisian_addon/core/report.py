@@ -174,8 +174,7 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                     "covariance_model": s.covariance,
                     # what the engine and the refinement searched on (planner.search_problem);
                     # ``history`` is in its units
-                    "search_covariance_model": "ml" if s.covariance == bundle.BUNDLE
-                    and s.bundle_search == "surrogate" and problem.surrogate is not None
+                    "search_covariance_model": cov.ML if problem.searches_surrogate
                     else s.covariance,
                     "datum": bundle.DATUM if s.covariance == bundle.BUNDLE else
                     "fixed cameras (each target triangulated with known poses)"},

@@ -156,6 +156,12 @@ class EngineSettings:
             return self.sharing_radius
         return 0.75 if self.paper else 1.0
 
+    @property
+    def islands_in_use(self) -> int:
+        """The islands in use (0 means ``AUTO_ISLANDS``; ``PlanSettings.engine_settings``
+        resolves 0 by the refinement setting first)."""
+        return self.islands or AUTO_ISLANDS
+
     def engine_settings(self) -> "EngineSettings":
         """The optimiser's part of these settings, with ``islands`` 0 resolved by ``refine``."""
         es = EngineSettings(**{f.name: getattr(self, f.name) for f in fields(EngineSettings)})
