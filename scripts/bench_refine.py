@@ -9,7 +9,8 @@ of the refinement, and of both, and the slowest run (the issue 11 target is at m
 and the exact global fitness of the refined network as a share of the best known network
 recorded by the engine study (docs/results/engines.json): mean, worst, and the runs that capture
 every region. ``--equal-cpu``: without refinement, the one-population Parisian engine against the
-canonical GA given the same CPU time, seed by seed (mean shares and the seeds each wins).
+canonical GA given the same CPU time, seed by seed (mean shares, the seeds each wins, and the mean
+paired difference with its standard error: a difference within two standard errors is a tie).
 """
 import os
 
@@ -50,7 +51,11 @@ def equal_cpu(prob, best, seeds):
         par.append(rp.exact(prob, e.result())[0] / best)
         can.append(rp.exact(prob, c.result())[0] / best)
         gens.append(c.generation)
+    diff = np.array(par) - np.array(can)
     return {"seeds": f"{seeds[0]}-{seeds[-1]}",
+            "mean_difference": round(float(diff.mean()), 4),
+            "difference_standard_error": round(float(diff.std(ddof=1) / np.sqrt(len(diff))), 4)
+            if len(diff) > 1 else None,
             "parisian_one_island_mean_share": round(float(np.mean(par)), 4),
             "canonical_equal_cpu_mean_share": round(float(np.mean(can)), 4),
             "canonical_mean_generations": round(float(np.mean(gens)), 1),

@@ -4,8 +4,8 @@ engine (with refinement) against the ring heuristic and random search of the sam
     python scripts/real_objects.py [--seeds 0 1 2] [--objects scan ...] [--cameras M]
                                    [--out docs/results/real_objects.json] [--docs docs/results.md]
 
-Per object and method: regions the feasibility step calls capturable by the network, regions
-captured, coverage of the reconstructable targets (targets that some pair of allowed directions
+Per object and method: regions the feasibility step calls capturable by the network (each alone,
+and together: those the greedy M-camera network captures at once), regions captured, coverage of the reconstructable targets (targets that some pair of allowed directions
 reconstructs) beside the feasibility step's upper bound on it for M cameras, the exact graded
 fitness (``refine.exact_key``: eq. 5-6 when every region is
 captured, below every complete network otherwise) and the worst and RMS sigma; first a summary per
@@ -55,6 +55,7 @@ def run(name, method, seed, cameras=None):
             "capturable": sum(bool(g["capturable_by_network"]) for g in feas if g["n_targets"]),
             "captured_capturable": sum(bool(g["capturable_by_network"] and r["captured"])
                                        for g, r in zip(feas, rep["regions"]) if g["n_targets"]),
+            "together": rep["feasibility"]["regions_captured_by_greedy_network"],
             "regions_captured": s["regions_captured"], "regions_required": s["regions_required"],
             "coverage": s["coverage"], "graded_fitness": key[1], "spacing_violations": -key[0],
             "cameras": len(cams), "coverage_bound": rep["feasibility"]["coverage_bound"]["share"],
@@ -82,7 +83,7 @@ def summary(rows):
 
 
 def table(rows):
-    lines = ["| object | M | seed | method | regions captured (capturable) | coverage of "
+    lines = ["| object | M | seed | method | regions captured (capturable alone; together) | coverage of "
              "reconstructable (bound) | graded fitness | worst / RMS sigma (mm) |",
              "|---|---|---|---|---|---|---|---|"]
     fmt = lambda v: "n/a" if v is None else f"{v:.3g}"
@@ -91,7 +92,8 @@ def table(rows):
         lines.append(f"| {r['object']} ({r['faces']} faces, {r['normals']}) | {r['cameras']} | "
                      f"{r['seed']} | {r['method']} | "
                      f"{r['regions_captured']}/{r['regions_required']} ({r['captured_capturable']}"
-                     f" of {r['capturable']}) | {100 * r['coverage']:.1f} % "
+                     f" of {r['capturable']}; {r.get('together', 'n/a')}) | "
+                     f"{100 * r['coverage']:.1f} % "
                      f"({'n/a' if bound is None else f'<= {100 * bound:.1f} %'}) | "
                      f"{r['graded_fitness']:.4g} | {fmt(r['worst_sigma_mm'])} / "
                      f"{fmt(r['rms_sigma_mm'])} |")

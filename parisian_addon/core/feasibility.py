@@ -2,7 +2,8 @@
 
 From the visibility database alone: why a target can never be reconstructed (fewer than two
 allowed directions observe it, or no two of them as far apart as the minimum camera spacing),
-whether each region can be captured by one N-camera subnetwork and by the whole M-camera network,
+whether each region can be captured by one N-camera subnetwork and by the whole M-camera network
+(alone, and together with the others by the greedy M-camera network),
 how many cameras a greedy network needs to reconstruct every target that can be reconstructed,
 an upper bound on how many of them M cameras can reconstruct, and the settings that would help.
 
@@ -74,8 +75,23 @@ def greedy_network(visible, limit, directions, needed=None, min_separation_deg=2
             break
         chosen.append(d)
         counts += vis[d]
-        allowed &= directions @ directions[d] < cos_sep
+        allowed &= directions @ directions[d] < cos_sep - 1e-12   # as engines.spacing_violations
     return chosen, int((counts >= 2).sum())
+
+
+def network_spacing(settings, grid):
+    """The spacing (degrees) of the feasibility step's greedy networks: the networks' minimum
+    camera spacing, at least half a grid step."""
+    return max(0.5 * grid.step_deg, settings.min_camera_spacing_deg)
+
+
+def leftover_targets(visible, settings, grid):
+    """(T,) bool: the targets that the greedy network of ``settings.cameras`` directions
+    (``greedy_network`` over all of ``visible`` (D, T), keeping ``network_spacing``) does not
+    observe twice."""
+    chosen, _ = greedy_network(visible, settings.cameras, direction_vectors(grid), None,
+                               network_spacing(settings, grid))
+    return np.asarray(visible, bool)[chosen].sum(axis=0) < 2
 
 
 def coverage_bound(visible, cameras, lower=0.0, iterations=BOUND_ITERATIONS):
@@ -143,7 +159,7 @@ def analyse(problem):
     s = problem.settings
     db = problem.database
     dirs = direction_vectors(db.grid)
-    sep = max(0.5 * db.grid.step_deg, s.min_camera_spacing_deg)   # the networks' own spacing
+    sep = network_spacing(s, db.grid)
     reasons = problem.exclusion_reasons
     valid = ~problem.excluded
     regions = []
@@ -171,11 +187,23 @@ def analyse(problem):
     every, got = greedy_network(all_vis, 6 * s.cameras + 12, dirs, n_valid, sep)
     greedy_all = len(every) if got >= n_valid else None
     # the greedy network of M cameras is the first M of that one (the same steps)
-    got_m = int((all_vis[every[:s.cameras]].sum(axis=0) >= 2).sum())
+    twice = db.visible[every[:s.cameras]].sum(axis=0) >= 2        # (T,) all targets
+    got_m = int(twice[valid].sum())
+    for g in regions:   # the regions that network captures at once
+        m = (problem.target_region == g["index"]) & valid
+        need = max(1, int(math.ceil(s.capture_fraction * m.sum() - 1e-9)))
+        g["captured_by_greedy_network"] = bool(m.any() and twice[m].sum() >= need)
+        g["leftover"] = g["index"] == problem.leftover_region
     bound = coverage_bound(all_vis, s.cameras, lower=got_m)
+    gaz, gel = db.grid.angles()
     total = {k: int(np.sum(reasons == k)) for k in REASONS}
     return {"regions": regions,
             "greedy_cameras_for_all_targets": greedy_all,
+            "regions_captured_by_greedy_network": sum(g["captured_by_greedy_network"]
+                                                      for g in regions),
+            "greedy_network": {"azimuth_deg": [float(a) for a in gaz[every[:s.cameras]]],
+                               "elevation_deg": [float(e) for e in gel[every[:s.cameras]]]},
+            "leftover_region": problem.leftover_region,
             "coverage_bound": {
                 "cameras": s.cameras, "targets": int(math.floor(bound + 1e-6)),
                 "share": (math.floor(bound + 1e-6) / n_valid) if n_valid else None,
@@ -187,7 +215,12 @@ def analyse(problem):
             "suggestions": suggestions(problem, reasons, regions, greedy_all,
                                        bound / n_valid if n_valid else 1.0),
             "note": "capture tests are greedy: 'capturable' is certain, a failure means no "
-                    "network was found; greedy camera counts are upper bounds"}
+                    "network was found; greedy camera counts are upper bounds; "
+                    "captured_by_greedy_network: captured together by the greedy network of "
+                    "M cameras (greedy_network, degrees; a start of the refinement when it has "
+                    "M cameras)" + (f"; region {problem.leftover_region} holds the targets that "
+                                   f"network leaves out (automatic tagging)"
+                                   if problem.leftover_region is not None else "")}
 
 
 def suggestions(problem, reasons, regions, greedy_all, bound_share=1.0):
@@ -253,6 +286,12 @@ def warning_lines(feasibility):
     """Lines for people about regions that cannot be captured, and the suggested fixes."""
     lines = []
     for g in feasibility["regions"]:
+        if g.get("leftover") and g["n_targets"]:
+            lines.append(f"warning: region {g['index']} holds the {g['n_targets']} targets that "
+                         f"the greedy network of this many cameras leaves out (automatic "
+                         f"tagging keeps them apart so that the other regions can be captured "
+                         f"together)")
+            continue
         if not g["n_targets"] or g["capturable_by_network"]:
             continue
         why = "; ".join(f"{n} {REASONS[k]}" for k, n in g["excluded_by_reason"].items())

@@ -76,6 +76,8 @@ class Problem:
     feasibility: dict = None     # ``feasibility.analyse``
     exclusion_reasons: np.ndarray = None  # (T,) ``feasibility.exclusion_reasons``
     surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
+    leftover_region: int = None  # automatic tagging: the region of the targets the greedy
+    #                              M-camera network leaves out (automatic_regions_steps), or None
 
     @property
     def searches_surrogate(self):
@@ -136,33 +138,44 @@ VIEW_WEIGHTS = (0.0, 1.5, 3.0, 6.0)   # weights of the visibility feature tried 
 def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X, n, excluded):
     """Target and face regions from a k-means on position, normal and where each target is seen
     from: the first weight of the visibility feature (``VIEW_WEIGHTS``) for which a greedy
-    N-camera subnetwork captures every region, else the one that captures the most. A
-    generator: yields 1.0 after each weight tried (UI timers), returns (face_region,
-    target_region)."""
+    N-camera subnetwork captures every region, else the one that captures the most.
+
+    The targets that the greedy M-camera network of the feasibility step does not reconstruct
+    (``feasibility.leftover_targets``) form the last region by themselves, and the k-means tags
+    the other R - 1 regions on the rest: those regions can then be captured together (that
+    network does it), where a few hard targets spread over every region would leave each one
+    uncaptured. A generator: yields 1.0 after each weight tried (UI timers), returns
+    (face_region, target_region, leftover region index or None)."""
     valid = ~excluded if (~excluded).sum() >= s.regions else np.ones(len(X), bool)
     view = reg.visibility_features(db.visible, db.grid.n_azimuth, db.grid.n_elevation)
     dirs = feas.direction_vectors(db.grid)
+    leftover = np.zeros(len(X), bool)
+    leftover[valid] = feas.leftover_targets(db.visible[:, valid], s, db.grid)
+    split = s.regions >= 2 and leftover.any() and (valid & ~leftover).sum() >= s.regions - 1
+    tagged = valid & ~leftover if split else valid
+    n_tagged = s.regions - 1 if split else s.regions
     best = None
     for weight in VIEW_WEIGHTS:
-        labels = reg.tag_targets(X[valid], n[valid], np.ones(int(valid.sum())), s.regions, s.seed,
-                                 view[valid], weight)
+        labels = reg.tag_targets(X[tagged], n[tagged], np.ones(int(tagged.sum())), n_tagged,
+                                 s.seed, view[tagged], weight)
         captured = 0
-        for r in range(s.regions):
-            vis = db.visible[:, valid][:, labels == r]
+        for r in range(n_tagged):
+            vis = db.visible[:, tagged][:, labels == r]
             need = max(1, int(np.ceil(s.capture_fraction * vis.shape[1] - 1e-9)))
             captured += feas.greedy_network(vis, s.subnet_size, dirs, need,
                                             0.5 * db.grid.step_deg)[1] >= need
         if best is None or captured > best[0]:
             best = (captured, labels)
-        if captured == s.regions:
+        if captured == n_tagged:
             break
         yield 1.0
     target_region = np.empty(len(X), np.int64)
-    target_region[valid] = best[1]
+    target_region[tagged] = best[1]
+    target_region[valid & ~tagged] = s.regions - 1
     if (~valid).any():  # excluded targets: the region of the nearest tagged one
-        target_region[~valid] = reg.nearest_labels(X[~valid], X[valid], best[1])
+        target_region[~valid] = reg.nearest_labels(X[~valid], X[valid], target_region[valid])
     face_region = reg.faces_from_targets(mesh.centroids, target_faces, X, target_region)
-    return face_region, target_region
+    return face_region, target_region, (s.regions - 1 if split else None)
 
 
 def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
@@ -215,11 +228,12 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     excluded = ~feas.spread_enough(db.visible, feas.direction_vectors(grid),
                                    s.min_camera_spacing_deg)
     face_region = painted_regions(mesh, s)
+    leftover_region = None
     if face_region is not None:
         source, target_region = "attribute", face_region[target_faces]
     else:
         source = "automatic"
-        face_region, target_region = yield from automatic_regions_steps(
+        face_region, target_region, leftover_region = yield from automatic_regions_steps(
             mesh, s, db, target_faces, X, n, excluded)
         yield 1.0
     keep = ~excluded
@@ -229,7 +243,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     for _ in evaluator.fill_steps():
         yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
-                      intr, db, evaluator, offset, source, check)
+                      intr, db, evaluator, offset, source, check, leftover_region=leftover_region)
     yield 1.0
     if s.covariance == BUNDLE:
         problem.surrogate = evaluator   # ML terms: the database keeps them for this criterion
@@ -257,6 +271,19 @@ def make_engine(problem: Problem, seed_angles=None):
     s = search.settings
     return engines.build(s.method, search.evaluator, search.database.grid, s.engine_settings(),
                          seed_angles)
+
+
+def greedy_start(problem: Problem):
+    """[the feasibility step's greedy network of M cameras as a ``Network``] when it has M
+    cameras (it stops earlier once every target is seen twice), else []: a start of the
+    refinement beside the engine's, so a plan captures at least the regions that network
+    captures together."""
+    g = (problem.feasibility or {}).get("greedy_network")
+    s = problem.settings
+    if not g or len(g["azimuth_deg"]) != s.cameras:
+        return []
+    return [Network(np.array(g["azimuth_deg"]), np.array(g["elevation_deg"]),
+                    np.arange(s.cameras) // s.subnet_size, 0.0)]
 
 
 # ---------------------------------------------------------------- cameras and the exact report
@@ -428,7 +455,8 @@ class PlanPipeline:
                               "up per camera)")
             return
         self._refine = refine_stage.refine_steps(search, self.network, self.settings,
-                                                 candidates=self.engine.candidates())
+                                                 candidates=self.engine.candidates() +
+                                                 greedy_start(self.problem))
         self.phase = "refine"
 
     def _build_report(self):

@@ -53,6 +53,9 @@ def _excluded_text(fe):
 def _region_reason(fe):
     """Why a region was not captured: no network of these cameras can (feasibility), or the
     search did not find one."""
+    if fe.get("leftover"):
+        return ("the targets a greedy network of this many cameras leaves out (kept apart so "
+                "that the other regions can be captured together): more cameras")
     if not fe.get("capturable_by_network"):
         k = fe.get("greedy_cameras")
         return ("no network of this many cameras captures it" +

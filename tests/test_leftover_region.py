@@ -1,0 +1,87 @@
+"""Automatic tagging keeps the targets that the greedy M-camera network leaves out in a region of
+their own (planner.automatic_regions_steps), so that the other regions can be captured together;
+the plan then captures them (the greedy network is a start of the refinement)."""
+import os
+import sys
+
+import bpy
+import numpy as np
+import pytest
+
+from parisian_addon.blender import mesh as bm
+from parisian_addon.core import engines, feasibility as fe, planner
+from parisian_addon.core.settings import PlanSettings
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))   # tests/objects.py
+import objects  # noqa: E402
+
+
+def _scan():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    v, f = objects.scan()
+    return bm.mesh_data(objects.link("scan", v, f))
+
+
+@pytest.fixture(scope="module")
+def scan_problem():
+    return planner.prepare(_scan(), PlanSettings(seed=0))
+
+
+def test_the_targets_the_greedy_network_misses_form_the_last_region(scan_problem):
+    p = scan_problem
+    R = p.settings.regions
+    assert p.regions_source == "automatic" and p.leftover_region == R - 1
+    g = p.feasibility["greedy_network"]
+    assert len(g["azimuth_deg"]) == p.settings.cameras
+    dirs = p.database.grid.nearest(np.array(g["azimuth_deg"]), np.array(g["elevation_deg"]))
+    # counted from the database's visibility, not by the tagging's own helper
+    twice = p.database.visible[dirs].sum(axis=0) >= 2
+    valid = ~p.excluded
+    left = p.target_region == R - 1
+    np.testing.assert_array_equal(left[valid], ~twice[valid])
+    assert 20 < left[valid].sum() < 0.2 * valid.sum()
+    # the criterion (f1 of each target) captures every other region with that network, together
+    ev = p.evaluator.evaluate(dirs[None], penalise_incomplete=True, graded=True)
+    assert ev.captured[0].tolist() == [True] * (R - 1) + [False]
+    assert p.feasibility["regions_captured_by_greedy_network"] == R - 1
+    assert [r["leftover"] for r in p.feasibility["regions"]] == [False] * (R - 1) + [True]
+    assert any("leaves out" in line for line in fe.warning_lines(p.feasibility))
+    # the greedy network keeps the engines' spacing rule
+    units = engines.sphere_positions(*p.database.grid.angles(), (0.0, 0.0, 0.0), 1.0)[dirs]
+    assert engines.spacing_violations(units[None], p.settings.min_camera_spacing_deg)[0] == 0
+
+
+def test_a_plan_on_the_scan_captures_every_region_but_the_leftover_one():
+    problem, rep = planner.plan(_scan(), PlanSettings(seed=4, generations=30))
+    R = problem.settings.regions
+    captured = [r["captured"] for r in rep["regions"]]
+    assert captured[:R - 1] == [True] * (R - 1) and not captured[R - 1]
+    assert rep["feasibility"]["leftover_region"] == R - 1
+    az = np.radians([c["azimuth_deg"] for c in rep["cameras"]])
+    el = np.radians([c["elevation_deg"] for c in rep["cameras"]])
+    u = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+    cos = np.clip(u @ u.T, -1, 1)[np.triu_indices(len(u), 1)]
+    assert np.degrees(np.arccos(cos)).min() >= problem.settings.min_camera_spacing_deg - 1e-6
+
+
+def test_no_leftover_region_where_the_greedy_network_reaches_every_target():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    md = bm.mesh_data(bm.create_default_object())
+    p = planner.prepare(md, PlanSettings(retag_regions=True, generations=1))
+    assert p.regions_source == "automatic" and p.leftover_region is None
+    assert p.feasibility["coverage_bound"]["greedy_targets"] == int((~p.excluded).sum())
+    assert not any(r["leftover"] for r in p.feasibility["regions"])
+
+
+def test_the_greedy_network_never_takes_two_directions_exactly_the_spacing_apart():
+    # azimuths 160, 170 and 185 degrees on the equator: in floating point the first two are a
+    # hair more than 10 degrees apart, which engines.spacing_violations counts as too close
+    ang = np.radians([160.0, 170.0, 185.0])
+    dirs = np.stack([np.cos(ang), np.sin(ang), np.zeros(3)], axis=1)
+    V = np.zeros((3, 5), bool)
+    V[1] = True                          # 170 degrees sees every target: the first choice
+    V[0, :4] = True                      # then 160 would gain the most, but it stands the
+    V[2, :2] = True                      # spacing away: 185 is taken
+    chosen, _ = fe.greedy_network(V, 3, dirs, min_separation_deg=10.0)
+    assert chosen == [1, 2]
+    assert engines.spacing_violations(dirs[chosen][None], 10.0)[0] == 0
