@@ -62,3 +62,16 @@ def test_spread_enough_against_all_pairs():
             want = len(d) >= 2 and (ang.max() >= spacing if spacing > 0 else True)
             assert got[t] == want, (spacing, t)
         assert 0 < got.sum() < V.shape[1] or spacing == 0.0
+
+
+def test_spread_enough_agrees_with_the_engines_spacing_at_the_boundary():
+    """Two directions the spacing apart (to rounding) cannot both be cameras of a network by
+    engines.spacing_violations, so a target seen only from them is not reconstructable."""
+    from parisian_addon.core import engines
+    for a, b in [(160.0, 170.0), (0.0, 10.0), (75.0, 85.0)]:
+        ang = np.radians([a, b])
+        dirs = np.stack([np.cos(ang), np.sin(ang), np.zeros(2)], axis=1)
+        allowed = engines.spacing_violations(dirs[None], 10.0)[0] == 0
+        V = np.ones((2, 1), bool)
+        assert bool(fe.spread_enough(V, dirs, 10.0)[0]) == allowed
+        assert bool(fe.spread_enough(V, dirs, 9.9)[0])

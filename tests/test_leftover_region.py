@@ -85,3 +85,24 @@ def test_the_greedy_network_never_takes_two_directions_exactly_the_spacing_apart
     chosen, _ = fe.greedy_network(V, 3, dirs, min_separation_deg=10.0)
     assert chosen == [1, 2]
     assert engines.spacing_violations(dirs[chosen][None], 10.0)[0] == 0
+
+
+def test_padding_completes_a_greedy_network_that_stopped_early_without_crowding():
+    # the 5-degree grid of the default band: three chosen directions, padded to 12 then to 100
+    from parisian_addon.core.visibility import DirectionGrid
+    grid = DirectionGrid(5.0, 0.0, 90.0)
+    dirs = fe.direction_vectors(grid)
+    start = [0, 40, 300]
+    twelve = fe.padded(start, dirs, 12, 10.0)
+    assert twelve[:3] == start and len(twelve) == 12 and len(set(twelve)) == 12
+    assert engines.spacing_violations(dirs[twelve][None], 10.0)[0] == 0
+    # brute force: each added direction is (one of) the farthest from those before it
+    for k in range(3, 12):
+        far = np.arccos(np.clip(dirs @ dirs[twelve[:k]].T, -1, 1)).min(axis=1)
+        assert far[twelve[k]] == pytest.approx(far.max(), abs=1e-9)
+    # the band holds only so many directions 30 degrees apart: padding stops there
+    many = fe.padded([0], dirs, 100, 30.0)
+    assert 12 < len(many) < 100
+    assert engines.spacing_violations(dirs[many][None], 30.0)[0] == 0
+    cos = dirs @ dirs[many].T
+    assert (cos.max(axis=1) > np.cos(np.radians(30.0)) - 1e-12).all()   # nothing left to add

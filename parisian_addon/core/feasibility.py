@@ -46,12 +46,12 @@ def spread_enough(visible, directions, min_separation_deg):
         return V.sum(axis=0) >= 2
     cos_sep = math.cos(math.radians(min_separation_deg))
     first = np.argmax(V, axis=0)                                   # one observing direction
-    far = (V & (directions @ directions[first].T <= cos_sep)).any(axis=0)
+    far = (V & (directions @ directions[first].T < cos_sep - 1e-12)).any(axis=0)
     out = far.copy()
     # the rest lie within the spacing of that direction: look at their pairs
     for t in np.nonzero(~far & (V.sum(axis=0) >= 2))[0]:
         d = directions[V[:, t]]
-        out[t] = bool((d @ d.T <= cos_sep).any())
+        out[t] = bool((d @ d.T < cos_sep - 1e-12).any())
     return out
 
 
@@ -77,6 +77,25 @@ def greedy_network(visible, limit, directions, needed=None, min_separation_deg=2
         counts += vis[d]
         allowed &= directions @ directions[d] < cos_sep - 1e-12   # as engines.spacing_violations
     return chosen, int((counts >= 2).sum())
+
+
+def padded(chosen, directions, cameras, min_separation_deg):
+    """``chosen`` direction indices completed to ``cameras`` of them where the spacing allows:
+    each added direction is the one farthest from those already chosen (a greedy network that
+    stopped early, every target it can still gain seen twice, gets the rest of its cameras
+    where they crowd nothing)."""
+    out = list(chosen)
+    cos_sep = math.cos(math.radians(min_separation_deg))
+    if not out:
+        out.append(0)
+    nearest = (directions @ directions[out].T).max(axis=1)    # cosine to the closest chosen
+    while len(out) < cameras:
+        d = int(np.argmin(nearest))
+        if not nearest[d] < cos_sep - 1e-12:
+            break
+        out.append(d)
+        nearest = np.maximum(nearest, directions @ directions[d])
+    return out
 
 
 def network_spacing(settings, grid):

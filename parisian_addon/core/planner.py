@@ -274,16 +274,22 @@ def make_engine(problem: Problem, seed_angles=None):
 
 
 def greedy_start(problem: Problem):
-    """[the feasibility step's greedy network of M cameras as a ``Network``] when it has M
-    cameras (it stops earlier once every target is seen twice), else []: a start of the
-    refinement beside the engine's, so a plan captures at least the regions that network
-    captures together."""
-    g = (problem.feasibility or {}).get("greedy_network")
-    s = problem.settings
-    if not g or len(g["azimuth_deg"]) != s.cameras:
+    """[the feasibility step's greedy network of M cameras as a ``Network``] when it leaves some
+    target out (``leftover_region``, or painted regions it does not all capture), else []: a
+    start of the refinement beside the engine's, so a plan captures at least the regions that
+    network captures together. A greedy network that stopped early (no direction adds a target)
+    is completed by ``feasibility.padded``."""
+    fe, s = problem.feasibility or {}, problem.settings
+    g = fe.get("greedy_network")
+    if not g or fe["coverage_bound"]["greedy_targets"] >= int((~problem.excluded).sum()):
         return []
-    return [Network(np.array(g["azimuth_deg"]), np.array(g["elevation_deg"]),
-                    np.arange(s.cameras) // s.subnet_size, 0.0)]
+    grid = problem.database.grid
+    dirs = feas.padded(grid.nearest(np.array(g["azimuth_deg"]), np.array(g["elevation_deg"])),
+                       feas.direction_vectors(grid), s.cameras, feas.network_spacing(s, grid))
+    if len(dirs) != s.cameras:
+        return []
+    az, el = grid.angles()
+    return [Network(az[dirs], el[dirs], np.arange(s.cameras) // s.subnet_size, 0.0)]
 
 
 # ---------------------------------------------------------------- cameras and the exact report
