@@ -46,6 +46,11 @@ def test_the_targets_the_greedy_network_misses_form_the_last_region(scan_problem
     assert p.feasibility["regions_captured_by_greedy_network"] == R - 1
     assert [r["leftover"] for r in p.feasibility["regions"]] == [False] * (R - 1) + [True]
     assert any("leaves out" in line for line in fe.warning_lines(p.feasibility))
+    # the fix names a camera count: the greedy network stalls (no allowed direction adds a
+    # target) before it reaches every target, and says how many it leaves
+    more = [f for f in p.feasibility["suggestions"] if f.get("setting") == "cameras"]
+    assert len(more) == 1 and more[0]["value"] > p.settings.cameras
+    assert more[0]["value"] % p.settings.subnet_size == 0 and "all but" in more[0]["text"]
     # the greedy network keeps the engines' spacing rule
     units = engines.sphere_positions(*p.database.grid.angles(), (0.0, 0.0, 0.0), 1.0)[dirs]
     assert engines.spacing_violations(units[None], p.settings.min_camera_spacing_deg)[0] == 0

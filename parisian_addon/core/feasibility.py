@@ -232,7 +232,8 @@ def analyse(problem):
                         f"network reconstructs greedy_targets"},
             "excluded_by_reason": {k: v for k, v in total.items() if v},
             "suggestions": suggestions(problem, reasons, regions, greedy_all,
-                                       bound / n_valid if n_valid else 1.0),
+                                       bound / n_valid if n_valid else 1.0,
+                                       stalled=None if greedy_all else (len(every), n_valid - got)),
             "note": "capture tests are greedy: 'capturable' is certain, a failure means no "
                     "network was found; greedy camera counts are upper bounds; "
                     "captured_by_greedy_network: captured together by the greedy network of "
@@ -242,10 +243,11 @@ def analyse(problem):
                                    if problem.leftover_region is not None else "")}
 
 
-def suggestions(problem, reasons, regions, greedy_all, bound_share=1.0):
+def suggestions(problem, reasons, regions, greedy_all, bound_share=1.0, stalled=None):
     """Settings that would let more targets or regions be captured: dicts with a ``text`` and,
     where it is one setting, ``setting`` and ``value``. ``bound_share``: ``coverage_bound`` as a
-    share of the reconstructable targets."""
+    share of the reconstructable targets; ``stalled``: (cameras, targets left) of a greedy
+    network that stopped before reaching every target (no allowed direction adds one)."""
     s = problem.settings
     out = []
     below = reasons == "below_band"
@@ -291,6 +293,13 @@ def suggestions(problem, reasons, regions, greedy_all, bound_share=1.0):
             out.append({"text": f"use more cameras: a greedy network of {k} reconstructs every "
                                 f"region ({s.cameras} now{limit})", "setting": "cameras",
                         "value": k})
+    elif stalled and stalled[0] > s.cameras:
+        k = int(math.ceil(stalled[0] / s.subnet_size) * s.subnet_size)
+        limit = (f"; no network of {s.cameras} reconstructs more than {100 * bound_share:.1f}% "
+                 f"of the targets" if bound_share < 1 else "")
+        out.append({"text": f"use more cameras: a greedy network of {k} reconstructs all but "
+                            f"{stalled[1]} of the targets ({s.cameras} now{limit})",
+                    "setting": "cameras", "value": k})
     split = [g["index"] for g in regions if g["n_targets"] and g["capturable_by_network"]
              and not g["capturable_by_subnetwork"]]
     if split:
