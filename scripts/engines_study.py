@@ -195,13 +195,20 @@ def engines(args):
             "paper" if kw.get("parisian_variant") == "paper" else
             "one island" if kw.get("islands") == 1 else "improved")
         groups.setdefault((name, label, M, N if method == "parisian" else M), []).append(r)
-    # equal CPU: the canonical GA gets the engine CPU time of each run, same seed, of the
-    # Parisian engine that a plan without the refinement runs (one island)
-    budget_jobs = []
+    # equal CPU: the canonical GA runs as many generations as the CPU time of the Parisian
+    # engine that a plan without the refinement runs (one island) pays for, at the canonical
+    # GA's CPU per generation; both means come from the runs above, made in the same pool
+    # (a per-seed CPU budget measured in another pool moved the result by several points with
+    # the machine's state)
+    budget_jobs, equal_cpu_generations = [], {}
     for name in ["built-in"] + organic:
         par = sorted(groups[(name, "one island", 9, 3)], key=lambda r: r["job"][7])
-        budget_jobs += [(name, "canonical", CANONICAL, 9, 3, 30, 100000, r["job"][7], False,
-                         r["optimise_cpu_s"], 3) for r in par]
+        can = groups[(name, "canonical", 9, 9)]
+        ratio = np.mean([r["optimise_cpu_s"] for r in par]) / np.mean(
+            [r["optimise_cpu_s"] for r in can])
+        gens = equal_cpu_generations[name] = max(1, int(round(100 * ratio)))
+        budget_jobs += [(name, "canonical", CANONICAL, 9, 3, 30, gens, r["job"][7], False,
+                         None, 3) for r in par]
     for r in pool_map(budget_jobs, args.jobs):
         groups.setdefault((r["job"][0], "canonical equal CPU", 9, 9), []).append(r)
     built_in = [r for r in res if r["job"][0] == "built-in"]
@@ -226,6 +233,7 @@ def engines(args):
             m9[label]["time_to_refined"] = {f"{q}": _time_to(rs, q * b9, True) for q in (0.9, 0.95)}
     m9["canonical equal CPU"] = {"engine": _summary(groups[("built-in", "canonical equal CPU", 9, 9)], "engine_exact", b9)}
     out["m9"] = m9
+    out["equal_cpu_generations"] = equal_cpu_generations
     t1 = []
     for N in (2, 3, 4, 6, 12):
         row = {"N": N}
@@ -301,7 +309,9 @@ def markdown(out):
             L.append(f"| {name} | {_pct(v['mean_ratio'])} | {_pct(v['best_ratio'])} | {_pct(v['worst_ratio'])} | "
                      f"{v['complete']}/{v['runs']} | {v['mean_optimise_cpu_s']:.2f} | {ref} |")
     d = m9["improved"]
-    L += ["", "The canonical GA at equal CPU time gets, seed by seed, the engine CPU time of the one-island run.", "",
+    L += ["", f"The canonical GA at equal CPU time runs {out['equal_cpu_generations']['built-in']} "
+          f"generations: 100 times the ratio of the mean engine CPU of the one-island runs to that of "
+          f"the canonical GA's 100-generation runs, both measured in the same pool of runs.", "",
           f"Default engine with refinement: mean total CPU {d['refined']['mean_optimise_cpu_s'] + d['refined']['mean_refine_cpu_s']:.2f} s, "
           f"slowest run {d['max_total_cpu_s']:.2f} s.", "",
           "### Time to quality (M 9, CPU seconds to reach a share of the best known; runs reaching it)", "",
@@ -333,7 +343,8 @@ def markdown(out):
               "| object | improved Parisian (one island) | canonical GA, equal generations | canonical GA, equal CPU |", "|---|---|---|---|"]
         for name, v in out["organic"].items():
             L.append(f"| {name} | {_pct(v['one island']['mean_ratio'])} | {_pct(v['canonical']['mean_ratio'])} | "
-                     f"{_pct(v['canonical equal CPU']['mean_ratio'])} |")
+                     f"{_pct(v['canonical equal CPU']['mean_ratio'])} "
+                     f"({out['equal_cpu_generations'][name]} generations) |")
     L += [""] + recommendation(out)
     return "\n".join(L) + "\n"
 

@@ -7,7 +7,7 @@ import pytest
 
 from parisian_addon.blender import mesh as bm
 from parisian_addon.core import covariance as cov
-from parisian_addon.core import default_object, fitness, planner
+from parisian_addon.core import default_object, planner
 from parisian_addon.core.fitness import GUARD, NetworkEvaluator
 
 
@@ -106,21 +106,3 @@ def test_coverage_always_ranks_first_on_the_builtin_object(problem):
     # complete networks keep eq. 6 exactly
     paper = ev.evaluate(nets, penalise_incomplete=True)
     np.testing.assert_array_equal(g.fitness[complete], paper.fitness[complete])
-
-
-def test_few_camera_subnetworks_give_the_same_f1_as_the_whole_criterion(problem):
-    """Subnetworks of 3 cameras see few targets twice, so ``f1_from_sums`` computes only those
-    pairs; every f1 must equal the criterion over all pairs, and the pairs it skips must be the
-    ones seen fewer than twice."""
-    ev = problem.evaluator
-    rng = np.random.default_rng(7)
-    nets = rng.integers(0, problem.database.visible.shape[0], (60, 3))
-    acc, cnt = ev.sums(nets)
-    assert 0 < np.count_nonzero(cnt >= 2) < fitness.SPARSE_SHARE * cnt.size   # the sparse path
-    dense = cov.criterion(acc, cnt, ev.model, axis=1) / np.float32(ev.term_scale)
-    sparse = ev.f1_from_sums(acc, cnt)
-    np.testing.assert_array_equal(np.isfinite(sparse), np.isfinite(dense))
-    assert not np.isfinite(sparse[cnt < 2]).any()
-    ok = np.isfinite(dense)
-    assert ok.sum() > 1000
-    np.testing.assert_allclose(sparse[ok], dense[ok], rtol=1e-6)

@@ -291,16 +291,8 @@ class ParisianEngine(_Engine):
             else lead[None]                                                 # (C, J)
         if self.elite_slots is not None:   # the best aggregate so far is always a candidate
             combos = np.concatenate([combos, self.elite_slots[None]])
-        if len(lead) > self.J:   # the leave-one-out unions: all the leaders less one of them
-            union_acc = acc[lead].sum(axis=0)[None] - acc[lead]
-            union_cnt = cnt[lead].sum(axis=0)[None] - cnt[lead]
-        else:
-            union_acc, union_cnt = acc[lead].sum(axis=0)[None], cnt[lead].sum(axis=0)[None]
-        if self.elite_slots is not None:
-            union_acc = np.concatenate([union_acc, acc[self.elite_slots].sum(axis=0)[None]])
-            union_cnt = np.concatenate([union_cnt, cnt[self.elite_slots].sum(axis=0)[None]])
-        glob = ev.evaluate_sums(union_acc, union_cnt, penalise_incomplete=True,
-                                graded=self.graded)
+        glob = ev.evaluate_sums(acc[combos].sum(axis=1), cnt[combos].sum(axis=1),
+                                penalise_incomplete=True, graded=self.graded)
         ev.pairs_evaluated += combos.size * s.subnet_size * ev.n_targets  # the unions' sums
         viol = self.violations(dirs[combos].reshape(len(combos), -1))
         b = _best_index(glob, viol)

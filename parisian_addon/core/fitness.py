@@ -30,8 +30,6 @@ from . import covariance as cov
 # grid direction observes the targets): a network whose worst f1 is 1e9 times that (sigma 3e4
 # times worse) would be the first complete network to fall below an incomplete one
 GUARD = 1e-9
-# below this share of (network, target) pairs seen twice, f1 is computed on those pairs only
-SPARSE_SHARE = 0.5
 
 
 @dataclass
@@ -168,21 +166,9 @@ class NetworkEvaluator(RegionRule):
         return acc, cnt
 
     def f1_from_sums(self, acc, cnt):
-        """f1 (B, T) in scene units^2 (inf when not reconstructable) from ``sums``. When fewer
-        than SPARSE_SHARE of the pairs are seen twice (subnetworks of a few cameras), only those
-        are computed: the others are not reconstructable whatever their terms."""
-        acc, cnt = np.asarray(acc), np.asarray(cnt)
-        seen_twice = np.flatnonzero(cnt >= 2)
-        if acc.ndim == 3 and len(seen_twice) < SPARSE_SHARE * cnt.size:
-            B, k, T = acc.shape
-            rows = (seen_twice // T) * (k * T) + seen_twice % T        # flat index of term 0
-            f1 = np.full(cnt.size, np.inf, acc.dtype)
-            f1[seen_twice] = cov.criterion(acc.ravel()[rows[None, :] + (np.arange(k) * T)[:, None]],
-                                           cnt.ravel()[seen_twice], self.model, axis=0)
-            f1 = f1.reshape(cnt.shape)
-        else:
-            f1 = cov.criterion(acc, cnt, self.model, axis=1)
-        f1 *= acc.dtype.type(1.0 / self.term_scale)
+        """f1 (B, T) in scene units^2 (inf when not reconstructable) from ``sums``."""
+        f1 = cov.criterion(acc, cnt, self.model, axis=1)
+        f1 *= np.float32(1.0 / self.term_scale)
         return f1
 
     def target_f1(self, networks):
