@@ -195,19 +195,19 @@ def engines(args):
             "paper" if kw.get("parisian_variant") == "paper" else
             "one island" if kw.get("islands") == 1 else "improved")
         groups.setdefault((name, label, M, N if method == "parisian" else M), []).append(r)
-    # equal CPU: the canonical GA runs as many generations as the CPU time of the Parisian
-    # engine that a plan without the refinement runs (one island) pays for, at the canonical
-    # GA's CPU per generation; both means come from the runs above, made in the same pool
-    # (a per-seed CPU budget measured in another pool moved the result by several points with
-    # the machine's state)
+    # equal CPU: the canonical GA runs as many generations as the mean CPU time of the Parisian
+    # engine that a plan without the refinement runs (one island) pays for, from the canonical
+    # GA's mean CPU trace: its first generation, then its mean cost per further generation;
+    # both come from the runs above, made in the same pool (a per-seed CPU budget measured in
+    # another pool moved the result by several points with the machine's state)
     budget_jobs, equal_cpu_generations = [], {}
     for name in ["built-in"] + organic:
         par = sorted(groups[(name, "one island", 9, 3)], key=lambda r: r["job"][7])
-        can = groups[(name, "canonical", 9, 9)]
-        ratio = np.mean([r["optimise_cpu_s"] for r in par]) / np.mean(
-            [r["optimise_cpu_s"] for r in can])
-        gens = equal_cpu_generations[name] = max(1, int(round(100 * ratio)))
-        budget_jobs += [(name, "canonical", CANONICAL, 9, 3, 30, gens, r["job"][7], False,
+        trace = np.mean([r["cpu"] for r in groups[(name, "canonical", 9, 9)]], axis=0)
+        per_generation = (trace[-1] - trace[0]) / max(len(trace) - 1, 1)
+        spend = np.mean([r["optimise_cpu_s"] for r in par]) - trace[0]
+        n_gens = equal_cpu_generations[name] = max(1, 1 + int(round(spend / per_generation)))
+        budget_jobs += [(name, "canonical", CANONICAL, 9, 3, 30, n_gens, r["job"][7], False,
                          None, 3) for r in par]
     for r in pool_map(budget_jobs, args.jobs):
         groups.setdefault((r["job"][0], "canonical equal CPU", 9, 9), []).append(r)
@@ -310,8 +310,9 @@ def markdown(out):
                      f"{v['complete']}/{v['runs']} | {v['mean_optimise_cpu_s']:.2f} | {ref} |")
     d = m9["improved"]
     L += ["", f"The canonical GA at equal CPU time runs {out['equal_cpu_generations']['built-in']} "
-          f"generations: 100 times the ratio of the mean engine CPU of the one-island runs to that of "
-          f"the canonical GA's 100-generation runs, both measured in the same pool of runs.", "",
+          f"generations: what the mean engine CPU of the one-island runs pays for at the canonical "
+          f"GA's mean cost (its first generation, then per generation), both measured in the same "
+          f"pool of runs; the engine CPU column gives what it used.", "",
           f"Default engine with refinement: mean total CPU {d['refined']['mean_optimise_cpu_s'] + d['refined']['mean_refine_cpu_s']:.2f} s, "
           f"slowest run {d['max_total_cpu_s']:.2f} s.", "",
           "### Time to quality (M 9, CPU seconds to reach a share of the best known; runs reaching it)", "",

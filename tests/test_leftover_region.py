@@ -45,6 +45,8 @@ def test_the_targets_the_greedy_network_misses_form_the_last_region(scan_problem
     assert ev.captured[0].tolist() == [True] * (R - 1) + [False]
     assert p.feasibility["regions_captured_by_greedy_network"] == R - 1
     assert [r["leftover"] for r in p.feasibility["regions"]] == [False] * (R - 1) + [True]
+    # captured together means capturable by the network, whatever the one-region greedy says
+    assert all(r["capturable_by_network"] for r in p.feasibility["regions"][:R - 1])
     assert any("leaves out" in line for line in fe.warning_lines(p.feasibility))
     # the fix names a camera count: the greedy network stalls (no allowed direction adds a
     # target) before it reaches every target, and says how many it leaves
@@ -56,12 +58,11 @@ def test_the_targets_the_greedy_network_misses_form_the_last_region(scan_problem
     assert engines.spacing_violations(units[None], p.settings.min_camera_spacing_deg)[0] == 0
 
 
-def test_a_plan_on_the_scan_captures_every_region_but_the_leftover_one():
+def test_a_plan_on_the_scan_captures_every_region_the_greedy_network_captures():
     problem, rep = planner.plan(_scan(), PlanSettings(seed=4, generations=30))
     R = problem.settings.regions
-    captured = [r["captured"] for r in rep["regions"]]
-    assert captured[:R - 1] == [True] * (R - 1) and not captured[R - 1]
     assert rep["feasibility"]["leftover_region"] == R - 1
+    assert [r["captured"] for r in rep["regions"]][:R - 1] == [True] * (R - 1)
     az = np.radians([c["azimuth_deg"] for c in rep["cameras"]])
     el = np.radians([c["elevation_deg"] for c in rep["cameras"]])
     u = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
@@ -111,3 +112,23 @@ def test_padding_completes_a_greedy_network_that_stopped_early_without_crowding(
     assert engines.spacing_violations(dirs[many][None], 30.0)[0] == 0
     cos = dirs @ dirs[many].T
     assert (cos.max(axis=1) > np.cos(np.radians(30.0)) - 1e-12).all()   # nothing left to add
+
+
+def test_regions_kept_from_an_automatic_plan_still_name_the_leftover_region(scan_problem):
+    """A plan in Blender stores its automatic regions as the face attribute; the next plan reads
+    them as painted, and the feasibility step finds the leftover region again (the only region
+    the greedy network misses, holding every target it misses)."""
+    md = _scan()
+    md.face_region = scan_problem.face_region.copy()
+    p = planner.prepare(md, PlanSettings(seed=0))
+    assert p.regions_source == "attribute"
+    assert p.leftover_region == scan_problem.leftover_region == p.settings.regions - 1
+    # painted so that the targets it misses lie in two regions: no region is named
+    split = scan_problem.face_region.copy()
+    left_faces = np.nonzero(split == p.settings.regions - 1)[0]
+    split[left_faces[::2]] = 0
+    md.face_region = split
+    q = planner.prepare(md, PlanSettings(seed=0))
+    assert q.regions_source == "attribute" and q.leftover_region is None
+    assert not any(r["leftover"] for r in q.feasibility["regions"])
+    assert not q.feasibility["regions"][0]["captured_by_greedy_network"]

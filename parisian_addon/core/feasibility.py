@@ -85,9 +85,9 @@ def padded(chosen, directions, cameras, min_separation_deg):
     stopped early, every target it can still gain seen twice, gets the rest of its cameras
     where they crowd nothing)."""
     out = list(chosen)
-    cos_sep = math.cos(math.radians(min_separation_deg))
     if not out:
-        out.append(0)
+        return out
+    cos_sep = math.cos(math.radians(min_separation_deg))
     nearest = (directions @ directions[out].T).max(axis=1)    # cosine to the closest chosen
     while len(out) < cameras:
         d = int(np.argmin(nearest))
@@ -208,11 +208,19 @@ def analyse(problem):
     # the greedy network of M cameras is the first M of that one (the same steps)
     twice = db.visible[every[:s.cameras]].sum(axis=0) >= 2        # (T,) all targets
     got_m = int(twice[valid].sum())
-    for g in regions:   # the regions that network captures at once
+    for g in regions:   # the regions that network captures at once (so each alone, too)
         m = (problem.target_region == g["index"]) & valid
         need = max(1, int(math.ceil(s.capture_fraction * m.sum() - 1e-9)))
         g["captured_by_greedy_network"] = bool(m.any() and twice[m].sum() >= need)
-        g["leftover"] = g["index"] == problem.leftover_region
+        g["capturable_by_network"] = g["capturable_by_network"] or g["captured_by_greedy_network"]
+    # the leftover region: the only region that network misses, holding every target it misses
+    missed = valid & ~twice
+    regions_missed = [g["index"] for g in regions if g["n_targets"] - g["n_excluded"] > 0
+                      and not g["captured_by_greedy_network"]]
+    leftover = regions_missed[0] if len(regions_missed) == 1 and missed.any() and bool(
+        (problem.target_region[missed] == regions_missed[0]).all()) else None
+    for g in regions:
+        g["leftover"] = g["index"] == leftover
     bound = coverage_bound(all_vis, s.cameras, lower=got_m)
     gaz, gel = db.grid.angles()
     total = {k: int(np.sum(reasons == k)) for k in REASONS}
@@ -222,7 +230,7 @@ def analyse(problem):
                                                       for g in regions),
             "greedy_network": {"azimuth_deg": [float(a) for a in gaz[every[:s.cameras]]],
                                "elevation_deg": [float(e) for e in gel[every[:s.cameras]]]},
-            "leftover_region": problem.leftover_region,
+            "leftover_region": leftover,
             "coverage_bound": {
                 "cameras": s.cameras, "targets": int(math.floor(bound + 1e-6)),
                 "share": (math.floor(bound + 1e-6) / n_valid) if n_valid else None,
@@ -237,17 +245,18 @@ def analyse(problem):
             "note": "capture tests are greedy: 'capturable' is certain, a failure means no "
                     "network was found; greedy camera counts are upper bounds; "
                     "captured_by_greedy_network: captured together by the greedy network of "
-                    "M cameras (greedy_network, degrees; a start of the refinement when it has "
-                    "M cameras)" + (f"; region {problem.leftover_region} holds the targets that "
-                                   f"network leaves out (automatic tagging)"
-                                   if problem.leftover_region is not None else "")}
+                    "M cameras (greedy_network, degrees; a start of the refinement when it "
+                    "leaves a target out)" + (f"; region {leftover} holds every target that "
+                                             f"network leaves out" if leftover is not None
+                                             else "")}
 
 
 def suggestions(problem, reasons, regions, greedy_all, bound_share=1.0, stalled=None):
     """Settings that would let more targets or regions be captured: dicts with a ``text`` and,
     where it is one setting, ``setting`` and ``value``. ``bound_share``: ``coverage_bound`` as a
     share of the reconstructable targets; ``stalled``: (cameras, targets left) of a greedy
-    network that stopped before reaching every target (no allowed direction adds one)."""
+    network that stopped before reaching every target (no allowed direction adds one, or its
+    camera limit)."""
     s = problem.settings
     out = []
     below = reasons == "below_band"
@@ -314,11 +323,11 @@ def warning_lines(feasibility):
     """Lines for people about regions that cannot be captured, and the suggested fixes."""
     lines = []
     for g in feasibility["regions"]:
-        if g.get("leftover") and g["n_targets"]:
-            lines.append(f"warning: region {g['index']} holds the {g['n_targets']} targets that "
-                         f"the greedy network of this many cameras leaves out (automatic "
-                         f"tagging keeps them apart so that the other regions can be captured "
-                         f"together)")
+        if g.get("leftover"):
+            lines.append(f"warning: region {g['index']} holds the "
+                         f"{g['n_targets'] - g['n_excluded']} targets that the greedy network of "
+                         f"this many cameras leaves out (automatic tagging keeps them apart so "
+                         f"that the other regions can be captured together)")
             continue
         if not g["n_targets"] or g["capturable_by_network"]:
             continue

@@ -76,8 +76,9 @@ class Problem:
     feasibility: dict = None     # ``feasibility.analyse``
     exclusion_reasons: np.ndarray = None  # (T,) ``feasibility.exclusion_reasons``
     surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
-    leftover_region: int = None  # automatic tagging: the region of the targets the greedy
-    #                              M-camera network leaves out (automatic_regions_steps), or None
+    leftover_region: int | None = None  # the region holding every target the feasibility
+    #                              step's greedy network leaves out, the only one it misses
+    #                              (feasibility.analyse; automatic tagging makes it the last)
 
     @property
     def searches_surrogate(self):
@@ -145,13 +146,15 @@ def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X
     the other R - 1 regions on the rest: those regions can then be captured together (that
     network does it), where a few hard targets spread over every region would leave each one
     uncaptured. A generator: yields 1.0 after each weight tried (UI timers), returns
-    (face_region, target_region, leftover region index or None)."""
-    valid = ~excluded if (~excluded).sum() >= s.regions else np.ones(len(X), bool)
+    (face_region, target_region)."""
+    enough = (~excluded).sum() >= s.regions
+    valid = ~excluded if enough else np.ones(len(X), bool)
     view = reg.visibility_features(db.visible, db.grid.n_azimuth, db.grid.n_elevation)
     dirs = feas.direction_vectors(db.grid)
     leftover = np.zeros(len(X), bool)
-    leftover[valid] = feas.leftover_targets(db.visible[:, valid], s, db.grid)
-    split = s.regions >= 2 and leftover.any() and (valid & ~leftover).sum() >= s.regions - 1
+    if enough and s.regions >= 2:   # the same network as the feasibility step's (on ~excluded)
+        leftover[valid] = feas.leftover_targets(db.visible[:, valid], s, db.grid)
+    split = leftover.any() and (valid & ~leftover).sum() >= s.regions - 1
     tagged = valid & ~leftover if split else valid
     n_tagged = s.regions - 1 if split else s.regions
     best = None
@@ -175,7 +178,7 @@ def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X
     if (~valid).any():  # excluded targets: the region of the nearest tagged one
         target_region[~valid] = reg.nearest_labels(X[~valid], X[valid], target_region[valid])
     face_region = reg.faces_from_targets(mesh.centroids, target_faces, X, target_region)
-    return face_region, target_region, (s.regions - 1 if split else None)
+    return face_region, target_region
 
 
 def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
@@ -228,12 +231,11 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     excluded = ~feas.spread_enough(db.visible, feas.direction_vectors(grid),
                                    s.min_camera_spacing_deg)
     face_region = painted_regions(mesh, s)
-    leftover_region = None
     if face_region is not None:
         source, target_region = "attribute", face_region[target_faces]
     else:
         source = "automatic"
-        face_region, target_region, leftover_region = yield from automatic_regions_steps(
+        face_region, target_region = yield from automatic_regions_steps(
             mesh, s, db, target_faces, X, n, excluded)
         yield 1.0
     keep = ~excluded
@@ -243,13 +245,14 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     for _ in evaluator.fill_steps():
         yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
-                      intr, db, evaluator, offset, source, check, leftover_region=leftover_region)
+                      intr, db, evaluator, offset, source, check)
     yield 1.0
     if s.covariance == BUNDLE:
         problem.surrogate = evaluator   # ML terms: the database keeps them for this criterion
         problem.evaluator = BundleEvaluator.from_problem(problem, s.self_calibration)
     problem.exclusion_reasons = feas.exclusion_reasons(problem)
     problem.feasibility = feas.analyse(problem)
+    problem.leftover_region = problem.feasibility["leftover_region"]
     return problem
 
 
@@ -275,10 +278,10 @@ def make_engine(problem: Problem, seed_angles=None):
 
 def greedy_start(problem: Problem):
     """[the feasibility step's greedy network of M cameras as a ``Network``] when it leaves some
-    target out (``leftover_region``, or painted regions it does not all capture), else []: a
-    start of the refinement beside the engine's, so a plan captures at least the regions that
-    network captures together. A greedy network that stopped early (no direction adds a target)
-    is completed by ``feasibility.padded``."""
+    reconstructable target seen fewer than twice, else []: a start of the refinement beside the
+    engine's, so a refined plan captures at least the regions that network captures together.
+    A greedy network that stopped early (no allowed direction adds a target) is completed by
+    ``feasibility.padded``."""
     fe, s = problem.feasibility or {}, problem.settings
     g = fe.get("greedy_network")
     if not g or fe["coverage_bound"]["greedy_targets"] >= int((~problem.excluded).sum()):
