@@ -42,12 +42,19 @@ RATIO_CLIP = (0.5, 2.0)
 WINDOW_FLOOR = 0.1
 
 
+def too_close(cosines, min_deg):
+    """Where two unit directions with these cosines are closer than ``min_deg`` degrees, or
+    that far apart to rounding (1e-12 on the cosine): the spacing rule of every network, shared
+    by the engines and the feasibility step."""
+    return np.asarray(cosines) > np.cos(np.radians(min_deg)) - 1e-12
+
+
 def spacing_violations(units, min_deg):
     """Pairs of cameras closer than ``min_deg`` (angle between unit directions) per network:
     units (B, n, 3) -> (B,) int."""
     if min_deg <= 0:
         return np.zeros(len(units), np.int64)
-    close = units @ np.swapaxes(units, 1, 2) > np.cos(np.radians(min_deg)) - 1e-12
+    close = too_close(units @ np.swapaxes(units, 1, 2), min_deg)
     return np.count_nonzero(np.triu(close, 1), axis=(1, 2))
 
 

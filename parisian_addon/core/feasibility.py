@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from .engines import too_close
+
 BOUND_ITERATIONS = 150   # subgradient steps of ``coverage_bound``
 
 REASONS = {
@@ -44,14 +46,13 @@ def spread_enough(visible, directions, min_separation_deg):
     V = np.asarray(visible, bool)
     if min_separation_deg <= 0:
         return V.sum(axis=0) >= 2
-    cos_sep = math.cos(math.radians(min_separation_deg))
     first = np.argmax(V, axis=0)                                   # one observing direction
-    far = (V & (directions @ directions[first].T < cos_sep - 1e-12)).any(axis=0)
+    far = (V & ~too_close(directions @ directions[first].T, min_separation_deg)).any(axis=0)
     out = far.copy()
     # the rest lie within the spacing of that direction: look at their pairs
     for t in np.nonzero(~far & (V.sum(axis=0) >= 2))[0]:
         d = directions[V[:, t]]
-        out[t] = bool((d @ d.T < cos_sep - 1e-12).any())
+        out[t] = bool((~too_close(d @ d.T, min_separation_deg)).any())
     return out
 
 
@@ -65,7 +66,6 @@ def greedy_network(visible, limit, directions, needed=None, min_separation_deg=2
     counts = np.zeros(T, np.int64)
     allowed = np.ones(D, bool)
     chosen = []
-    cos_sep = math.cos(math.radians(min_separation_deg))
     visf = vis.astype(np.float32)
     while len(chosen) < limit and int((counts >= 2).sum()) < needed and allowed.any():
         gain = visf @ (counts < 2).astype(np.float32)
@@ -75,7 +75,7 @@ def greedy_network(visible, limit, directions, needed=None, min_separation_deg=2
             break
         chosen.append(d)
         counts += vis[d]
-        allowed &= directions @ directions[d] < cos_sep - 1e-12   # as engines.spacing_violations
+        allowed &= ~too_close(directions @ directions[d], min_separation_deg)
     return chosen, int((counts >= 2).sum())
 
 
@@ -87,11 +87,10 @@ def padded(chosen, directions, cameras, min_separation_deg):
     out = list(chosen)
     if not out:
         return out
-    cos_sep = math.cos(math.radians(min_separation_deg))
     nearest = (directions @ directions[out].T).max(axis=1)    # cosine to the closest chosen
     while len(out) < cameras:
         d = int(np.argmin(nearest))
-        if not nearest[d] < cos_sep - 1e-12:
+        if too_close(nearest[d], min_separation_deg):
             break
         out.append(d)
         nearest = np.maximum(nearest, directions @ directions[d])
