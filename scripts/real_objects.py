@@ -5,8 +5,8 @@ engine (with refinement) against the ring heuristic and random search of the sam
                                    [--out docs/results/real_objects.json] [--docs docs/results.md]
 
 Per object and method: regions the feasibility step calls capturable by the network (each alone,
-and together: those the greedy M-camera network captures at once), regions captured, coverage of the reconstructable targets (targets that some pair of allowed directions
-reconstructs) beside the feasibility step's upper bound on it for M cameras, the exact graded
+and together: those the greedy M-camera network captures at once), regions captured, coverage
+of the reconstructable targets (targets that some pair of allowed directions reconstructs) beside the feasibility step's upper bound on it for M cameras, the exact graded
 fitness (``refine.exact_key``: eq. 5-6 when every region is
 captured, below every complete network otherwise) and the worst and RMS sigma; first a summary per
 object: the mean graded fitness of each method over the seeds and the seeds on which the Parisian
@@ -92,7 +92,7 @@ def table(rows):
         lines.append(f"| {r['object']} ({r['faces']} faces, {r['normals']}) | {r['cameras']} | "
                      f"{r['seed']} | {r['method']} | "
                      f"{r['regions_captured']}/{r['regions_required']} ({r['captured_capturable']}"
-                     f" of {r['capturable']}; {r.get('together', 'n/a')}) | "
+                     f" of {r['capturable']}; {r['together']}) | "
                      f"{100 * r['coverage']:.1f} % "
                      f"({'n/a' if bound is None else f'<= {100 * bound:.1f} %'}) | "
                      f"{r['graded_fitness']:.4g} | {fmt(r['worst_sigma_mm'])} / "

@@ -103,13 +103,14 @@ def network_spacing(settings, grid):
     return max(0.5 * grid.step_deg, settings.min_camera_spacing_deg)
 
 
-def leftover_targets(visible, settings, grid):
-    """(T,) bool: the targets that the greedy network of ``settings.cameras`` directions
-    (``greedy_network`` over all of ``visible`` (D, T), keeping ``network_spacing``) does not
-    observe twice."""
-    chosen, _ = greedy_network(visible, settings.cameras, direction_vectors(grid), None,
-                               network_spacing(settings, grid))
-    return np.asarray(visible, bool)[chosen].sum(axis=0) < 2
+def greedy_sequence(visible, settings, grid):
+    """The feasibility step's greedy network (direction indices) over the reconstructable
+    targets' ``visible`` (D, T), keeping ``network_spacing``: until every target is seen twice
+    or 6 M + 12 cameras. Its first M directions are the greedy M-camera network (the same
+    steps), which automatic tagging, ``analyse`` and the greedy start share."""
+    chosen, _ = greedy_network(visible, 6 * settings.cameras + 12, direction_vectors(grid),
+                               np.shape(visible)[1], network_spacing(settings, grid))
+    return chosen
 
 
 def coverage_bound(visible, cameras, lower=0.0, iterations=BOUND_ITERATIONS):
@@ -180,6 +181,13 @@ def analyse(problem):
     sep = network_spacing(s, db.grid)
     reasons = problem.exclusion_reasons
     valid = ~problem.excluded
+    all_vis = db.visible[:, valid]
+    n_valid = int(valid.sum())
+    every = problem.greedy_directions            # ``greedy_sequence``
+    got = int((all_vis[every].sum(axis=0) >= 2).sum())
+    greedy_all = len(every) if got >= n_valid else None
+    twice = db.visible[every[:s.cameras]].sum(axis=0) >= 2        # (T,) the M-camera network
+    got_m = int(twice[valid].sum())
     regions = []
     for r in range(s.regions):
         in_r = problem.target_region == r
@@ -190,28 +198,20 @@ def analyse(problem):
         if m.any():
             need = max(1, int(math.ceil(s.capture_fraction * m.sum() - 1e-9)))
             vis = db.visible[:, m]
-            sub, got_sub = greedy_network(vis, s.subnet_size, dirs, need, sep)
-            net, got_net = greedy_network(vis, s.cameras, dirs, need, sep)
+            _, got_sub = greedy_network(vis, s.subnet_size, dirs, need, sep)
             full, got_full = greedy_network(vis, 4 * s.cameras + 8, dirs, need, sep)
+            # its first M directions are the greedy M-camera network for this region alone;
+            # one captured together with the others (``twice``) is capturable too
+            together = bool(twice[m].sum() >= need)
+            alone = int((vis[full[:s.cameras]].sum(axis=0) >= 2).sum()) >= need
             entry.update(capturable_by_subnetwork=got_sub >= need,
-                         capturable_by_network=got_net >= need,
-                         greedy_cameras=len(full) if got_full >= need else None)
+                         capturable_by_network=alone or together,
+                         greedy_cameras=len(full) if got_full >= need else None,
+                         captured_by_greedy_network=together)
         else:
             entry.update(capturable_by_subnetwork=False, capturable_by_network=False,
-                         greedy_cameras=None)
+                         greedy_cameras=None, captured_by_greedy_network=False)
         regions.append(entry)
-    all_vis = db.visible[:, valid]
-    n_valid = int(valid.sum())
-    every, got = greedy_network(all_vis, 6 * s.cameras + 12, dirs, n_valid, sep)
-    greedy_all = len(every) if got >= n_valid else None
-    # the greedy network of M cameras is the first M of that one (the same steps)
-    twice = db.visible[every[:s.cameras]].sum(axis=0) >= 2        # (T,) all targets
-    got_m = int(twice[valid].sum())
-    for g in regions:   # the regions that network captures at once (so each alone, too)
-        m = (problem.target_region == g["index"]) & valid
-        need = max(1, int(math.ceil(s.capture_fraction * m.sum() - 1e-9)))
-        g["captured_by_greedy_network"] = bool(m.any() and twice[m].sum() >= need)
-        g["capturable_by_network"] = g["capturable_by_network"] or g["captured_by_greedy_network"]
     # the leftover region: the only region that network misses, holding every target it misses
     missed = valid & ~twice
     regions_missed = [g["index"] for g in regions if g["n_targets"] - g["n_excluded"] > 0

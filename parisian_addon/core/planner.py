@@ -76,6 +76,7 @@ class Problem:
     feasibility: dict = None     # ``feasibility.analyse``
     exclusion_reasons: np.ndarray = None  # (T,) ``feasibility.exclusion_reasons``
     surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
+    greedy_directions: list = field(default_factory=list)  # feasibility.greedy_sequence
     leftover_region: int | None = None  # the region holding every target the feasibility
     #                              step's greedy network leaves out, the only one it misses
     #                              (feasibility.analyse; automatic tagging makes it the last)
@@ -136,13 +137,15 @@ def choose_targets(mesh: MeshData, check, normals, s: PlanSettings):
 VIEW_WEIGHTS = (0.0, 1.5, 3.0, 6.0)   # weights of the visibility feature tried by automatic tagging
 
 
-def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X, n, excluded):
+def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X, n, excluded,
+                            greedy):
     """Target and face regions from a k-means on position, normal and where each target is seen
     from: the first weight of the visibility feature (``VIEW_WEIGHTS``) for which a greedy
     N-camera subnetwork captures every region, else the one that captures the most.
 
-    The targets that the greedy M-camera network of the feasibility step does not reconstruct
-    (``feasibility.leftover_targets``) form the last region by themselves, and the k-means tags
+    The targets that the greedy M-camera network of the feasibility step (the first M of
+    ``greedy``, ``feasibility.greedy_sequence``) does not reconstruct form the last region by
+    themselves, and the k-means tags
     the other R - 1 regions on the rest: those regions can then be captured together (that
     network does it), where a few hard targets spread over every region would leave each one
     uncaptured. A generator: yields 1.0 after each weight tried (UI timers), returns
@@ -152,8 +155,8 @@ def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X
     view = reg.visibility_features(db.visible, db.grid.n_azimuth, db.grid.n_elevation)
     dirs = feas.direction_vectors(db.grid)
     leftover = np.zeros(len(X), bool)
-    if enough and s.regions >= 2:   # the same network as the feasibility step's (on ~excluded)
-        leftover[valid] = feas.leftover_targets(db.visible[:, valid], s, db.grid)
+    if enough and s.regions >= 2:   # the feasibility step's M-camera network, on ~excluded
+        leftover[valid] = db.visible[greedy[:s.cameras]][:, valid].sum(axis=0) < 2
     split = leftover.any() and (valid & ~leftover).sum() >= s.regions - 1
     tagged = valid & ~leftover if split else valid
     n_tagged = s.regions - 1 if split else s.regions
@@ -230,13 +233,14 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     yield 1.0   # the regions and the evaluator below take a slice of their own (UI timers)
     excluded = ~feas.spread_enough(db.visible, feas.direction_vectors(grid),
                                    s.min_camera_spacing_deg)
+    greedy = feas.greedy_sequence(db.visible[:, ~excluded], s, grid)
     face_region = painted_regions(mesh, s)
     if face_region is not None:
         source, target_region = "attribute", face_region[target_faces]
     else:
         source = "automatic"
         face_region, target_region = yield from automatic_regions_steps(
-            mesh, s, db, target_faces, X, n, excluded)
+            mesh, s, db, target_faces, X, n, excluded, greedy)
         yield 1.0
     keep = ~excluded
     evaluator = NetworkEvaluator(db.terms, db.visible, target_region[keep], s.regions, db.model,
@@ -245,7 +249,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
     for _ in evaluator.fill_steps():
         yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
-                      intr, db, evaluator, offset, source, check)
+                      intr, db, evaluator, offset, source, check, greedy_directions=greedy)
     yield 1.0
     if s.covariance == BUNDLE:
         problem.surrogate = evaluator   # ML terms: the database keeps them for this criterion
@@ -283,12 +287,11 @@ def greedy_start(problem: Problem):
     A greedy network that stopped early (no allowed direction adds a target) is completed by
     ``feasibility.padded``."""
     fe, s = problem.feasibility or {}, problem.settings
-    g = fe.get("greedy_network")
-    if not g or fe["coverage_bound"]["greedy_targets"] >= int((~problem.excluded).sum()):
+    if not fe or fe["coverage_bound"]["greedy_targets"] >= int((~problem.excluded).sum()):
         return []
     grid = problem.database.grid
-    dirs = feas.padded(grid.nearest(np.array(g["azimuth_deg"]), np.array(g["elevation_deg"])),
-                       feas.direction_vectors(grid), s.cameras, feas.network_spacing(s, grid))
+    dirs = feas.padded(problem.greedy_directions[:s.cameras], feas.direction_vectors(grid),
+                       s.cameras, feas.network_spacing(s, grid))
     if len(dirs) != s.cameras:
         return []
     az, el = grid.angles()
