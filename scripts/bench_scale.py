@@ -58,7 +58,7 @@ def run_one(faces, profile, max_targets=None):
         return wrapper
 
     bmesh_.BVHRayCaster.__init__ = timed("bvh_build", bmesh_.BVHRayCaster.__init__)
-    regions.tag_regions = timed("region_tagging", regions.tag_regions)
+    regions.tag_targets = timed("region_tagging", regions.tag_targets)
     prof = None
     if profile:
         import cProfile

@@ -159,12 +159,12 @@ def test_automatic_regions_on_a_subdivided_cube_are_its_sides():
     ob.modifiers.new("sub", "SUBSURF").subdivision_type = 'SIMPLE'
     ob.modifiers["sub"].levels = 2
     md = bm.mesh_data(ob)
-    labels = regions.tag_regions(md.centroids, md.normals, md.areas, 6, seed=0)
+    labels = regions.tag_targets(md.centroids, md.normals, md.areas, 6, seed=0)
     assert np.bincount(labels, minlength=6).tolist() == [16] * 6
     for r in range(6):
         nr = md.normals[labels == r]
         np.testing.assert_allclose(nr, np.repeat(nr[:1], len(nr), 0), atol=1e-6)  # one side each
-    np.testing.assert_array_equal(labels, regions.tag_regions(md.centroids, md.normals, md.areas, 6, seed=0))
+    np.testing.assert_array_equal(labels, regions.tag_targets(md.centroids, md.normals, md.areas, 6, seed=0))
 
 
 def test_hand_painted_regions_are_respected_and_stored_as_face_attribute():

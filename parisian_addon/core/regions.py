@@ -1,9 +1,10 @@
 """Targets and regions from mesh faces, without Blender.
 
 Targets are face centroids with face normals; above ``max_targets`` faces an area-weighted sample
-(without replacement, seeded) is taken. Automatic region tagging is a seeded, area-weighted k-means
-on a feature that mixes the face normal with the position scaled by the object size, so regions
-are spatially coherent patches of similar orientation.
+(without replacement, seeded) is taken. Automatic region tagging is a seeded k-means on the
+targets, on a feature that mixes the normal, the position scaled by the object size and where the
+target is seen from, so regions are spatially coherent patches of similar orientation; faces then
+take the region of their nearest target (``faces_from_targets``).
 """
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ import numpy as np
 
 NORMAL_WEIGHT = 1.0
 POSITION_WEIGHT = 1.0
-KMEANS_SAMPLE = 8000      # faces: larger meshes are clustered on a seeded sample of this many
 
 
 def sample_targets(areas, max_targets, seed):
@@ -25,54 +25,6 @@ def sample_targets(areas, max_targets, seed):
     # at most as many as faces of non-zero area
     k = min(max_targets, int(np.count_nonzero(a)) if p is not None else max_targets)
     return np.sort(rng.choice(n, k, replace=False, p=p))
-
-
-def tag_regions(centroids, normals, areas, n_regions, seed, iterations=50, restarts=5):
-    """Region index (F,) in 0..R-1 of every face: every region non-empty, deterministic for a seed.
-
-    The best of ``restarts`` seeded k-means runs (lowest area-weighted inertia); region 0 is the
-    largest by area, then decreasing. Above ``KMEANS_SAMPLE`` faces the k-means runs on a seeded
-    uniform sample of that many faces (keeping their area weights, so the sample's weighted
-    inertia estimates the whole mesh's) and every other face joins the nearest centre: the cost
-    then no longer grows with the face count (docs/design.md, section Scale).
-    """
-    F = len(centroids)
-    if n_regions < 1:
-        raise ValueError("the number of regions must be at least 1")
-    if n_regions > F:
-        raise ValueError(f"{n_regions} regions asked for a mesh of only {F} faces")
-    c = np.asarray(centroids, float)
-    size = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
-    feat = np.hstack([NORMAL_WEIGHT * np.asarray(normals, float),
-                      POSITION_WEIGHT * (c - c.mean(0)) / size * 2.0])
-    w = np.asarray(areas, float)
-    w = w / w.sum() if w.sum() > 0 else np.full(F, 1.0 / F)
-    rng = np.random.default_rng(seed)
-    sample = None
-    if F > KMEANS_SAMPLE:
-        sample = np.sort(rng.choice(F, KMEANS_SAMPLE, replace=False))
-        ws = w[sample]
-        ws = ws / ws.sum() if ws.sum() > 0 else np.full(KMEANS_SAMPLE, 1.0 / KMEANS_SAMPLE)
-    best, best_inertia, best_centres = None, np.inf, None
-    for _ in range(restarts):
-        if sample is None:
-            labels, inertia, centres = _kmeans(feat, w, n_regions, rng, iterations)
-        else:
-            labels, inertia, centres = _kmeans(feat[sample], ws, n_regions, rng, iterations)
-        if inertia < best_inertia - 1e-12:
-            best, best_inertia, best_centres = labels, inertia, centres
-    if sample is not None:
-        # every face to its nearest centre; the sample keeps its labels, so no region is empty
-        labels = np.empty(F, np.int64)
-        for s0 in range(0, F, 65536):
-            f = feat[s0:s0 + 65536]
-            labels[s0:s0 + 65536] = ((f[:, None, :] - best_centres[None]) ** 2).sum(-1).argmin(1)
-        labels[sample] = best
-        best = labels
-    area_per = np.bincount(best, weights=np.asarray(areas, float), minlength=n_regions)
-    rank = np.empty(n_regions, np.int64)
-    rank[np.argsort(-area_per, kind="stable")] = np.arange(n_regions)
-    return rank[best]
 
 
 def _kmeans(feat, w, n_regions, rng, iterations):
@@ -119,9 +71,11 @@ def visibility_features(visible, n_azimuth, n_elevation, block=3):
 
 def tag_targets(X, normals, weights, n_regions, seed, view=None, view_weight=0.0,
                 iterations=50, restarts=5):
-    """Region index (T,) of target points, as ``tag_regions`` does for faces, with the optional
-    visibility features ``view`` (T, k) weighted by ``view_weight`` in the k-means feature (so
-    that a region groups targets seen from the same directions)."""
+    """Region index (T,) of target points in 0..R-1, every region non-empty, deterministic for a
+    seed: the best of ``restarts`` seeded k-means runs (lowest weighted inertia) on the normal,
+    the position scaled by the object size and the optional visibility features ``view``
+    (T, k) weighted by ``view_weight`` (so that a region groups targets seen from the same
+    directions); region 0 is the largest by weight, then decreasing."""
     X = np.asarray(X, float)
     size = float(np.linalg.norm(X.max(0) - X.min(0))) or 1.0
     parts = [NORMAL_WEIGHT * np.asarray(normals, float), POSITION_WEIGHT * (X - X.mean(0)) / size * 2.0]

@@ -127,9 +127,19 @@ class PARISIAN_PT_targets(_Panel, bpy.types.Panel):
         col.prop(props, "keep_painted")
         col.prop(props, "retag_regions")
         col.prop(props, "show_colors")
+        run = runner.active("tag")
+        if run is not None and run.running:
+            # the Cancel button takes the Tag Regions button's place
+            layout.operator("parisian.cancel_tagging", text="Cancel (Esc)", icon='CANCEL',
+                            depress=True)
+            layout.progress(factor=run.progress, type='BAR', text=run.message)
+            return
         row = layout.row(align=True)
         row.operator("parisian.tag_regions", icon='MOD_EXPLODE')
         row.operator("parisian.show_colors", text="Show", icon='COLOR').mode = 'REGIONS'
+        last = runner.last("tag")
+        if last is not None and obj is not None and last.object_name == obj.name:
+            _draw_last(layout, context, last)
 
 
 class PARISIAN_PT_sphere(_Panel, bpy.types.Panel):

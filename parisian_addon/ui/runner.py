@@ -11,6 +11,9 @@ sidebar redraws):
   add-on disabled, an error) builds nothing.  While it runs, the current best network is drawn in
   the 3D viewports as camera frustums (``blender.draw``): nothing is added to the file until the
   run ends, so nothing can be left half-built.
+- ``TagRegionsJob`` tags the regions as a plan would (``planner.prepare_steps``: the database a
+  slice at a time, then the k-means) and writes them on the mesh at the end; a cancel or an
+  abort leaves the mesh as it was.
 - ``RenderJob`` renders one image per tick from ``blender.render.render_steps`` (a generator).
   A cancel or an abort closes the generator after the image in hand: the images done stay on
   disk, ``cameras.json`` lists them and says cancelled, and the scene's render settings and
@@ -24,11 +27,13 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 
 import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
+from ..blender import attributes as battr
 from ..blender import draw
 from ..blender import scene as bscene
 from ..core import camera as cam
@@ -509,6 +514,84 @@ class RenderJob(StepsJob):
         self._end("CANCELLED", f"cancelled {self._kept()}")
 
 
+class TagRegionsJob(StepsJob):
+    """Tags the target's regions as a plan would (``planner.prepare_steps`` with a re-tag: the
+    visibility database, then the k-means on position, normal and where each target is seen
+    from, with the leftover region of the targets M cameras cannot reach) and stores them on the
+    mesh with their colours. The database stays cached, so the next plan does not build it
+    again. A cancel or an abort leaves the mesh as it was."""
+
+    kind = "tag"
+    label = "region tagging"
+    expected_errors = (planner.PlanError, ValueError)
+
+    def __init__(self, *, scene_name, object_name, settings, mesh, slice_s=SLICE_S):
+        settings = replace(settings, retag_regions=True)
+        super().__init__(scene_name, object_name, planner.prepare_steps(mesh, settings))
+        self.settings = settings
+        self.slice_s = slice_s
+        self.fraction = 0.0
+        self.feasibility = None        # the feasibility section once tagged
+        self.message = "tagging regions: visibility database"
+
+    @property
+    def progress(self):
+        return self.fraction
+
+    def _gone(self):
+        gone = super()._gone()
+        if gone is None and bpy.data.objects.get(self.object_name) is None:
+            return f"object {self.object_name!r} was deleted (or renamed)"
+        return gone
+
+    def _advance(self, t0):
+        """Database chunks while the slice lasts; at the end the regions are written."""
+        try:
+            while True:
+                built = next(self.steps)
+                self.fraction = 0.9 * built
+                self.message = (f"tagging regions: visibility database {100 * built:.0f}%"
+                                if built < 1.0 else "tagging regions: k-means, feasibility")
+                if time.perf_counter() - t0 >= self.slice_s:
+                    return
+        except StopIteration as stop:
+            problem = stop.value
+        obj = bpy.data.objects[self.object_name]
+        if not battr.write_regions(obj, problem.face_region):
+            raise ValueError(f"modifiers change the face count of {obj.name!r}: the regions "
+                             f"cannot be stored on its mesh (Plan Cameras tags them for each "
+                             f"plan)")
+        battr.write_region_colors(obj, problem.face_region)
+        self.fraction = 1.0
+        self.feasibility = problem.feasibility
+        self._end("FINISHED", tagging_text(obj.name, problem))
+
+    def request_cancel(self):
+        if not self.running:
+            return
+        self.cancel_requested = True
+        self._end("CANCELLED", "region tagging cancelled: the mesh's regions are as they were")
+
+    def stopped_text(self):
+        return "region tagging stopped, the mesh's regions are as they were"
+
+
+def tagging_text(name, problem):
+    """What a tagging did, for the status line: the regions, and how many of them the
+    feasibility step's greedy network of M cameras captures together (the leftover region named
+    with the size of the share it cannot reach)."""
+    fe, s = problem.feasibility, problem.settings
+    text = (f"tagged {name!r} into {s.regions} regions (position, normal and where each target "
+            f"is seen from); a greedy network of {s.cameras} cameras captures "
+            f"{fe['regions_captured_by_greedy_network']} of them together")
+    left = fe["leftover_region"]
+    if left is not None:
+        g = fe["regions"][left]
+        text += (f"; region {left} holds the {g['n_targets'] - g['n_excluded']} targets it "
+                 f"leaves out, kept apart so that the others can be captured together")
+    return text
+
+
 def _bundle_note(bundle):
     """The end of a validation's message: the bundle adjustment from approximate poses."""
     if bundle is None:
@@ -584,7 +667,7 @@ class ValidateJob(StepsJob):
 # ---------------------------------------------------------------- the active run
 
 def active(kind=None):
-    """The active job (of ``kind``: "plan", "render"; None: any), or None."""
+    """The active job (of ``kind``: "plan", "tag", "render", "validate"; None: any), or None."""
     if _ACTIVE is not None and kind is not None and _ACTIVE.kind != kind:
         return None
     return _ACTIVE
@@ -608,7 +691,7 @@ def _retire(run):
 
 
 def start(run, use_timer=True):
-    """Make ``run`` (a PlanRun, RenderJob or ValidateJob) the active job; with ``use_timer`` drive it from
+    """Make ``run`` (a PlanRun, TagRegionsJob, RenderJob or ValidateJob) the active job; with ``use_timer`` drive it from
     ``bpy.app.timers``.  One job at a time."""
     global _ACTIVE
     if is_running():

@@ -288,6 +288,15 @@ def script():
     # --- tag the regions
     with ui_context():
         bpy.ops.parisian.tag_regions('INVOKE_DEFAULT')
+    tag = runner.active("tag")
+    check("Tag Regions runs as a timer job (the visibility database a slice at a time)",
+          tag is not None and tag.running, tag and tag.status)
+    yield from wait_until(lambda: tag is None or not tag.running, 60.0)
+    check("Tag Regions finished and says what a greedy network captures",
+          tag is not None and tag.status == "FINISHED" and "captures" in tag.message,
+          tag and tag.message)
+    timing["tag_regions"] = {"message": tag and tag.message,
+                             "wall_s": tag and (tag.t_end or 0) - tag.t_start}
     labels = np.zeros(len(obj.data.polygons), int)
     obj.data.attributes["parisian_region"].data.foreach_get("value", labels)
     check("Tag Regions: every face in one of R regions",

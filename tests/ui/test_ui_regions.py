@@ -1,5 +1,7 @@
 """The Blender UI with the ``bpy`` wheel: Regions, Evaluate Cameras, Clear Plan, colours and selection, the convergence plot."""
 import math
+import os
+import sys
 
 import bpy
 import numpy as np
@@ -46,6 +48,81 @@ def test_painted_regions_are_kept_when_asked():
     props().regions = 3
     assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
     assert sorted(np.unique(battr.read_regions(obj.data))) == [0, 1, 2]
+
+
+def _scan(name="Scan"):
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    import objects   # tests/objects.py
+    props().occluder_mode = 'NONE'
+    obj = objects.link(name, *objects.scan())
+    select_only(obj)
+    return obj
+
+
+def test_tag_regions_keeps_apart_what_the_cameras_cannot_reach_and_the_plan_captures_the_rest():
+    """Tag Regions tags as a plan does (where each target is seen from, and the targets the
+    greedy M-camera network misses in the last region); the plan then reads them back from the
+    mesh, names that region and captures the five others on this scan (a geometry-only k-means
+    left the few hard targets in every region: no plan captured more than two)."""
+    from parisian_addon.core import planner
+    from parisian_addon.ui import runner
+    obj = _scan()
+    assert battr.read_regions(obj.data) is None
+    assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
+    labels = battr.read_regions(obj.data)
+    assert sorted(np.unique(labels)) == list(range(6))
+    assert obj.data.color_attributes.active_color.name == battr.REGION_COLOR
+    tagged = runner.last("tag")
+    assert tagged.status == "FINISHED" and "captures 5 of them together" in tagged.message
+    assert "region 5 holds the" in tagged.message and tagged.feasibility["leftover_region"] == 5
+    database = next(iter(planner._DATABASE_CACHE.values()))
+    assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
+    assert next(iter(planner._DATABASE_CACHE.values())) is database   # not built again
+    rep = report_of("Scan")
+    assert rep["object"]["regions_source"] == "attribute"
+    assert rep["feasibility"]["leftover_region"] == 5
+    assert [r["captured"] for r in rep["regions"]] == [True] * 5 + [False]
+    assert np.array_equal(battr.read_regions(obj.data), labels)   # the plan leaves them alone
+
+
+def test_tag_regions_from_a_timer_shows_progress_and_a_cancel_leaves_the_mesh_alone():
+    from parisian_addon.core import planner
+    from parisian_addon.ui import runner
+    obj = _scan()
+    planner._DATABASE_CACHE.clear()    # the database is built a slice at a time
+    assert bpy.ops.parisian.tag_regions(mode='TIMER') == {'FINISHED'}
+    run = runner.active("tag")
+    assert run is not None and run.running and 0.0 < run.progress < 0.9
+    assert "region tagging is running" in poll_message(bpy.ops.parisian.plan_cameras)
+    runner.tick()
+    assert bpy.ops.parisian.cancel_tagging() == {'FINISHED'}
+    assert run.status == "CANCELLED" and runner.active() is None
+    assert battr.read_regions(obj.data) is None
+    assert obj.data.color_attributes.get(battr.REGION_COLOR) is None
+    assert bpy.ops.parisian.tag_regions(mode='TIMER') == {'FINISHED'}
+    run = runner.active("tag")
+    fractions = [run.progress]
+    while runner.tick():
+        fractions.append(run.progress)
+    assert run.status == "FINISHED" and run.progress == 1.0
+    assert len(fractions) > 2 and np.all(np.diff(fractions) >= 0)
+    assert sorted(np.unique(battr.read_regions(obj.data))) == list(range(6))
+
+
+def test_tag_regions_refuses_impossible_settings_and_leaves_the_mesh_alone():
+    obj = _scan()
+    props().cameras = 8     # not a multiple of N = 3
+    with pytest.raises(RuntimeError, match="multiple of the subnetwork size"):
+        bpy.ops.parisian.tag_regions()
+    plane = bpy.data.meshes.new("Plane")
+    plane.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
+    ob = bpy.data.objects.new("Plane", plane)
+    bpy.context.scene.collection.objects.link(ob)
+    select_only(ob)
+    props().cameras = 9
+    with pytest.raises(RuntimeError, match="6 regions asked for"):
+        bpy.ops.parisian.tag_regions()
+    assert battr.read_regions(plane) is None and battr.read_regions(obj.data) is None
 
 
 def test_plan_stores_automatic_regions_on_an_untagged_mesh():

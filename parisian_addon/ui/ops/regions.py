@@ -1,18 +1,23 @@
-"""Operators on the target's regions: tag them, show region or precision colours."""
+"""Operators on the target's regions: tag them (a timer-driven job from the UI, as a plan tags
+them), cancel that, show region or precision colours."""
 from __future__ import annotations
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty
 
 from ...blender import attributes as battr
+from ...blender import mesh as bmesh
+from ...core import planner
 from ...core import regions as creg
 from .. import props as uprops
-from .. import results
-from .base import poll_target
+from .. import results, runner
+from .base import MODE, CancelJob, JobOperator, poll_target
 
 
-class PARISIAN_OT_tag_regions(bpy.types.Operator):
-    """Partition the target mesh into R regions (a face attribute) and show them as face colours"""
+class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
+    """Partition the target mesh into R regions as a plan does (position, normal and where each
+    target is seen from, the visibility database built for it) and show them as face colours.
+    From the UI it runs a slice at a time; Esc or Cancel leaves the regions as they were"""
 
     bl_idname = "parisian.tag_regions"
     bl_label = "Tag Regions"
@@ -24,43 +29,75 @@ class PARISIAN_OT_tag_regions(bpy.types.Operator):
         "hand) and only show it; off: partition the mesh again")
     use_setting: BoolProperty(default=True, options={'HIDDEN', 'SKIP_SAVE'},
                               description="Take Keep painted regions from the scene's settings")
+    mode: MODE
 
     @classmethod
     def poll(cls, context):
         return poll_target(cls, context)
 
     def execute(self, context):
+        return self._show_painted(context) or JobOperator.execute(self, context)
+
+    def invoke(self, context, event):
+        return self._show_painted(context) or JobOperator.invoke(self, context, event)
+
+    def _show_painted(self, context):
+        """Painted regions kept and shown: the operator's result; None: tag them."""
         obj, reason = results.checked_target(context)
         if reason:
             self.report({'ERROR'}, reason)
             return {'CANCELLED'}
         props = uprops.get(context.scene)
         keep = props.keep_painted if self.use_setting else self.keep_painted
-        R = props.regions
         painted = battr.read_regions(obj.data)
-        if keep and painted is not None:
-            labels, values = creg.compact_regions(painted)
-            battr.write_region_colors(obj, labels)
-            results.show_in_viewports(context, props)
-            msg = f"kept {len(values)} painted regions on {obj.name!r}"
-            if len(values) != R:
-                msg += (f"; R is {R}: plans re-tag automatically unless R = {len(values)} "
-                        f"(or untick Keep painted regions to re-tag now)")
-                self.report({'WARNING'}, msg)
-            else:
-                self.report({'INFO'}, msg)
-            return {'FINISHED'}
-        F = len(obj.data.polygons)
-        if R > F:
-            self.report({'ERROR'}, f"{R} regions asked for, but {obj.name!r} has only {F} faces")
-            return {'CANCELLED'}
-        c, n, a = battr.object_faces(obj)
-        labels = creg.tag_regions(c, n, a, R, props.seed)
-        battr.write_regions(obj, labels)
+        if not keep or painted is None:
+            return None
+        labels, values = creg.compact_regions(painted)
         battr.write_region_colors(obj, labels)
         results.show_in_viewports(context, props)
-        self.report({'INFO'}, f"tagged {obj.name!r} into {R} regions")
+        msg = f"kept {len(values)} painted regions on {obj.name!r}"
+        if len(values) != props.regions:
+            msg += (f"; R is {props.regions}: plans re-tag automatically unless R = "
+                    f"{len(values)} (or untick Keep painted regions to re-tag now)")
+            self.report({'WARNING'}, msg)
+        else:
+            self.report({'INFO'}, msg)
         return {'FINISHED'}
+
+    def _make_run(self, context):
+        obj, _ = results.checked_target(context)
+        scene = context.scene
+        settings = uprops.plan_settings(uprops.get(scene))
+        try:
+            settings.validate()
+            mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get(),
+                                   bmesh.scene_occluders(scene, obj, settings.occluders))
+        except (planner.PlanError, ValueError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return None
+        run = runner.TagRegionsJob(scene_name=scene.name, object_name=obj.name,
+                                   settings=settings, mesh=mesh)
+        run.tick()  # bad input fails before the first step: report it from here
+        if run.status == "FAILED":
+            runner.set_last(run)
+            self.report({'ERROR'}, run.message)
+            return None
+        return run
+
+    def _report_end(self, run):
+        if run.status == "FINISHED":
+            results.show_in_viewports(bpy.context, uprops.get(bpy.context.scene))
+        level = {'FINISHED': 'INFO', 'CANCELLED': 'WARNING'}.get(run.status, 'ERROR')
+        self.report({level}, run.message)
+        return {'FINISHED'} if run.status in ("FINISHED", "CANCELLED") else {'CANCELLED'}
+
+
+class PARISIAN_OT_cancel_tagging(CancelJob, bpy.types.Operator):
+    """Stop the region tagging; the mesh's regions stay as they were (Esc does the same)"""
+
+    bl_idname = "parisian.cancel_tagging"
+    bl_label = "Cancel"
+    kind = "tag"
 
 
 class PARISIAN_OT_show_colors(bpy.types.Operator):
@@ -103,4 +140,4 @@ class PARISIAN_OT_show_colors(bpy.types.Operator):
 
 
 
-CLASSES = (PARISIAN_OT_tag_regions, PARISIAN_OT_show_colors)
+CLASSES = (PARISIAN_OT_tag_regions, PARISIAN_OT_cancel_tagging, PARISIAN_OT_show_colors)
