@@ -28,7 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np  # noqa: E402
 
 import reproduce_paper as rp  # noqa: E402
-from parisian_addon.core import refine, visibility as vis  # noqa: E402
+from parisian_addon.core import planner, refine, visibility as vis  # noqa: E402
 from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
 from parisian_addon.core.settings import AUTO_ISLANDS  # noqa: E402
 
@@ -94,7 +94,8 @@ def main():
             t0 = time.process_time()
             e.run()
             t1 = time.process_time()
-            r = vis.run_steps(refine.refine_steps(prob, e.result(), es, candidates=e.candidates()))
+            r = vis.run_steps(refine.refine_steps(prob, e.result(), es, candidates=e.candidates()
+                                                  + planner.greedy_start(prob)))
             te.append(t1 - t0)
             tr.append(time.process_time() - t1)
             glob, _, captured_all = rp.exact(prob, r)

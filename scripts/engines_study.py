@@ -47,7 +47,7 @@ def setup(names):
 
 def run_one(job):
     """One engine run (and its refinement): exact final figures, CPU time per generation."""
-    from parisian_addon.core import refine, visibility as vis
+    from parisian_addon.core import planner, refine, visibility as vis
     from parisian_addon.core.engines import build
     name, method, kw, M, N, pop, gens, seed, do_refine, budget, reach = job[:11]
     base = PROBLEMS[name]
@@ -83,7 +83,8 @@ def run_one(job):
     if do_refine:
         t1 = time.process_time()
         r = vis.run_steps(refine.refine_steps(problem, net, es, grid_reach=reach,
-                                              candidates=engine.candidates()))
+                                              candidates=engine.candidates()
+                                              + planner.greedy_start(problem)))
         out["refine_cpu_s"] = time.process_time() - t1
         out["refined_exact"], _, out["refined_complete"] = rp.exact(problem, r)
         out["refined_network"] = [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]

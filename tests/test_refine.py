@@ -259,3 +259,27 @@ def test_the_polish_bound_is_never_below_the_exact_fitness(problem):
                 assert bound >= f * (1 - 1e-12)
             skipped += bound <= now
     assert skipped >= 3
+
+
+def test_the_greedy_network_is_a_start_of_every_plan(problem):
+    """The feasibility step's greedy network, padded to M cameras, is a start of the refinement
+    for every method, also where it reaches every target (the built-in object: 4 cameras): a
+    plan from random search over two networks then ends near the best known network (0.974 of
+    it), where the climb from those two networks alone ended at 0.78-0.92 (seeds 0-3)."""
+    import json
+    import os
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs",
+                        "results", "engines.json")
+    with open(path) as f:
+        best = json.load(f)["settings"]["best_known"]["M9N3"]["value"]
+    [start] = planner.greedy_start(problem)
+    assert len(start.azimuth_deg) == problem.settings.cameras
+    assert _angles(start).min() >= problem.settings.min_camera_spacing_deg - 1e-9
+    for seed in (0, 1):
+        s = planner.PlanSettings(radius=default_object.REPRODUCTION_RADIUS, method="random",
+                                 population=2, generations=1, seed=seed)
+        pipe = planner.PlanPipeline(problem.mesh, s)
+        pipe.run()
+        engine_alone, _ = _exact(pipe.problem, pipe.engine.result())
+        refined, complete = _exact(pipe.problem, pipe.network)
+        assert complete and refined >= 0.95 * best > engine_alone

@@ -244,8 +244,8 @@ def analyse(problem):
             "note": "capture tests are greedy: 'capturable' is certain, a failure means no "
                     "network was found; greedy camera counts are upper bounds; "
                     "captured_by_greedy_network: captured together by the greedy network of "
-                    "M cameras (greedy_network, degrees; a start of the refinement when it "
-                    "leaves a target out)" + (f"; region {leftover} holds every target that "
+                    "M cameras (greedy_network, degrees, completed to M by farthest points "
+                    "when it stops early, is a start of the refinement)" + (f"; region {leftover} holds every target that "
                                              f"network leaves out" if leftover is not None
                                              else "")}
 

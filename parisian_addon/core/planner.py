@@ -281,14 +281,12 @@ def make_engine(problem: Problem, seed_angles=None):
 
 
 def greedy_start(problem: Problem):
-    """[the feasibility step's greedy network of M cameras as a ``Network``] when it leaves some
-    reconstructable target seen fewer than twice, else []: a start of the refinement beside the
-    engine's, so a refined plan captures at least the regions that network captures together.
-    A greedy network that stopped early (no allowed direction adds a target) is completed by
-    ``feasibility.padded``."""
-    fe, s = problem.feasibility or {}, problem.settings
-    if not fe or fe["coverage_bound"]["greedy_targets"] >= int((~problem.excluded).sum()):
-        return []
+    """[the feasibility step's greedy network of M cameras as a ``Network``]: a start of the
+    refinement beside the engine's, for every method, so a refined plan captures at least the
+    regions that network captures together. A greedy network that stops before M cameras
+    (every target seen twice, or no allowed direction adds one) is completed by
+    ``feasibility.padded``; [] if even that cannot place M cameras."""
+    s = problem.settings
     grid = problem.database.grid
     dirs = feas.padded(problem.greedy_directions[:s.cameras], feas.direction_vectors(grid),
                        s.cameras, feas.network_spacing(s, grid))
