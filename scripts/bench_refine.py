@@ -4,7 +4,8 @@ settings).
     python scripts/bench_refine.py [--seeds 6] [--first 0] [--methods parisian canonical]
     python scripts/bench_refine.py --equal-cpu [--seeds 40] [--first 20]
 
-Prints, per engine, the mean CPU seconds (``time.process_time``, one thread) of the engine alone,
+Prints, per engine (and for "greedy": the refinement of the feasibility step's greedy network
+alone, the start every plan's refinement gets beside the engine's), the mean CPU seconds (``time.process_time``, one thread) of the engine alone,
 of the refinement, and of both, and the slowest run (the issue 11 target is at most 1.5 s in all),
 and the exact global fitness of the refined network as a share of the best known network
 recorded by the engine study (docs/results/engines.json): mean, worst, and the runs that capture
@@ -66,7 +67,9 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=6)
     p.add_argument("--first", type=int, default=0, help="first seed (seeds first .. first + seeds - 1)")
-    p.add_argument("--methods", nargs="+", default=["parisian", "canonical"])
+    p.add_argument("--methods", nargs="+", default=["parisian", "canonical", "greedy"],
+                   help="engines; greedy: no engine, the refinement of the feasibility step's "
+                        "greedy network alone")
     p.add_argument("--islands", type=int, default=AUTO_ISLANDS,
                    help="islands of the improved Parisian engine (1: one population)")
     p.add_argument("--equal-cpu", action="store_true",
@@ -90,12 +93,15 @@ def main():
         te, tr, share, complete = [], [], [], 0
         for seed in range(args.first, args.first + args.seeds):
             es = EngineSettings(seed=seed, islands=args.islands)
-            e = build(method, prob.evaluator, prob.database.grid, es)
             t0 = time.process_time()
-            e.run()
+            if method == "greedy":     # no engine: the refinement of the greedy start alone
+                start, candidates = planner.greedy_start(prob)[0], []
+            else:
+                e = build(method, prob.evaluator, prob.database.grid, es)
+                e.run()
+                start, candidates = e.result(), e.candidates() + planner.greedy_start(prob)
             t1 = time.process_time()
-            r = vis.run_steps(refine.refine_steps(prob, e.result(), es, candidates=e.candidates()
-                                                  + planner.greedy_start(prob)))
+            r = vis.run_steps(refine.refine_steps(prob, start, es, candidates=candidates))
             te.append(t1 - t0)
             tr.append(time.process_time() - t1)
             glob, _, captured_all = rp.exact(prob, r)

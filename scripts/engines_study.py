@@ -65,6 +65,18 @@ def run_one(job):
         return {"job": list(job[:11]), "refined_exact": f, "refined_complete": complete,
                 "refine_cpu_s": time.process_time() - t1,
                 "refined_network": [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]}
+    if method == "greedy":   # no engine: the refinement of the greedy start every plan gets
+        [start] = planner.greedy_start(problem)
+        f0, _, complete0 = rp.exact(problem, start)
+        t1 = time.process_time()
+        r = vis.run_steps(refine.refine_steps(problem, start, es, grid_reach=reach))
+        f, _, complete = rp.exact(problem, r)
+        return {"job": [name, method, kw, M, N, pop, gens, seed, do_refine, budget],
+                "generations_run": 0, "optimise_cpu_s": 0.0, "cpu": [0.0], "best_so_far": [f0],
+                "engine_exact": f0, "engine_complete": complete0, "engine_graded": f0,
+                "refine_cpu_s": time.process_time() - t1, "refined_exact": f,
+                "refined_complete": complete,
+                "refined_network": [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]}
     engine = build(method, problem.evaluator, problem.database.grid, es)
     t0 = time.process_time()
     cpu, best = [], []
@@ -178,6 +190,7 @@ def engines(args):
                               ("paper", "parisian", PAPER), ("canonical", "canonical", CANONICAL)]:
         jobs += [("built-in", method, kw, 9, 3, 30, gens, s, True, None, 3) for s in seeds]
     jobs += [("built-in", "random", CANONICAL, 9, 3, 30, gens, s, False, None, 3) for s in seeds]
+    jobs += [("built-in", "greedy", CANONICAL, 9, 3, 30, gens, s, True, None, 3) for s in seeds]
     for N in (2, 3, 4, 6):
         for kw in (IMPROVED, PAPER):
             jobs += [("built-in", "parisian", kw, 12, N, 50, gens, s, kw is IMPROVED, None, 3)
@@ -223,7 +236,7 @@ def engines(args):
                         "jobs": args.jobs, "best_known": known},
            "objects": {n: {"targets": int(len(p.X)), "excluded": int(p.excluded.sum())} for n, p in PROBLEMS.items()}}
     m9 = {}
-    for label in ("improved", "one island", "paper", "canonical", "random"):
+    for label in ("improved", "one island", "paper", "canonical", "random", "greedy"):
         rs = groups[("built-in", label, 9, 3 if label in ("improved", "one island", "paper") else 9)]
         m9[label] = {"engine": _summary(rs, "engine_exact", b9)}
         if "refined_exact" in rs[0]:
@@ -300,7 +313,8 @@ def markdown(out):
                          ("one island", "improved Parisian, one island (default without it)"),
                          ("paper", "Parisian, paper procedure"),
                          ("canonical", "canonical GA"), ("canonical equal CPU", "canonical GA, equal CPU"),
-                         ("random", "random search")]:
+                         ("random", "random search"),
+                         ("greedy", "no engine: the greedy network of the feasibility step")]:
         for part in ("refined", "engine"):
             if part not in m9[label]:
                 continue
@@ -318,7 +332,7 @@ def markdown(out):
           f"slowest run {d['max_total_cpu_s']:.2f} s.", "",
           "### Time to quality (M 9, CPU seconds to reach a share of the best known; runs reaching it)", "",
           "| engine | 0.9 | 0.95 |", "|---|---|---|"]
-    for label in ("improved", "one island", "paper", "canonical", "random"):
+    for label in ("improved", "one island", "paper", "canonical", "random", "greedy"):
         t = m9[label]["time_to"]
         L.append(f"| {label} (engine) | {_tt(t['0.9'])} | {_tt(t['0.95'])} |")
         if "time_to_refined" in m9[label]:
@@ -352,7 +366,8 @@ def markdown(out):
 
 
 def recommendation(out):
-    """Which engine to pick, from the M 9 figures: the best mean with refinement."""
+    """Which engine to pick: the best mean with refinement at M 9; within 2 points between the
+    improved Parisian engine and the canonical GA, the better at M 12 (Table 1)."""
     m9 = out["m9"]
     names = {"improved": "the improved Parisian engine", "paper": "the paper's Parisian procedure",
              "canonical": "the canonical GA"}
@@ -360,24 +375,32 @@ def recommendation(out):
     first, second = ranked[0], ranked[1]
     tie = {first, second} == {"improved", "canonical"} and abs(
         m9[first]["refined"]["mean_ratio"] - m9[second]["refined"]["mean_ratio"]) < 0.02
-    if tie:   # within 2 points on the built-in object: the other evidence decides
-        first, second = "improved", "canonical"
+    why = []
+    if tie:   # within 2 points on the built-in object: Table 1 (M 12) decides
+        t12 = {r["N"]: r for r in out["table1"]}
+        imp12 = max(t12[n]["improved"]["refined"]["mean_ratio"] for n in (2, 3, 4, 6))
+        can12 = t12[12]["canonical"]["refined"]["mean_ratio"]
+        first, second = ("improved", "canonical") if imp12 >= can12 else ("canonical", "improved")
+        org = "; ".join(
+            f"{n}: {_pct(v['one island']['mean_ratio'])} against "
+            f"{_pct(v['canonical equal CPU']['mean_ratio'])} at equal CPU, "
+            f"{'ahead' if v['one island']['mean_ratio'] > v['canonical equal CPU']['mean_ratio'] else 'behind'}"
+            for n, v in out["organic"].items())
+        g = m9["greedy"]["refined"]
+        why = [f"With the refinement the improved Parisian engine and the canonical GA are within 2 "
+               f"points of each other on the built-in object at M 9 "
+               f"({_pct(m9['improved']['refined']['mean_ratio'])} and "
+               f"{_pct(m9['canonical']['refined']['mean_ratio'])}), and the refinement of the "
+               f"feasibility step's greedy network alone, with no engine, reaches {_pct(g['mean_ratio'])} "
+               f"in {g['mean_refine_cpu_s']:.2f} s: there the refinement and its greedy start do most "
+               f"of the work. Table 1 decides: at M 12 the improved engine with refinement reaches up to "
+               f"{_pct(imp12)} (over N = 2, 3, 4, 6), the canonical GA {_pct(can12)}. Without the "
+               f"refinement, on the organic objects (graded criterion, share of the best run), the "
+               f"one-island Parisian engine against the canonical GA: {org}.", ""]
     a, b = m9[first]["refined"], m9[second]["refined"]
     total = a["mean_optimise_cpu_s"] + a["mean_refine_cpu_s"]
     eng = {k: m9[k]["engine"]["mean_ratio"] for k in ("improved", "one island", "canonical")}
     eq = m9["canonical equal CPU"]["engine"]["mean_ratio"]
-    why = []
-    if tie:
-        t12 = {r["N"]: r for r in out["table1"]}
-        imp12 = max(t12[n]["improved"]["refined"]["mean_ratio"] for n in (2, 3, 4, 6))
-        can12 = t12[12]["canonical"]["refined"]["mean_ratio"]
-        org = "; ".join(f"{n}: {_pct(v['one island']['mean_ratio'])} against {_pct(v['canonical']['mean_ratio'])} "
-                        f"({_pct(v['canonical equal CPU']['mean_ratio'])} at equal CPU)"
-                        for n, v in out["organic"].items())
-        why = [f"With the refinement the two are tied on the built-in object at M 9 (within 2 points), so "
-               f"the rest decides: at M 12 the improved engine with refinement reaches up to {_pct(imp12)} "
-               f"(canonical {_pct(can12)}), and on the organic objects, where some region cannot be captured, "
-               f"it covers more (graded criterion, share of the best run: {org}). ", ""]
     return ["### Which engine to pick", ""] + why + [
             f"Pick **{names[first]} with the refinement** (`--method {'parisian' if first != 'canonical' else 'canonical'}"
             f"{' --parisian-variant paper' if first == 'paper' else ''} --refine`): on the built-in object it ends at "
