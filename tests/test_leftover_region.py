@@ -132,3 +132,26 @@ def test_regions_kept_from_an_automatic_plan_still_name_the_leftover_region(scan
     assert q.regions_source == "attribute" and q.leftover_region is None
     assert not any(r["leftover"] for r in q.feasibility["regions"])
     assert not q.feasibility["regions"][0]["captured_by_greedy_network"]
+    # painted so that the region of the targets it misses also holds targets it reconstructs
+    # (region 0 merged into it): the warning would miscount them, so it is not named either
+    merged = scan_problem.face_region.copy()
+    merged[np.nonzero(merged == 0)[0][1:]] = p.settings.regions - 1   # one face keeps value 0
+    md.face_region = merged
+    m = planner.prepare(md, PlanSettings(seed=0))
+    assert m.regions_source == "attribute" and m.leftover_region is None
+
+
+def test_one_region_is_never_a_leftover_region():
+    p = planner.prepare(_scan(), PlanSettings(seed=0, regions=1))
+    assert p.leftover_region is None
+    assert p.feasibility["regions_captured_by_greedy_network"] == 0
+    assert not any("leaves out" in line for line in fe.warning_lines(p.feasibility))
+
+
+def test_two_regions_are_the_captured_targets_and_the_leftover_ones(scan_problem):
+    p = planner.prepare(_scan(), PlanSettings(seed=0, regions=2))
+    assert p.leftover_region == 1 and p.feasibility["regions_captured_by_greedy_network"] == 1
+    valid = ~p.excluded
+    # the same targets as the six-region tagging keeps apart (the same greedy network)
+    np.testing.assert_array_equal((p.target_region == 1)[valid],
+                                  (scan_problem.target_region == 5)[valid])

@@ -212,12 +212,13 @@ def analyse(problem):
             entry.update(capturable_by_subnetwork=False, capturable_by_network=False,
                          greedy_cameras=None, captured_by_greedy_network=False)
         regions.append(entry)
-    # the leftover region: the only region that network misses, holding every target it misses
+    # the leftover region: the only region that network misses, whose reconstructable targets
+    # are exactly the ones it misses
     missed = valid & ~twice
     regions_missed = [g["index"] for g in regions if g["n_targets"] - g["n_excluded"] > 0
                       and not g["captured_by_greedy_network"]]
-    leftover = regions_missed[0] if len(regions_missed) == 1 and missed.any() and bool(
-        (problem.target_region[missed] == regions_missed[0]).all()) else None
+    leftover = regions_missed[0] if len(regions_missed) == 1 and missed.any() and np.array_equal(
+        valid & (problem.target_region == regions_missed[0]), missed) else None
     for g in regions:
         g["leftover"] = g["index"] == leftover
     bound = coverage_bound(all_vis, s.cameras, lower=got_m)
