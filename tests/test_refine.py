@@ -283,3 +283,27 @@ def test_the_greedy_network_is_a_start_of_every_plan(problem):
         engine_alone, _ = _exact(pipe.problem, pipe.engine.result())
         refined, complete = _exact(pipe.problem, pipe.network)
         assert complete and refined >= 0.95 * best > engine_alone
+
+
+def test_the_greedy_method_plans_from_the_feasibility_steps_network_alone(problem):
+    """--method greedy: no evolution, the greedy network evaluated at its grid directions, then
+    the refinement; without the refinement the cameras are that network's directions."""
+    [start] = planner.greedy_start(problem)
+    s = planner.PlanSettings(radius=default_object.REPRODUCTION_RADIUS, method="greedy",
+                             refine=False)
+    pipe = planner.PlanPipeline(problem.mesh, s)
+    pipe.run()
+    cams = pipe.report["cameras"]
+    np.testing.assert_allclose([c["azimuth_deg"] for c in cams], start.azimuth_deg, atol=1e-9)
+    np.testing.assert_allclose([c["elevation_deg"] for c in cams], start.elevation_deg, atol=1e-9)
+    assert pipe.engine.generation == 1
+    plain, _ = _exact(pipe.problem, pipe.network)
+    refined = []
+    for seed in (0, 5):      # deterministic: the seed does not change the plan
+        pipe = planner.PlanPipeline(problem.mesh, planner.PlanSettings(
+            radius=default_object.REPRODUCTION_RADIUS, method="greedy", seed=seed))
+        pipe.run()
+        refined.append((_exact(pipe.problem, pipe.network), tuple(pipe.network.azimuth_deg)))
+    assert refined[0] == refined[1]
+    (value, complete), _ = refined[0]
+    assert complete and value > 2 * plain

@@ -505,19 +505,45 @@ class RingHeuristic(_Engine):
         self._log(f, f[best])
 
 
+class GivenNetwork(_Engine):
+    """No search: the network it is given (``seed_angles``, (M, 2) degrees) evaluated once. The
+    ``greedy`` method: the planner gives it the feasibility step's greedy network
+    (``planner.greedy_start``), and the refinement alone then moves the cameras."""
+
+    def __init__(self, evaluator, grid, settings: EngineSettings, seed_angles=None):
+        super().__init__(evaluator, grid, settings)
+        if seed_angles is None:
+            raise ValueError("the greedy method evaluates a given network: no seed_angles")
+        self.given = np.asarray(seed_angles, float).reshape(-1, 2)
+
+    @property
+    def total_generations(self):
+        return 1
+
+    def _generation(self):
+        s = self.settings
+        genes = self.interleave(self.given[:, 0], self.given[:, 1])[None]
+        dirs = self.directions(genes)
+        ev = self.evaluator.evaluate(dirs, penalise_incomplete=True, graded=self.graded)
+        self._keep(genes[0], np.arange(s.cameras) // s.subnet_size, ev.fitness[0],
+                   ev.n_visible[0], self.violations(dirs)[0])
+        self._log(ev.fitness, ev.fitness[0])
+
+
 ENGINES = {"parisian": ParisianEngine, "canonical": CanonicalGA, "ring": RingHeuristic,
-           "random": RandomSearch}
+           "random": RandomSearch, "greedy": GivenNetwork}
 
 
 def build(method, evaluator, grid, settings: EngineSettings, seed_angles=None):
     """The engine ``method`` as a plan runs it: the improved Parisian variant with more than one
     island is ``Islands``; an evaluator without per-camera sums (``bundle.BundleEvaluator``: its
     criterion does not add up over cameras) gets the paper's procedure, which needs none;
-    ``seed_angles`` ((M, 2) degrees) start the GAs' populations."""
+    ``seed_angles`` ((M, 2) degrees) start the GAs' populations, and are the greedy method's
+    network."""
     if not isinstance(evaluator, NetworkEvaluator):
         settings = dataclasses.replace(settings, parisian_variant="paper")
     cls = ENGINES[method]
     if method == "parisian" and not settings.paper and settings.islands_in_use > 1:
         cls = Islands
-    kwargs = {"seed_angles": seed_angles} if method in ("parisian", "canonical") else {}
+    kwargs = {"seed_angles": seed_angles} if method in ("parisian", "canonical", "greedy") else {}
     return cls(evaluator, grid, settings, **kwargs)

@@ -273,9 +273,17 @@ def search_problem(problem: Problem) -> Problem:
 
 def make_engine(problem: Problem, seed_angles=None):
     """The engine of a plan, on ``search_problem`` (the bundle criterion searched directly gets
-    the paper's procedure: engines.build)."""
+    the paper's procedure: engines.build); the greedy method's engine evaluates
+    ``greedy_start``."""
     search = search_problem(problem)
     s = search.settings
+    if s.method == "greedy":    # the network is the feasibility step's, whatever was given
+        start = greedy_start(problem)
+        if not start:
+            raise PlanError(f"no network of {s.cameras} cameras keeps the minimum spacing of "
+                            f"{s.min_camera_spacing_deg:g} degrees in the elevation band: "
+                            f"lower the spacing or use fewer cameras")
+        seed_angles = list(zip(start[0].azimuth_deg, start[0].elevation_deg))
     return engines.build(s.method, search.evaluator, search.database.grid, s.engine_settings(),
                          seed_angles)
 
@@ -437,7 +445,10 @@ class PlanPipeline:
             self.phase = "report"
             return
         seed_angles = None
-        if self.seed_cameras:
+        if self.seed_cameras and s.method == "greedy":
+            self.notes.append("the greedy method starts from the feasibility step's network: "
+                              "the given cameras were not used")
+        elif self.seed_cameras:
             given = cameras_from_entries(self.problem, self.seed_cameras)
             seed_angles = [(c["azimuth_deg"], c["elevation_deg"]) for c in given]
         self.engine = make_engine(self.problem, seed_angles)
@@ -464,9 +475,9 @@ class PlanPipeline:
             self.notes.append("no refinement with the bundle criterion (its terms do not add "
                               "up per camera)")
             return
+        greedy = [] if self.settings.method == "greedy" else greedy_start(self.problem)
         self._refine = refine_stage.refine_steps(search, self.network, self.settings,
-                                                 candidates=self.engine.candidates() +
-                                                 greedy_start(self.problem))
+                                                 candidates=self.engine.candidates() + greedy)
         self.phase = "refine"
 
     def _build_report(self):

@@ -28,6 +28,10 @@ METHOD_ITEMS = (
     ("ring", "Ring heuristic", "M cameras evenly spaced on one or two rings, the best over a grid "
      "of elevations (what people place by hand)"),
     ("random", "Random search", "Uniform random networks with the GA's evaluation budget"),
+    ("greedy", "Greedy network", "No evolution: the feasibility step's greedy network (each "
+     "camera where it makes the most new targets reconstructable, then spread out to M), then "
+     "the refinement: deterministic and about twice as fast as the Parisian plan, about one "
+     "point of the best known network below it on the built-in object"),
     ("none", "None", "No optimiser: evaluate given cameras"),
 )
 METHODS = tuple(m for m, _, _ in METHOD_ITEMS)
