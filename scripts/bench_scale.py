@@ -59,6 +59,7 @@ def run_one(faces, profile, max_targets=None):
 
     bmesh_.BVHRayCaster.__init__ = timed("bvh_build", bmesh_.BVHRayCaster.__init__)
     regions.tag_targets = timed("region_tagging", regions.tag_targets)
+    regions.faces_from_targets = timed("region_tagging", regions.faces_from_targets)
     prof = None
     if profile:
         import cProfile

@@ -73,13 +73,16 @@ class Climb:
         covered = int((self.V[net].sum(axis=0) >= 2).sum())
         return net, covered, self.score(net, True)[1]
 
-    def random_network(self, rng):
+    def random_network(self, rng, tries=100000):
+        """M random grid directions that keep the spacing (ValueError after ``tries`` draws)."""
         net = []
-        while len(net) < self.M:
+        for _ in range(tries):
             d = int(rng.integers(len(self.dirs)))
             if not net or not np.any(self.dirs[net] @ self.dirs[d] >= self.cos_min - 1e-12):
                 net.append(d)
-        return net
+                if len(net) == self.M:
+                    return net
+        raise ValueError(f"no {self.M} directions found that keep the spacing")
 
 
 def study(name, starts):
@@ -101,7 +104,9 @@ def study(name, starts):
     climb = Climb(p.database.visible[:, valid], region, need,
                   fe.direction_vectors(p.database.grid), s.min_camera_spacing_deg, s.cameras)
     T = int(valid.sum())
-    greedy = p.greedy_directions[:s.cameras]
+    # the greedy network as every plan's refinement gets it (padded to M when it stops early)
+    greedy = list(fe.padded(p.greedy_directions[:s.cameras], fe.direction_vectors(p.database.grid),
+                            s.cameras, fe.network_spacing(s, p.database.grid)))
     rng = np.random.default_rng(0)
     nets = [greedy] + [climb.random_network(rng) for _ in range(starts)]
     out = {"object": name, "cameras": s.cameras, "reconstructable_targets": T,

@@ -155,3 +155,23 @@ def test_two_regions_are_the_captured_targets_and_the_leftover_ones(scan_problem
     # the same targets as the six-region tagging keeps apart (the same greedy network)
     np.testing.assert_array_equal((p.target_region == 1)[valid],
                                   (scan_problem.target_region == 5)[valid])
+
+
+def test_on_a_low_poly_mesh_the_regions_read_back_are_the_regions_tagged():
+    """Below min_targets usable faces several targets share a face, and a face stores one
+    region: the targets of a face share it, so a plan reading the stored regions back (after Tag
+    Regions or an earlier plan) gets the same regions and the same feasibility."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    md = bm.mesh_data(objects.link("low", *objects.scan(frequency=3)))   # 180 faces
+    assert len(md.polygons) < PlanSettings().min_targets
+    planner._DATABASE_CACHE.clear()
+    p = planner.prepare(md, PlanSettings(seed=1, retag_regions=True))
+    assert len(np.unique(p.target_faces)) < len(p.target_faces)    # shared faces
+    np.testing.assert_array_equal(p.target_region, p.face_region[p.target_faces])
+    md.face_region = p.face_region.copy()
+    q = planner.prepare(md, PlanSettings(seed=1))
+    assert q.regions_source == "attribute"
+    np.testing.assert_array_equal(q.target_region, p.target_region)
+    assert q.leftover_region == p.leftover_region
+    assert (q.feasibility["regions_captured_by_greedy_network"]
+            == p.feasibility["regions_captured_by_greedy_network"])

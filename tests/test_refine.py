@@ -299,7 +299,7 @@ def test_the_greedy_method_plans_from_the_feasibility_steps_network_alone(proble
     assert pipe.engine.generation == 1
     plain, _ = _exact(pipe.problem, pipe.network)
     refined = []
-    for seed in (0, 5):      # deterministic: the seed does not change the plan
+    for seed in (0, 5):      # painted regions, one target per face: the seed changes nothing
         pipe = planner.PlanPipeline(problem.mesh, planner.PlanSettings(
             radius=default_object.REPRODUCTION_RADIUS, method="greedy", seed=seed))
         pipe.run()

@@ -181,7 +181,9 @@ def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X
     if (~valid).any():  # excluded targets: the region of the nearest tagged one
         target_region[~valid] = reg.nearest_labels(X[~valid], X[valid], target_region[valid])
     face_region = reg.faces_from_targets(mesh.centroids, target_faces, X, target_region)
-    return face_region, target_region
+    # several targets on one face (a mesh with fewer faces than min_targets) share its region,
+    # so that the regions read back from the mesh are these
+    return face_region, face_region[target_faces]
 
 
 def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
@@ -189,10 +191,11 @@ def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
     return vis.run_steps(prepare_steps(mesh, s))
 
 
-def prepare_steps(mesh: MeshData, s: PlanSettings):
+def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
     """``prepare`` as a generator: yields the fraction of the database built (then 1.0 between
     the later stages, so that a UI timer gets its slices), returns the ``Problem``. Bad input
-    raises ``PlanError`` before the first yield."""
+    raises ``PlanError`` before the first yield. ``evaluator=False``: the regions and the
+    feasibility section only (Tag Regions), ``Problem.evaluator`` None."""
     s.validate()
     if len(mesh.polygons) == 0:
         raise PlanError(f"mesh {mesh.name!r} has no faces")
@@ -243,16 +246,19 @@ def prepare_steps(mesh: MeshData, s: PlanSettings):
             mesh, s, db, target_faces, X, n, excluded, greedy)
         yield 1.0
     keep = ~excluded
-    evaluator = NetworkEvaluator(db.terms, db.visible, target_region[keep], s.regions, db.model,
-                                 db.term_scale, s.capture_fraction, columns=np.nonzero(keep)[0],
-                                 steps=True)
-    for _ in evaluator.fill_steps():
-        yield 1.0
+    network_evaluator = None
+    if evaluator:
+        network_evaluator = NetworkEvaluator(db.terms, db.visible, target_region[keep], s.regions,
+                                             db.model, db.term_scale, s.capture_fraction,
+                                             columns=np.nonzero(keep)[0], steps=True)
+        for _ in network_evaluator.fill_steps():
+            yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
-                      intr, db, evaluator, offset, source, check, greedy_directions=greedy)
+                      intr, db, network_evaluator, offset, source, check,
+                      greedy_directions=greedy)
     yield 1.0
-    if s.covariance == BUNDLE:
-        problem.surrogate = evaluator   # ML terms: the database keeps them for this criterion
+    if s.covariance == BUNDLE and evaluator:
+        problem.surrogate = network_evaluator   # ML terms: the database keeps them for it
         problem.evaluator = BundleEvaluator.from_problem(problem, s.self_calibration)
     problem.exclusion_reasons = feas.exclusion_reasons(problem)
     problem.feasibility = feas.analyse(problem)

@@ -30,8 +30,9 @@ METHOD_ITEMS = (
     ("random", "Random search", "Uniform random networks with the GA's evaluation budget"),
     ("greedy", "Greedy network", "No evolution: the feasibility step's greedy network (each "
      "camera where it makes the most new targets reconstructable, then spread out to M), then "
-     "the refinement: deterministic and about twice as fast as the Parisian plan, about one "
-     "point of the best known network below it on the built-in object"),
+     "the refinement: no random search (the seed only picks the targets and the regions), about "
+     "twice as fast as the Parisian plan and about one point of the best known network below "
+     "it on the built-in object"),
     ("none", "None", "No optimiser: evaluate given cameras"),
 )
 METHODS = tuple(m for m, _, _ in METHOD_ITEMS)

@@ -1,6 +1,6 @@
 """The jobs of the UI: a slice of work at a time from ``bpy.app.timers``, or all at once.
 
-Two kinds of job share the machinery of this module (one active job at a time, module-level
+The jobs share the machinery of this module (one active job at a time, module-level
 ``_ACTIVE``; the timer; cancel; the ``load_pre`` handler and ``unregister`` that stop it; the
 sidebar redraws):
 
@@ -13,7 +13,10 @@ sidebar redraws):
   run ends, so nothing can be left half-built.
 - ``TagRegionsJob`` tags the regions as a plan would (``planner.prepare_steps``: the database a
   slice at a time, then the k-means) and writes them on the mesh at the end; a cancel or an
-  abort leaves the mesh as it was.
+  abort (the object deleted, put in Edit Mode or edited meanwhile, another file) leaves the
+  mesh as it was.
+- ``ValidateJob`` renders the plan's targets and measures them, one render per tick
+  (``blender.targets.validate_steps``); a cancel removes the targets and restores the scene.
 - ``RenderJob`` renders one image per tick from ``blender.render.render_steps`` (a generator).
   A cancel or an abort closes the generator after the image in hand: the images done stay on
   disk, ``cameras.json`` lists them and says cancelled, and the scene's render settings and
@@ -37,6 +40,7 @@ from ..blender import attributes as battr
 from ..blender import draw
 from ..blender import scene as bscene
 from ..core import camera as cam
+from ..core import regions as creg
 from ..core import planner
 from ..core import report as report_mod
 from . import plot, results
@@ -51,7 +55,7 @@ REDRAW_SHARE = 0.15
 PREVIEW_EVERY_S = (0.25, 2.0)  # the viewport's preview of the best network (and the sidebar)
 PREVIEW_SHARE = 0.2
 
-_ACTIVE = None            # the running job (PlanRun or RenderJob), or None
+_ACTIVE = None            # the running job (PlanRun, TagRegionsJob, RenderJob, ValidateJob), or None
 _LAST = {}                # kind -> the last finished job of that kind (its message stays on show)
 
 
@@ -59,7 +63,7 @@ class Job:
     """What the runner needs of a job: ``tick()`` (False once it has ended), ``request_cancel``,
     ``abort(reason)``, ``after_tick(more)`` (redraws), a status and a message."""
 
-    kind = "job"            # PlanRun: "plan", RenderJob: "render"
+    kind = "job"            # PlanRun: "plan", TagRegionsJob: "tag", RenderJob: "render", ...
     label = "a job"         # poll messages: "<label> is running: ..."
     expected_errors = ()    # reported without a traceback
 
@@ -525,10 +529,12 @@ class TagRegionsJob(StepsJob):
     label = "region tagging"
     expected_errors = (planner.PlanError, ValueError)
 
-    def __init__(self, *, scene_name, object_name, settings, mesh, slice_s=SLICE_S):
+    def __init__(self, *, scene_name, object_name, settings, mesh, n_faces, slice_s=SLICE_S):
         settings = replace(settings, retag_regions=True)
-        super().__init__(scene_name, object_name, planner.prepare_steps(mesh, settings))
+        super().__init__(scene_name, object_name,
+                         planner.prepare_steps(mesh, settings, evaluator=False))
         self.settings = settings
+        self.n_faces = n_faces           # of the object's own mesh: it must not change meanwhile
         self.slice_s = slice_s
         self.fraction = 0.0
         self.feasibility = None        # the feasibility section once tagged
@@ -540,9 +546,22 @@ class TagRegionsJob(StepsJob):
 
     def _gone(self):
         gone = super()._gone()
-        if gone is None and bpy.data.objects.get(self.object_name) is None:
+        if gone is not None:
+            return gone
+        obj = bpy.data.objects.get(self.object_name)
+        if obj is None:
             return f"object {self.object_name!r} was deleted (or renamed)"
-        return gone
+        why = results.target_problem(obj, bpy.data.scenes[self.scene_name])   # Edit Mode...
+        if why is None and len(obj.data.polygons) != self.n_faces:
+            why = f"the mesh of {obj.name!r} was edited"
+        return why
+
+    def after_tick(self, more):
+        """The sidebar's progress bar at most every ``REDRAW_EVERY_S[0]`` (a redraw can cost
+        tenths of a second with software OpenGL), the viewports once at the end."""
+        if more and time.perf_counter() - self._last_redraw < REDRAW_EVERY_S[0]:
+            return
+        super().after_tick(more)
 
     def _advance(self, t0):
         """Database chunks while the slice lasts; at the end the regions are written."""
@@ -556,15 +575,18 @@ class TagRegionsJob(StepsJob):
                     return
         except StopIteration as stop:
             problem = stop.value
-        obj = bpy.data.objects[self.object_name]
-        if not battr.write_regions(obj, problem.face_region):
-            raise ValueError(f"modifiers change the face count of {obj.name!r}: the regions "
-                             f"cannot be stored on its mesh (Plan Cameras tags them for each "
-                             f"plan)")
-        battr.write_region_colors(obj, problem.face_region)
+        obj = bpy.data.objects[self.object_name]    # checked at the tick's start (``_gone``)
+        labels, note = problem.face_region, ""
+        if len(labels) != len(obj.data.polygons):   # modifiers change the face count
+            centres, _, _ = battr.object_faces(obj)
+            labels = creg.nearest_labels(centres, problem.X, problem.target_region)
+            note = ("; modifiers change the face count: each face of the mesh takes the region "
+                    "of its nearest target")
+        battr.write_regions(obj, labels)
+        battr.write_region_colors(obj, labels)
         self.fraction = 1.0
         self.feasibility = problem.feasibility
-        self._end("FINISHED", tagging_text(obj.name, problem))
+        self._end("FINISHED", tagging_text(obj.name, problem) + note)
 
     def request_cancel(self):
         if not self.running:
@@ -753,9 +775,12 @@ def stop(reason):
     return run
 
 
-def forget():
-    """Drop the last jobs' status (a new file)."""
-    _LAST.clear()
+def forget(kind=None):
+    """Drop the last jobs' status (a new file), or the last job of ``kind`` only."""
+    if kind is None:
+        _LAST.clear()
+    else:
+        _LAST.pop(kind, None)
 
 
 def set_last(run):

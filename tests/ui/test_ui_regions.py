@@ -109,6 +109,39 @@ def test_tag_regions_from_a_timer_shows_progress_and_a_cancel_leaves_the_mesh_al
     assert sorted(np.unique(battr.read_regions(obj.data))) == list(range(6))
 
 
+def test_tagging_stops_when_the_mesh_goes_into_edit_mode_and_leaves_it_alone():
+    from parisian_addon.core import planner
+    from parisian_addon.ui import runner
+    obj = _scan()
+    planner._DATABASE_CACHE.clear()
+    assert bpy.ops.parisian.tag_regions(mode='TIMER') == {'FINISHED'}
+    run = runner.active("tag")
+    assert run.running
+    bpy.ops.object.mode_set(mode='EDIT')
+    assert runner.tick() is False
+    assert run.status == "ABORTED" and "edit mode" in run.message
+    bpy.ops.object.mode_set(mode='OBJECT')
+    assert battr.read_regions(obj.data) is None
+    assert "no region tagging is running" in poll_message(bpy.ops.parisian.cancel_tagging)
+
+
+def test_tagging_a_mesh_whose_modifiers_add_faces_stores_the_regions_on_its_own_faces():
+    obj = _plain_default_object()
+    obj.modifiers.new("sub", "SUBSURF").levels = 1
+    props().regions = 4
+    assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
+    from parisian_addon.ui import runner
+    assert "modifiers change the face count" in runner.last("tag").message
+    labels = battr.read_regions(obj.data)
+    assert len(labels) == len(obj.data.polygons) and sorted(np.unique(labels)) == [0, 1, 2, 3]
+    # a plan reads them through the modifier (each new face keeps its face's region)
+    fast(regions=4)
+    bpy.ops.parisian.plan_cameras()
+    rep = report_of(OBJ)
+    assert rep["object"]["regions_source"] == "attribute"
+    assert rep["object"]["n_faces"] == 4 * len(obj.data.polygons)
+
+
 def test_tag_regions_refuses_impossible_settings_and_leaves_the_mesh_alone():
     obj = _scan()
     props().cameras = 8     # not a multiple of N = 3

@@ -135,11 +135,12 @@ class CancelJob:
     """Shared by the Cancel buttons: stop the running job of ``kind``."""
 
     kind = ""
+    what = ""      # the job in the poll message ("no <what> is running"); empty: ``kind``
 
     @classmethod
     def poll(cls, context):
         if not runner.is_running(cls.kind):
-            return fail(cls, f"no {cls.kind} is running")
+            return fail(cls, f"no {cls.what or cls.kind} is running")
         return True
 
     def execute(self, context):

@@ -21,7 +21,7 @@ class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
 
     bl_idname = "parisian.tag_regions"
     bl_label = "Tag Regions"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'UNDO'}     # no redo panel: a redo would run the whole tagging blocking
 
     keep_painted: BoolProperty(
         name="Keep painted regions", default=True,
@@ -52,6 +52,7 @@ class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
         painted = battr.read_regions(obj.data)
         if not keep or painted is None:
             return None
+        runner.forget("tag")
         labels, values = creg.compact_regions(painted)
         battr.write_region_colors(obj, labels)
         results.show_in_viewports(context, props)
@@ -65,6 +66,7 @@ class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
         return {'FINISHED'}
 
     def _make_run(self, context):
+        runner.forget("tag")
         obj, _ = results.checked_target(context)
         scene = context.scene
         settings = uprops.plan_settings(uprops.get(scene))
@@ -76,7 +78,7 @@ class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
             self.report({'ERROR'}, str(exc))
             return None
         run = runner.TagRegionsJob(scene_name=scene.name, object_name=obj.name,
-                                   settings=settings, mesh=mesh)
+                                   settings=settings, mesh=mesh, n_faces=len(obj.data.polygons))
         run.tick()  # bad input fails before the first step: report it from here
         if run.status == "FAILED":
             runner.set_last(run)
@@ -89,7 +91,7 @@ class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
             results.show_in_viewports(bpy.context, uprops.get(bpy.context.scene))
         level = {'FINISHED': 'INFO', 'CANCELLED': 'WARNING'}.get(run.status, 'ERROR')
         self.report({level}, run.message)
-        return {'FINISHED'} if run.status in ("FINISHED", "CANCELLED") else {'CANCELLED'}
+        return {'FINISHED'} if run.status == "FINISHED" else {'CANCELLED'}
 
 
 class PARISIAN_OT_cancel_tagging(CancelJob, bpy.types.Operator):
@@ -98,6 +100,7 @@ class PARISIAN_OT_cancel_tagging(CancelJob, bpy.types.Operator):
     bl_idname = "parisian.cancel_tagging"
     bl_label = "Cancel"
     kind = "tag"
+    what = "region tagging"
 
 
 class PARISIAN_OT_show_colors(bpy.types.Operator):
