@@ -2,6 +2,7 @@
 engine (with refinement) against the ring heuristic and random search of the same budget.
 
     python scripts/real_objects.py [--seeds 0 1 2] [--objects scan ...] [--cameras M]
+                                   [--methods parisian ring random]
                                    [--out docs/results/real_objects.json] [--docs docs/results.md]
 
 Per object and method: regions the feasibility step calls capturable by the network (each alone,
@@ -64,18 +65,19 @@ def run(name, method, seed, cameras=None):
             "wall_s": round(wall, 2)}
 
 
-def summary(rows):
+def summary(rows, methods=METHODS):
     """Per object: the mean graded fitness of each method over the seeds, and the seeds on which
-    the Parisian plan is ahead of (or ties) both baselines."""
-    lines = ["| object | M | seeds | " + " | ".join(f"{m}: mean graded fitness" for m in METHODS)
-             + " | seeds where parisian >= both baselines |",
-             "|---|---|---|" + "---|" * (len(METHODS) + 1)]
+    the Parisian plan is ahead of (or ties) the other methods (the baselines)."""
+    others = "both baselines" if len(methods) == 3 else ", ".join(methods[1:])
+    lines = ["| object | M | seeds | " + " | ".join(f"{m}: mean graded fitness" for m in methods)
+             + f" | seeds where parisian >= {others} |",
+             "|---|---|---|" + "---|" * (len(methods) + 1)]
     for name in dict.fromkeys(r["object"] for r in rows):
         mine = [r for r in rows if r["object"] == name]
         seeds = sorted({r["seed"] for r in mine})
         by = {(r["method"], r["seed"]): r["graded_fitness"] for r in mine}
-        means = [sum(by[(m, k)] for k in seeds) / len(seeds) for m in METHODS]
-        ahead = sum(by[("parisian", k)] >= max(by[(m, k)] for m in METHODS) * (1 - 1e-9)
+        means = [sum(by[(m, k)] for k in seeds) / len(seeds) for m in methods]
+        ahead = sum(by[("parisian", k)] >= max(by[(m, k)] for m in methods) * (1 - 1e-9)
                     for k in seeds)
         lines.append(f"| {name} | {mine[0]['cameras']} | {len(seeds)} | "
                      + " | ".join(f"{v:.4g}" for v in means) + f" | {ahead}/{len(seeds)} |")
@@ -108,17 +110,20 @@ def main(argv=None):
                    help="M for every object (default: the planner's default)")
     p.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "real_objects.json"))
     p.add_argument("--docs", default=None, help="update this markdown file's table")
+    p.add_argument("--methods", nargs="+", default=list(METHODS),
+                   help="parisian first, then the methods it is compared with (e.g. parisian "
+                        "greedy: the refinement of the greedy network alone)")
     a = p.parse_args(argv)
     rows = []
     for name in a.objects:
         for seed in a.seeds:
-            for method in METHODS:
+            for method in a.methods:
                 rows.append(run(name, method, seed, a.cameras))
                 print(json.dumps(rows[-1]), flush=True)
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
     with open(a.out, "w") as f:
         json.dump(rows, f, indent=1)
-    text = summary(rows) + "\n\n" + table(rows)
+    text = summary(rows, tuple(a.methods)) + "\n\n" + table(rows)
     print(text)
     if a.docs:
         doc = open(a.docs).read()

@@ -252,7 +252,7 @@ class PARISIAN_PT_optimiser(_Panel, bpy.types.Panel):
             layout.label(text=f"J = {props.cameras // props.subnet_size} subnetworks of "
                          f"{props.subnet_size} cameras")
         col = layout.column(align=True)
-        col.active = props.method != "ring"
+        col.active = props.method not in ("ring", "greedy")
         col.prop(props, "population")
         col.prop(props, "generations")
         col = layout.column(align=True)
