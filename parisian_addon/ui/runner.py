@@ -265,6 +265,13 @@ class PlanRun(Job):
         try:
             if self._stop_if_asked(self._object_gone()):
                 return False
+            obj = bpy.data.scenes[self.scene_name].objects[self.object_name]
+            if obj.mode == 'EDIT':    # its mesh takes no attributes now: wait for object mode
+                if budget == float("inf"):
+                    raise planner.PlanError(f"{obj.name!r} is in edit mode: switch to object "
+                                            f"mode first")
+                self.message = f"paused: {obj.name!r} is in edit mode (object mode goes on)"
+                return self.running
             estimate = 0.0
             while self.running:
                 s0 = time.perf_counter()
@@ -320,6 +327,9 @@ class PlanRun(Job):
         if obj is None:
             raise planner.PlanError(f"object {self.object_name!r} disappeared before its plan "
                                     f"was built")
+        if obj.mode == 'EDIT':
+            raise planner.PlanError(f"{obj.name!r} is in edit mode: the plan was not built "
+                                    f"(switch to object mode and plan again)")
         try:
             _, notes = results.finish_plan(scene, obj, self.pipeline.problem, report,
                                            generations_total=self.total_generations,

@@ -308,3 +308,30 @@ def test_other_meshes_block_views_unless_told_otherwise():
     rep = report_of(OBJ)
     assert rep["object"]["occluders"] == [] and rep["summary"]["coverage"] > 0.5
     assert obj.name in bpy.data.objects
+
+
+def test_a_plan_waits_while_its_mesh_is_in_edit_mode():
+    """Edit Mode mid-run: the run pauses (a mesh in Edit Mode takes no attributes), goes on in
+    object mode and builds the plan."""
+    runner, run = _start_timer_run(generations=20)
+    while run.generation < 2:
+        runner.tick()
+    bpy.ops.object.mode_set(mode='EDIT')
+    g = run.generation
+    assert runner.tick() is True and run.generation == g and "edit mode" in run.message
+    bpy.ops.object.mode_set(mode='OBJECT')
+    while runner.tick():
+        pass
+    assert run.status == "FINISHED" and len(bscene.result_cameras(OBJ)) == 9
+    assert battr.read_regions(bpy.data.objects[OBJ].data) is not None
+
+
+def test_a_plan_cancelled_in_edit_mode_builds_nothing_and_says_why():
+    runner, run = _start_timer_run(generations=20)
+    while run.generation < 2:
+        runner.tick()
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.parisian.cancel_plan()
+    assert run.status == "FAILED" and "edit mode" in run.message
+    bpy.ops.object.mode_set(mode='OBJECT')
+    assert not bscene.result_collections(OBJ) and len(props().results) == 0
