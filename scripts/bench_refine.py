@@ -95,7 +95,10 @@ def main():
             es = EngineSettings(seed=seed, islands=args.islands)
             t0 = time.process_time()
             if method == "greedy":     # no engine: the refinement of the greedy start alone
-                start, candidates = planner.greedy_start(prob)[0], []
+                greedy = planner.greedy_start(prob)
+                if not greedy:
+                    sys.exit("no greedy network of M cameras keeps the spacing: no greedy row")
+                start, candidates = greedy[0], []
             else:
                 e = build(method, prob.evaluator, prob.database.grid, es)
                 e.run()

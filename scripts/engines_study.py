@@ -66,7 +66,10 @@ def run_one(job):
                 "refine_cpu_s": time.process_time() - t1,
                 "refined_network": [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]}
     if method == "greedy":   # no engine: the refinement of the greedy start every plan gets
-        [start] = planner.greedy_start(problem)
+        greedy = planner.greedy_start(problem)
+        if not greedy:
+            raise ValueError(f"{name}: no greedy network of {M} cameras keeps the spacing")
+        start = greedy[0]
         f0, _, complete0 = rp.exact(problem, start)
         t1 = time.process_time()
         r = vis.run_steps(refine.refine_steps(problem, start, es, grid_reach=reach))
@@ -395,9 +398,10 @@ def recommendation(out):
                f"{_pct(g['mean_ratio'])} "
                f"in {g['mean_refine_cpu_s']:.2f} s: there the refinement and its greedy start do most "
                f"of the work. Table 1 decides: at M 12 the improved engine with refinement reaches up to "
-               f"{_pct(imp12)} (over N = 2, 3, 4, 6), the canonical GA {_pct(can12)}. Without the "
-               f"refinement, on the organic objects (graded criterion, share of the best run), the "
-               f"one-island Parisian engine against the canonical GA: {org}.", ""]
+               f"{_pct(imp12)} (over N = 2, 3, 4, 6), the canonical GA {_pct(can12)}."
+               + (f" Without the refinement, on the organic objects (graded criterion, share of "
+                  f"the best run), the one-island Parisian engine against the canonical GA: "
+                  f"{org}." if org else ""), ""]
     a, b = m9[first]["refined"], m9[second]["refined"]
     total = a["mean_optimise_cpu_s"] + a["mean_refine_cpu_s"]
     eng = {k: m9[k]["engine"]["mean_ratio"] for k in ("improved", "one island", "canonical")}
