@@ -4,13 +4,16 @@ Every name the add-on gives to a mesh attribute or a custom property is a consta
 attributes: the region of every face (``REGION``, INT on faces, may be painted by hand), its
 colours (``REGION_COLOR``) and the per-face precision (``SIGMA_COLOR`` colours, ``SIGMA_MM`` the
 sigma in millimetres). Custom properties: the sigma range of the colours on the object
-(``SIGMA_RANGE``), on the result collections and cameras (``PLAN_FOR``, ``SUBNETWORK``,
+(``SIGMA_RANGE``), what automatically tagged regions were tagged for (``REGIONS_TAGGED``), on the result collections and cameras (``PLAN_FOR``, ``SUBNETWORK``,
 ``CAMERA_INDEX``, ``RESOLUTION``), on temporary render objects (``RENDER_TEMP``).
 
 Colour attributes are FLOAT_COLOR on the face corners, one colour per face: Blender's viewport
 shows colour attributes of the point and corner domains only.
 """
 from __future__ import annotations
+
+import json
+import zlib
 
 import numpy as np
 
@@ -19,6 +22,7 @@ from ..core import precision
 REGION = "parisian_region"
 REGION_COLOR = "parisian_region_color"
 REGION_HIGHLIGHT = "parisian_region_highlight"   # one region lit, the others grey (Show Region)
+REGIONS_TAGGED = "parisian_regions_tagged"    # object: JSON {settings, checksum} of tagged regions
 SIGMA_COLOR = "parisian_sigma"
 SIGMA_MM = "parisian_sigma_mm"
 SIGMA_RANGE = "parisian_sigma_range_mm"      # object: [lo, hi] of the colour scale, mm
@@ -93,6 +97,34 @@ def write_regions(obj, face_region):
     attr.data.foreach_set("value", np.asarray(face_region, np.int32))
     me.update()
     return True
+
+
+def _checksum(face_region):
+    return zlib.crc32(np.ascontiguousarray(face_region, np.int32).tobytes())
+
+
+def stamp_tagged_regions(obj, face_region, tagging_settings):
+    """Record on the object that its region attribute (``face_region``, as written) was tagged
+    automatically for ``tagging_settings`` (``planner.tagging_settings``)."""
+    obj[REGIONS_TAGGED] = json.dumps({"settings": tagging_settings,
+                                      "checksum": _checksum(face_region)})
+
+
+def stale_tagged_regions(obj, tagging_settings):
+    """The settings that differ (name -> (tagged for, now)) when the object's region attribute
+    is the one automatic tagging wrote (unchanged since: not painted over) for other settings;
+    {} otherwise (painted regions, regions tagged for these settings, no regions)."""
+    stamp, regions = obj.get(REGIONS_TAGGED), read_regions(obj.data)
+    if stamp is None or regions is None:
+        return {}
+    try:
+        stamp = json.loads(stamp)
+    except (TypeError, ValueError):
+        return {}
+    if stamp.get("checksum") != _checksum(regions):
+        return {}
+    old = stamp.get("settings", {})
+    return {k: (old.get(k), v) for k, v in tagging_settings.items() if old.get(k) != v}
 
 
 def write_region_colors(obj, face_region):

@@ -135,6 +135,21 @@ def choose_targets(mesh: MeshData, check, normals, s: PlanSettings):
 
 
 VIEW_WEIGHTS = (0.0, 1.5, 3.0, 6.0)   # weights of the visibility feature tried by automatic tagging
+TAGGING_ENGINE_FIELDS = ("cameras", "subnet_size", "seed", "min_camera_spacing_deg")
+
+
+def tagging_settings(s: PlanSettings) -> dict:
+    """The settings automatic tagging depends on (the targets, the visibility database, the
+    greedy network), as plain values: regions tagged under other values are stale."""
+    from .settings import schema
+    out = {}
+    for f in schema():
+        group = f.metadata.get("group")
+        if (group in ("targets", "sphere", "camera") and f.name != "retag_regions") or \
+                f.name in TAGGING_ENGINE_FIELDS:
+            v = getattr(s, f.name)
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+    return out
 
 
 def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X, n, excluded,

@@ -5,6 +5,7 @@ checks the operators share.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -15,6 +16,7 @@ from ..blender import attributes as battr
 from ..blender import mesh as bmesh
 from ..blender import scene as bscene
 from ..core import export
+from ..core import planner
 from . import outcome as uoutcome
 from . import props as uprops
 
@@ -182,6 +184,29 @@ def remove_result(scene, object_name, kind=None):
     return removed
 
 
+def retag_if_stale(obj, settings):
+    """(settings, note): with a re-tag when the object's regions are the ones automatic tagging
+    wrote (Tag Regions or an earlier plan, not painted over since) for other settings, which
+    they were tailored to (the leftover region of the targets that many cameras cannot reach);
+    note None when nothing changes. Painted regions are kept as they are."""
+    if settings.retag_regions:
+        return settings, None
+    changed = battr.stale_tagged_regions(obj, planner.tagging_settings(settings))
+    if not changed:
+        return settings, None
+    what = ", ".join(f"{k.replace('_', ' ')} {_plain(old)} (now {_plain(new)})"
+                     for k, (old, new) in list(changed.items())[:3])
+    return (dataclasses.replace(settings, retag_regions=True),
+            f"the regions of {obj.name!r} were tagged automatically for {what}: tagged again "
+            f"for these settings")
+
+
+def _plain(v):
+    if isinstance(v, float):
+        return f"{v:g}"
+    return "auto" if v is None else str(v)
+
+
 def finish_plan(scene, obj, problem, report, *, generations_total=0, context=None):
     """Build the camera collections and store the plan; returns (parent collection, notes)."""
     notes = []
@@ -201,6 +226,7 @@ def finish_plan(scene, obj, problem, report, *, generations_total=0, context=Non
         if painted is None or s.retag_regions:
             if battr.write_regions(obj, problem.face_region):
                 battr.write_region_colors(obj, problem.face_region)
+                battr.stamp_tagged_regions(obj, problem.face_region, planner.tagging_settings(s))
             else:
                 notes.append("modifiers change the face count: the automatic regions are not "
                              "stored on the mesh")

@@ -157,6 +157,7 @@ class PlanRun(Job):
         self.settings = settings
         self.slice_s = slice_s
         self.message = "building the visibility database"
+        self.start_notes = []            # what the operator decided before the run (shown after)
         self.report = None
         self.best_fitness = None
         self.worst_sigma_mm = None
@@ -339,7 +340,7 @@ class PlanRun(Job):
             bscene.clear_result(self.object_name)
             results.remove_result(scene, self.object_name, "PLAN")
             raise
-        self.notes = list(notes)
+        self.notes = self.start_notes + list(notes)
         self.report = report  # only once the result is built (a failure there builds nothing)
         g, n = self.generation, len(report["cameras"])
         if report["cancelled"]:
@@ -594,6 +595,7 @@ class TagRegionsJob(StepsJob):
                     "of its nearest target")
         battr.write_regions(obj, labels)
         battr.write_region_colors(obj, labels)
+        battr.stamp_tagged_regions(obj, labels, planner.tagging_settings(self.settings))
         self.fraction = 1.0
         self.feasibility = problem.feasibility
         self._end("FINISHED", tagging_text(obj.name, problem) + note)

@@ -404,6 +404,9 @@ def script():
     # --- re-plan with the fix
     entry, rep = yield from replan(runner, props)
     oc2 = entry.outcome()
+    check("the regions Tag Regions made for the old band are tagged again for the new one",
+          any("tagged automatically for elevation min" in n for n in rep.get("notes", [])),
+          rep.get("notes"))
     check("after the fix no target is excluded below the band",
           "below_band" not in rep["feasibility"]["excluded_by_reason"],
           rep["feasibility"]["excluded_by_reason"])
@@ -524,6 +527,9 @@ def script():
 
     # --- the remaining failure's "more cameras" fix, clicked: what it gives is reported
     more = next((f for f in oc2["fixes"] if f.get("setting") == "cameras"), None)
+    if oc2["state"] == "ok":     # the fix (and the regions tagged again for it) captured all
+        timing["captured"]["more_cameras"] = "not needed: every region captured after the fix"
+        return
     if more is None:
         timing["captured"]["more_cameras"] = ("not suggested after the first fix: "
                                               f"{[f['text'] for f in oc2['fixes']]}")

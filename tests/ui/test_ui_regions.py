@@ -1,4 +1,5 @@
 """The Blender UI with the ``bpy`` wheel: Regions, Evaluate Cameras, Clear Plan, colours and selection, the convergence plot."""
+import json
 import math
 import os
 import sys
@@ -83,6 +84,35 @@ def test_tag_regions_keeps_apart_what_the_cameras_cannot_reach_and_the_plan_capt
     assert rep["feasibility"]["leftover_region"] == 5
     assert [r["captured"] for r in rep["regions"]] == [True] * 5 + [False]
     assert np.array_equal(battr.read_regions(obj.data), labels)   # the plan leaves them alone
+
+
+def test_regions_tagged_for_other_settings_are_tagged_again_and_painted_ones_are_kept():
+    """Tagged regions are tailored to the settings (the leftover region holds what 9 cameras
+    cannot reach): a plan with 12 cameras tags them again and says so; regions painted over
+    since are the user's and stay."""
+    obj = _scan()
+    assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
+    tagged = battr.read_regions(obj.data).copy()
+    fast(cameras=12)
+    assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
+    rep = report_of("Scan")
+    assert rep["object"]["regions_source"] == "automatic"
+    assert any("tagged automatically for cameras 9 (now 12)" in n for n in rep["notes"])
+    again = battr.read_regions(obj.data)
+    assert not np.array_equal(again, tagged)      # the leftover region of 12 cameras differs
+    assert json.loads(obj[battr.REGIONS_TAGGED])["settings"]["cameras"] == 12
+    assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}       # tagged for these: kept
+    assert report_of("Scan")["object"]["regions_source"] == "attribute"
+    # painted over (one face moved to another region): the user's, kept for other settings too
+    painted = again.copy()
+    painted[0] = (painted[0] + 1) % 6
+    obj.data.attributes[battr.REGION].data.foreach_set("value", painted.astype(np.int32))
+    fast(cameras=9)
+    assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
+    rep = report_of("Scan")
+    assert rep["object"]["regions_source"] == "attribute"
+    assert not any("tagged automatically" in n for n in rep["notes"])
+    assert np.array_equal(battr.read_regions(obj.data), painted)
 
 
 def test_tag_regions_from_a_timer_shows_progress_and_a_cancel_leaves_the_mesh_alone():

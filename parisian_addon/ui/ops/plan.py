@@ -48,12 +48,16 @@ class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
         except (planner.PlanError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return None
+        settings, retagged = results.retag_if_stale(obj, settings)
         try:
             run = runner.PlanRun(scene_name=scene.name, object_name=obj.name, settings=settings,
                                  mesh=mesh, mm_per_unit=bmesh.mm_per_unit(scene))
         except (planner.PlanError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return None
+        if retagged:   # in the report, and shown with the run's outcome
+            run.pipeline.notes.append(retagged)
+            run.start_notes.append(retagged)
         run.tick(budget=0.0)  # bad input fails before the first step: report it from here
         if run.status == "FAILED":
             runner.set_last(run)
