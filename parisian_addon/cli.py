@@ -219,6 +219,7 @@ class _Progress:
 def run(argv):
     import bpy
 
+    from .blender import attributes
     from .blender import mesh as bmesh
     from .blender import scene as bscene
     from .core import planner
@@ -234,9 +235,12 @@ def run(argv):
     scene = bpy.context.scene
     occluders = bmesh.scene_occluders(scene, obj, settings.occluders)
     mesh = bmesh.mesh_data(obj, occluders=occluders)
+    settings, retagged = attributes.retag_if_stale(obj, settings)   # a .blend saved from the UI
     progress = _Progress() if sys.stderr.isatty() and not args.quiet else None
     _, report = planner.plan(mesh, settings, seed_cameras, progress,
                              mm_per_unit=bmesh.mm_per_unit(scene))
+    if retagged:
+        report["notes"].append(retagged)
     if progress is not None:
         progress.close()
     report["timing"]["total_s"] = time.perf_counter() - t0
@@ -289,7 +293,6 @@ def run(argv):
                 outputs.pending.remove((tmp, os.path.abspath(png)))
                 print(f"note: summary PNG {png} skipped: {exc}")
         if args.save_blend:
-            from .blender import attributes
             if attributes.write_sigma_colors(obj, report) == "nearest" and not args.quiet:
                 print("note: modifiers change the face count: in the saved scene each face "
                       "shows the precision of its nearest target")

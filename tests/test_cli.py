@@ -219,3 +219,34 @@ def test_unit_of_an_obj_file_scales_the_millimetres(tmp_path):
     # the same file read as metres is 1000 times larger: same sigma in scene units, x1000 in mm
     assert m["summary"]["worst_sigma_total_mm"] == pytest.approx(
         1000 * mm["summary"]["worst_sigma_total_mm"], rel=1e-6)
+
+
+def test_regions_a_blender_plan_tagged_for_other_settings_are_tagged_again(tmp_path):
+    """A .blend whose regions the add-on tagged for 9 cameras (stamped on the object): planned
+    for 12 from the command line they are tagged again, with a note; for 9 they are kept."""
+    path = str(tmp_path / "tagged.blend")
+    code = (
+        "import bpy\n"
+        "from parisian_addon.blender import attributes as battr, mesh as bm\n"
+        "from parisian_addon.core import planner\n"
+        "bpy.ops.wm.read_factory_settings(use_empty=True)\n"
+        "ob = bm.create_default_object()\n"
+        "ob.data.attributes.remove(ob.data.attributes[battr.REGION])\n"
+        "s = planner.PlanSettings(grid_step=10.0)\n"
+        "p = planner.prepare(bm.mesh_data(ob), s)\n"
+        "battr.write_regions(ob, p.face_region)\n"
+        "battr.stamp_tagged_regions(ob, p.face_region, planner.tagging_settings(s))\n"
+        f"bpy.ops.wm.save_as_mainfile(filepath={path!r})\n")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=120,
+                   cwd=ROOT)
+    reports = {}
+    for m in (9, 12):
+        out = tmp_path / f"m{m}.json"
+        r = run("--mesh", path, "--cameras", str(m), "--grid-step", "10", "--method", "ring",
+                "--out", str(out), "--quiet")
+        assert r.returncode == 0, r.stderr
+        reports[m] = json.loads(out.read_text())
+    assert reports[9]["object"]["regions_source"] == "attribute"
+    assert not any("tagged automatically" in n for n in reports[9]["notes"])
+    assert reports[12]["object"]["regions_source"] == "automatic"
+    assert any("tagged automatically for cameras 9 (now 12)" in n for n in reports[12]["notes"])

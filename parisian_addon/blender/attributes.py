@@ -12,12 +12,13 @@ shows colour attributes of the point and corner domains only.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import zlib
 
 import numpy as np
 
-from ..core import precision
+from ..core import planner, precision
 
 REGION = "parisian_region"
 REGION_COLOR = "parisian_region_color"
@@ -125,6 +126,29 @@ def stale_tagged_regions(obj, tagging_settings):
         return {}
     old = stamp.get("settings", {})
     return {k: (old.get(k), v) for k, v in tagging_settings.items() if old.get(k) != v}
+
+
+def retag_if_stale(obj, settings):
+    """(settings, note): with a re-tag when the object's regions are the ones automatic tagging
+    wrote (Tag Regions or an earlier plan, not painted over since) for other settings, which
+    they were tailored to (the leftover region of the targets that many cameras cannot reach);
+    note None when nothing changes. Painted regions are kept as they are."""
+    if settings.retag_regions:
+        return settings, None
+    changed = stale_tagged_regions(obj, planner.tagging_settings(settings))
+    if not changed:
+        return settings, None
+    what = ", ".join(f"{k.replace('_', ' ')} {_plain(old)} (now {_plain(new)})"
+                     for k, (old, new) in list(changed.items())[:3])
+    return (dataclasses.replace(settings, retag_regions=True),
+            f"the regions of {obj.name!r} were tagged automatically for {what}: tagged again "
+            f"for these settings")
+
+
+def _plain(v):
+    if isinstance(v, float):
+        return f"{v:g}"
+    return "auto" if v is None else str(v)
 
 
 def write_region_colors(obj, face_region):

@@ -5,7 +5,6 @@ checks the operators share.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
@@ -182,29 +181,6 @@ def remove_result(scene, object_name, kind=None):
             props.results.remove(i)
             removed += 1
     return removed
-
-
-def retag_if_stale(obj, settings):
-    """(settings, note): with a re-tag when the object's regions are the ones automatic tagging
-    wrote (Tag Regions or an earlier plan, not painted over since) for other settings, which
-    they were tailored to (the leftover region of the targets that many cameras cannot reach);
-    note None when nothing changes. Painted regions are kept as they are."""
-    if settings.retag_regions:
-        return settings, None
-    changed = battr.stale_tagged_regions(obj, planner.tagging_settings(settings))
-    if not changed:
-        return settings, None
-    what = ", ".join(f"{k.replace('_', ' ')} {_plain(old)} (now {_plain(new)})"
-                     for k, (old, new) in list(changed.items())[:3])
-    return (dataclasses.replace(settings, retag_regions=True),
-            f"the regions of {obj.name!r} were tagged automatically for {what}: tagged again "
-            f"for these settings")
-
-
-def _plain(v):
-    if isinstance(v, float):
-        return f"{v:g}"
-    return "auto" if v is None else str(v)
 
 
 def finish_plan(scene, obj, problem, report, *, generations_total=0, context=None):

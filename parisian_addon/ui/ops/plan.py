@@ -48,7 +48,7 @@ class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
         except (planner.PlanError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return None
-        settings, retagged = results.retag_if_stale(obj, settings)
+        settings, retagged = battr.retag_if_stale(obj, settings)
         try:
             run = runner.PlanRun(scene_name=scene.name, object_name=obj.name, settings=settings,
                                  mesh=mesh, mm_per_unit=bmesh.mm_per_unit(scene))
