@@ -26,6 +26,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
 
 import numpy as np  # noqa: E402
 
+from parisian_addon.core.engines import too_close  # noqa: E402
+
 SCALE = 10 ** 6     # regions-first score: regions captured * SCALE + targets covered
 
 
@@ -39,7 +41,7 @@ class Climb:
         self.onehot[region, np.arange(V.shape[1])] = 1.0
         self.need = need
         self.dirs = dirs
-        self.cos_min = np.cos(np.radians(spacing_deg))
+        self.spacing_deg = spacing_deg
         self.M = cameras
 
     def scores(self, counts, regions_first):
@@ -66,7 +68,7 @@ class Climb:
             for i in range(self.M):
                 others = np.delete(net, i)
                 s = self.scores(self.V[others].sum(axis=0), regions_first)
-                s[(self.dirs @ self.dirs[others].T >= self.cos_min - 1e-12).any(axis=1)] = -1
+                s[too_close(self.dirs @ self.dirs[others].T, self.spacing_deg).any(axis=1)] = -1
                 d = int(np.argmax(s))
                 if s[d] > best:
                     net[i], best, improved = d, int(s[d]), True
@@ -78,7 +80,7 @@ class Climb:
         net = []
         for _ in range(tries):
             d = int(rng.integers(len(self.dirs)))
-            if not net or not np.any(self.dirs[net] @ self.dirs[d] >= self.cos_min - 1e-12):
+            if not net or not too_close(self.dirs[net] @ self.dirs[d], self.spacing_deg).any():
                 net.append(d)
                 if len(net) == self.M:
                     return net

@@ -234,8 +234,7 @@ def test_regions_a_blender_plan_tagged_for_other_settings_are_tagged_again(tmp_p
         "ob.data.attributes.remove(ob.data.attributes[battr.REGION])\n"
         "s = planner.PlanSettings(grid_step=10.0)\n"
         "p = planner.prepare(bm.mesh_data(ob), s)\n"
-        "battr.write_regions(ob, p.face_region)\n"
-        "battr.stamp_tagged_regions(ob, p.face_region, planner.tagging_settings(s))\n"
+        "battr.write_tagged_regions(ob, p.face_region, s)\n"
         f"bpy.ops.wm.save_as_mainfile(filepath={path!r})\n")
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=120,
                    cwd=ROOT)

@@ -44,15 +44,15 @@ def test_each_climb_ends_where_no_single_move_gains():
     for seed in range(3):
         climb, V, region, need, dirs = _case(seed)
         start = climb.random_network(np.random.default_rng(seed))
-        assert _spaced(dirs, start, climb.cos_min)
+        assert _spaced(dirs, start, np.cos(np.radians(climb.spacing_deg)))
         for first in (False, True):
             net, covered, regions = climb.run(start, first)
-            assert _spaced(dirs, net, climb.cos_min)
+            assert _spaced(dirs, net, np.cos(np.radians(climb.spacing_deg)))
             assert (covered, regions) == _brute(V, region, need, net)
             end = climb.score(net, first)[0]
             assert end >= climb.score(start, first)[0]
             for i, d in itertools.product(range(len(net)), range(len(V))):
                 moved = list(net)
                 moved[i] = d
-                if d not in net and _spaced(dirs, moved, climb.cos_min):
+                if d not in net and _spaced(dirs, moved, np.cos(np.radians(climb.spacing_deg))):
                     assert climb.score(moved, first)[0] <= end

@@ -104,11 +104,16 @@ def _checksum(face_region):
     return zlib.crc32(np.ascontiguousarray(face_region, np.int32).tobytes())
 
 
-def stamp_tagged_regions(obj, face_region, tagging_settings):
-    """Record on the object that its region attribute (``face_region``, as written) was tagged
-    automatically for ``tagging_settings`` (``planner.tagging_settings``)."""
-    obj[REGIONS_TAGGED] = json.dumps({"settings": tagging_settings,
+def write_tagged_regions(obj, face_region, settings):
+    """Store automatically tagged regions (``write_regions``) with their colours, and record on
+    the object that they were tagged for ``settings`` (``planner.tagging_settings``, and a
+    checksum of what was written: see ``stale_tagged_regions``). Returns True if written."""
+    if not write_regions(obj, face_region):
+        return False
+    write_region_colors(obj, face_region)
+    obj[REGIONS_TAGGED] = json.dumps({"settings": planner.tagging_settings(settings),
                                       "checksum": _checksum(face_region)})
+    return True
 
 
 def stale_tagged_regions(obj, tagging_settings):

@@ -26,7 +26,7 @@ from . import engines
 from .engines import Network
 from .fitness import NetworkEvaluator
 from .report import build_report
-from .settings import PlanSettings
+from .settings import PlanSettings, schema
 
 @dataclass
 class MeshData:
@@ -141,7 +141,6 @@ TAGGING_ENGINE_FIELDS = ("cameras", "subnet_size", "seed", "min_camera_spacing_d
 def tagging_settings(s: PlanSettings) -> dict:
     """The settings automatic tagging depends on (the targets, the visibility database, the
     greedy network), as plain values: regions tagged under other values are stale."""
-    from .settings import schema
     out = {}
     for f in schema():
         group = f.metadata.get("group")

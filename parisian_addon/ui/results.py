@@ -15,7 +15,6 @@ from ..blender import attributes as battr
 from ..blender import mesh as bmesh
 from ..blender import scene as bscene
 from ..core import export
-from ..core import planner
 from . import outcome as uoutcome
 from . import props as uprops
 
@@ -200,10 +199,7 @@ def finish_plan(scene, obj, problem, report, *, generations_total=0, context=Non
     painted = battr.read_regions(obj.data)
     if problem.regions_source == "automatic":
         if painted is None or s.retag_regions:
-            if battr.write_regions(obj, problem.face_region):
-                battr.write_region_colors(obj, problem.face_region)
-                battr.stamp_tagged_regions(obj, problem.face_region, planner.tagging_settings(s))
-            else:
+            if not battr.write_tagged_regions(obj, problem.face_region, s):
                 notes.append("modifiers change the face count: the automatic regions are not "
                              "stored on the mesh")
         else:

@@ -151,13 +151,14 @@ class PlanRun(Job):
     expected_errors = (planner.PlanError,)
 
     def __init__(self, *, scene_name, object_name, settings, mesh, mm_per_unit=1000.0,
-                 slice_s=SLICE_S):
+                 slice_s=SLICE_S, notes=()):
         super().__init__(scene_name, object_name)
         self.pipeline = planner.PlanPipeline(mesh, settings, mm_per_unit=mm_per_unit)
         self.settings = settings
         self.slice_s = slice_s
         self.message = "building the visibility database"
-        self.start_notes = []            # what the operator decided before the run (shown after)
+        self.start_notes = list(notes)   # what the operator decided before the run (shown after)
+        self.pipeline.notes.extend(notes)   # and in the report
         self.report = None
         self.best_fitness = None
         self.worst_sigma_mm = None
@@ -540,12 +541,13 @@ class TagRegionsJob(StepsJob):
     label = "region tagging"
     expected_errors = (planner.PlanError, ValueError)
 
-    def __init__(self, *, scene_name, object_name, settings, mesh, n_faces, slice_s=SLICE_S):
+    def __init__(self, *, scene_name, object_name, settings, mesh, slice_s=SLICE_S):
         settings = replace(settings, retag_regions=True)
         super().__init__(scene_name, object_name,
                          planner.prepare_steps(mesh, settings, evaluator=False))
         self.settings = settings
-        self.n_faces = n_faces           # of the object's own mesh: it must not change meanwhile
+        # of the object's own mesh: it must not change meanwhile
+        self.n_faces = len(bpy.data.objects[object_name].data.polygons)
         self.slice_s = slice_s
         self.fraction = 0.0
         self.feasibility = None        # the feasibility section once tagged
@@ -593,9 +595,7 @@ class TagRegionsJob(StepsJob):
             labels = creg.nearest_labels(centres, problem.X, problem.target_region)
             note = ("; modifiers change the face count: each face of the mesh takes the region "
                     "of its nearest target")
-        battr.write_regions(obj, labels)
-        battr.write_region_colors(obj, labels)
-        battr.stamp_tagged_regions(obj, labels, planner.tagging_settings(self.settings))
+        battr.write_tagged_regions(obj, labels, self.settings)
         self.fraction = 1.0
         self.feasibility = problem.feasibility
         self._end("FINISHED", tagging_text(obj.name, problem) + note)

@@ -9,7 +9,8 @@ import parisian_addon
 from parisian_addon.blender import attributes as battr
 from parisian_addon.blender import scene as bscene
 
-from ui_helpers import OBJ, default_object, fast, matrices, poll_message, props, report_of, result, select_only
+from ui_helpers import (OBJ, default_object, fast, matrices, one_face_plane, poll_message, props,
+                        report_of, result, select_only)
 
 
 # ---------------------------------------------------------------- planning
@@ -195,11 +196,7 @@ def test_bad_settings_are_reported_and_nothing_is_built():
     fast(cameras=8, subnet_size=3)
     with pytest.raises(RuntimeError, match="multiple of the subnetwork size"):
         bpy.ops.parisian.plan_cameras()
-    plane = bpy.data.meshes.new("Plane")
-    plane.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
-    ob = bpy.data.objects.new("Plane", plane)
-    bpy.context.scene.collection.objects.link(ob)
-    select_only(ob)
+    one_face_plane()
     fast(cameras=9, subnet_size=3, regions=6)
     with pytest.raises(RuntimeError, match="6 regions asked for"):
         bpy.ops.parisian.plan_cameras()

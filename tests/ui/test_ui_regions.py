@@ -11,7 +11,8 @@ import pytest
 from parisian_addon.blender import attributes as battr
 from parisian_addon.blender import scene as bscene
 
-from ui_helpers import OBJ, default_object, fast, matrices, poll_message, props, report_of, result, select_only
+from ui_helpers import (OBJ, default_object, fast, matrices, one_face_plane, poll_message, props,
+                        report_of, result, select_only)
 
 
 # ---------------------------------------------------------------- regions
@@ -177,11 +178,7 @@ def test_tag_regions_refuses_impossible_settings_and_leaves_the_mesh_alone():
     props().cameras = 8     # not a multiple of N = 3
     with pytest.raises(RuntimeError, match="multiple of the subnetwork size"):
         bpy.ops.parisian.tag_regions()
-    plane = bpy.data.meshes.new("Plane")
-    plane.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
-    ob = bpy.data.objects.new("Plane", plane)
-    bpy.context.scene.collection.objects.link(ob)
-    select_only(ob)
+    plane = one_face_plane().data
     props().cameras = 9
     with pytest.raises(RuntimeError, match="6 regions asked for"):
         bpy.ops.parisian.tag_regions()

@@ -40,6 +40,17 @@ def default_object(name=OBJ, select=True):
     return obj
 
 
+def one_face_plane(select=True):
+    """A one-face plane in the scene (fewer faces than the default R = 6), selected."""
+    me = bpy.data.meshes.new("Plane")
+    me.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
+    ob = bpy.data.objects.new("Plane", me)
+    bpy.context.scene.collection.objects.link(ob)
+    if select:
+        select_only(ob)
+    return ob
+
+
 def poll_message(op):
     """The message of a refused operator (its poll() failed)."""
     with pytest.raises(RuntimeError) as err:

@@ -8,6 +8,8 @@ import os
 import bpy
 from bpy.props import EnumProperty
 
+from ...blender import mesh as bmesh
+from ...core import planner
 from .. import props as uprops
 from .. import results, runner
 
@@ -53,6 +55,21 @@ def poll_plan(cls, context, what):
     if entry is None or results.load_report(entry) is None:
         return fail(cls, f"no plan for {name!r} yet: run Plan Cameras first (needed to {what})")
     return True
+
+
+def settings_and_mesh(operator, context, obj):
+    """(PlanSettings, MeshData) of the scene's settings and ``obj`` (evaluated, with the scene's
+    occluders), or None after reporting why not (bad settings, an unusable mesh)."""
+    scene = context.scene
+    settings = uprops.plan_settings(uprops.get(scene))
+    try:
+        settings.validate()
+        mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get(),
+                               bmesh.scene_occluders(scene, obj, settings.occluders))
+    except (planner.PlanError, ValueError) as exc:
+        operator.report({'ERROR'}, str(exc))
+        return None
+    return settings, mesh
 
 
 def abs_path(path):

@@ -16,7 +16,7 @@ from .. import props as uprops
 from .. import results, runner
 from .. import outcome as uoutcome
 from . import view
-from .base import MODE, CancelJob, JobOperator, fail, poll_idle, poll_target
+from .base import MODE, CancelJob, JobOperator, fail, poll_idle, poll_target, settings_and_mesh
 
 
 class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
@@ -40,24 +40,17 @@ class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
             self.report({'ERROR'}, reason)
             return None
         scene = context.scene
-        settings = uprops.plan_settings(uprops.get(scene))
-        try:
-            settings.validate()
-            mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get(),
-                                   bmesh.scene_occluders(scene, obj, settings.occluders))
-        except (planner.PlanError, ValueError) as exc:
-            self.report({'ERROR'}, str(exc))
+        got = settings_and_mesh(self, context, obj)
+        if got is None:
             return None
-        settings, retagged = battr.retag_if_stale(obj, settings)
+        settings, retagged = battr.retag_if_stale(obj, got[0])
         try:
             run = runner.PlanRun(scene_name=scene.name, object_name=obj.name, settings=settings,
-                                 mesh=mesh, mm_per_unit=bmesh.mm_per_unit(scene))
+                                 mesh=got[1], mm_per_unit=bmesh.mm_per_unit(scene),
+                                 notes=[retagged] if retagged else [])
         except (planner.PlanError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return None
-        if retagged:   # in the report, and shown with the run's outcome
-            run.pipeline.notes.append(retagged)
-            run.start_notes.append(retagged)
         run.tick(budget=0.0)  # bad input fails before the first step: report it from here
         if run.status == "FAILED":
             runner.set_last(run)

@@ -6,12 +6,10 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty
 
 from ...blender import attributes as battr
-from ...blender import mesh as bmesh
-from ...core import planner
 from ...core import regions as creg
 from .. import props as uprops
 from .. import results, runner
-from .base import MODE, CancelJob, JobOperator, poll_target
+from .base import MODE, CancelJob, JobOperator, poll_target, settings_and_mesh
 
 
 class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
@@ -68,17 +66,11 @@ class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
     def _make_run(self, context):
         runner.forget("tag")
         obj, _ = results.checked_target(context)
-        scene = context.scene
-        settings = uprops.plan_settings(uprops.get(scene))
-        try:
-            settings.validate()
-            mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get(),
-                                   bmesh.scene_occluders(scene, obj, settings.occluders))
-        except (planner.PlanError, ValueError) as exc:
-            self.report({'ERROR'}, str(exc))
+        got = settings_and_mesh(self, context, obj)
+        if got is None:
             return None
-        run = runner.TagRegionsJob(scene_name=scene.name, object_name=obj.name,
-                                   settings=settings, mesh=mesh, n_faces=len(obj.data.polygons))
+        run = runner.TagRegionsJob(scene_name=context.scene.name, object_name=obj.name,
+                                   settings=got[0], mesh=got[1])
         run.tick()  # bad input fails before the first step: report it from here
         if run.status == "FAILED":
             runner.set_last(run)
