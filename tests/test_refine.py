@@ -264,8 +264,9 @@ def test_the_polish_bound_is_never_below_the_exact_fitness(problem):
 def test_the_greedy_network_is_a_start_of_every_plan(problem):
     """The feasibility step's greedy network, padded to M cameras, is a start of the refinement
     for every method, also where it reaches every target (the built-in object: 4 cameras): a
-    plan from random search over two networks then ends near the best known network (0.974 of
-    it), where the climb from those two networks alone ended at 0.78-0.92 (seeds 0-3)."""
+    plan from random search over two networks then ends near the best known network (0.997 of
+    it), where the climb from those two networks alone ends at 0.78-0.997 (seeds 0-3: 0.95,
+    0.78, 0.78, 0.997)."""
     import json
     import os
     path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs",
@@ -277,7 +278,7 @@ def test_the_greedy_network_is_a_start_of_every_plan(problem):
     assert _angles(start).min() >= problem.settings.min_camera_spacing_deg - 1e-9
     for seed in (0, 1):
         s = planner.PlanSettings(radius=default_object.REPRODUCTION_RADIUS, method="random",
-                                 population=2, generations=1, seed=seed)
+                                 population=2, generations=1, seed=seed, refine_kicks=0)
         pipe = planner.PlanPipeline(problem.mesh, s)
         pipe.run()
         engine_alone, _ = _exact(pipe.problem, pipe.engine.result())
@@ -299,11 +300,69 @@ def test_the_greedy_method_plans_from_the_feasibility_steps_network_alone(proble
     assert pipe.engine.generation == 1
     plain, _ = _exact(pipe.problem, pipe.network)
     refined = []
-    for seed in (0, 5):      # painted regions, one target per face: the seed changes nothing
-        pipe = planner.PlanPipeline(problem.mesh, planner.PlanSettings(
-            radius=default_object.REPRODUCTION_RADIUS, method="greedy", seed=seed))
+    for seed in (0, 5):      # painted regions, one target per face, no kicks: the seed
+        pipe = planner.PlanPipeline(problem.mesh, planner.PlanSettings(   # changes nothing
+            radius=default_object.REPRODUCTION_RADIUS, method="greedy", seed=seed,
+            refine_kicks=0))
         pipe.run()
         refined.append((_exact(pipe.problem, pipe.network), tuple(pipe.network.azimuth_deg)))
     assert refined[0] == refined[1]
     (value, complete), _ = refined[0]
     assert complete and value > 2 * plain
+
+
+def test_a_kick_moves_cameras_to_directions_that_keep_the_spacing(problem):
+    grid = problem.database.grid
+    units = refine._units(*grid.angles())
+    [start] = planner.greedy_start(problem)
+    dirs = grid.nearest(start.azimuth_deg, start.elevation_deg)
+    cos_sep = np.cos(np.radians(10.0))
+    az, el = grid.angles()
+    for n in (1, 2):
+        for seed in range(5):
+            out = refine._kicked(np.random.default_rng(seed), dirs, units, cos_sep, n)
+            moved = np.count_nonzero(out != dirs)
+            assert 1 <= moved <= n
+            net = Network(az[out], el[out], start.subnetwork, 0.0)
+            assert _angles(net).min() >= 10.0 - 1e-6
+
+
+def test_kicks_leave_a_local_optimum_of_the_climb(problem):
+    """The lowest of a few random networks climbed until no single move improves them (the
+    climb's fixpoints): kicks never end below it, on some seed end above it, and the key they
+    return is the evaluator's own value of the network they return."""
+    grid, ev = problem.database.grid, problem.evaluator
+    climbed = []
+    for seed in range(4):
+        start = ENGINES["random"](ev, grid, EngineSettings(population=1, generations=1,
+                                                           seed=seed)).run()
+        dirs0 = grid.nearest(start.azimuth_deg, start.elevation_deg)
+        climbed.append(planner.vis.run_steps(refine._grid_climb(problem, dirs0, 10.0, 0.0, 1.0,
+                                                                refine.GRID_REACH)))
+    dirs, key = min(climbed, key=lambda c: c[1])
+    again, key_again = planner.vis.run_steps(refine._grid_climb(problem, dirs, 10.0, 0.0, 1.0,
+                                                                refine.GRID_REACH))
+    np.testing.assert_array_equal(again, dirs)    # a fixpoint: the climb alone cannot leave it
+    gains = []
+    for seed in range(3):
+        out, out_key = planner.vis.run_steps(refine._kicks(
+            problem, dirs, key, 10.0, np.random.default_rng(seed), 6, 0.0, 1.0,
+            refine.GRID_REACH))
+        value = ev.evaluate(out[None], penalise_incomplete=True, graded=True).fitness[0]
+        assert out_key[1] == pytest.approx(value, rel=1e-6)
+        assert out_key[0] == 0 and value >= key[1] * (1 - 1e-6)
+        gains.append(value / key[1])
+    assert max(gains) > 1.01
+
+
+def test_a_plan_with_kicks_is_the_same_for_the_same_seed(problem):
+    """The kicks draw from the plan's seed, not from a global random state."""
+    nets = []
+    for _ in range(2):
+        np.random.seed(len(nets))      # a global state that differs between the two plans
+        pipe = planner.PlanPipeline(problem.mesh, planner.PlanSettings(
+            radius=default_object.REPRODUCTION_RADIUS, method="random", population=2,
+            generations=1, seed=3, refine_kicks=3))
+        pipe.run()
+        nets.append(np.concatenate([pipe.network.azimuth_deg, pipe.network.elevation_deg]))
+    np.testing.assert_array_equal(nets[0], nets[1])

@@ -1,7 +1,8 @@
 """Refinement of a camera network after any engine (docs/design.md, section Engines).
 
-Two stages, each a coordinate search that moves one camera at a time and keeps a move only when it
-improves the network's key ``(-spacing violations, graded global fitness)``:
+Three stages; the climbs and the polish are coordinate searches that move one camera at a time
+and keep a move only when it improves the network's key ``(-spacing violations, graded global
+fitness)``:
 
 1. grid climb, from each start (the engine's ``candidates()``: one per island of
    ``engines.Islands``): each camera tries the grid directions within ``GRID_REACH`` steps of its
@@ -9,13 +10,17 @@ improves the network's key ``(-spacing violations, graded global fitness)``:
    (``_relocations``), evaluated from the visibility database (per-camera sums: the network's
    sum minus the camera's terms plus the candidate's), the best of them found by branch and
    bound (``_best_move``);
-2. continuous polish of the best climbed start: each camera tries azimuth and elevation steps
+2. kicks (iterated local search, ``refine_kicks`` of them, default ``REFINE_KICKS``): one or two
+   cameras (``KICK_CAMERAS``, in turn) of the best climbed network move to random directions that
+   keep the spacing (the engine's seed), the climb runs again, and the result replaces the best
+   when it beats it (``_kicks``);
+3. continuous polish of the best network: each camera tries azimuth and elevation steps
    of half a grid step, then a quarter and an eighth (``POLISH_LEVELS``), evaluated exactly:
    fresh ray casts (``visibility.observe`` with the mesh's ray caster) and float64 covariance
    terms at the new position, as ``report.evaluate_cameras`` does, unless the same bound
    (``_Exact.bound``) shows the trial could not be accepted.
 
-Both stages yield once per camera trial, so a UI timer's slices stay short. The elevation band
+Every stage yields once per camera trial, so a UI timer's slices stay short. The elevation band
 of the viewing sphere is a hard limit (moves are clipped to it); the minimum
 camera spacing is the first part of the key, so a network that respects it never gets a move
 that breaks it, and a network that does not is repaired first (its fitness may then drop). The
@@ -29,15 +34,17 @@ from . import camera as cam
 from . import covariance as cov
 from . import visibility as vis
 from .engines import Network, spacing_violations
+from .settings import REFINE_KICKS
 
 GRID_REACH = 3          # grid steps a camera may move per trial in the grid climb
-MAX_PASSES = 8          # sweeps over the cameras in the grid climb
+MAX_PASSES = 50         # sweeps over the cameras in the grid climb (a cap: it stops once no camera moves)
 POLISH_PASSES = 2       # sweeps over the cameras per step length in the polish
 POLISH_LEVELS = 3       # step lengths grid_step / 2, / 4, / 8
 RELOCATE_TOP = 8        # screened directions anywhere on the sphere a camera also tries per trial
 RELOCATE_WORST = 32     # worst targets the relocations are screened on
 RELOCATE_STRIDE = 4     # the relocations are screened on every this many grid azimuths, elevations
 MIN_GAIN = 1e-9         # relative improvement a move needs (float32 noise of the grid stage)
+KICK_CAMERAS = (1, 2)   # cameras the perturbations move to random directions, in turn
 
 
 def _units(az, el):
@@ -261,6 +268,34 @@ def _grid_climb(problem, dirs, min_spacing, start, share, reach):
     return dirs, current
 
 
+def _kicked(rng, dirs, units, cos_sep, n_move):
+    """``dirs`` with ``n_move`` random cameras moved to random grid directions at least the
+    minimum spacing (``cos_sep``: its cosine) from the other cameras, where there is one."""
+    dirs = np.array(dirs, np.int64)
+    for j in rng.choice(len(dirs), min(n_move, len(dirs)), replace=False):
+        free = np.nonzero((units @ units[np.delete(dirs, j)].T < cos_sep).all(axis=1))[0]
+        if len(free):
+            dirs[j] = rng.choice(free)
+    return dirs
+
+
+def _kicks(problem, dirs, key, min_spacing, rng, kicks, start, share, reach):
+    """Iterated local search on the grid: ``kicks`` times, move ``KICK_CAMERAS`` cameras (in
+    turn) of the best network so far to random directions (``_kicked``) and climb again (``_grid_climb``);
+    keep the result when its key beats the best. Yields progress in [start, start + share],
+    returns the best directions and key."""
+    units = _units(*problem.database.grid.angles())
+    cos_sep = np.cos(np.radians(min_spacing)) if min_spacing > 0 else 2.0
+    part = share / max(kicks, 1)
+    for k in range(kicks):
+        trial = _kicked(rng, dirs, units, cos_sep, KICK_CAMERAS[k % len(KICK_CAMERAS)])
+        trial, trial_key = yield from _grid_climb(problem, trial, min_spacing, start + part * k,
+                                                  part, reach)
+        if _better(trial_key, key):
+            dirs, key = trial, trial_key
+    return dirs, key
+
+
 def _polish(problem, az, el, min_spacing, start, share):
     """Stage 2 on continuous angles; yields progress in [start, start + share]."""
     ex = _Exact(problem)
@@ -321,14 +356,18 @@ def refine_steps(problem, network: Network, settings, grid_reach=GRID_REACH, can
     ``PlanSettings``); ``grid_reach``: grid steps a camera may move per trial (a large value
     tries every direction: the best-known search of scripts/reproduce_paper.py);
     ``candidates``: networks to start from (default ``[network]``, e.g. the best of each island
-    of ``engines.Islands``): each is climbed on the grid, the best climbed one is polished."""
+    of ``engines.Islands``): each is climbed on the grid, the best climbed one is kicked
+    ``settings.refine_kicks`` times (default ``REFINE_KICKS``; random with ``settings.seed``) and
+    the best network then is polished."""
     spacing = float(settings.min_camera_spacing_deg)
+    kicks = int(getattr(settings, "refine_kicks", REFINE_KICKS))
     grid = problem.database.grid
     starts = list(candidates) if candidates else [network]
     az0 = np.asarray(network.azimuth_deg, float)
     el0 = np.asarray(network.elevation_deg, float)
     start = exact_key(problem, az0, el0, spacing)
-    climb_share = 0.3 * len(starts) / (0.3 * len(starts) + 0.7)
+    weight = 0.3 * len(starts) + 0.15 * kicks + 0.7
+    climb_share, kick_share = 0.3 * len(starts) / weight, 0.15 * kicks / weight
     part = climb_share / len(starts)
     best = None
     for k, cand in enumerate(starts):
@@ -337,10 +376,13 @@ def refine_steps(problem, network: Network, settings, grid_reach=GRID_REACH, can
         dirs, key = yield from _grid_climb(problem, dirs0, spacing, part * k, part, grid_reach)
         if best is None or _better(key, best[0]):
             best = (key, dirs, np.asarray(cand.subnetwork, int))
-    _, dirs, subnetwork = best
+    key, dirs, subnetwork = best
+    rng = np.random.default_rng(getattr(settings, "seed", 0))
+    dirs, key = yield from _kicks(problem, dirs, key, spacing, rng, kicks, climb_share,
+                                  kick_share, grid_reach)
     gaz, gel = grid.angles()
-    az, el, key = yield from _polish(problem, gaz[dirs], gel[dirs], spacing, climb_share,
-                                     1.0 - climb_share)
+    done = climb_share + kick_share
+    az, el, key = yield from _polish(problem, gaz[dirs], gel[dirs], spacing, done, 1.0 - done)
     if not key > start:   # never worse than the start, evaluated the same exact way
         az, el, key, subnetwork = az0, el0, start, np.asarray(network.subnetwork, int)
     yield 1.0

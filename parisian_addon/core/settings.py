@@ -30,9 +30,9 @@ METHOD_ITEMS = (
     ("random", "Random search", "Uniform random networks with the GA's evaluation budget"),
     ("greedy", "Greedy network", "No evolution: the feasibility step's greedy network (each "
      "camera where it makes the most new targets reconstructable, then spread out to M), then "
-     "the refinement: no random search (the seed only picks the targets and the regions), about "
-     "twice as fast as the Parisian plan and about one point of the best known network below "
-     "it on the built-in object"),
+     "the refinement (the seed picks the targets, the regions and the refinement's kicks), "
+     "about twice as fast as the Parisian plan and as close to the best known network on the "
+     "built-in object"),
     ("none", "None", "No optimiser: evaluate given cameras"),
 )
 METHODS = tuple(m for m, _, _ in METHOD_ITEMS)
@@ -81,6 +81,9 @@ def setting(default, help, *, group, label=None, unit=None, min=None, max=None, 
     return field(default=default, metadata=meta)
 
 
+# perturbations of the refinement (``PlanSettings.refine_kicks``; also what the refinement of an
+# ``EngineSettings`` gets): docs/design.md, section Engines, "Refinement"
+REFINE_KICKS = 0
 # islands of the improved Parisian engine when the setting is 0 and the refinement runs (and for
 # an ``EngineSettings`` used on its own, whose refinement the caller decides): docs/design.md
 AUTO_ISLANDS = 3
@@ -183,6 +186,13 @@ class PlanSettings(EngineSettings):
     refine: bool = setting(
         True, "Refine the engine's network: a grid climb, then a continuous polish with exact "
         "visibility (its own stage, timed apart)", group="engine")
+    refine_kicks: int = setting(
+        REFINE_KICKS, "Perturbations after the refinement's grid climb (iterated local search): "
+        "each moves one or two cameras of the best network to random directions (drawn with "
+        "the seed), climbs again and keeps the result when it is better; about 0.07 s each on "
+        "the built-in object. They help where the climb ends far from the best network (a few "
+        "per cent on an open terrain), not on the built-in object. Default 0",
+        group="engine", label="Refinement Kicks", min=0, soft_max=50)
     method: str = setting("parisian", "Optimiser (none: evaluate --cameras-from). Paper: "
                           "Parisian, against the canonical GA", group="engine", items=METHOD_ITEMS)
     # ------------------------------------------------------------ targets and regions

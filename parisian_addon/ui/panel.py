@@ -238,6 +238,9 @@ class PARISIAN_PT_optimiser(_Panel, bpy.types.Panel):
         sub.prop(props, "islands")
         col = layout.column()
         col.prop(props, "refine")
+        sub = col.row()
+        sub.active = props.refine
+        sub.prop(props, "refine_kicks")
         col.prop(props, "min_camera_spacing_deg")
         col.prop(props, "criterion")
         col = layout.column(align=True)
