@@ -390,15 +390,18 @@ def recommendation(out):
             f"{'ahead' if v['one island']['mean_ratio'] > v['canonical equal CPU']['mean_ratio'] else 'behind'}"
             for n, v in out["organic"].items())
         g = m9["greedy"]["refined"]
-        why = [f"With the refinement the improved Parisian engine and the canonical GA are within 2 "
-               f"points of each other on the built-in object at M 9 "
+        gap = abs(m9["improved"]["refined"]["mean_ratio"] - m9["canonical"]["refined"]["mean_ratio"])
+        why = [f"With the refinement the improved Parisian engine and the canonical GA are "
+               f"{f'{gap * 100:.1f} points apart' if gap >= 0.001 else 'level'} on the built-in "
+               f"object at M 9 "
                f"({_pct(m9['improved']['refined']['mean_ratio'])} and "
                f"{_pct(m9['canonical']['refined']['mean_ratio'])}), and the refinement of the "
                f"feasibility step's greedy network alone, with no engine (`--method greedy`), reaches "
                f"{_pct(g['mean_ratio'])} "
-               f"in {g['mean_refine_cpu_s']:.2f} s: there the refinement and its greedy start do most "
-               f"of the work. Table 1 decides: at M 12 the improved engine with refinement reaches up to "
-               f"{_pct(imp12)} (over N = 2, 3, 4, 6), the canonical GA {_pct(can12)}."
+               f"in {g['mean_refine_cpu_s']:.2f} s: there the refinement and its greedy start do "
+               f"the work, and `--method greedy` is the fastest plan of that quality. Table 1 "
+               f"decides between the engines: at M 12 the improved engine with refinement reaches "
+               f"up to {_pct(imp12)} (over N = 2, 3, 4, 6), the canonical GA {_pct(can12)}."
                + (f" Without the refinement, on the organic objects (graded criterion, share of "
                   f"the best run), the one-island Parisian engine against the canonical GA: "
                   f"{org}." if org else ""), ""]
