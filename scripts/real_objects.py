@@ -65,13 +65,18 @@ def run(name, method, seed, cameras=None):
             "wall_s": round(wall, 2)}
 
 
+LEVEL = 1e-3   # relative difference of graded fitness below which two plans count as level
+
+
 def summary(rows, methods=METHODS):
-    """Per object: the mean graded fitness of each method over the seeds, and the seeds on which
-    the Parisian plan is ahead of (or ties) the other methods (the baselines)."""
+    """Per object: the mean graded fitness of each method over the seeds, the seeds on which
+    the Parisian plan is ahead of (or ties) the other methods (the baselines), and the seeds on
+    which it is ahead of the best of them, level with it (within ``LEVEL``) or behind it."""
     others = "both baselines" if len(methods) == 3 else ", ".join(methods[1:])
     lines = ["| object | M | seeds | " + " | ".join(f"{m}: mean graded fitness" for m in methods)
-             + f" | seeds where parisian >= {others} |",
-             "|---|---|---|" + "---|" * (len(methods) + 1)]
+             + f" | seeds where parisian >= {others} | parisian against the best of them: "
+             f"ahead / level (within {100 * LEVEL:g} %) / behind |",
+             "|---|---|---|" + "---|" * (len(methods) + 2)]
     for name in dict.fromkeys(r["object"] for r in rows):
         mine = [r for r in rows if r["object"] == name]
         seeds = sorted({r["seed"] for r in mine})
@@ -79,8 +84,12 @@ def summary(rows, methods=METHODS):
         means = [sum(by[(m, k)] for k in seeds) / len(seeds) for m in methods]
         ahead = sum(by[("parisian", k)] >= max(by[(m, k)] for m in methods) * (1 - 1e-9)
                     for k in seeds)
+        ratio = [by[("parisian", k)] / max(by[(m, k)] for m in methods[1:]) for k in seeds]
+        above = sum(r > 1 + LEVEL for r in ratio)
+        below = sum(r < 1 - LEVEL for r in ratio)
         lines.append(f"| {name} | {mine[0]['cameras']} | {len(seeds)} | "
-                     + " | ".join(f"{v:.4g}" for v in means) + f" | {ahead}/{len(seeds)} |")
+                     + " | ".join(f"{v:.4g}" for v in means) + f" | {ahead}/{len(seeds)} | "
+                     f"{above} / {len(seeds) - above - below} / {below} |")
     return "\n".join(lines)
 
 
