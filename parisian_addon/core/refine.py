@@ -37,7 +37,10 @@ from .engines import Network, spacing_violations
 from .settings import REFINE_KICKS
 
 GRID_REACH = 3          # grid steps a camera may move per trial in the grid climb
-MAX_PASSES = 50         # sweeps over the cameras in the grid climb (a cap: it stops once no camera moves)
+# caps of the grid climb, which stops once no camera moves: at least MAX_PASSES sweeps over the
+# cameras, and as many as MAX_TRIALS camera trials allow (33 sweeps at M 9, 8 at M 60)
+MAX_PASSES = 8
+MAX_TRIALS = 300
 POLISH_PASSES = 2       # sweeps over the cameras per step length in the polish
 POLISH_LEVELS = 3       # step lengths grid_step / 2, / 4, / 8
 RELOCATE_TOP = 8        # screened directions anywhere on the sphere a camera also tries per trial
@@ -239,7 +242,7 @@ def _grid_climb(problem, dirs, min_spacing, start, share, reach):
     current = (-int(spacing_violations(units[dirs][None], min_spacing)[0]), float(f[0]))
     steps = np.arange(-reach, reach + 1)
     unmoved = 0   # trials since the last move: after M of them every camera has failed
-    for sweep in range(MAX_PASSES):
+    for sweep in range(max(MAX_PASSES, -(-MAX_TRIALS // M))):
         for j in range(M):
             if unmoved >= M:
                 break
