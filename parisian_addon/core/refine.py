@@ -38,7 +38,7 @@ from .settings import REFINE_KICKS
 
 GRID_REACH = 3          # grid steps a camera may move per trial in the grid climb
 # caps of the grid climb, which stops once no camera moves: at least MAX_PASSES sweeps over the
-# cameras, and as many as MAX_TRIALS camera trials allow (33 sweeps at M 9, 8 at M 60)
+# cameras, and as many as MAX_TRIALS camera trials allow (34 sweeps at M 9, 8 at M 60)
 MAX_PASSES = 8
 MAX_TRIALS = 300
 POLISH_PASSES = 2       # sweeps over the cameras per step length in the polish
@@ -283,10 +283,10 @@ def _kicked(rng, dirs, units, cos_sep, n_move):
 
 
 def _kicks(problem, dirs, key, min_spacing, rng, kicks, start, share, reach):
-    """Iterated local search on the grid: ``kicks`` times, move ``KICK_CAMERAS`` cameras (in
-    turn) of the best network so far to random directions (``_kicked``) and climb again (``_grid_climb``);
-    keep the result when its key beats the best. Yields progress in [start, start + share],
-    returns the best directions and key."""
+    """Stage 2, iterated local search on the grid: ``kicks`` times, move ``KICK_CAMERAS`` cameras
+    (in turn) of the best network so far to random directions (``_kicked``), climb again
+    (``_grid_climb``) and keep the result when its key beats the best. Yields progress in
+    [start, start + share], returns the best directions and key."""
     units = _units(*problem.database.grid.angles())
     cos_sep = np.cos(np.radians(min_spacing)) if min_spacing > 0 else 2.0
     part = share / max(kicks, 1)
@@ -300,7 +300,7 @@ def _kicks(problem, dirs, key, min_spacing, rng, kicks, start, share, reach):
 
 
 def _polish(problem, az, el, min_spacing, start, share):
-    """Stage 2 on continuous angles; yields progress in [start, start + share]."""
+    """Stage 3 on continuous angles; yields progress in [start, start + share]."""
     ex = _Exact(problem)
     lo, hi = problem.sphere.elevation_min_deg, problem.sphere.elevation_max_deg
     az, el = np.array(az, float), np.array(el, float)
