@@ -165,6 +165,13 @@ def _summary(runs, key, best):
             "mean_generations": float(np.mean([r["generations_run"] for r in runs]))}
 
 
+def _paired(runs, others, key):
+    """Seeds on which ``runs`` score above ``others`` (matched by seed) on ``key``: 'k/n'."""
+    theirs = {r["job"][7]: r[key] for r in others}
+    mine = [(r[key], theirs[r["job"][7]]) for r in runs if r["job"][7] in theirs]
+    return f"{sum(a > b for a, b in mine)}/{len(mine)}"
+
+
 def _time_to(runs, target, refined=False):
     """CPU time for each run's best-so-far (grid) to reach target; with ``refined``: the run's
     total CPU (engine + refinement) when its refined network reaches it."""
@@ -249,6 +256,9 @@ def engines(args):
         if "refined_exact" in rs[0]:
             m9[label]["time_to_refined"] = {f"{q}": _time_to(rs, q * b9, True) for q in (0.9, 0.95)}
     m9["canonical equal CPU"] = {"engine": _summary(groups[("built-in", "canonical equal CPU", 9, 9)], "engine_exact", b9)}
+    m9["canonical equal CPU"]["one_island_seeds_ahead"] = _paired(
+        groups[("built-in", "one island", 9, 3)], groups[("built-in", "canonical equal CPU", 9, 9)],
+        "engine_exact")
     out["m9"] = m9
     out["equal_cpu_generations"] = equal_cpu_generations
     t1 = []
@@ -270,6 +280,9 @@ def engines(args):
         ref = max(r["engine_graded"] for v in rs.values() for r in v)
         org[name] = {lab: _summary(v, "engine_graded", ref) for lab, v in rs.items()}
         org[name]["reference"] = ref
+        org[name]["one_island_seeds_ahead"] = {
+            lab: _paired(rs["one island"], rs[lab], "engine_graded")
+            for lab in ("canonical", "canonical equal CPU")}
     out["organic"] = org
     out["elapsed_s"] = time.perf_counter() - t_start
     os.makedirs(args.out, exist_ok=True)
@@ -359,11 +372,14 @@ def markdown(out):
               "Some region of each cannot be captured by 9 cameras in the elevation band (issue 9), so every "
               "exact global fitness is the paper's 1; the engines are compared on the graded criterion "
               "(coverage first) at their results, as a share of the best run found there.", "",
-              "| object | improved Parisian (one island) | canonical GA, equal generations | canonical GA, equal CPU |", "|---|---|---|---|"]
+              "| object | improved Parisian (one island) | canonical GA, equal generations | canonical GA, equal CPU | seeds the Parisian engine is ahead (equal generations; equal CPU) | Parisian worst run |", "|---|---|---|---|---|---|"]
         for name, v in out["organic"].items():
+            ahead = v.get("one_island_seeds_ahead", {})
             L.append(f"| {name} | {_pct(v['one island']['mean_ratio'])} | {_pct(v['canonical']['mean_ratio'])} | "
                      f"{_pct(v['canonical equal CPU']['mean_ratio'])} "
-                     f"({out['equal_cpu_generations'][name]} generations) |")
+                     f"({out['equal_cpu_generations'][name]} generations) | "
+                     f"{ahead.get('canonical', '-')}; {ahead.get('canonical equal CPU', '-')} | "
+                     f"{_pct(v['one island']['worst_ratio'])} |")
     L += [""] + recommendation(out)
     return "\n".join(L) + "\n"
 
@@ -388,6 +404,9 @@ def recommendation(out):
             f"{n}: {_pct(v['one island']['mean_ratio'])} against "
             f"{_pct(v['canonical equal CPU']['mean_ratio'])} at equal CPU, "
             f"{'ahead' if v['one island']['mean_ratio'] > v['canonical equal CPU']['mean_ratio'] else 'behind'}"
+            f" on the mean"
+            + (f", ahead on {v['one_island_seeds_ahead']['canonical equal CPU']} seeds"
+               if "one_island_seeds_ahead" in v else "")
             for n, v in out["organic"].items())
         g = m9["greedy"]["refined"]
         gap = abs(m9["improved"]["refined"]["mean_ratio"] - m9["canonical"]["refined"]["mean_ratio"])
@@ -409,6 +428,8 @@ def recommendation(out):
     total = a["mean_optimise_cpu_s"] + a["mean_refine_cpu_s"]
     eng = {k: m9[k]["engine"]["mean_ratio"] for k in ("improved", "one island", "canonical")}
     eq = m9["canonical equal CPU"]["engine"]["mean_ratio"]
+    paired = m9["canonical equal CPU"].get("one_island_seeds_ahead")
+    seeds = f" (the Parisian engine ahead on {paired} seeds)" if paired else ""
     return ["### Which engine to pick", ""] + why + [
             f"Pick **{names[first]} with the refinement** (`--method {'parisian' if first != 'canonical' else 'canonical'}"
             f"{' --parisian-variant paper' if first == 'paper' else ''} --refine`): on the built-in object it ends at "
@@ -417,7 +438,7 @@ def recommendation(out):
             f"{_pct(b['mean_ratio'])} for {names[second]} with the refinement. Without the refinement (`--no-refine`) "
             f"a plan runs the improved Parisian engine as one population of 100 generations, which reaches "
             f"{_pct(eng['one island'])} (the best of three islands alone: {_pct(eng['improved'])}), against "
-            f"{_pct(eng['canonical'])} for the canonical GA at equal generations and {_pct(eq)} at equal CPU time. Keep the refinement on whatever the engine: it is the "
+            f"{_pct(eng['canonical'])} for the canonical GA at equal generations and {_pct(eq)} at equal CPU time{seeds}. Keep the refinement on whatever the engine: it is the "
             "largest single gain. Use `--parisian-variant paper` only to reproduce the paper's figures.", ""]
 
 
