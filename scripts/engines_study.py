@@ -33,6 +33,9 @@ ONE_ISLAND = {"islands": 1}                     # the improved engine as one pop
 CANONICAL = {}
 PAPER = rp.PAPER_ENGINE
 PROBLEMS = {}                                   # name -> Problem, set before the workers fork
+OPTIONS = {"improved": "the default", "one island": "`--islands 1`",
+           "paper": "`--parisian-variant paper`", "canonical": "`--method canonical`",
+           "greedy": "`--method greedy`"}              # how a plan asks for each engine
 
 
 def setup(names):
@@ -169,7 +172,7 @@ def _paired(runs, others, key):
     """Seeds on which ``runs`` score above ``others`` (matched by seed) on ``key``: 'k/n'."""
     theirs = {r["job"][7]: r[key] for r in others}
     mine = [(r[key], theirs[r["job"][7]]) for r in runs if r["job"][7] in theirs]
-    return f"{sum(a > b for a, b in mine)}/{len(mine)}"
+    return f"{sum(a > b for a, b in mine)}/{len(mine)}" if mine else None
 
 
 def _time_to(runs, target, refined=False):
@@ -378,7 +381,7 @@ def markdown(out):
             L.append(f"| {name} | {_pct(v['one island']['mean_ratio'])} | {_pct(v['canonical']['mean_ratio'])} | "
                      f"{_pct(v['canonical equal CPU']['mean_ratio'])} "
                      f"({out['equal_cpu_generations'][name]} generations) | "
-                     f"{ahead.get('canonical', '-')}; {ahead.get('canonical equal CPU', '-')} | "
+                     f"{ahead.get('canonical') or '-'}; {ahead.get('canonical equal CPU') or '-'} | "
                      f"{_pct(v['one island']['worst_ratio'])} |")
     L += [""] + recommendation(out)
     return "\n".join(L) + "\n"
@@ -406,9 +409,17 @@ def recommendation(out):
             f"{'ahead' if v['one island']['mean_ratio'] > v['canonical equal CPU']['mean_ratio'] else 'behind'}"
             f" on the mean"
             + (f", ahead on {v['one_island_seeds_ahead']['canonical equal CPU']} seeds"
-               if "one_island_seeds_ahead" in v else "")
+               if v.get("one_island_seeds_ahead", {}).get("canonical equal CPU") else "")
             for n, v in out["organic"].items())
         g = m9["greedy"]["refined"]
+        totals = {k: m9[k]["refined"]["mean_optimise_cpu_s"] + m9[k]["refined"]["mean_refine_cpu_s"]
+                  for k in ("improved", "one island", "paper", "canonical", "greedy")}
+        level = [k for k in totals if m9[k]["refined"]["mean_ratio"] >= g["mean_ratio"] - 0.001]
+        fastest = (", and `--method greedy` is the fastest plan of that quality"
+                   if min(level, key=totals.get) == "greedy" else
+                   f" (the fastest plan of that quality here: "
+                   f"{OPTIONS[min(level, key=totals.get)]}, "
+                   f"{min(totals[k] for k in level):.2f} s in all)")
         gap = abs(m9["improved"]["refined"]["mean_ratio"] - m9["canonical"]["refined"]["mean_ratio"])
         why = [f"With the refinement the improved Parisian engine and the canonical GA are "
                f"{f'{gap * 100:.1f} points apart' if gap >= 0.001 else 'level'} on the built-in "
@@ -418,7 +429,7 @@ def recommendation(out):
                f"feasibility step's greedy network alone, with no engine (`--method greedy`), reaches "
                f"{_pct(g['mean_ratio'])} "
                f"in {g['mean_refine_cpu_s']:.2f} s: there the refinement and its greedy start do "
-               f"the work, and `--method greedy` is the fastest plan of that quality. Table 1 "
+               f"the work{fastest}. Table 1 "
                f"decides between the engines: at M 12 the improved engine with refinement reaches "
                f"up to {_pct(imp12)} (over N = 2, 3, 4, 6), the canonical GA {_pct(can12)}."
                + (f" Without the refinement, on the organic objects (graded criterion, share of "

@@ -26,6 +26,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [ROOT, os.path.join(ROOT, "tests")]
 
 import bpy  # noqa: E402
+import numpy as np  # noqa: E402
 
 import objects  # noqa: E402
 from parisian_addon.blender import mesh as bm  # noqa: E402
@@ -84,7 +85,9 @@ def summary(rows, methods=METHODS):
         means = [sum(by[(m, k)] for k in seeds) / len(seeds) for m in methods]
         ahead = sum(by[("parisian", k)] >= max(by[(m, k)] for m in methods) * (1 - 1e-9)
                     for k in seeds)
-        ratio = [by[("parisian", k)] / max(by[(m, k)] for m in methods[1:]) for k in seeds]
+        best_other = [max((by[(m, k)] for m in methods[1:]), default=0.0) for k in seeds]
+        ratio = [by[("parisian", k)] / b if b > 0 else (np.inf if by[("parisian", k)] > 0 else 1.0)
+                 for k, b in zip(seeds, best_other)]
         above = sum(r > 1 + LEVEL for r in ratio)
         below = sum(r < 1 - LEVEL for r in ratio)
         lines.append(f"| {name} | {mine[0]['cameras']} | {len(seeds)} | "

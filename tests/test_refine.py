@@ -327,10 +327,10 @@ def test_a_kick_moves_cameras_to_directions_that_keep_the_spacing(problem):
             assert _angles(net).min() >= 10.0 - 1e-6
 
 
-def test_kicks_leave_a_local_optimum_of_the_climb(problem):
+@pytest.fixture(scope="module")
+def poor_fixpoint(problem):
     """The lowest of a few random networks climbed until no single move improves them (the
-    climb's fixpoints): kicks never end below it, on some seed end above it, and the key they
-    return is the evaluator's own value of the network they return."""
+    climb's fixpoints): (directions, key)."""
     grid, ev = problem.database.grid, problem.evaluator
     climbed = []
     for seed in range(4):
@@ -339,30 +339,40 @@ def test_kicks_leave_a_local_optimum_of_the_climb(problem):
         dirs0 = grid.nearest(start.azimuth_deg, start.elevation_deg)
         climbed.append(planner.vis.run_steps(refine._grid_climb(problem, dirs0, 10.0, 0.0, 1.0,
                                                                 refine.GRID_REACH)))
-    dirs, key = min(climbed, key=lambda c: c[1])
-    again, key_again = planner.vis.run_steps(refine._grid_climb(problem, dirs, 10.0, 0.0, 1.0,
-                                                                refine.GRID_REACH))
+    return min(climbed, key=lambda c: c[1])
+
+
+def _kick(problem, dirs, key, rng, kicks=6):
+    return planner.vis.run_steps(refine._kicks(problem, dirs, key, 10.0, rng, kicks, 0.0, 1.0,
+                                               refine.GRID_REACH))
+
+
+def test_kicks_leave_a_local_optimum_of_the_climb(problem, poor_fixpoint):
+    """From a fixpoint of the climb, kicks never end below it, on some seed end above it, and
+    the key they return is the evaluator's own value of the network they return."""
+    dirs, key = poor_fixpoint
+    again, _ = planner.vis.run_steps(refine._grid_climb(problem, dirs, 10.0, 0.0, 1.0,
+                                                        refine.GRID_REACH))
     np.testing.assert_array_equal(again, dirs)    # a fixpoint: the climb alone cannot leave it
     gains = []
     for seed in range(3):
-        out, out_key = planner.vis.run_steps(refine._kicks(
-            problem, dirs, key, 10.0, np.random.default_rng(seed), 6, 0.0, 1.0,
-            refine.GRID_REACH))
-        value = ev.evaluate(out[None], penalise_incomplete=True, graded=True).fitness[0]
+        out, out_key = _kick(problem, dirs, key, np.random.default_rng(seed))
+        value = problem.evaluator.evaluate(out[None], penalise_incomplete=True,
+                                           graded=True).fitness[0]
         assert out_key[1] == pytest.approx(value, rel=1e-6)
         assert out_key[0] == 0 and value >= key[1] * (1 - 1e-6)
         gains.append(value / key[1])
     assert max(gains) > 1.01
 
 
-def test_a_plan_with_kicks_is_the_same_for_the_same_seed(problem):
-    """The kicks draw from the plan's seed, not from a global random state."""
-    nets = []
-    for _ in range(2):
-        np.random.seed(len(nets))      # a global state that differs between the two plans
-        pipe = planner.PlanPipeline(problem.mesh, planner.PlanSettings(
-            radius=default_object.REPRODUCTION_RADIUS, method="random", population=2,
-            generations=1, seed=3, refine_kicks=3))
-        pipe.run()
-        nets.append(np.concatenate([pipe.network.azimuth_deg, pipe.network.elevation_deg]))
-    np.testing.assert_array_equal(nets[0], nets[1])
+def test_kicks_draw_from_their_own_generator(problem, poor_fixpoint):
+    """The kicks' result depends on the generator they are given (the plan's seed), not on the
+    global random state, and the kicks do move the network there."""
+    dirs, key = poor_fixpoint
+    outs = []
+    for global_seed in (0, 1):
+        np.random.seed(global_seed)
+        out, out_key = _kick(problem, dirs, key, np.random.default_rng(7))
+        outs.append(out)
+    np.testing.assert_array_equal(outs[0], outs[1])
+    assert not np.array_equal(outs[0], dirs)

@@ -242,7 +242,7 @@ def _grid_climb(problem, dirs, min_spacing, start, share, reach):
     current = (-int(spacing_violations(units[dirs][None], min_spacing)[0]), float(f[0]))
     steps = np.arange(-reach, reach + 1)
     unmoved = 0   # trials since the last move: after M of them every camera has failed
-    for sweep in range(max(MAX_PASSES, -(-MAX_TRIALS // M))):
+    for sweep in range(max(MAX_PASSES, -(-MAX_TRIALS // max(M, 1)))):
         for j in range(M):
             if unmoved >= M:
                 break
@@ -272,11 +272,12 @@ def _grid_climb(problem, dirs, min_spacing, start, share, reach):
 
 
 def _kicked(rng, dirs, units, cos_sep, n_move):
-    """``dirs`` with ``n_move`` random cameras moved to random grid directions at least the
+    """``dirs`` with ``n_move`` random cameras moved to other random grid directions at least the
     minimum spacing (``cos_sep``: its cosine) from the other cameras, where there is one."""
     dirs = np.array(dirs, np.int64)
     for j in rng.choice(len(dirs), min(n_move, len(dirs)), replace=False):
         free = np.nonzero((units @ units[np.delete(dirs, j)].T < cos_sep).all(axis=1))[0]
+        free = free[free != dirs[j]]
         if len(free):
             dirs[j] = rng.choice(free)
     return dirs
@@ -380,7 +381,7 @@ def refine_steps(problem, network: Network, settings, grid_reach=GRID_REACH, can
         if best is None or _better(key, best[0]):
             best = (key, dirs, np.asarray(cand.subnetwork, int))
     key, dirs, subnetwork = best
-    rng = np.random.default_rng(getattr(settings, "seed", 0))
+    rng = np.random.default_rng([getattr(settings, "seed", 0), 1])   # apart from the engine's
     dirs, key = yield from _kicks(problem, dirs, key, spacing, rng, kicks, climb_share,
                                   kick_share, grid_reach)
     gaz, gel = grid.angles()

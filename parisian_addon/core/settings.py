@@ -184,12 +184,12 @@ class PlanSettings(EngineSettings):
     default that fits the object in the view; ``center = None`` is the bounding-box centre."""
 
     refine: bool = setting(
-        True, "Refine the engine's network: a grid climb, then a continuous polish with exact "
-        "visibility (its own stage, timed apart)", group="engine")
+        True, "Refine the engine's network: a grid climb (then the kicks, if any), then a "
+        "continuous polish with exact visibility (its own stage, timed apart)", group="engine")
     refine_kicks: int = setting(
         REFINE_KICKS, "Perturbations after the refinement's grid climb (iterated local search): "
         "each moves one or two cameras of the best network to random directions (drawn with "
-        "the seed), climbs again and keeps the result when it is better; about 0.07 s each on "
+        "the seed), climbs again and keeps the result when it is better; about 0.09 s each on "
         "the built-in object. They help where the climb ends far from the best network (a few "
         "per cent on an open terrain), not on the built-in object. Default 0",
         group="engine", label="Refinement Kicks", min=0, soft_max=50)
