@@ -265,7 +265,8 @@ def _grid_climb(problem, dirs, min_spacing, start, share, reach):
             if best_key is not None and _better(best_key, current):
                 dirs[j], current, unmoved = best_c, best_key, 0
                 acc, cnt = ev.sums(dirs[None])   # afresh: no float32 drift over many moves
-            yield start + share * min(1.0, (sweep + (j + 1) / M) / 3.0)
+            # the climb's length is not known: half the share every two sweeps, never all of it
+            yield start + share * (1.0 - 0.5 ** ((sweep + (j + 1) / M) / 2.0))
         if unmoved >= M:
             break
     return dirs, current
