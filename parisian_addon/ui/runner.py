@@ -157,8 +157,7 @@ class PlanRun(Job):
         self.settings = settings
         self.slice_s = slice_s
         self.message = "building the visibility database"
-        self.start_notes = list(notes)   # what the operator decided before the run (shown after)
-        self.pipeline.notes.extend(notes)   # and in the report
+        self.pipeline.notes.extend(notes)   # what the operator decided: in the report, and after
         self.report = None
         self.best_fitness = None
         self.worst_sigma_mm = None
@@ -341,7 +340,8 @@ class PlanRun(Job):
             bscene.clear_result(self.object_name)
             results.remove_result(scene, self.object_name, "PLAN")
             raise
-        self.notes = self.start_notes + list(notes)
+        # what the plan decided (the report's notes, the operator's among them), then the scene's
+        self.notes = list(report.get("notes", [])) + list(notes)
         self.report = report  # only once the result is built (a failure there builds nothing)
         g, n = self.generation, len(report["cameras"])
         if report["cancelled"]:

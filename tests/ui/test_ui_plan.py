@@ -250,6 +250,18 @@ def test_cancel_keeps_the_best_network_so_far():
     assert "no plan is running" in poll_message(bpy.ops.parisian.cancel_plan)
 
 
+def test_what_the_plan_decided_reaches_the_panel_notes():
+    """The report's notes (here: a cancel during the refinement keeps the engine's network)
+    are the run's notes, which the sidebar shows and the operator reports."""
+    runner, run = _start_timer_run(generations=5)
+    while run.pipeline.phase != "refine":
+        assert runner.tick()
+    assert bpy.ops.parisian.cancel_plan() == {'FINISHED'}
+    assert run.status == "CANCELLED"
+    note = "cancelled during refinement: the engine's network, unrefined"
+    assert note in report_of(OBJ)["notes"] and note in run.notes
+
+
 def test_cancel_before_the_first_generation_builds_nothing():
     runner, run = _start_timer_run()
     bpy.ops.parisian.cancel_plan()
