@@ -57,11 +57,12 @@ def poll_plan(cls, context, what):
     return True
 
 
-def settings_and_mesh(operator, context, obj):
-    """(PlanSettings, MeshData) of the scene's settings and ``obj`` (evaluated, with the scene's
-    occluders), or None after reporting why not (bad settings, an unusable mesh)."""
+def settings_and_mesh(operator, context, obj, **overrides):
+    """(PlanSettings, MeshData) of the scene's settings with ``overrides`` and ``obj`` (evaluated,
+    with the scene's occluders), or None after reporting why not (bad settings, an unusable
+    mesh)."""
     scene = context.scene
-    settings = uprops.plan_settings(uprops.get(scene))
+    settings = uprops.plan_settings(uprops.get(scene), **overrides)
     try:
         settings.validate()
         mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get(),

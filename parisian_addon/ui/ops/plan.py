@@ -155,19 +155,20 @@ class PARISIAN_OT_evaluate_cameras(bpy.types.Operator):
                    > 1e-6 for c in cams):
                 notes.append(f"the cameras' lenses differ: all evaluated with {cams[0].name}'s "
                              f"({d.lens:g} mm)")
-        settings = uprops.plan_settings(props, **over)
+        built = settings_and_mesh(self, context, obj, **over)
+        if built is None:
+            return {'CANCELLED'}
+        settings, mesh = built
         entries = [{"name": c.name, "subnetwork": -1,
                     "matrix_world": np.array([list(r) for r in c.matrix_world.normalized()])}
                    for c in cams]
         try:
-            settings.validate()
-            mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get(),
-                                   bmesh.scene_occluders(scene, obj, settings.occluders))
             _, report = planner.plan(mesh, settings, entries,
                                      mm_per_unit=bmesh.mm_per_unit(scene))
         except (planner.PlanError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
+        notes = list(report.get("notes", [])) + notes
         results.store_result(scene, obj.name, report, "EVALUATION")
         if battr.write_sigma_colors(obj, report, bmesh.mm_per_unit(scene)) == "nearest":
             notes.append("modifiers change the face count: each face shows the precision of its nearest target")
