@@ -3,6 +3,7 @@ settings).
 
     python scripts/bench_refine.py [--seeds 6] [--first 0] [--methods parisian canonical]
     python scripts/bench_refine.py --equal-cpu [--seeds 40] [--first 20]
+    python scripts/bench_refine.py --table1 N [--islands 1] [--methods parisian] [--seeds 10]
 
 Prints, per engine (and for "greedy": the refinement of the feasibility step's greedy network
 alone, the start every plan's refinement gets beside the engine's), the mean CPU seconds (``time.process_time``, one thread) of the engine alone,
@@ -12,6 +13,8 @@ recorded by the engine study (docs/results/engines.json): mean, worst, and the r
 every region. ``--equal-cpu``: without refinement, the one-population Parisian engine against the
 canonical GA given the same CPU time, seed by seed (mean shares, the seeds each wins, and the mean
 paired difference with its standard error: a difference within two standard errors is a tie).
+``--table1 N``: the Table 1 setting instead (M 12, N cameras per subnetwork, population 50),
+against the best known M 12 network.
 """
 import os
 
@@ -19,6 +22,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -76,13 +80,21 @@ def main():
                    help="instead: the engines without refinement, the one-population Parisian "
                         "engine (what --no-refine runs) against the canonical GA given the same "
                         "CPU time, seed by seed")
+    p.add_argument("--table1", type=int, metavar="N", default=None,
+                   help="the Table 1 setting: M 12, N cameras per subnetwork, population 50")
     args = p.parse_args()
+    if args.table1 and args.equal_cpu:
+        p.error("--equal-cpu compares at the paper's M 9 setting only")
     prob = rp.setup_problem()
+    shape = {}
+    if args.table1:
+        shape = {"cameras": 12, "subnet_size": args.table1, "population": 50}
+        prob = dataclasses.replace(prob, settings=dataclasses.replace(prob.settings, **shape))
     out = {"load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
     study = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs",
                          "results", "engines.json")
     with open(study) as f:
-        best = json.load(f)["settings"]["best_known"]["M9N3"]["value"]
+        best = json.load(f)["settings"]["best_known"]["M12" if args.table1 else "M9N3"]["value"]
     out["best_known"] = best
     if args.equal_cpu:
         out.update(equal_cpu(prob, best, range(args.first, args.first + args.seeds)))
@@ -92,7 +104,7 @@ def main():
     for method in args.methods:
         te, tr, share, complete = [], [], [], 0
         for seed in range(args.first, args.first + args.seeds):
-            es = EngineSettings(seed=seed, islands=args.islands)
+            es = EngineSettings(seed=seed, islands=args.islands, **shape)
             t0 = time.process_time()
             if method == "greedy":     # no engine: the refinement of the greedy start alone
                 greedy = planner.greedy_start(prob)
