@@ -83,11 +83,10 @@ def summary(rows, methods=METHODS):
         seeds = sorted({r["seed"] for r in mine})
         by = {(r["method"], r["seed"]): r["graded_fitness"] for r in mine}
         means = [sum(by[(m, k)] for k in seeds) / len(seeds) for m in methods]
-        ahead = sum(by[("parisian", k)] >= max(by[(m, k)] for m in methods) * (1 - 1e-9)
-                    for k in seeds)
         best_other = [max((by[(m, k)] for m in methods[1:]), default=0.0) for k in seeds]
         ratio = [by[("parisian", k)] / b if b > 0 else (np.inf if by[("parisian", k)] > 0 else 1.0)
                  for k, b in zip(seeds, best_other)]
+        ahead = sum(r >= 1 - 1e-9 for r in ratio)
         above = sum(r > 1 + LEVEL for r in ratio)
         below = sum(r < 1 - LEVEL for r in ratio)
         lines.append(f"| {name} | {mine[0]['cameras']} | {len(seeds)} | "

@@ -316,11 +316,10 @@ def test_a_kick_moves_cameras_to_directions_that_keep_the_spacing(problem):
     units = refine._units(*grid.angles())
     [start] = planner.greedy_start(problem)
     dirs = grid.nearest(start.azimuth_deg, start.elevation_deg)
-    cos_sep = np.cos(np.radians(10.0))
     az, el = grid.angles()
     for n in (1, 2):
         for seed in range(5):
-            out = refine._kicked(np.random.default_rng(seed), dirs, units, cos_sep, n)
+            out = refine._kicked(np.random.default_rng(seed), dirs, units, 10.0, n)
             moved = np.count_nonzero(out != dirs)
             assert 1 <= moved <= n
             net = Network(az[out], el[out], start.subnetwork, 0.0)

@@ -33,7 +33,7 @@ import numpy as np
 from . import camera as cam
 from . import covariance as cov
 from . import visibility as vis
-from .engines import Network, spacing_violations
+from .engines import Network, spacing_violations, too_close
 from .settings import REFINE_KICKS
 
 GRID_REACH = 3          # grid steps a camera may move per trial in the grid climb
@@ -272,12 +272,15 @@ def _grid_climb(problem, dirs, min_spacing, start, share, reach):
     return dirs, current
 
 
-def _kicked(rng, dirs, units, cos_sep, n_move):
-    """``dirs`` with ``n_move`` random cameras moved to other random grid directions at least the
-    minimum spacing (``cos_sep``: its cosine) from the other cameras, where there is one."""
+def _kicked(rng, dirs, units, min_spacing, n_move):
+    """``dirs`` with ``n_move`` random cameras moved to other random grid directions that keep
+    the minimum spacing (degrees; ``engines.too_close``) from the other cameras, where there is
+    one."""
     dirs = np.array(dirs, np.int64)
     for j in rng.choice(len(dirs), min(n_move, len(dirs)), replace=False):
-        free = np.nonzero((units @ units[np.delete(dirs, j)].T < cos_sep).all(axis=1))[0]
+        free = np.ones(len(units), bool) if min_spacing <= 0 else \
+            ~too_close(units @ units[np.delete(dirs, j)].T, min_spacing).any(axis=1)
+        free = np.nonzero(free)[0]
         free = free[free != dirs[j]]
         if len(free):
             dirs[j] = rng.choice(free)
@@ -290,10 +293,9 @@ def _kicks(problem, dirs, key, min_spacing, rng, kicks, start, share, reach):
     (``_grid_climb``) and keep the result when its key beats the best. Yields progress in
     [start, start + share], returns the best directions and key."""
     units = _units(*problem.database.grid.angles())
-    cos_sep = np.cos(np.radians(min_spacing)) if min_spacing > 0 else 2.0
     part = share / max(kicks, 1)
     for k in range(kicks):
-        trial = _kicked(rng, dirs, units, cos_sep, KICK_CAMERAS[k % len(KICK_CAMERAS)])
+        trial = _kicked(rng, dirs, units, min_spacing, KICK_CAMERAS[k % len(KICK_CAMERAS)])
         trial, trial_key = yield from _grid_climb(problem, trial, min_spacing, start + part * k,
                                                   part, reach)
         if _better(trial_key, key):

@@ -43,10 +43,11 @@ class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
         got = settings_and_mesh(self, context, obj)
         if got is None:
             return None
-        settings, retagged = battr.retag_if_stale(obj, got[0])
+        settings, mesh = got
+        settings, retagged = battr.retag_if_stale(obj, settings)
         try:
             run = runner.PlanRun(scene_name=scene.name, object_name=obj.name, settings=settings,
-                                 mesh=got[1], mm_per_unit=bmesh.mm_per_unit(scene),
+                                 mesh=mesh, mm_per_unit=bmesh.mm_per_unit(scene),
                                  notes=[retagged] if retagged else [])
         except (planner.PlanError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))

@@ -69,8 +69,9 @@ class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
         got = settings_and_mesh(self, context, obj)
         if got is None:
             return None
+        settings, mesh = got
         run = runner.TagRegionsJob(scene_name=context.scene.name, object_name=obj.name,
-                                   settings=got[0], mesh=got[1])
+                                   settings=settings, mesh=mesh)
         run.tick()  # bad input fails before the first step: report it from here
         if run.status == "FAILED":
             runner.set_last(run)
