@@ -35,7 +35,6 @@ import numpy as np  # noqa: E402
 import reproduce_paper as rp  # noqa: E402
 from parisian_addon.core import planner, refine, visibility as vis  # noqa: E402
 from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
-from parisian_addon.core.settings import AUTO_ISLANDS  # noqa: E402
 
 
 def equal_cpu(prob, best, seeds):
@@ -74,8 +73,9 @@ def main():
     p.add_argument("--methods", nargs="+", default=["parisian", "canonical", "greedy"],
                    help="engines; greedy: no engine, the refinement of the feasibility step's "
                         "greedy network alone")
-    p.add_argument("--islands", type=int, default=AUTO_ISLANDS,
-                   help="islands of the improved Parisian engine (1: one population)")
+    p.add_argument("--islands", type=int, default=0,
+                   help="islands of the improved Parisian engine (1: one population; 0, the "
+                        "default: a plan's, by the number of cameras)")
     p.add_argument("--equal-cpu", action="store_true",
                    help="instead: the engines without refinement, the one-population Parisian "
                         "engine (what --no-refine runs) against the canonical GA given the same "
@@ -100,7 +100,7 @@ def main():
         out.update(equal_cpu(prob, best, range(args.first, args.first + args.seeds)))
         print(json.dumps(out, indent=1))
         return
-    out["islands"] = args.islands
+    out["islands"] = EngineSettings(islands=args.islands, **shape).islands_in_use
     for method in args.methods:
         te, tr, share, complete = [], [], [], 0
         for seed in range(args.first, args.first + args.seeds):

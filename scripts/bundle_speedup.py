@@ -32,6 +32,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
+from parisian_addon.core.settings import auto_islands  # noqa: E402
+
 CONFIGS = [(9, 3, 30), (12, 2, 50), (12, 3, 50), (12, 4, 50), (12, 6, 50)]  # M, N, population
 _PROBLEM = None  # set in the parent before the workers fork
 _PLANNED = None  # the same object prepared as a plan with --covariance bundle (its surrogate)
@@ -275,7 +277,8 @@ def markdown(out):
                  f"{fmt(tc['mean_s'])} ({tc['reached']}/{tc['runs']}) | {sp} | {sw} | {spc} | "
                  f"{r['parisian_run_cpu_s']:.1f} / {r['canonical_run_cpu_s']:.1f} |")
     L += ["", "What a plan with `--covariance bundle` runs by default (`--bundle-search "
-          "surrogate`): the default engine (improved Parisian, 3 islands) and the refinement on "
+          "surrogate`): the default engine (improved Parisian, its automatic islands: "
+          f"{auto_islands(9)} at M 9, {auto_islands(12)} at M 12) and the refinement on "
           "the fixed-pose ML criterion, its final network judged exactly by the bundle "
           "criterion, against the canonical GA searching on the bundle criterion itself:", "",
           "| M | N | mean final fitness surrogate / canonical (exact, bundle) | surrogate runs "

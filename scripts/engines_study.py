@@ -27,8 +27,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 
 import reproduce_paper as rp  # noqa: E402
+from parisian_addon.core.settings import auto_islands  # noqa: E402
 
-IMPROVED = {}                                   # the defaults (3 islands: these plans refine)
+IMPROVED = {}                                   # the defaults (islands by M: these plans refine)
 ONE_ISLAND = {"islands": 1}                     # the improved engine as one population
 CANONICAL = {}
 PAPER = rp.PAPER_ENGINE
@@ -328,7 +329,8 @@ def markdown(out):
          "### Built-in object, M 9, N 3, population 30", "",
          "| engine | mean / best known | best run | worst run | all regions captured | engine CPU (s) | refinement CPU (s) |",
          "|---|---|---|---|---|---|---|"]
-    for label, title in [("improved", "improved Parisian, 3 islands (default with the refinement)"),
+    for label, title in [("improved", f"improved Parisian, {auto_islands(9)} islands (default with "
+                                      "the refinement)"),
                          ("one island", "improved Parisian, one island (default without it)"),
                          ("paper", "Parisian, paper procedure"),
                          ("canonical", "canonical GA"), ("canonical equal CPU", "canonical GA, equal CPU"),
@@ -358,7 +360,8 @@ def markdown(out):
             t = m9[label]["time_to_refined"]
             L.append(f"| {label} + refinement | {_tt(t['0.9'])} | {_tt(t['0.95'])} |")
     L += ["", f"### Table 1 re-run: M 12, population 50, {s['table1_runs']} seeds (share of the best known M 12, {b12:.4g})", "",
-          "| N | paper procedure | improved | improved + refinement | improved CPU (s) | paper CPU (s) |",
+          f"| N | paper procedure | improved ({auto_islands(12)} islands: the default with the "
+          "refinement) | improved + refinement | improved CPU (s) | paper CPU (s) |",
           "|---|---|---|---|---|---|"]
     for row in out["table1"]:
         if row["N"] == 12:

@@ -166,6 +166,9 @@ BAD = {
     "no mesh": (lambda d: ["--mesh", _write(d / "empty.obj", "# nothing\n")], "no mesh"),
     "zero faces": (lambda d: ["--mesh", _write(d / "points.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n")], "no faces"),
     "M not a multiple of N": (lambda d: ["--cameras", "8", "--subnet-size", "3"], "multiple"),
+    # the common arguments give a population of 4: J = 12 / 2 = 6 subnetworks cannot come from it
+    "population below J": (lambda d: ["--cameras", "12", "--subnet-size", "2"],
+                           "the population (4) must be at least that"),
     "R above faces": (lambda d: ["--mesh", _write(d / "tri.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n"),
                                  "--regions", "6"], "regions"),
     "radius inside": (lambda d: ["--radius", "0.2"], "inside the object"),

@@ -113,3 +113,22 @@ def test_visibility_database_is_cached_for_the_same_mesh_and_settings(mesh):
     assert b.database is a.database
     c = planner.prepare(mesh, planner.PlanSettings(max_incidence=60.0))
     assert c.database is not a.database and c.database.visible.sum() < a.database.visible.sum()
+
+
+@pytest.mark.parametrize("variant", ["improved", "paper"])
+def test_a_population_of_exactly_j_subnetworks_plans_and_fewer_is_refused(mesh, variant):
+    """The aggregate takes J = M / N distinct individuals: a population of J gives a network of
+    M cameras in J subnetworks; one of J - 1 is refused by the settings and by the engine
+    (it used to fail deep in the engine with a reshape error)."""
+    from parisian_addon.core.engines import EngineSettings, ParisianEngine
+    s = planner.PlanSettings(cameras=12, subnet_size=2, population=6, generations=4, seed=2,
+                             parisian_variant=variant, refine=False)
+    s.validate()
+    net = planner.make_engine(planner.prepare(mesh, s)).run()
+    assert len(net.azimuth_deg) == 12 and sorted(set(net.subnetwork.tolist())) == list(range(6))
+    with pytest.raises(ValueError, match=r"the population \(5\) must be at least that"):
+        planner.PlanSettings(cameras=12, subnet_size=2, population=5).validate()
+    problem = planner.prepare(mesh, s)
+    with pytest.raises(ValueError, match="aggregate of J = 6"):
+        ParisianEngine(problem.evaluator, problem.database.grid,
+                       EngineSettings(cameras=12, subnet_size=2, population=5))

@@ -100,18 +100,42 @@ def test_islands_share_the_generations_and_refinement_takes_the_best_start(probl
 @pytest.mark.parametrize("refine_on, islands, expected", [(True, 0, 3), (False, 0, 1),
                                                            (False, 2, 2), (True, 1, 1)])
 def test_automatic_islands_follow_the_refinement(problem, refine_on, islands, expected):
-    """Islands 0 (the default): three when the refinement climbs their results, one population
-    without it; a number set by hand is kept. A plan builds the engine accordingly."""
+    """Islands 0 (the default): at M 9 three when the refinement climbs their results, one
+    population without it; a number set by hand is kept. A plan builds the engine accordingly."""
     import dataclasses
     from parisian_addon.core.engines import Islands, ParisianEngine
     s = dataclasses.replace(problem.settings, refine=refine_on, islands=islands, population=8,
                             generations=6)
-    assert s.engine_settings().islands == expected
+    assert s.cameras == 9 and s.engine_settings().islands == expected
     engine = planner.make_engine(dataclasses.replace(problem, settings=s))
     if expected == 1:
         assert type(engine) is ParisianEngine
     else:
         assert type(engine) is Islands and len(engine.islands) == expected
+
+
+def test_automatic_islands_follow_the_network_size(problem):
+    """With the refinement, islands 0 follows the network size (docs/design.md, section
+    Islands): a plan at M 6 and at M 12 runs 6, at M 9 three (the test above), at M 27 six;
+    its report says how many ran, as does its summary; without the refinement one population
+    runs."""
+    import dataclasses
+    mesh = problem.mesh
+    ran = {}
+    for M in (6, 12, 27):
+        s = dataclasses.replace(problem.settings, cameras=M, population=max(8, M // 3), generations=8,
+                                refine=True)
+        _, rep = planner.plan(mesh, s)
+        ran[M] = rep["settings"]["islands_in_use"]
+        assert rep["settings"]["islands"] == 0
+        assert f"method parisian ({ran[M]} islands)" in report.summary_lines(rep)[1]
+    assert ran == {6: 6, 12: 6, 27: 6}
+    _, one = planner.plan(mesh, dataclasses.replace(problem.settings, population=8, generations=4,
+                                                 refine=False))
+    assert one["settings"]["islands_in_use"] == 1
+    assert "islands" not in report.summary_lines(one)[1]
+    _, ring = planner.plan(mesh, dataclasses.replace(problem.settings, method="ring"))
+    assert ring["settings"]["islands_in_use"] is None
 
 
 def test_the_climb_relocates_a_camera_anywhere_on_the_sphere(problem, monkeypatch):

@@ -266,6 +266,9 @@ class ParisianEngine(_Engine):
         super().__init__(evaluator, grid, settings)
         N, K = settings.subnet_size, settings.population
         self.J = settings.cameras // N
+        if K < self.J:   # PlanSettings.validate says so first for a plan
+            raise ValueError(f"a population of {K} cannot hold an aggregate of J = {self.J} "
+                             f"subnetworks")
         az, el = self.random_angles((K, N))
         self.population = self.interleave(az, el)
         if seed_angles is not None:

@@ -511,6 +511,10 @@ class PlanPipeline:
         report["timing"]["total_s"] = sum(report["timing"].values())
         report["cancelled"] = self.cancelled
         report["notes"] = list(self.notes)
+        # what the setting islands (0: automatic) came to: None where no Parisian engine ran
+        report["settings"]["islands_in_use"] = (
+            len(self.engine.islands) if isinstance(self.engine, engines.Islands)
+            else 1 if isinstance(self.engine, engines.ParisianEngine) else None)
         self.report = report
         self.phase = "done"
         self._steps.close()

@@ -197,12 +197,15 @@ def summary_lines(report):
     s, o, f = report["summary"], report["object"], report["fitness"]
     mm = lambda v: "n/a" if v is None or not math.isfinite(v) else f"{v:.4f} mm"
     rel = s["relative_precision"]
+    islands = report["settings"].get("islands_in_use")
     lines = [
         f"object {o['name']}: {o['n_faces']} faces, {o['n_targets']} targets "
         f"({o['n_excluded']} excluded: no two allowed views), {o['n_regions']} regions "
         f"({o['regions_source']}), sphere radius {o['sphere_radius']:.4g} {o.get('unit', '')}"
         .rstrip(),
-        f"method {report['settings']['method']}: {len(report['cameras'])} cameras, "
+        f"method {report['settings']['method']}"
+        f"{f' ({islands} islands)' if islands and islands > 1 else ''}: "
+        f"{len(report['cameras'])} cameras, "
         f"global fitness {f['global']:.6g} ({f['covariance_model']})",
         f"coverage {s['coverage'] * 100:.1f}% of targets reconstructable "
         f"({s['n_reconstructable']} of {s['n_valid_targets']}), regions captured "

@@ -85,8 +85,16 @@ def setting(default, help, *, group, label=None, unit=None, min=None, max=None, 
 # ``EngineSettings`` gets): docs/design.md, section Engines, "Refinement"
 REFINE_KICKS = 0
 # islands of the improved Parisian engine when the setting is 0 and the refinement runs (and for
-# an ``EngineSettings`` used on its own, whose refinement the caller decides): docs/design.md
-AUTO_ISLANDS = 3
+# an ``EngineSettings`` used on its own, whose refinement the caller decides), by the network's
+# size: (largest M, islands), M increasing, and AUTO_ISLANDS_ABOVE for larger networks
+# (docs/design.md, section Islands; measured with scripts/bench_islands.py)
+AUTO_ISLANDS = ((6, 6), (9, 3))
+AUTO_ISLANDS_ABOVE = 6
+
+
+def auto_islands(cameras: int) -> int:
+    """The islands ``AUTO_ISLANDS`` gives a network of ``cameras`` cameras."""
+    return next((k for largest, k in AUTO_ISLANDS if cameras <= largest), AUTO_ISLANDS_ABOVE)
 
 
 @dataclass
@@ -139,8 +147,10 @@ class EngineSettings:
     islands: int = setting(
         0, "Independent populations of the improved Parisian engine; the generations are shared "
         "among them (each runs generations / islands) and the refinement starts from the best "
-        "network of each. 0 (default): 3 with the refinement, 1 without (nothing then climbs "
-        "the other islands' results, and one population of all the generations does better); "
+        "network of each. 0 (default): with the refinement, by the number of cameras (" +
+        ", ".join(f"{k} up to M {m}" for m, k in AUTO_ISLANDS) +
+        f", {AUTO_ISLANDS_ABOVE} above), 1 without it (nothing then climbs the other "
+        "islands' results, and one population of all the generations does better); "
         "the paper variant always runs one", group="engine", label="Islands (0: auto)", min=0,
         soft_max=10)
     criterion: str = setting(
@@ -166,15 +176,15 @@ class EngineSettings:
 
     @property
     def islands_in_use(self) -> int:
-        """The islands in use (0 means ``AUTO_ISLANDS``; ``PlanSettings.engine_settings``
-        resolves 0 by the refinement setting first)."""
-        return self.islands or AUTO_ISLANDS
+        """The islands in use (0 means ``auto_islands`` of the cameras;
+        ``PlanSettings.engine_settings`` resolves 0 by the refinement setting first)."""
+        return self.islands or auto_islands(self.cameras)
 
     def engine_settings(self) -> "EngineSettings":
         """The optimiser's part of these settings, with ``islands`` 0 resolved by ``refine``."""
         es = EngineSettings(**{f.name: getattr(self, f.name) for f in fields(EngineSettings)})
         if not es.islands:
-            es.islands = AUTO_ISLANDS if self.refine else 1
+            es.islands = auto_islands(self.cameras) if self.refine else 1
         return es
 
 
@@ -314,6 +324,11 @@ class PlanSettings(EngineSettings):
         if self.subnet_size < 2 or self.cameras % self.subnet_size:
             raise ValueError(f"the number of cameras M={self.cameras} must be a multiple of the "
                              f"subnetwork size N={self.subnet_size} (N >= 2)")
+        if self.method == "parisian" and self.population < self.cameras // self.subnet_size:
+            raise ValueError(f"the Parisian engine aggregates J = M / N = "
+                             f"{self.cameras // self.subnet_size} subnetworks of its population: "
+                             f"the population ({self.population}) must be at least that (or "
+                             f"use fewer cameras or larger subnetworks)")
         if self.elevation_min > self.elevation_max:
             raise ValueError("elevation limits must satisfy -90 <= min <= max <= 90")
         w, h = self.resolution

@@ -251,6 +251,11 @@ class PARISIAN_PT_optimiser(_Panel, bpy.types.Panel):
             row.alert = True
             row.label(text=f"M = {props.cameras} is not a multiple of N = {props.subnet_size}",
                       icon='ERROR')
+        elif props.method == "parisian" and props.population < props.cameras // props.subnet_size:
+            row = layout.row()
+            row.alert = True
+            row.label(text=f"Population {props.population} < J = "
+                      f"{props.cameras // props.subnet_size} subnetworks", icon='ERROR')
         elif props.method == "parisian":
             layout.label(text=f"J = {props.cameras // props.subnet_size} subnetworks of "
                          f"{props.subnet_size} cameras")
