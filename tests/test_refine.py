@@ -116,9 +116,9 @@ def test_automatic_islands_follow_the_refinement(problem, refine_on, islands, ex
 
 def test_automatic_islands_follow_the_network_size(problem):
     """With the refinement, islands 0 follows the network size (docs/design.md, section
-    Islands): a plan at M 6 and at M 12 runs 6, at M 9 three (the test above), at M 27 six;
-    its report says how many ran, as does its summary; without the refinement one population
-    runs."""
+    Islands): a plan at M 6 and at M 12 runs 6, at M 9 three (the test above), at M 27 six,
+    above M 36 three; its report says how many ran, as does its summary; without the refinement
+    one population runs."""
     import dataclasses
     mesh = problem.mesh
     ran = {}
@@ -130,6 +130,9 @@ def test_automatic_islands_follow_the_network_size(problem):
         assert rep["settings"]["islands"] == 0
         assert f"method parisian ({ran[M]} islands)" in report.summary_lines(rep)[1]
     assert ran == {6: 6, 12: 6, 27: 6}
+    for M, islands in ((36, 6), (39, 3), (60, 3)):
+        assert dataclasses.replace(problem.settings, cameras=M, refine=True).engine_settings() \
+            .islands == islands
     _, one = planner.plan(mesh, dataclasses.replace(problem.settings, population=8, generations=4,
                                                  refine=False))
     assert one["settings"]["islands_in_use"] == 1

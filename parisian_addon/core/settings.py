@@ -88,8 +88,8 @@ REFINE_KICKS = 0
 # an ``EngineSettings`` used on its own, whose refinement the caller decides), by the network's
 # size: (largest M, islands), M increasing, and AUTO_ISLANDS_ABOVE for larger networks
 # (docs/design.md, section Islands; measured with scripts/bench_islands.py)
-AUTO_ISLANDS = ((6, 6), (9, 3))
-AUTO_ISLANDS_ABOVE = 6
+AUTO_ISLANDS = ((6, 6), (9, 3), (36, 6))
+AUTO_ISLANDS_ABOVE = 3
 
 
 def auto_islands(cameras: int) -> int:
