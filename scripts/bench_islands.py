@@ -69,8 +69,8 @@ def table(runs):
     rows = []
     for (name, M, k), rs in sorted(groups.items()):
         most, top = best[(name, M)]
-        share = np.array([r["captured_fitness"] / top if r["regions_captured"] == most else 0.0
-                          for r in rs])
+        share = np.array([r["captured_fitness"] / top if top and r["regions_captured"] == most
+                          else 0.0 for r in rs])
         cpu = np.array([r["optimise_cpu_s"] + r["refine_cpu_s"] for r in rs])
         rows.append({"object": name, "cameras": M, "islands": k,
                      "mean_share": round(float(share.mean()), 4),
@@ -117,6 +117,8 @@ def main():
     if args.out:
         with open(args.out, "w") as f:
             json.dump({"load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count(),
+                       "objects": args.objects, "cameras": args.cameras,
+                       "islands": args.islands,
                        "seeds": f"{args.first}-{args.first + args.seeds - 1}", "rows": rows,
                        "runs": [{k: r[k] for k in ("job", "regions_captured", "captured_fitness",
                                                     "refined_network", "optimise_cpu_s",

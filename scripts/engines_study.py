@@ -451,7 +451,7 @@ def recommendation(out):
             f"{a['complete']}/{a['runs']} seeds capture every region) in {total:.2f} s of CPU, against "
             f"{_pct(b['mean_ratio'])} for {names[second]} with the refinement. Without the refinement (`--no-refine`) "
             f"a plan runs the improved Parisian engine as one population of 100 generations, which reaches "
-            f"{_pct(eng['one island'])} (the best of three islands alone: {_pct(eng['improved'])}), against "
+            f"{_pct(eng['one island'])} (the best of {auto_islands(9)} islands alone: {_pct(eng['improved'])}), against "
             f"{_pct(eng['canonical'])} for the canonical GA at equal generations and {_pct(eq)} at equal CPU time{seeds}. Keep the refinement on whatever the engine: it is the "
             "largest single gain. Use `--parisian-variant paper` only to reproduce the paper's figures.", ""]
 

@@ -128,6 +128,8 @@ def test_a_population_of_exactly_j_subnetworks_plans_and_fewer_is_refused(mesh, 
     assert len(net.azimuth_deg) == 12 and sorted(set(net.subnetwork.tolist())) == list(range(6))
     with pytest.raises(ValueError, match=r"the population \(5\) must be at least that"):
         planner.PlanSettings(cameras=12, subnet_size=2, population=5).validate()
+    # the canonical GA's individuals are whole networks: any population will do
+    planner.PlanSettings(cameras=12, subnet_size=2, population=2, method="canonical").validate()
     problem = planner.prepare(mesh, s)
     with pytest.raises(ValueError, match="aggregate of J = 6"):
         ParisianEngine(problem.evaluator, problem.database.grid,

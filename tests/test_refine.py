@@ -137,8 +137,14 @@ def test_automatic_islands_follow_the_network_size(problem):
                                                  refine=False))
     assert one["settings"]["islands_in_use"] == 1
     assert "islands" not in report.summary_lines(one)[1]
-    _, ring = planner.plan(mesh, dataclasses.replace(problem.settings, method="ring"))
-    assert ring["settings"]["islands_in_use"] is None
+    _, paper = planner.plan(mesh, dataclasses.replace(problem.settings, population=8,
+                                                      generations=4, parisian_variant="paper"))
+    assert paper["settings"]["islands_in_use"] == 1
+    assert "islands" not in report.summary_lines(paper)[1]
+    for method in ("ring", "canonical"):
+        _, other = planner.plan(mesh, dataclasses.replace(problem.settings, method=method,
+                                                          population=8, generations=4))
+        assert other["settings"]["islands_in_use"] is None
 
 
 def test_the_climb_relocates_a_camera_anywhere_on_the_sphere(problem, monkeypatch):

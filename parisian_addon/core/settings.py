@@ -107,7 +107,8 @@ class EngineSettings:
         3, "N, cameras per subnetwork (Parisian individual); J = M / N subnetworks form the "
         "network. Paper: 3 (and 2, 4, 6 for M = 12)", group="engine", label="Subnetwork size (N)",
         min=2, soft_max=30)
-    population: int = setting(30, "Individuals per generation. Paper: 30 (50 for M = 12)",
+    population: int = setting(30, "Individuals per generation; the Parisian engine needs at "
+                              "least J = M / N. Paper: 30 (50 for M = 12)",
                               group="engine", min=2, soft_max=500)
     generations: int = setting(100, "Generations to run. Paper: 100", group="engine", min=1,
                                soft_max=2000)
@@ -305,6 +306,12 @@ class PlanSettings(EngineSettings):
                                  soft_max=100.0, ui_min=1e-6)
 
     # ------------------------------------------------------------ checks and views
+    @property
+    def islands_in_use(self) -> int:
+        """The islands a plan's improved engine gets: ``engine_settings`` (1 without the
+        refinement), not the bare ``EngineSettings`` reading."""
+        return self.engine_settings().islands
+
     def validate(self):
         """Raise ValueError naming the first impossible setting (ranges from the schema, then
         the rules that tie fields together)."""
