@@ -20,7 +20,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import dataclasses  # noqa: E402
 import json  # noqa: E402
 import multiprocessing  # noqa: E402
 import sys  # noqa: E402
@@ -31,6 +30,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np  # noqa: E402
 
 import engines_study as es  # noqa: E402
+import reproduce_paper as rp  # noqa: E402
 
 OBJECTS = {"built-in": "built-in", "torus": "torus 4000 faces", "suzanne": "Suzanne subdivided"}
 
@@ -38,17 +38,12 @@ OBJECTS = {"built-in": "built-in", "torus": "torus 4000 faces", "suzanne": "Suza
 def run(job):
     """``engines_study.run_one`` and the exact score of its refined network: regions captured
     and #V / max f1 over them."""
-    from parisian_addon.core import planner, report
     from parisian_addon.core.engines import Network
     r = es.run_one(job)
-    name, _, _, M, N, pop, gens, seed = job[:8]
-    base = es.PROBLEMS[name]
-    problem = dataclasses.replace(base, settings=dataclasses.replace(
-        base.settings, cameras=M, subnet_size=N, population=pop, generations=gens, seed=seed))
+    M, N = job[3], job[4]
     az, el = (np.asarray(v, float) for v in r["refined_network"])
-    cams = planner.cameras_from_network(problem, Network(az, el, np.arange(M) // N, 0.0))
-    f1 = report.evaluate_cameras(problem, cams)["f1"]
-    regions, _ = report.region_fitness(problem, np.where(problem.excluded, np.inf, f1))
+    _, regions, _ = rp.exact_regions(es.problem_for(job),
+                                     Network(az, el, np.arange(M) // N, 0.0))
     got = [g for g in regions if g["captured"]]
     r["regions_captured"] = len(got)
     r["captured_fitness"] = (sum(g["n_reconstructable"] for g in got) / max(g["f1"] for g in got)

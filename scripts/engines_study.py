@@ -49,15 +49,22 @@ def setup(names):
             PROBLEMS[label] = planner.prepare(md, planner.PlanSettings())
 
 
+def problem_for(job):
+    """The prepared problem of a job's object with the job's M, N, population, generations and
+    seed (its regions and database stay the object's)."""
+    name, _, _, M, N, pop, gens, seed = job[:8]
+    base = PROBLEMS[name]
+    return dataclasses.replace(base, settings=dataclasses.replace(
+        base.settings, cameras=M, subnet_size=N, population=pop, generations=gens, seed=seed))
+
+
 def run_one(job):
     """One engine run (and its refinement): exact final figures, CPU time per generation."""
     from parisian_addon.core import planner, refine, visibility as vis
     from parisian_addon.core.engines import build
     name, method, kw, M, N, pop, gens, seed, do_refine, budget, reach = job[:11]
-    base = PROBLEMS[name]
-    s = dataclasses.replace(base.settings, cameras=M, subnet_size=N, population=pop,
-                            generations=gens, seed=seed)
-    problem = dataclasses.replace(base, settings=s)
+    problem = problem_for(job)
+    s = problem.settings
     es = dataclasses.replace(s.engine_settings(), **kw)
     if method == "polish":   # refine a given network (job[11]: angles) over the whole grid
         from parisian_addon.core.engines import Network
@@ -418,11 +425,11 @@ def recommendation(out):
         totals = {k: m9[k]["refined"]["mean_optimise_cpu_s"] + m9[k]["refined"]["mean_refine_cpu_s"]
                   for k in ("improved", "one island", "paper", "canonical", "greedy")}
         level = [k for k in totals if m9[k]["refined"]["mean_ratio"] >= g["mean_ratio"] - 0.001]
+        quickest = min(level, key=totals.get)
         fastest = (", and `--method greedy` is the fastest plan of that quality"
-                   if min(level, key=totals.get) == "greedy" else
-                   f" (the fastest plan of that quality here: "
-                   f"{OPTIONS[min(level, key=totals.get)]}, "
-                   f"{min(totals[k] for k in level):.2f} s in all)")
+                   if quickest == "greedy" else
+                   f" (the fastest plan of that quality here: {OPTIONS[quickest]}, "
+                   f"{totals[quickest]:.2f} s in all)")
         gap = abs(m9["improved"]["refined"]["mean_ratio"] - m9["canonical"]["refined"]["mean_ratio"])
         why = [f"With the refinement the improved Parisian engine and the canonical GA are "
                f"{f'{gap * 100:.1f} points apart' if gap >= 0.001 else 'level'} on the built-in "

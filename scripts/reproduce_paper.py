@@ -49,14 +49,19 @@ def setup_problem():
     return planner.prepare(md, planner.PlanSettings(radius=default_object.REPRODUCTION_RADIUS))
 
 
+def exact_regions(problem, network):
+    """The exact evaluation of a network (fresh ray casts at its cameras), ``report``'s per-region
+    capture and f1 and its global fitness: (evaluation, regions, global fitness)."""
+    from parisian_addon.core import planner, report
+    ev = report.evaluate_cameras(problem, planner.cameras_from_network(problem, network))
+    regions, glob = report.region_fitness(problem, np.where(problem.excluded, np.inf, ev["f1"]))
+    return ev, regions, glob
+
+
 def exact(problem, network):
     """Exact global fitness and worst target sigma (mm) of a network."""
     from parisian_addon.core import covariance as cov
-    from parisian_addon.core import planner, report
-    cams = planner.cameras_from_network(problem, network)
-    ev = report.evaluate_cameras(problem, cams)
-    f1 = np.where(problem.excluded, np.inf, ev["f1"])
-    regions, glob = report.region_fitness(problem, f1)
+    ev, regions, glob = exact_regions(problem, network)
     diag = cov.covariance_diagonal(ev["sums"], ev["counts"], problem.settings.covariance)
     valid = ~problem.excluded
     sigma = np.sqrt(diag[valid].sum(axis=1))

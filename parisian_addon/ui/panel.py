@@ -246,19 +246,18 @@ class PARISIAN_PT_optimiser(_Panel, bpy.types.Panel):
         col = layout.column(align=True)
         col.prop(props, "cameras")
         col.prop(props, "subnet_size")
+        J = props.cameras // props.subnet_size
         if props.cameras % props.subnet_size:
             row = layout.row()
             row.alert = True
             row.label(text=f"M = {props.cameras} is not a multiple of N = {props.subnet_size}",
                       icon='ERROR')
-        elif props.method == "parisian" and props.population < props.cameras // props.subnet_size:
+        elif props.method == "parisian" and props.population < J:
             row = layout.row()
             row.alert = True
-            row.label(text=f"Population {props.population} < J = "
-                      f"{props.cameras // props.subnet_size} subnetworks", icon='ERROR')
+            row.label(text=f"Population {props.population} < J = {J} subnetworks", icon='ERROR')
         elif props.method == "parisian":
-            layout.label(text=f"J = {props.cameras // props.subnet_size} subnetworks of "
-                         f"{props.subnet_size} cameras")
+            layout.label(text=f"J = {J} subnetworks of {props.subnet_size} cameras")
         col = layout.column(align=True)
         col.active = props.method not in ("ring", "greedy")
         col.prop(props, "population")
