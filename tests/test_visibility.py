@@ -195,3 +195,61 @@ def test_unobservable_targets_are_excluded_and_counted():
     assert problem.excluded.sum() == 1
     assert problem.excluded[-1]
     assert problem.evaluator.n_targets == len(problem.X) - 1
+
+
+def test_free_sides_are_the_planes_that_support_all_the_geometry():
+    # an L-shaped prism: the outer faces support it, the two faces of the inner corner do not
+    L = [(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)]
+    verts = [(x, y, z) for z in (0.0, 1.0) for x, y in L]
+    sides = [(i, (i + 1) % 6, 6 + (i + 1) % 6, 6 + i) for i in range(6)]
+    md = bm.mesh_data(_object_from(verts, sides + [(5, 4, 3, 2, 1, 0), (6, 7, 8, 9, 10, 11)]))
+    X, n = md.centroids, md.normals
+    free = vis.free_sides(X, n, md.vertices, 1e-9)
+    inner = np.zeros(len(X), bool)
+    inner[[2, 3]] = True                     # the faces along (2,1)-(1,1) and (1,1)-(1,2)
+    assert np.array_equal(free[:, 0], ~inner)    # outwards, as Blender winds them
+    assert not free[:, 1].any()                  # the inward side of a solid supports nothing
+    # independently: a ray from an inner-corner face outwards towards the other wing is blocked
+    brute = vis.BruteForceRayCaster(md.vertices, *vis.triangulate(md.polygons))
+    o = X[2] + 1e-6 * n[2]
+    to_wing = np.array([-1.0, 1.5, 0.5]) - o
+    d = to_wing / np.linalg.norm(to_wing)
+    assert n[2] @ d > 0 and brute(o[None], d[None], np.array([5.0]))[0]
+    # a flat plate supports itself on both sides; a sample of the vertices may not decide alone
+    plate = np.array([(x, y, 0.0) for x in range(40) for y in range(40)], float)
+    both = vis.free_sides(np.array([[3.0, 4.0, 0.0]]), np.array([[0.0, 0.0, 1.0]]), plate, 1e-9,
+                          chunk=7, sample=10)
+    assert both.tolist() == [[True, True]]
+    plate[1234, 2] = 1e-3                        # one vertex off the plane decides one side
+    one = vis.free_sides(np.array([[3.0, 4.0, 0.0]]), np.array([[0.0, 0.0, 1.0]]), plate, 1e-9,
+                         chunk=7, sample=10)
+    assert one.tolist() == [[False, True]]
+
+
+def test_rays_not_cast_are_exactly_those_nothing_blocks():
+    # the default object beside a wall (an occluder): a database without casting the rays that
+    # leave a supporting plane equals the one that casts every ray
+    verts, faces, _ = default_object.build(cell=0.125)
+    target = _object_from(verts, faces, "target")
+    _object_from([(0.9, -1.5, -0.5), (0.9, 1.5, -0.5), (0.9, 1.5, 0.4), (0.9, -1.5, 0.4)],
+                 [(0, 1, 2, 3)], "wall")         # lower than the object's top (z 0.5)
+    md = bm.mesh_data(target, occluders=bm.scene_occluders(bpy.context.scene, target, "all"))
+    s = planner.PlanSettings(grid_step=15.0)
+    problem = planner.prepare(md, s)
+    assert problem.free_sides is not None and problem.free_sides[:, 0].sum() > 50
+
+    def database(free):
+        return vis.build_database(problem.database.grid, problem.sphere, problem.intrinsics,
+                                  problem.X, problem.n, s.max_incidence, md.blocked,
+                                  problem.offset, target_faces=problem.target_faces,
+                                  two_sided=problem.two_sided, free=free)
+
+    every = database(None)
+    assert problem.database.rays < 0.8 * every.rays
+    np.testing.assert_array_equal(problem.database.visible, every.visible)
+    np.testing.assert_array_equal(problem.database.terms, every.terms)
+    # the occluder's vertices belong to the test: without them the wall's planes are missed and
+    # rays it blocks would count as free
+    wrong = database(vis.free_sides(problem.X, problem.n, md.vertices[:len(verts)],
+                                    0.1 * problem.offset))
+    assert (wrong.visible & ~every.visible).sum() > 10

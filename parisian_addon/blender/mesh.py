@@ -123,7 +123,8 @@ def mesh_data(obj, depsgraph=None, occluders=()) -> MeshData:
                         BVHRayCaster(blocker_v, blocker_p, triangles),
                         occluders=[o.name for o in occluders],
                         modifiers=[m.name for m in obj.modifiers if m.show_viewport],
-                        geometry_key=_geometry_key(blocker_v, blocker_p))
+                        geometry_key=_geometry_key(blocker_v, blocker_p),
+                        blocker_vertices=blocker_v)
     finally:
         bpy.data.meshes.remove(me)
 

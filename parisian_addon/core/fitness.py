@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import covariance as cov
+from .tables import table
 
 # graded values live below GUARD x reference, where reference = #targets / (worst f1 when every
 # grid direction observes the targets): a network whose worst f1 is 1e9 times that (sigma 3e4
@@ -118,8 +119,8 @@ class NetworkEvaluator(RegionRule):
         D, T_all, k = terms.shape
         cols = np.arange(T_all) if columns is None else np.asarray(columns, np.int64)
         # (D, k, T): each term is a contiguous row over the targets, sorted by region
-        self.terms = np.empty((D, k, len(cols)), np.float32)
-        self.counts = np.empty((D, len(cols)), np.uint8)
+        self.terms = table((D, k, len(cols)), np.float32, zeroed=False)
+        self.counts = table((D, len(cols)), np.uint8, zeroed=False)
         self._source, self._columns = terms, cols[self.order]
         self._fill = self._fill_tables(terms, visible, self._columns)
         if not steps:

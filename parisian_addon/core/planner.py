@@ -34,7 +34,9 @@ class MeshData:
     normal and area; ``face_region`` the stored region attribute or None; ``blocked`` a ray caster
     (see ``visibility.RayBlocked``) over the object and the ``occluders`` (their names);
     ``geometry_key`` a digest of that geometry, or None; ``modifiers`` the modifiers applied
-    (with their viewport settings)."""
+    (with their viewport settings); ``blocker_vertices`` the vertices of everything ``blocked``
+    tests against (the object's and the occluders'), or None when they are not known: then every
+    ray is cast (``visibility.free_sides`` needs them all)."""
 
     name: str
     vertices: np.ndarray
@@ -47,6 +49,7 @@ class MeshData:
     occluders: list = field(default_factory=list)
     modifiers: list = field(default_factory=list)
     geometry_key: str | None = None
+    blocker_vertices: np.ndarray | None = field(repr=False, default=None)
 
 
 class PlanError(ValueError):
@@ -77,6 +80,7 @@ class Problem:
     exclusion_reasons: np.ndarray = None  # (T,) ``feasibility.exclusion_reasons``
     surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
     greedy_directions: list = field(default_factory=list)  # feasibility.greedy_sequence
+    free_sides: np.ndarray = None  # (T, 2) ``visibility.free_sides``: rays not cast, or None
     leftover_region: int | None = None  # the region holding every target the feasibility
     #                              step's greedy network leaves out, the only one it misses
     #                              (feasibility.analyse; automatic tagging makes it the last)
@@ -235,6 +239,10 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
     sphere = cam.ViewingSphere(tuple(center), float(radius), s.elevation_min, s.elevation_max)
     target_faces, X, n = choose_targets(mesh, check, normals, s)
     offset = 1e-5 * max(float(np.linalg.norm(hi - lo)), 1e-9)
+    # rays that leave a target on a plane supporting all the blocking geometry are not cast:
+    # a tenth of the offset covers the ray caster's single floats (1e-7 of the object's size)
+    free = None if mesh.blocker_vertices is None else vis.free_sides(
+        X, n, mesh.blocker_vertices, 0.1 * offset)
     grid = vis.DirectionGrid(s.grid_step, s.elevation_min, s.elevation_max)
     key = _database_key(X, n, sphere, intr, s, (mesh.geometry_key, check.two_sided))
     db = _DATABASE_CACHE.get(key)
@@ -244,7 +252,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
         db = yield from vis.build_database_steps(grid, sphere, intr, X, n, s.max_incidence,
                                                  mesh.blocked, offset, model, s.noise(),
                                                  s.sigma_scale, target_faces=target_faces,
-                                                 two_sided=check.two_sided)
+                                                 two_sided=check.two_sided, free=free)
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
         _DATABASE_CACHE[key] = db
     yield 1.0   # the regions and the evaluator below take a slice of their own (UI timers)
@@ -269,7 +277,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
             yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                       intr, db, network_evaluator, offset, source, check,
-                      greedy_directions=greedy)
+                      greedy_directions=greedy, free_sides=free)
     yield 1.0
     if s.covariance == BUNDLE and evaluator:
         problem.surrogate = network_evaluator   # ML terms: the database keeps them for it

@@ -90,13 +90,14 @@ class _Exact:
         p, s = self.p, self.p.settings
         intr = p.intrinsics
         P, C, (in_view, inc) = pairs or self.pairs(az, el)
-        X, n, faces = p.X, p.n, p.target_faces
+        X, n, faces, free = p.X, p.n, p.target_faces, p.free_sides
         if targets is not None:
             X, n, in_view, inc = X[targets], n[targets], in_view[targets], inc[targets]
             faces = None if faces is None else np.asarray(faces)[targets]
+            free = None if free is None else free[targets]
         mask, inc, nr = vis.observe(P, C, X, n, intr.width, intr.height, s.max_incidence,
                                     p.mesh.blocked, p.offset, faces, p.two_sided,
-                                    candidates=(in_view, inc))
+                                    candidates=(in_view, inc), free=free)
         self.rays += nr
         sigma = cov.sigma_incidence(np.where(mask, inc, 0.0), scale=s.sigma_scale, **s.noise())
         G, w = cov.observation_terms(P, X)

@@ -27,20 +27,32 @@ def sample_targets(areas, max_targets, seed):
     return np.sort(rng.choice(n, k, replace=False, p=p))
 
 
+def _squared_distances(points, centres):
+    """Squared Euclidean distances (P, C) between rows, as |p|^2 - 2 p.c + |c|^2: no (P, C, k)
+    temporary. The product is an ``einsum`` (numpy's own loop), not a BLAS call: a
+    multi-threaded product with three columns measured 20x slower than one thread in a plan."""
+    pc = np.einsum("ik,jk->ij", points, centres)
+    pc *= -2.0
+    pc += np.einsum("ik,ik->i", points, points)[:, None]
+    pc += np.einsum("jk,jk->j", centres, centres)[None, :]
+    return np.maximum(pc, 0.0, out=pc)
+
+
 def _kmeans(feat, w, n_regions, rng, iterations):
     """One weighted k-means run with k-means++ seeding: labels, inertia and centres."""
     F = len(feat)
     # k-means++ seeding
     centres = [feat[rng.choice(F, p=w)]]
+    d2 = ((feat - centres[0]) ** 2).sum(1)
     for _ in range(1, n_regions):
-        d2 = np.min([((feat - ctr) ** 2).sum(1) for ctr in centres], axis=0)
         p = w * d2
         p = p / p.sum() if p.sum() > 0 else w
         centres.append(feat[rng.choice(F, p=p)])
+        np.minimum(d2, ((feat - centres[-1]) ** 2).sum(1), out=d2)
     centres = np.array(centres)
     labels = np.zeros(F, np.int64)
     for it in range(iterations):
-        d2 = ((feat[:, None, :] - centres[None]) ** 2).sum(-1)
+        d2 = _squared_distances(feat, centres)
         new = d2.argmin(1)
         for r in range(n_regions):  # an empty cluster takes the face farthest from its centre
             if not np.any(new == r):
@@ -99,12 +111,11 @@ def tag_targets(X, normals, weights, n_regions, seed, view=None, view_weight=0.0
 def nearest_labels(points, ref_points, ref_labels, chunk=2048):
     """The label of the nearest reference point (Euclidean) for every point (P,)."""
     R = np.asarray(ref_points, float)
-    RR = (R ** 2).sum(1)
     P = np.nan_to_num(np.asarray(points, float))
     labels = np.asarray(ref_labels)
     out = np.empty(len(P), labels.dtype)
     for s in range(0, len(P), chunk):
-        out[s:s + chunk] = labels[np.argmin(RR[None, :] - 2.0 * P[s:s + chunk] @ R.T, axis=1)]
+        out[s:s + chunk] = labels[np.argmin(_squared_distances(P[s:s + chunk], R), axis=1)]
     return out
 
 

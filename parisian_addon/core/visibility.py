@@ -4,8 +4,10 @@ An observation of target X (normal n) by a camera at C exists when X is in front
 projects inside the image, the incidence angle between n and C - X is below the limit, and the
 segment from X (offset slightly along n) to C is not blocked by the mesh (hits on the target's own
 face are ignored: a non-planar face can rise above its centroid). Back-facing and
-over-incidence pairs are culled in numpy before any ray is cast; the rays themselves are cast by a
-``RayBlocked`` callable (Blender's BVH tree in the add-on, a numpy brute force in tests).
+over-incidence pairs are culled in numpy before any ray is cast; so are the rays that leave a
+target on a supporting plane of the blocking geometry (``free_sides``), which nothing can block;
+the others are cast by a ``RayBlocked`` callable (Blender's BVH tree in the add-on, a numpy brute
+force in tests).
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import numpy as np
 
 from . import camera as cam
 from . import covariance as cov
+from .tables import table
 
 # blocked(origins (n,3), unit directions (n,3), distances (n,), own_faces (n,) or None) -> bool (n,):
 # True when the segment hits the mesh, hits on each ray's own face ignored
@@ -92,21 +95,58 @@ def candidate_pairs(P, C, X, n, width, height, max_incidence_deg, two_sided=Fals
     return in_image & (incidence < max_incidence_deg), incidence
 
 
+def free_sides(X, n, vertices, tolerance, chunk=256, sample=4096):
+    """Where no ray can be blocked: (T, 2) bool, column 0 for rays leaving target X (T, 3) on
+    the side of its normal n (T, 3), column 1 on the other side, True when every blocking vertex
+    (``vertices`` (V, 3): the object's and the occluders') lies behind the plane through X on that
+    side, within ``tolerance`` (scene units). Such a plane supports all the geometry, so a ray
+    that starts more than ``tolerance`` in front of it and heads away from it meets nothing.
+    A spread ``sample`` of the vertices goes first, then every vertex for the targets still
+    free on a side; ``chunk`` vertices at a time (a (chunk, T) table below numpy's huge-page
+    size)."""
+    X, n = np.asarray(X, float), np.asarray(n, float)
+    V = np.asarray(vertices, float)
+    V = V[np.isfinite(V).all(axis=1)]
+    free = np.zeros((len(X), 2), bool)
+    if not len(V) or not len(X):
+        return free
+    origin = V.mean(axis=0)
+    N = np.ascontiguousarray(n.T)                          # (3, T)
+    height = ((X - origin) * n).sum(axis=1)                # n.(X - origin)
+    above = np.full(len(X), -np.inf)                       # max over v of n.(v - X)
+    below = np.full(len(X), np.inf)                        # min over v of n.(v - X)
+    for rows in (V[::max(1, len(V) // sample)], V):
+        for s in range(0, len(rows), chunk):
+            live = np.nonzero((above <= tolerance) | (below >= -tolerance))[0]
+            if not len(live):
+                return free
+            h = (rows[s:s + chunk] - origin) @ N[:, live] - height[None, live]
+            above[live] = np.maximum(above[live], h.max(axis=0))
+            below[live] = np.minimum(below[live], h.min(axis=0))
+    free[:, 0] = above <= tolerance
+    free[:, 1] = below >= -tolerance
+    return free
+
+
 def observe(P, C, X, n, width, height, max_incidence_deg, blocked: RayBlocked, offset,
-            target_faces=None, two_sided=False, candidates=None):
+            target_faces=None, two_sided=False, candidates=None, free=None):
     """Exact observations of targets X (T,3) with normals n by cameras P/C, occlusion included.
 
     ``offset``: how far from the surface, on the camera's side, the ray starts (scene units);
     ``target_faces``: the face of each target, whose hits are ignored; ``two_sided``: see
-    ``candidate_pairs``, whose result may be passed as ``candidates``.
+    ``candidate_pairs``, whose result may be passed as ``candidates``; ``free``: ``free_sides``
+    of the targets (computed with a tolerance below ``offset``), whose rays are not cast.
     Returns (mask (T, C) bool, incidence_deg (T, C)); also the number of rays cast.
     """
     if candidates is None:
         candidates = candidate_pairs(P, C, X, n, width, height, max_incidence_deg, two_sided)
     mask, incidence = candidates[0].copy(), candidates[1]
     ti, ci = np.nonzero(mask)
+    side = np.sign(np.einsum("kj,kj->k", C[ci] - X[ti], n[ti]))
+    if free is not None and len(ti):
+        cast = ~np.where(side > 0, free[ti, 0], free[ti, 1])
+        ti, ci, side = ti[cast], ci[cast], side[cast]
     if len(ti):
-        side = np.sign(np.einsum("kj,kj->k", C[ci] - X[ti], n[ti]))
         origins = X[ti] + (offset * side)[:, None] * n[ti]
         seg = C[ci] - origins
         dist = np.linalg.norm(seg, axis=1)
@@ -139,12 +179,13 @@ class VisibilityDatabase:
 def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X,
                          n, max_incidence_deg, blocked: RayBlocked, offset, model=cov.LINEAR,
                          noise=None, sigma_scale=1.0, pairs_per_step=25000, target_faces=None,
-                         two_sided=False):
+                         two_sided=False, free=None):
     """Build the database a few directions at a time (about ``pairs_per_step`` point-camera pairs,
     some tens of milliseconds): yields the fraction done, returns the ``VisibilityDatabase`` (so a
     UI timer can drive it; ``build_database`` runs it through). Also counts, per target, the
     directions that pass the geometric tests before occlusion (``n_unoccluded``) and those that
-    see it in the image at any incidence (``n_in_view``), for the feasibility step."""
+    see it in the image at any incidence (``n_in_view``), for the feasibility step. ``free``:
+    see ``observe``."""
     import time
 
     t0 = time.perf_counter()
@@ -158,9 +199,9 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
     D, T = len(az), len(X)
     scale = K[0, 0] ** 2
     k = 12 if model == cov.LINEAR else 6
-    visible = np.zeros((D, T), bool)
-    incidence = np.zeros((D, T), np.float32)
-    terms = np.zeros((D, T, k), np.float32)
+    visible = table((D, T), bool)
+    incidence = table((D, T), np.float32)
+    terms = table((D, T, k), np.float32)
     rays = 0
     n_unoccluded = np.zeros(T, np.int64)
     n_in_view = np.zeros(T, np.int64)
@@ -170,7 +211,7 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
         in_image, inc = view_geometry(P[sl], C[sl], X, n, intr.width, intr.height, two_sided)
         geometric = in_image & (inc < max_incidence_deg)
         mask, inc, nr = observe(P[sl], C[sl], X, n, intr.width, intr.height, max_incidence_deg,
-                                blocked, offset, target_faces, two_sided, (geometric, inc))
+                                blocked, offset, target_faces, two_sided, (geometric, inc), free)
         n_unoccluded += geometric.sum(axis=1)
         n_in_view += in_image.sum(axis=1)
         rays += nr
