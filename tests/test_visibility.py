@@ -253,3 +253,20 @@ def test_rays_not_cast_are_exactly_those_nothing_blocks():
     wrong = database(vis.free_sides(problem.X, problem.n, md.vertices[:len(verts)],
                                     0.1 * problem.offset))
     assert (wrong.visible & ~every.visible).sum() > 10
+
+
+def test_nearest_labels_agree_with_brute_force_on_a_surface_with_ties():
+    # points on a wavy sheet (a surface, as face centroids are) on a 0.05 lattice, so that many
+    # points are exactly as far from two references; a few non-finite points count as 0
+    rng = np.random.default_rng(4)
+    xy = np.round(rng.uniform(-1, 1, (6000, 2)), 2)
+    P = np.column_stack([xy, np.round(0.2 * np.sin(3 * xy[:, 0]), 2)])
+    P[:5] = np.nan
+    P[5:8] = np.inf
+    R = P[8:][rng.choice(len(P) - 8, 300, replace=False)][:, :] + 0.025
+    labels = rng.integers(0, 6, len(R))
+    got = regions.nearest_labels(P, R, labels, chunk=64)
+    Q = np.nan_to_num(P, nan=0.0, posinf=0.0, neginf=0.0)
+    d2 = ((Q[:, None, :] - R[None]) ** 2).sum(axis=2)
+    assert (np.sort(d2, axis=1)[:, 1] == d2.min(axis=1)).sum() > 10       # ties do occur
+    np.testing.assert_array_equal(got, labels[np.argmin(d2, axis=1)])

@@ -108,14 +108,44 @@ def tag_targets(X, normals, weights, n_regions, seed, view=None, view_weight=0.0
     return rank[best]
 
 
-def nearest_labels(points, ref_points, ref_labels, chunk=2048):
-    """The label of the nearest reference point (Euclidean) for every point (P,)."""
+def _morton_order(points, bits=10):
+    """Indices that visit the points (P, 3) along a Z-order curve over a 2^bits grid of their
+    bounding box, so that consecutive points are close together."""
+    lo, span = points.min(axis=0), np.ptp(points, axis=0)
+    cell = np.minimum((2 ** bits * (points - lo) / np.where(span > 0, span, 1.0)).astype(np.int64),
+                      2 ** bits - 1)
+    code = np.zeros(len(points), np.int64)
+    for b in range(bits):
+        for axis in range(3):
+            code |= ((cell[:, axis] >> b) & 1) << (3 * b + axis)
+    return np.argsort(code, kind="stable")
+
+
+def nearest_labels(points, ref_points, ref_labels, chunk=256):
+    """The label of the nearest reference point (Euclidean, ties to the first) for every point
+    (P,); non-finite coordinates count as 0. Exact, searched among few references: the points
+    are taken along a Z-order curve (``_morton_order``), ``chunk`` at a time, and a reference
+    whose distance to the chunk's bounding box exceeds another reference's farthest distance to
+    it cannot be nearest to any of its points, so it is skipped."""
     R = np.asarray(ref_points, float)
-    P = np.nan_to_num(np.asarray(points, float))
+    P = np.nan_to_num(np.asarray(points, float), nan=0.0, posinf=0.0, neginf=0.0)
     labels = np.asarray(ref_labels)
     out = np.empty(len(P), labels.dtype)
+    if not len(P):
+        return out
+    order = _morton_order(P)
     for s in range(0, len(P), chunk):
-        out[s:s + chunk] = labels[np.argmin(_squared_distances(P[s:s + chunk], R), axis=1)]
+        rows = order[s:s + chunk]
+        q = P[rows]
+        box_lo, box_hi = q.min(axis=0), q.max(axis=0)
+        near = np.square(np.maximum(np.maximum(box_lo - R, R - box_hi), 0.0)).sum(axis=1)
+        far = np.square(np.maximum(np.abs(R - box_lo), np.abs(R - box_hi))).sum(axis=1)
+        cand = np.nonzero(near <= far.min() * (1.0 + 1e-9))[0]
+        Rc = R[cand]
+        d2 = np.square(q[:, 0, None] - Rc[None, :, 0])
+        for axis in (1, 2):
+            d2 += np.square(q[:, axis, None] - Rc[None, :, axis])
+        out[rows] = labels[cand[np.argmin(d2, axis=1)]]
     return out
 
 
