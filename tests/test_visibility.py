@@ -1,4 +1,6 @@
 """Targets, regions and visibility on real Blender meshes, checked against brute force."""
+import dataclasses
+
 import bpy
 import numpy as np
 import pytest
@@ -6,8 +8,9 @@ import pytest
 from parisian_addon.blender import attributes
 from parisian_addon.blender import mesh as bm
 from parisian_addon.core import camera as cam
-from parisian_addon.core import default_object, planner, regions
+from parisian_addon.core import default_object, planner, refine, regions, report
 from parisian_addon.core import visibility as vis
+from parisian_addon.core.engines import Network
 
 
 @pytest.fixture(autouse=True)
@@ -253,17 +256,49 @@ def test_rays_not_cast_are_exactly_those_nothing_blocks():
     wrong = database(vis.free_sides(problem.X, problem.n, md.vertices[:len(verts)],
                                     0.1 * problem.offset))
     assert (wrong.visible & ~every.visible).sum() > 10
+    # the exact paths skip the same rays: the report's fresh casts, the refinement's terms
+    blind = dataclasses.replace(problem, free_sides=None)
+    ring = Network(np.arange(0.0, 360.0, 40.0), np.full(9, 30.0), np.zeros(9, int), 0.0)
+    cams = planner.cameras_from_network(problem, ring)
+    a, b = report.evaluate_cameras(problem, cams), report.evaluate_cameras(blind, cams)
+    assert a["rays"] < 0.9 * b["rays"] and a["mask"].sum() > 1000
+    np.testing.assert_array_equal(a["mask"], b["mask"])
+    (ta, ma), (tb, mb) = refine._Exact(problem).camera(50.0, 20.0), \
+        refine._Exact(blind).camera(50.0, 20.0)
+    assert ma.sum() > 100
+    np.testing.assert_array_equal(ma, mb)
+    np.testing.assert_array_equal(ta, tb)
+
+
+def test_a_far_occluder_does_not_coarsen_the_object_in_the_ray_caster():
+    # the BVH holds single floats relative to the object's own centre: a small occluder 3,000
+    # units away (out of every view) changes no observation, with or without the rays not cast
+    verts, faces, _ = default_object.build(cell=0.125)
+    target = _object_from(verts, faces, "target")
+    s = planner.PlanSettings(grid_step=15.0)
+    alone = planner.prepare(bm.mesh_data(target), s).database.visible.copy()
+    planner._DATABASE_CACHE.clear()
+    _object_from([(3000, 3000, -50), (3001, 3000, -50), (3000, 3001, -50)], [(0, 1, 2)], "far")
+    md = bm.mesh_data(target, occluders=bm.scene_occluders(bpy.context.scene, target, "all"))
+    assert md.occluders == ["far"]
+    problem = planner.prepare(md, s)
+    every = vis.build_database(problem.database.grid, problem.sphere, problem.intrinsics,
+                               problem.X, problem.n, s.max_incidence, md.blocked, problem.offset,
+                               target_faces=problem.target_faces, two_sided=problem.two_sided)
+    assert alone.sum() > 10000
+    np.testing.assert_array_equal(problem.database.visible, alone)
+    np.testing.assert_array_equal(every.visible, alone)
 
 
 def test_nearest_labels_agree_with_brute_force_on_a_surface_with_ties():
-    # points on a wavy sheet (a surface, as face centroids are) on a 0.05 lattice, so that many
+    # points on a wavy sheet (a surface, as face centroids are) on a 0.01 lattice, so that many
     # points are exactly as far from two references; a few non-finite points count as 0
     rng = np.random.default_rng(4)
     xy = np.round(rng.uniform(-1, 1, (6000, 2)), 2)
     P = np.column_stack([xy, np.round(0.2 * np.sin(3 * xy[:, 0]), 2)])
     P[:5] = np.nan
     P[5:8] = np.inf
-    R = P[8:][rng.choice(len(P) - 8, 300, replace=False)][:, :] + 0.025
+    R = P[8:][rng.choice(len(P) - 8, 300, replace=False)] + 0.025
     labels = rng.integers(0, 6, len(R))
     got = regions.nearest_labels(P, R, labels, chunk=64)
     Q = np.nan_to_num(P, nan=0.0, posinf=0.0, neginf=0.0)

@@ -17,9 +17,12 @@ from . import attributes
 
 class BVHRayCaster:
     """``RayBlocked`` with Blender's BVH tree: True where a ray hits the mesh before ``distance``.
-    Faces with a non-finite vertex are left out of the tree (they block nothing)."""
+    Faces with a non-finite vertex are left out of the tree (they block nothing). ``centre``:
+    the point the tree's single floats are relative to (default the vertices' bounding-box
+    centre; ``mesh_data`` gives the target object's own, so that occluders far away do not
+    coarsen the object's geometry)."""
 
-    def __init__(self, vertices, polygons, all_triangles=False):
+    def __init__(self, vertices, polygons, all_triangles=False, centre=None):
         vertices = np.asarray(vertices, float)
         finite = np.isfinite(vertices).all(axis=1)
         self.face_ids = None   # tree face -> polygon index, when faces were left out
@@ -30,7 +33,8 @@ class BVHRayCaster:
             vertices = np.where(finite[:, None], vertices, vertices[finite][0] if finite.any() else 0.0)
         # the tree holds single floats: relative to the bounding-box centre they keep the
         # precision of the object's size wherever it sits (at 1e6 units a float's step is 1/16)
-        self.origin = 0.5 * (vertices.min(0) + vertices.max(0))
+        self.origin = 0.5 * (vertices.min(0) + vertices.max(0)) if centre is None else \
+            np.asarray(centre, float)
         # plain nested lists convert fastest (numpy rows go through the sequence protocol)
         self.tree = BVHTree.FromPolygons((vertices - self.origin).tolist(), polygons,
                                          all_triangles=all_triangles)
@@ -120,13 +124,19 @@ def mesh_data(obj, depsgraph=None, occluders=()) -> MeshData:
                                                             blocker_p[len(polygons):])
         return MeshData(obj.name, vertices, polygons, centers, normals, areas,
                         attributes.read_regions(me),
-                        BVHRayCaster(blocker_v, blocker_p, triangles),
+                        BVHRayCaster(blocker_v, blocker_p, triangles, _box_centre(vertices)),
                         occluders=[o.name for o in occluders],
                         modifiers=[m.name for m in obj.modifiers if m.show_viewport],
                         geometry_key=_geometry_key(blocker_v, blocker_p),
                         blocker_vertices=blocker_v)
     finally:
         bpy.data.meshes.remove(me)
+
+
+def _box_centre(vertices):
+    """The centre of the bounding box of the finite vertices (V, 3), or the origin."""
+    v = vertices[np.isfinite(vertices).all(axis=1)]
+    return 0.5 * (v.min(0) + v.max(0)) if len(v) else np.zeros(3)
 
 
 def scene_occluders(scene, target, spec="all"):

@@ -239,14 +239,16 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
     sphere = cam.ViewingSphere(tuple(center), float(radius), s.elevation_min, s.elevation_max)
     target_faces, X, n = choose_targets(mesh, check, normals, s)
     offset = 1e-5 * max(float(np.linalg.norm(hi - lo)), 1e-9)
-    # rays that leave a target on a plane supporting all the blocking geometry are not cast:
-    # a tenth of the offset covers the ray caster's single floats (1e-7 of the object's size)
-    free = None if mesh.blocker_vertices is None else vis.free_sides(
-        X, n, mesh.blocker_vertices, 0.1 * offset)
     grid = vis.DirectionGrid(s.grid_step, s.elevation_min, s.elevation_max)
     key = _database_key(X, n, sphere, intr, s, (mesh.geometry_key, check.two_sided))
     db = _DATABASE_CACHE.get(key)
     if db is None:
+        # rays leaving a target on a plane that supports all the blocking geometry are not cast;
+        # vertices up to a tenth of the offset over that plane still count as behind it, which
+        # leaves the rest of the offset for the ray caster's single floats (relative to the
+        # object's centre: about 1e-7 of its size)
+        free = None if mesh.blocker_vertices is None else vis.free_sides(
+            X, n, mesh.blocker_vertices, 0.1 * offset)
         # the bundle criterion reads only visibility and incidence: the database keeps ML terms
         model = cov.ML if s.covariance == BUNDLE else s.covariance
         db = yield from vis.build_database_steps(grid, sphere, intr, X, n, s.max_incidence,
@@ -277,7 +279,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
             yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                       intr, db, network_evaluator, offset, source, check,
-                      greedy_directions=greedy, free_sides=free)
+                      greedy_directions=greedy, free_sides=db.free_sides)
     yield 1.0
     if s.covariance == BUNDLE and evaluator:
         problem.surrogate = network_evaluator   # ML terms: the database keeps them for it

@@ -28,9 +28,10 @@ def sample_targets(areas, max_targets, seed):
 
 
 def _squared_distances(points, centres):
-    """Squared Euclidean distances (P, C) between rows, as |p|^2 - 2 p.c + |c|^2: no (P, C, k)
-    temporary. The product is an ``einsum`` (numpy's own loop), not a BLAS call: a
-    multi-threaded product with three columns measured 20x slower than one thread in a plan."""
+    """Squared Euclidean distances (P, C) between rows, as |p|^2 - 2 p.c + |c|^2 (clipped at 0):
+    no (P, C, k) temporary. The product is an ``einsum`` (numpy's own loop) rather than a BLAS
+    call, whose thread pool made a small product with three columns 20 times slower than one
+    thread in a plan (the nearest labels of the time)."""
     pc = np.einsum("ik,jk->ij", points, centres)
     pc *= -2.0
     pc += np.einsum("ik,ik->i", points, points)[:, None]
@@ -123,7 +124,8 @@ def _morton_order(points, bits=10):
 
 def nearest_labels(points, ref_points, ref_labels, chunk=256):
     """The label of the nearest reference point (Euclidean, ties to the first) for every point
-    (P,); non-finite coordinates count as 0. Exact, searched among few references: the points
+    (P,) of 3-D points; finite references; non-finite point coordinates count as 0. Exact,
+    searched among few references: the points
     are taken along a Z-order curve (``_morton_order``), ``chunk`` at a time, and a reference
     whose distance to the chunk's bounding box exceeds another reference's farthest distance to
     it cannot be nearest to any of its points, so it is skipped."""

@@ -99,11 +99,11 @@ def free_sides(X, n, vertices, tolerance, chunk=256, sample=4096):
     """Where no ray can be blocked: (T, 2) bool, column 0 for rays leaving target X (T, 3) on
     the side of its normal n (T, 3), column 1 on the other side, True when every blocking vertex
     (``vertices`` (V, 3): the object's and the occluders') lies behind the plane through X on that
-    side, within ``tolerance`` (scene units). Such a plane supports all the geometry, so a ray
-    that starts more than ``tolerance`` in front of it and heads away from it meets nothing.
-    A spread ``sample`` of the vertices goes first, then every vertex for the targets still
-    free on a side; ``chunk`` vertices at a time (a (chunk, T) table below numpy's huge-page
-    size)."""
+    side, within ``tolerance`` (scene units). Such a plane supports all the geometry, so a
+    segment whose two ends are more than ``tolerance`` in front of it meets nothing (``observe``:
+    from ``offset`` over the surface to a camera at least that high). A spread ``sample`` of the
+    vertices goes first, then every vertex for the targets still free on a side; ``chunk``
+    vertices at a time."""
     X, n = np.asarray(X, float), np.asarray(n, float)
     V = np.asarray(vertices, float)
     V = V[np.isfinite(V).all(axis=1)]
@@ -135,16 +135,20 @@ def observe(P, C, X, n, width, height, max_incidence_deg, blocked: RayBlocked, o
     ``offset``: how far from the surface, on the camera's side, the ray starts (scene units);
     ``target_faces``: the face of each target, whose hits are ignored; ``two_sided``: see
     ``candidate_pairs``, whose result may be passed as ``candidates``; ``free``: ``free_sides``
-    of the targets (computed with a tolerance below ``offset``), whose rays are not cast.
+    of the targets (computed with a tolerance below ``offset``, by more than the ray caster's
+    rounding), whose rays are not cast when the camera is more than ``offset`` over the
+    surface.
     Returns (mask (T, C) bool, incidence_deg (T, C)); also the number of rays cast.
     """
     if candidates is None:
         candidates = candidate_pairs(P, C, X, n, width, height, max_incidence_deg, two_sided)
     mask, incidence = candidates[0].copy(), candidates[1]
     ti, ci = np.nonzero(mask)
-    side = np.sign(np.einsum("kj,kj->k", C[ci] - X[ti], n[ti]))
+    height = np.einsum("kj,kj->k", C[ci] - X[ti], n[ti])     # the camera's, over the surface
+    side = np.sign(height)
     if free is not None and len(ti):
-        cast = ~np.where(side > 0, free[ti, 0], free[ti, 1])
+        # a free ray climbs from ``offset`` to the camera's height: both above the tolerance
+        cast = ~(np.where(side > 0, free[ti, 0], free[ti, 1]) & (np.abs(height) > offset))
         ti, ci, side = ti[cast], ci[cast], side[cast]
     if len(ti):
         origins = X[ti] + (offset * side)[:, None] * n[ti]
@@ -174,6 +178,7 @@ class VisibilityDatabase:
     build_s: float
     n_unoccluded: np.ndarray = None   # (T,) directions passing view and incidence, unoccluded
     n_in_view: np.ndarray = None      # (T,) directions that see it in the image at any incidence
+    free_sides: np.ndarray = None     # (T, 2) the ``free_sides`` whose rays were not cast, or None
 
 
 def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X,
@@ -224,7 +229,7 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
         terms[sl] = np.transpose(t, (1, 0, 2))
         yield sl.stop / D
     return VisibilityDatabase(grid, visible, incidence, terms, scale, model, rays,
-                              time.perf_counter() - t0, n_unoccluded, n_in_view)
+                              time.perf_counter() - t0, n_unoccluded, n_in_view, free)
 
 
 def run_steps(steps):
