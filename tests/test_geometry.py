@@ -56,3 +56,15 @@ def test_unusable_faces_are_counted_by_kind():
     assert c.closed_consistent   # judged on the usable faces
     assert c.to_dict() == {"dropped_nonfinite": 1, "dropped_zero_area": 2, "dropped_duplicate": 1,
                            "normals": "outwards"}
+
+
+def test_closed_for_the_parity_of_crossings_whatever_the_winding():
+    one_reversed = CUBE_F[:-1] + [CUBE_F[-1][::-1]]
+    assert geometry.is_closed_mod2(CUBE_F, CUBE_V)
+    assert geometry.is_closed_mod2(one_reversed, CUBE_V)
+    assert not geometry.is_closed_mod2(CUBE_F[:-1], CUBE_V)                 # an open box
+    assert not geometry.is_closed_mod2(CUBE_F + [CUBE_F[0]], CUBE_V)        # a face twice
+    assert geometry.is_closed_mod2(CUBE_F + [CUBE_F[0], CUBE_F[0]], CUBE_V)  # three times: odd
+    V = CUBE_V.copy()
+    V[7] = np.nan                     # the three faces at that corner leave the ray caster
+    assert not geometry.is_closed_mod2(CUBE_F, V)

@@ -1,5 +1,7 @@
 """Targets, regions and visibility on real Blender meshes, checked against brute force."""
 import dataclasses
+import os
+import sys
 
 import bpy
 import numpy as np
@@ -8,9 +10,12 @@ import pytest
 from parisian_addon.blender import attributes
 from parisian_addon.blender import mesh as bm
 from parisian_addon.core import camera as cam
-from parisian_addon.core import default_object, planner, refine, regions, report
+from parisian_addon.core import default_object, geometry, planner, refine, regions, report
 from parisian_addon.core import visibility as vis
 from parisian_addon.core.engines import Network
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))   # tests/objects.py
+import objects  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -305,3 +310,50 @@ def test_nearest_labels_agree_with_brute_force_on_a_surface_with_ties():
     d2 = ((Q[:, None, :] - R[None]) ** 2).sum(axis=2)
     assert (np.sort(d2, axis=1)[:, 1] == d2.min(axis=1)).sum() > 10       # ties do occur
     np.testing.assert_array_equal(got, labels[np.argmin(d2, axis=1)])
+
+
+def test_a_closed_object_blocks_the_far_side_of_a_free_face_only_for_cameras_outside_it():
+    # a unit cube with one face wound the other way (closed, two-sided): every face is free on
+    # its outer side; rays leaving the inner side are blocked for a camera outside the ball
+    # around the cube (not cast), but a camera at the centre sees every inner side (cast)
+    V = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float) - 0.5
+    F = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [3, 7, 5, 1]]
+    X = np.array([V[f].mean(0) for f in F])
+    n = np.array([np.cross(V[f[1]] - V[f[0]], V[f[2]] - V[f[0]]) for f in F])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    outer = np.sign((X * n).sum(axis=1))            # +1 where the winding points outwards
+    assert list(outer) == [-1, -1, -1, -1, -1, 1] or list(outer) == [1, 1, 1, 1, 1, -1]
+    assert geometry.is_closed_mod2(F, V)
+    tris, tri_faces = vis.triangulate(F)
+    brute = vis.BruteForceRayCaster(V, tris, tri_faces)
+    free = vis.free_sides(X, n, V, 1e-9)
+    assert np.array_equal(free[:, 0], outer > 0) and np.array_equal(free[:, 1], outer < 0)
+    C = np.array([[0.0, 0.0, 0.0], [5.0, 0.1, 0.2]])     # the centre; outside, towards +X
+    everything = (np.ones((6, 2), bool), np.zeros((6, 2)))
+    args = (None, C, X, n, 1, 1, 80.0, brute, 1e-6, np.arange(6), True, everything)
+    cast_all = vis.observe(*args)
+    skipped = vis.observe(*args, free=free, enclosure=(np.zeros(3), np.sqrt(0.75)))
+    assert cast_all[0][:, 0].all()                    # the centre sees every inner side
+    assert list(np.nonzero(cast_all[0][:, 1])[0]) == [int(np.argmax(X[:, 0]))]  # +X face only
+    np.testing.assert_array_equal(skipped[0], cast_all[0])
+    assert (cast_all[2], skipped[2]) == (12, 6)       # only the centre's six rays were cast
+    # the enclosure is what decides: a ball that wrongly leaves the centre outside blinds it
+    wrong = vis.observe(*args, free=free, enclosure=(np.array([3.0, 0.0, 0.0]), 1.0))
+    assert not wrong[0][:, 0].any()
+
+
+def test_the_closed_scan_is_built_without_casting_a_ray():
+    # the scan fixture is closed with 8 % of its faces wound inwards (two-sided): each target is
+    # free on its outer side and blocked on the other, so no ray is cast, and the database is the
+    # one that casts every ray
+    v, f = objects.scan()
+    md = bm.mesh_data(objects.link("scan", v, f))
+    s = planner.PlanSettings(grid_step=15.0)
+    problem = planner.prepare(md, s)
+    assert problem.two_sided and problem.enclosure is not None
+    every = vis.build_database(problem.database.grid, problem.sphere, problem.intrinsics,
+                               problem.X, problem.n, s.max_incidence, md.blocked, problem.offset,
+                               target_faces=problem.target_faces, two_sided=True)
+    assert problem.database.rays == 0 and every.rays > 100000
+    assert every.visible.sum() > 0.2 * every.visible.size
+    np.testing.assert_array_equal(problem.database.visible, every.visible)

@@ -75,6 +75,20 @@ def is_closed_and_consistent(polygons, usable=None):
     return bool(np.all(dcounts == 1))
 
 
+def is_closed_mod2(polygons, vertices):
+    """True when every edge of the faces whose vertices (V, 3) are finite (those a ray caster
+    holds) is used by an even number of them, whatever their winding: a closed surface for the
+    parity of ray crossings (``visibility.observe``)."""
+    edges, owner = _directed_edges(polygons)
+    bad = np.zeros(len(polygons), bool)
+    np.logical_or.at(bad, owner, ~np.isfinite(np.asarray(vertices, float)).all(axis=1)[edges[:, 0]])
+    edges = edges[~bad[owner]]
+    if not len(edges):
+        return False
+    _, counts = np.unique(np.sort(edges, axis=1), axis=0, return_counts=True)
+    return bool(np.all(counts % 2 == 0))
+
+
 def signed_volume(centroids, normals, areas):
     """Volume enclosed by a closed surface from its faces (divergence theorem, exact for planar
     faces): positive when the normals point outwards."""

@@ -81,6 +81,7 @@ class Problem:
     surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
     greedy_directions: list = field(default_factory=list)  # feasibility.greedy_sequence
     free_sides: np.ndarray = None  # (T, 2) ``visibility.free_sides``: rays not cast, or None
+    enclosure: tuple = None        # ``visibility.observe``'s (centre, radius) of a closed object
     leftover_region: int | None = None  # the region holding every target the feasibility
     #                              step's greedy network leaves out, the only one it misses
     #                              (feasibility.analyse; automatic tagging makes it the last)
@@ -249,12 +250,17 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
         # object's centre: about 1e-7 of its size)
         free = None if mesh.blocker_vertices is None else vis.free_sides(
             X, n, mesh.blocker_vertices, 0.1 * offset)
+        # a closed object blocks the rays leaving the other side of a free one (parity; the
+        # cameras are outside the ball of radius ``bound``)
+        enclosure = (center, bound) if free is not None and geometry.is_closed_mod2(
+            mesh.polygons, mesh.vertices) else None
         # the bundle criterion reads only visibility and incidence: the database keeps ML terms
         model = cov.ML if s.covariance == BUNDLE else s.covariance
         db = yield from vis.build_database_steps(grid, sphere, intr, X, n, s.max_incidence,
                                                  mesh.blocked, offset, model, s.noise(),
                                                  s.sigma_scale, target_faces=target_faces,
-                                                 two_sided=check.two_sided, free=free)
+                                                 two_sided=check.two_sided, free=free,
+                                                 enclosure=enclosure)
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
         _DATABASE_CACHE[key] = db
     yield 1.0   # the regions and the evaluator below take a slice of their own (UI timers)
@@ -279,7 +285,8 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
             yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                       intr, db, network_evaluator, offset, source, check,
-                      greedy_directions=greedy, free_sides=db.free_sides)
+                      greedy_directions=greedy, free_sides=db.free_sides,
+                      enclosure=db.enclosure)
     yield 1.0
     if s.covariance == BUNDLE and evaluator:
         problem.surrogate = network_evaluator   # ML terms: the database keeps them for it

@@ -97,7 +97,8 @@ class _Exact:
             free = None if free is None else free[targets]
         mask, inc, nr = vis.observe(P, C, X, n, intr.width, intr.height, s.max_incidence,
                                     p.mesh.blocked, p.offset, faces, p.two_sided,
-                                    candidates=(in_view, inc), free=free)
+                                    candidates=(in_view, inc), free=free,
+                                    enclosure=p.enclosure)
         self.rays += nr
         sigma = cov.sigma_incidence(np.where(mask, inc, 0.0), scale=s.sigma_scale, **s.noise())
         G, w = cov.observation_terms(P, X)

@@ -45,7 +45,7 @@ def evaluate_cameras(problem, cameras):
     mask, incidence, rays = vis.observe(P, C, problem.X, problem.n, intr.width, intr.height,
                                         s.max_incidence, problem.mesh.blocked, problem.offset,
                                         problem.target_faces, problem.two_sided,
-                                        free=problem.free_sides)
+                                        free=problem.free_sides, enclosure=problem.enclosure)
     sigma = cov.sigma_incidence(np.where(mask, incidence, 0.0), scale=s.sigma_scale, **s.noise())
     counts = mask.sum(axis=1)
     out = {"P": P, "K": K, "mask": mask, "incidence": incidence, "sigma": sigma,

@@ -129,7 +129,7 @@ def free_sides(X, n, vertices, tolerance, chunk=256, sample=4096):
 
 
 def observe(P, C, X, n, width, height, max_incidence_deg, blocked: RayBlocked, offset,
-            target_faces=None, two_sided=False, candidates=None, free=None):
+            target_faces=None, two_sided=False, candidates=None, free=None, enclosure=None):
     """Exact observations of targets X (T,3) with normals n by cameras P/C, occlusion included.
 
     ``offset``: how far from the surface, on the camera's side, the ray starts (scene units);
@@ -137,18 +137,31 @@ def observe(P, C, X, n, width, height, max_incidence_deg, blocked: RayBlocked, o
     ``candidate_pairs``, whose result may be passed as ``candidates``; ``free``: ``free_sides``
     of the targets (computed with a tolerance below ``offset``, by more than the ray caster's
     rounding), whose rays are not cast when the camera is more than ``offset`` over the
-    surface.
+    surface; ``enclosure``: (centre, radius) of a ball around the object when its faces form a
+    closed surface (``geometry.is_closed_mod2``): a ray leaving a target on the side opposite a
+    free one starts inside the object (from there one crossing, its own face, reaches the empty
+    half space), so by parity it crosses the surface again before reaching a camera outside the
+    ball: it is blocked, and not cast either. That assumes no other face within ``offset``
+    behind the target's (a wall thinner than that).
     Returns (mask (T, C) bool, incidence_deg (T, C)); also the number of rays cast.
     """
     if candidates is None:
         candidates = candidate_pairs(P, C, X, n, width, height, max_incidence_deg, two_sided)
     mask, incidence = candidates[0].copy(), candidates[1]
     ti, ci = np.nonzero(mask)
-    height = np.einsum("kj,kj->k", C[ci] - X[ti], n[ti])     # the camera's, over the surface
-    side = np.sign(height)
+    over = np.einsum("kj,kj->k", C[ci] - X[ti], n[ti])   # the camera's height over the plane
+    side = np.sign(over)
     if free is not None and len(ti):
-        # a free ray climbs from ``offset`` to the camera's height: both above the tolerance
-        cast = ~(np.where(side > 0, free[ti, 0], free[ti, 1]) & (np.abs(height) > offset))
+        # the segment runs from ``offset`` to the camera's height: both beyond the tolerance
+        column = np.where(side > 0, 0, 1)
+        clear = np.abs(over) > offset
+        cast = ~(free[ti, column] & clear)
+        if enclosure is not None:
+            centre, radius = enclosure
+            inside = free[ti, 1 - column] & ~free[ti, column] & clear & (
+                np.linalg.norm(C[ci] - np.asarray(centre, float), axis=1) > radius)
+            mask[ti[inside], ci[inside]] = False
+            cast &= ~inside
         ti, ci, side = ti[cast], ci[cast], side[cast]
     if len(ti):
         origins = X[ti] + (offset * side)[:, None] * n[ti]
@@ -179,18 +192,19 @@ class VisibilityDatabase:
     n_unoccluded: np.ndarray = None   # (T,) directions passing view and incidence, unoccluded
     n_in_view: np.ndarray = None      # (T,) directions that see it in the image at any incidence
     free_sides: np.ndarray = None     # (T, 2) the ``free_sides`` whose rays were not cast, or None
+    enclosure: tuple = None           # ``observe``'s, or None
 
 
 def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X,
                          n, max_incidence_deg, blocked: RayBlocked, offset, model=cov.LINEAR,
                          noise=None, sigma_scale=1.0, pairs_per_step=25000, target_faces=None,
-                         two_sided=False, free=None):
+                         two_sided=False, free=None, enclosure=None):
     """Build the database a few directions at a time (about ``pairs_per_step`` point-camera pairs,
     some tens of milliseconds): yields the fraction done, returns the ``VisibilityDatabase`` (so a
     UI timer can drive it; ``build_database`` runs it through). Also counts, per target, the
     directions that pass the geometric tests before occlusion (``n_unoccluded``) and those that
-    see it in the image at any incidence (``n_in_view``), for the feasibility step. ``free``:
-    see ``observe``."""
+    see it in the image at any incidence (``n_in_view``), for the feasibility step. ``free``,
+    ``enclosure``: see ``observe``."""
     import time
 
     t0 = time.perf_counter()
@@ -216,7 +230,8 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
         in_image, inc = view_geometry(P[sl], C[sl], X, n, intr.width, intr.height, two_sided)
         geometric = in_image & (inc < max_incidence_deg)
         mask, inc, nr = observe(P[sl], C[sl], X, n, intr.width, intr.height, max_incidence_deg,
-                                blocked, offset, target_faces, two_sided, (geometric, inc), free)
+                                blocked, offset, target_faces, two_sided, (geometric, inc), free,
+                                enclosure)
         n_unoccluded += geometric.sum(axis=1)
         n_in_view += in_image.sum(axis=1)
         rays += nr
@@ -229,7 +244,8 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
         terms[sl] = np.transpose(t, (1, 0, 2))
         yield sl.stop / D
     return VisibilityDatabase(grid, visible, incidence, terms, scale, model, rays,
-                              time.perf_counter() - t0, n_unoccluded, n_in_view, free)
+                              time.perf_counter() - t0, n_unoccluded, n_in_view, free,
+                              enclosure)
 
 
 def run_steps(steps):
