@@ -59,6 +59,13 @@ def _directed_edges(polygons):
     return np.stack([flat, flat[nxt]], axis=1), owner
 
 
+def _uses(edges):
+    """How many times each distinct edge (E, 2) of vertex indices occurs (one integer key per
+    edge: a 1-D sort instead of ``np.unique(axis=0)``'s rows)."""
+    key = edges[:, 0] * (int(edges.max()) + 1) + edges[:, 1]
+    return np.unique(key, return_counts=True)[1]
+
+
 def is_closed_and_consistent(polygons, usable=None):
     """True when every edge of the (usable) faces is used by exactly two of them, once in each
     direction: a closed surface with consistent winding."""
@@ -67,12 +74,9 @@ def is_closed_and_consistent(polygons, usable=None):
         edges = edges[np.asarray(usable)[owner]]
     if not len(edges):
         return False
-    undirected = np.sort(edges, axis=1)
-    _, counts = np.unique(undirected, axis=0, return_counts=True)
-    if np.any(counts != 2):
+    if np.any(_uses(np.sort(edges, axis=1)) != 2):
         return False
-    directed, dcounts = np.unique(edges, axis=0, return_counts=True)
-    return bool(np.all(dcounts == 1))
+    return bool(np.all(_uses(edges) == 1))
 
 
 def is_closed_mod2(polygons, vertices):
@@ -85,8 +89,7 @@ def is_closed_mod2(polygons, vertices):
     edges = edges[~bad[owner]]
     if not len(edges):
         return False
-    _, counts = np.unique(np.sort(edges, axis=1), axis=0, return_counts=True)
-    return bool(np.all(counts % 2 == 0))
+    return bool(np.all(_uses(np.sort(edges, axis=1)) % 2 == 0))
 
 
 def signed_volume(centroids, normals, areas):
