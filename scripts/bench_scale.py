@@ -1,6 +1,11 @@
 """Scale benchmark (issue 9): a 200,000-face scan against its 3,920-face version.
 
     python scripts/bench_scale.py [--faces 200000 3920] [--max-targets T] [--out FILE] [--profile N]
+    python scripts/bench_scale.py --shape suzanne --faces 126000 2000
+
+``--shape suzanne``: Blender's monkey with the Catmull-Clark levels that come nearest to each face
+count (1,968 faces at level 1, 7,872 at 2, 125,952 at 4, 503,808 at 5): an open, non-convex mesh
+where few rays can be left uncast (docs/design.md, section Scale), unlike the closed scan.
 
 Each mesh is planned in its own subprocess (default settings, seed 0, ``core.planner.plan`` on
 ``blender.mesh.mesh_data`` of the object from ``tests/objects.py``), so peak memory is that plan's
@@ -21,6 +26,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import math  # noqa: E402
 import platform  # noqa: E402
 import resource  # noqa: E402
 import subprocess  # noqa: E402
@@ -32,8 +38,8 @@ FREQUENCY = {200000: 100, 3920: 14}   # faces = 20 f^2 (tests/objects.geodesic_s
 TARGET_RATIO, TARGET_MB = 5.0, 1200.0
 
 
-def run_one(faces, profile, max_targets=None):
-    """Plan the scan with ``faces`` faces in this process; returns the figures."""
+def run_one(faces, profile, max_targets=None, shape="scan"):
+    """Plan the ``shape`` with about ``faces`` faces in this process; returns the figures."""
     sys.path.insert(0, ROOT)
     sys.path.insert(0, os.path.join(ROOT, "tests"))
     import bpy
@@ -43,9 +49,12 @@ def run_one(faces, profile, max_targets=None):
     from parisian_addon.core.settings import PlanSettings
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    f = FREQUENCY.get(faces) or int(round((faces / 20) ** 0.5))
-    verts, polys = objects.scan(f, seed=0)
-    obj = objects.link("scan", verts, polys)
+    if shape == "suzanne":
+        verts, polys = objects.suzanne(max(0, round(math.log(faces / 492.0, 4))))
+    else:
+        f = FREQUENCY.get(faces) or int(round((faces / 20) ** 0.5))
+        verts, polys = objects.scan(f, seed=0)
+    obj = objects.link(shape, verts, polys)
     times = {"bvh_build": 0.0, "region_tagging": 0.0}
 
     def timed(name, fn):
@@ -101,16 +110,19 @@ def main(argv=None):
     ap.add_argument("--out", help="also write the JSON here")
     ap.add_argument("--profile", type=int, default=0, metavar="N")
     ap.add_argument("--max-targets", type=int, help="instead of the default (2000)")
+    ap.add_argument("--shape", choices=("scan", "suzanne"), default="scan",
+                    help="the closed scan (default) or the open, non-convex Suzanne")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)   # the subprocess's job
     args = ap.parse_args(argv)
     if args.one:
-        print(json.dumps(run_one(args.one, args.profile, args.max_targets)))
+        print(json.dumps(run_one(args.one, args.profile, args.max_targets, args.shape)))
         return 0
     runs = {}
     for faces in args.faces:
         extra = ["--max-targets", str(args.max_targets)] if args.max_targets else []
         r = subprocess.run([sys.executable, os.path.abspath(__file__), "--one", str(faces),
-                            "--profile", str(args.profile), *extra], capture_output=True, text=True)
+                            "--profile", str(args.profile), "--shape", args.shape, *extra],
+                           capture_output=True, text=True)
         if r.returncode != 0:
             sys.stderr.write(r.stderr)
             return 1
@@ -121,6 +133,7 @@ def main(argv=None):
     ratio_cpu = big["cpu_s"] / small["cpu_s"]
     result = {"machine": f"{platform.machine()} {os.cpu_count()} cores "
                          f"(shared with other jobs while measured)",
+              "shape": args.shape,
               "settings": "defaults, seed 0" + (f", max_targets {args.max_targets}"
                                                  if args.max_targets else ""), "runs": runs,
               "ratio_time": round(ratio, 2), "ratio_cpu": round(ratio_cpu, 2),
