@@ -49,32 +49,40 @@ class BVHRayCaster:
             distances = np.asarray(distances, float)
             hits = list(map(self.tree.ray_cast, origins.tolist(), directions.tolist(),
                             distances.tolist()))
-            blocked = np.array([h[0] is not None for h in hits], dtype=bool)
+            face = _hit_faces(hits)           # the face each ray hits first, -1 for none
+            blocked = face >= 0
             if own_faces is not None:
                 # a hit on the ray's own face (non-planar faces rise above their centroid) does not
                 # count: cast again from just past it, a few times at most
                 own = np.asarray(own_faces)
                 ids = self.face_ids
                 start, remaining = origins.copy(), distances.copy()
-                for _ in range(3):
-                    again = np.array([i for i in np.nonzero(blocked)[0]
-                                      if (hits[i][2] if ids is None else ids[hits[i][2]]) == own[i]],
-                                     dtype=np.int64)
+                depth = np.zeros(len(hits))   # distance to the hit, for the rays cast again
+                for k in range(3):
+                    polygon = face if ids is None else np.where(blocked, ids[np.maximum(face, 0)], -1)
+                    again = np.nonzero(blocked & (polygon == own))[0]
                     if not len(again):
                         break
-                    step = np.array([hits[i][3] for i in again]) + 1e-7
+                    if k == 0:
+                        depth[again] = [hits[i][3] for i in again]
+                    step = depth[again] + 1e-7
                     start[again] += step[:, None] * directions[again]
                     remaining[again] -= step
                     new = list(map(self.tree.ray_cast, start[again].tolist(),
                                    directions[again].tolist(),
                                    np.maximum(remaining[again], 0.0).tolist()))
-                    for k, i in enumerate(again):
-                        hits[i] = new[k]
-                        blocked[i] = new[k][0] is not None and remaining[i] > 0
+                    face[again] = _hit_faces(new)
+                    depth[again] = [0.0 if h[3] is None else h[3] for h in new]
+                    blocked[again] = (face[again] >= 0) & (remaining[again] > 0)
         finally:
             if collecting:
                 gc.enable()
         return blocked
+
+
+def _hit_faces(hits):
+    """The face index of each ``BVHTree.ray_cast`` result (-1 where the ray hit nothing)."""
+    return np.fromiter((-1 if h[2] is None else h[2] for h in hits), np.int64, len(hits))
 
 
 def check_object(obj):
