@@ -357,3 +357,39 @@ def test_the_closed_scan_is_built_without_casting_a_ray():
     assert problem.database.rays == 0 and every.rays > 100000
     assert every.visible.sum() > 0.2 * every.visible.size
     np.testing.assert_array_equal(problem.database.visible, every.visible)
+
+
+def test_tables_are_allocated_without_the_huge_page_advice_which_is_restored(monkeypatch):
+    from parisian_addon.core import tables
+    switch = tables._set_madvise_hugepage
+    if switch is None:
+        pytest.skip("this numpy has no huge-page switch")
+
+    def advice():
+        state = switch(False)
+        switch(state)
+        return state
+
+    seen = []
+
+    class Recording:       # numpy as tables sees it, noting the advice at each allocation
+        def __getattr__(self, name):
+            def allocate(*args, **kwargs):
+                seen.append(advice())
+                if args[0] == "fail":
+                    raise MemoryError("no room")
+                return getattr(np, name)(*args, **kwargs)
+            return allocate
+
+    previous = switch(True)
+    try:
+        monkeypatch.setattr(tables, "np", Recording())
+        a = tables.table((3, 4), np.float32)
+        b = tables.table((2,), bool, zeroed=False)
+        with pytest.raises(MemoryError):
+            tables.table("fail", np.float32)
+        assert seen == [False, False, False] and advice() is True
+        assert a.shape == (3, 4) and a.dtype == np.float32 and not a.any()
+        assert b.shape == (2,) and b.dtype == bool
+    finally:
+        switch(previous)
