@@ -5,9 +5,10 @@ projects inside the image, the incidence angle between n and C - X is below the 
 segment from X (offset slightly along n) to C is not blocked by the mesh (hits on the target's own
 face are ignored: a non-planar face can rise above its centroid). Back-facing and
 over-incidence pairs are culled in numpy before any ray is cast; so are the rays that leave a
-target on a supporting plane of the blocking geometry (``free_sides``), which nothing can block;
-the others are cast by a ``RayBlocked`` callable (Blender's BVH tree in the add-on, a numpy brute
-force in tests).
+target on a supporting plane of the blocking geometry (``free_sides``), which nothing can block,
+and, on a closed object, those that leave the other side of such a target, which the object
+blocks (``observe``); the others are cast by a ``RayBlocked`` callable (Blender's BVH tree in the
+add-on, a numpy brute force in tests).
 """
 from __future__ import annotations
 
