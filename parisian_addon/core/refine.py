@@ -159,36 +159,56 @@ def _few_targets(ev, directions, targets, base_acc, base_cnt):
     return ev.f1_from_sums(np.ascontiguousarray(np.transpose(acc, (0, 2, 1))), c), c
 
 
-def _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt, worst, cos_sep):
+class _FewTargets:
+    """``_few_targets`` of one camera trial for a pool of directions (its local moves and the
+    coarse relocations), computed in one batch the first time any of them is asked for (one
+    gather and one criterion call instead of one each for the relocations and the bounds; the
+    values are the same, target by target)."""
+
+    def __init__(self, ev, pool, targets, base_acc, base_cnt):
+        self.args = (ev, np.unique(pool), targets, base_acc, base_cnt)
+        self.table = None
+
+    def __call__(self, directions):
+        if self.table is None:
+            self.table = _few_targets(*self.args)
+        i = np.searchsorted(self.args[1], directions)
+        return self.table[0][i], self.table[1][i]
+
+
+def _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt, worst, cos_sep, few=None):
     """Up to ``RELOCATE_TOP`` of the ``coarse`` grid directions (every ``RELOCATE_STRIDE``-th
     azimuth and elevation: the local moves then refine them) anywhere on the sphere for camera j of
     ``dirs``: screened by what they do to the ``worst`` targets of the network without camera j
     (``base_*``: its sums and counts; most of them reconstructed, then the smallest worst f1
-    among them), at least the minimum spacing from the other cameras."""
+    among them), at least the minimum spacing from the other cameras. ``few``: a
+    ``_FewTargets`` of the trial whose pool holds ``coarse``, else computed here."""
     if ev.n_targets == 0:
         return np.zeros(0, np.int64)
     cand = coarse[(units[coarse] @ units[np.delete(dirs, j)].T < cos_sep).all(axis=1)]
-    f, c = _few_targets(ev, cand, worst, base_acc, base_cnt)
+    f, c = few(cand) if few is not None else _few_targets(ev, cand, worst, base_acc, base_cnt)
     order = np.lexsort((f.max(axis=1), -(c >= 2).sum(axis=1)))[:RELOCATE_TOP]
     return cand[order]
 
 
-def _move_bounds(ev, cand, base_acc, base_cnt, base_f1, worst):
+def _move_bounds(ev, cand, base_acc, base_cnt, base_f1, worst, few=None):
     """Upper bounds of the fitness of the networks that put one camera at grid directions
     ``cand``, valid for the networks that capture every region: their worst f1 is at least that
     of the targets the candidate does not observe (unchanged from ``base_f1``) and of the
-    ``worst`` targets (computed exactly), and #V at most their targets observed twice."""
+    ``worst`` targets (computed exactly), and #V at most their targets observed twice.
+    ``few``: a ``_FewTargets`` whose pool holds ``cand``, else computed here."""
     counts = ev.counts[cand]
     kept = np.where(np.isfinite(base_f1), base_f1, np.float32(0.0))
     lower = np.where(counts > 0, np.float32(0.0), kept[None]).max(axis=1)
-    f, _ = _few_targets(ev, cand, worst, base_acc, base_cnt)
+    f, _ = few(cand) if few is not None else _few_targets(ev, cand, worst, base_acc, base_cnt)
     lower = np.maximum(lower, np.where(np.isfinite(f), f, np.float32(0.0)).max(axis=1))
     twice = ((base_cnt[None] + counts) >= 2).sum(axis=1)
     with np.errstate(divide="ignore"):
         return np.where(lower > 0, twice / lower.astype(np.float64), np.inf)
 
 
-def _best_move(ev, cand, violations, base_acc, base_cnt, base_f1, worst, current, chunk=8):
+def _best_move(ev, cand, violations, base_acc, base_cnt, base_f1, worst, current, chunk=8,
+               few=None):
     """The best (key, direction) among grid directions ``cand`` for one camera, whose removal
     leaves sums ``base_acc``, counts ``base_cnt`` and f1 ``base_f1``; ``violations``: each
     candidate network's -spacing violations; ``current``: the network's key; ties go to the
@@ -204,7 +224,7 @@ def _best_move(ev, cand, violations, base_acc, base_cnt, base_f1, worst, current
     bound = np.full(len(cand), np.inf)
     if current[1] > ev.floor:
         same = violations == current[0]
-        bound[same] = _move_bounds(ev, cand[same], base_acc, base_cnt, base_f1, worst)
+        bound[same] = _move_bounds(ev, cand[same], base_acc, base_cnt, base_f1, worst, few)
         left = np.nonzero((violations > current[0])
                           | (same & (bound > current[1] * (1.0 + MIN_GAIN))))[0]
         left = left[np.lexsort((-bound[left], -violations[left]))]
@@ -254,15 +274,16 @@ def _grid_climb(problem, dirs, min_spacing, start, share, reach):
             base_cnt = cnt[0] - ev.counts[dirs[j]]
             base_f1 = ev.f1_from_sums(base_acc[None], base_cnt[None])[0]
             worst = _worst(base_f1)
-            cand = np.concatenate([(rows + (ia + steps[None, :]) % na).ravel(),
-                                   _relocations(ev, units, coarse, dirs, j, base_acc, base_cnt, worst,
-                                                cos_sep)])
+            local = (rows + (ia + steps[None, :]) % na).ravel()
+            few = _FewTargets(ev, np.concatenate([local, coarse]), worst, base_acc, base_cnt)
+            cand = np.concatenate([local, _relocations(ev, units, coarse, dirs, j, base_acc,
+                                                       base_cnt, worst, cos_sep, few)])
             cand = np.unique(cand[cand != dirs[j]])
             nets = np.repeat(dirs[None], len(cand), axis=0)
             nets[:, j] = cand
             violations = -spacing_violations(units[nets], min_spacing)
             best_key, best_c = _best_move(ev, cand, violations, base_acc, base_cnt, base_f1,
-                                          worst, current)
+                                          worst, current, few=few)
             unmoved += 1
             if best_key is not None and _better(best_key, current):
                 dirs[j], current, unmoved = best_c, best_key, 0
