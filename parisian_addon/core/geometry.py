@@ -85,7 +85,7 @@ def is_closed_mod2(polygons, vertices):
     parity of ray crossings (``visibility.observe``)."""
     edges, owner = _directed_edges(polygons)
     bad = np.zeros(len(polygons), bool)
-    np.logical_or.at(bad, owner, ~np.isfinite(np.asarray(vertices, float)).all(axis=1)[edges[:, 0]])
+    bad[owner[~np.isfinite(np.asarray(vertices, float)).all(axis=1)[edges[:, 0]]]] = True
     edges = edges[~bad[owner]]
     if not len(edges):
         return False
@@ -104,7 +104,7 @@ def inspect(vertices, polygons, centroids, normals, areas) -> MeshCheck:
     finite_v = np.isfinite(np.asarray(vertices, float)).all(axis=1)
     edges, owner = _directed_edges(polygons)
     bad_vertex = np.zeros(F, bool)
-    np.logical_or.at(bad_vertex, owner, ~finite_v[edges[:, 0]])
+    bad_vertex[owner[~finite_v[edges[:, 0]]]] = True
     nonfinite = bad_vertex | ~np.isfinite(centroids).all(1)
     size = np.nanmax(np.abs(np.where(finite_v[:, None], vertices, np.nan))) if finite_v.any() else 1.0
     normal_ok = np.isfinite(normals).all(1) & (np.linalg.norm(np.nan_to_num(normals), axis=1) > 0.5)
