@@ -68,3 +68,6 @@ def test_closed_for_the_parity_of_crossings_whatever_the_winding():
     V = CUBE_V.copy()
     V[7] = np.nan                     # the three faces at that corner leave the ray caster
     assert not geometry.is_closed_mod2(CUBE_F, V)
+    # inspect gives the same from its own edges
+    assert check(CUBE_V, one_reversed).closed_mod2 and not check(CUBE_V, CUBE_F[:-1]).closed_mod2
+    assert not check(V, CUBE_F).closed_mod2

@@ -362,8 +362,7 @@ def test_the_closed_scan_is_built_without_casting_a_ray():
 def test_tables_are_allocated_without_the_huge_page_advice_which_is_restored(monkeypatch):
     from parisian_addon.core import tables
     switch = tables._set_madvise_hugepage
-    if switch is None:
-        pytest.skip("this numpy has no huge-page switch")
+    assert switch is not None, "the pinned numpy (and Blender's) has the huge-page switch"
 
     def advice():
         state = switch(False)

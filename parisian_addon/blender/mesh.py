@@ -33,8 +33,7 @@ class BVHRayCaster:
             vertices = np.where(finite[:, None], vertices, vertices[finite][0] if finite.any() else 0.0)
         # the tree holds single floats: relative to the bounding-box centre they keep the
         # precision of the object's size wherever it sits (at 1e6 units a float's step is 1/16)
-        self.origin = 0.5 * (vertices.min(0) + vertices.max(0)) if centre is None else \
-            np.asarray(centre, float)
+        self.origin = _box_centre(vertices) if centre is None else np.asarray(centre, float)
         # plain nested lists convert fastest (numpy rows go through the sequence protocol)
         self.tree = BVHTree.FromPolygons((vertices - self.origin).tolist(), polygons,
                                          all_triangles=all_triangles)

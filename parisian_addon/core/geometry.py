@@ -23,7 +23,9 @@ class MeshCheck:
     """What ``inspect`` found. ``usable``: (F,) faces that can carry a target; counts of the
     others; ``closed_consistent``: every edge shared by exactly two faces wound against each
     other; ``flipped``: closed and consistent with the normals pointing inwards (negative
-    volume); ``two_sided``: back sides are candidates for observation."""
+    volume); ``two_sided``: back sides are candidates for observation; ``closed_mod2``: the
+    faces a ray caster holds (those without a non-finite vertex) form a closed surface for the
+    parity of crossings, whatever their winding (``is_closed_mod2``)."""
 
     usable: np.ndarray
     n_nonfinite: int
@@ -31,6 +33,7 @@ class MeshCheck:
     n_duplicate: int
     closed_consistent: bool
     flipped: bool
+    closed_mod2: bool = False
 
     @property
     def two_sided(self):
@@ -66,30 +69,32 @@ def _uses(edges):
     return np.unique(key, return_counts=True)[1]
 
 
-def is_closed_and_consistent(polygons, usable=None):
-    """True when every edge of the (usable) faces is used by exactly two of them, once in each
-    direction: a closed surface with consistent winding."""
-    edges, owner = _directed_edges(polygons)
-    if usable is not None:
-        edges = edges[np.asarray(usable)[owner]]
-    if not len(edges):
-        return False
-    if np.any(_uses(np.sort(edges, axis=1)) != 2):
-        return False
-    return bool(np.all(_uses(edges) == 1))
+def _closed_consistent(edges):
+    """Every edge of the directed edges (E, 2) used by exactly two faces, once each way."""
+    return bool(len(edges)) and bool(np.all(_uses(np.sort(edges, axis=1)) == 2)) and \
+        bool(np.all(_uses(edges) == 1))
+
+
+def _closed_mod2(edges):
+    """Every edge of the directed edges (E, 2) used an even number of times, either way."""
+    return bool(len(edges)) and bool(np.all(_uses(np.sort(edges, axis=1)) % 2 == 0))
+
+
+def _faces_with_nonfinite_vertex(vertices, edges, owner, n_faces):
+    """(F,) bool: the faces with a non-finite vertex (those a ray caster leaves out)."""
+    bad = np.zeros(n_faces, bool)
+    bad[owner[~np.isfinite(np.asarray(vertices, float)).all(axis=1)[edges[:, 0]]]] = True
+    return bad
 
 
 def is_closed_mod2(polygons, vertices):
     """True when every edge of the faces whose vertices (V, 3) are finite (those a ray caster
     holds) is used by an even number of them, whatever their winding: a closed surface for the
-    parity of ray crossings (``visibility.observe``)."""
+    parity of ray crossings (``visibility.observe``; ``inspect`` gives it as
+    ``MeshCheck.closed_mod2``)."""
     edges, owner = _directed_edges(polygons)
-    bad = np.zeros(len(polygons), bool)
-    bad[owner[~np.isfinite(np.asarray(vertices, float)).all(axis=1)[edges[:, 0]]]] = True
-    edges = edges[~bad[owner]]
-    if not len(edges):
-        return False
-    return bool(np.all(_uses(np.sort(edges, axis=1)) % 2 == 0))
+    bad = _faces_with_nonfinite_vertex(vertices, edges, owner, len(polygons))
+    return _closed_mod2(edges[~bad[owner]])
 
 
 def signed_volume(centroids, normals, areas):
@@ -103,8 +108,7 @@ def inspect(vertices, polygons, centroids, normals, areas) -> MeshCheck:
     F = len(polygons)
     finite_v = np.isfinite(np.asarray(vertices, float)).all(axis=1)
     edges, owner = _directed_edges(polygons)
-    bad_vertex = np.zeros(F, bool)
-    bad_vertex[owner[~finite_v[edges[:, 0]]]] = True
+    bad_vertex = _faces_with_nonfinite_vertex(vertices, edges, owner, F)
     nonfinite = bad_vertex | ~np.isfinite(centroids).all(1)
     size = np.nanmax(np.abs(np.where(finite_v[:, None], vertices, np.nan))) if finite_v.any() else 1.0
     normal_ok = np.isfinite(normals).all(1) & (np.linalg.norm(np.nan_to_num(normals), axis=1) > 0.5)
@@ -119,7 +123,7 @@ def inspect(vertices, polygons, centroids, normals, areas) -> MeshCheck:
         else:
             seen[k] = i
     usable = ~(nonfinite | zero | duplicate)
-    closed = is_closed_and_consistent(polygons, usable) if usable.any() else False
+    closed = _closed_consistent(edges[usable[owner]])
     flipped = closed and signed_volume(centroids[usable], normals[usable], areas[usable]) < 0
     return MeshCheck(usable, int(nonfinite.sum()), int(zero.sum()), int(duplicate.sum()),
-                     closed, bool(flipped))
+                     closed, bool(flipped), _closed_mod2(edges[~bad_vertex[owner]]))

@@ -252,8 +252,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
             X, n, mesh.blocker_vertices, 0.1 * offset)
         # a closed object blocks the rays leaving the other side of a free one (parity; the
         # cameras are outside the ball of radius ``bound``)
-        enclosure = (center, bound) if free is not None and geometry.is_closed_mod2(
-            mesh.polygons, mesh.vertices) else None
+        enclosure = (center, bound) if free is not None and check.closed_mod2 else None
         # the bundle criterion reads only visibility and incidence: the database keeps ML terms
         model = cov.ML if s.covariance == BUNDLE else s.covariance
         db = yield from vis.build_database_steps(grid, sphere, intr, X, n, s.max_incidence,

@@ -166,13 +166,15 @@ class _FewTargets:
     values are the same, target by target)."""
 
     def __init__(self, ev, pool, targets, base_acc, base_cnt):
-        self.args = (ev, np.unique(pool), targets, base_acc, base_cnt)
-        self.table = None
+        self.pool = np.unique(pool)
+        self.inputs = (ev, targets, base_acc, base_cnt)
+        self.table = None      # (f1, counts) of the pool, once asked for
 
     def __call__(self, directions):
         if self.table is None:
-            self.table = _few_targets(*self.args)
-        i = np.searchsorted(self.args[1], directions)
+            ev, targets, base_acc, base_cnt = self.inputs
+            self.table = _few_targets(ev, self.pool, targets, base_acc, base_cnt)
+        i = np.searchsorted(self.pool, directions)
         return self.table[0][i], self.table[1][i]
 
 
