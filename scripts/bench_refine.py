@@ -2,17 +2,19 @@
 settings).
 
     python scripts/bench_refine.py [--seeds 6] [--first 0] [--methods parisian canonical]
-    python scripts/bench_refine.py --equal-cpu [--seeds 40] [--first 20]
+    python scripts/bench_refine.py --equal-cpu [--seeds 40] [--first 20] [--generations 100]
     python scripts/bench_refine.py --table1 N [--islands 1] [--methods parisian] [--seeds 10]
 
 Prints, per engine (and for "greedy": the refinement of the feasibility step's greedy network
-alone, the start every plan's refinement gets beside the engine's), the mean CPU seconds (``time.process_time``, one thread) of the engine alone,
-of the refinement, and of both, and the slowest run (the issue 11 target is at most 1.5 s in all),
-and the exact global fitness of the refined network as a share of the best known network
-recorded by the engine study (docs/results/engines.json): mean, worst, and the runs that capture
-every region. ``--equal-cpu``: without refinement, the one-population Parisian engine against the
-canonical GA given the same CPU time, seed by seed (mean shares, the seeds each wins, and the mean
-paired difference with its standard error: a difference within two standard errors is a tie).
+alone, the start every plan's refinement gets beside the engine's), the mean CPU seconds
+(``time.process_time``, one thread) of the engine alone, of the refinement, and of both, and the
+slowest run (the issue 11 target is at most 1.5 s in all), and the exact global fitness of the
+refined network as a share of the best known network recorded by the engine study
+(docs/results/engines.json): mean, worst, and the runs that capture every region.
+``--equal-cpu``: without refinement, the one-population Parisian engine against the canonical GA
+given the same CPU time (what ``--generations`` of the Parisian engine cost), seed by seed (mean
+shares, the seeds each wins, and the mean paired difference with its standard error: a
+difference within two standard errors is a tie).
 ``--table1 N``: the Table 1 setting instead (M 12, N cameras per subnetwork, population 50),
 against the best known M 12 network.
 """
@@ -37,16 +39,18 @@ from parisian_addon.core import planner, refine, visibility as vis  # noqa: E402
 from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
 
 
-def equal_cpu(prob, best, seeds):
-    """Exact share of the best known of the one-population Parisian engine and of the canonical
-    GA stopped once it has used the same CPU time (same seed), without refinement."""
-    par, can, gens = [], [], []
+def equal_cpu(prob, best, seeds, generations=100):
+    """Exact share of the best known of the one-population Parisian engine run for
+    ``generations`` and of the canonical GA stopped once it has used the same CPU time (same
+    seed), without refinement."""
+    par, can, gens, cpu = [], [], [], []
     for seed in seeds:
         e = build("parisian", prob.evaluator, prob.database.grid,
-                  EngineSettings(seed=seed, islands=1))
+                  EngineSettings(seed=seed, islands=1, generations=generations))
         t0 = time.process_time()
         e.run()
         budget = time.process_time() - t0
+        cpu.append(budget)
         c = build("canonical", prob.evaluator, prob.database.grid,
                   EngineSettings(seed=seed, generations=100000))
         t0 = time.process_time()
@@ -56,7 +60,8 @@ def equal_cpu(prob, best, seeds):
         can.append(rp.exact(prob, c.result())[0] / best)
         gens.append(c.generation)
     diff = np.array(par) - np.array(can)
-    return {"seeds": f"{seeds[0]}-{seeds[-1]}",
+    return {"seeds": f"{seeds[0]}-{seeds[-1]}", "parisian_generations": generations,
+            "parisian_mean_cpu_s": round(float(np.mean(cpu)), 3),
             "mean_difference": round(float(diff.mean()), 4),
             "difference_standard_error": round(float(diff.std(ddof=1) / np.sqrt(len(diff))), 4)
             if len(diff) > 1 else None,
@@ -69,7 +74,8 @@ def equal_cpu(prob, best, seeds):
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=6)
-    p.add_argument("--first", type=int, default=0, help="first seed (seeds first .. first + seeds - 1)")
+    p.add_argument("--first", type=int, default=0,
+                   help="first seed (seeds first .. first + seeds - 1)")
     p.add_argument("--methods", nargs="+", default=["parisian", "canonical", "greedy"],
                    help="engines; greedy: no engine, the refinement of the feasibility step's "
                         "greedy network alone")
@@ -80,6 +86,9 @@ def main():
                    help="instead: the engines without refinement, the one-population Parisian "
                         "engine (what --no-refine runs) against the canonical GA given the same "
                         "CPU time, seed by seed")
+    p.add_argument("--generations", type=int, default=100,
+                   help="with --equal-cpu: the Parisian engine's generations (the CPU budget both "
+                        "engines get; the paper's setting is 100)")
     p.add_argument("--table1", type=int, metavar="N", default=None,
                    help="the Table 1 setting: M 12, N cameras per subnetwork, population 50")
     args = p.parse_args()
@@ -97,7 +106,8 @@ def main():
         best = json.load(f)["settings"]["best_known"]["M12" if args.table1 else "M9N3"]["value"]
     out["best_known"] = best
     if args.equal_cpu:
-        out.update(equal_cpu(prob, best, range(args.first, args.first + args.seeds)))
+        out.update(equal_cpu(prob, best, range(args.first, args.first + args.seeds),
+                             args.generations))
         print(json.dumps(out, indent=1))
         return
     out["islands"] = EngineSettings(islands=args.islands, **shape).islands_in_use
