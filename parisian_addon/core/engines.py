@@ -148,6 +148,19 @@ class _Engine:
             d = self.grid.nearest(genes[0::2], genes[1::2])
             self.record.best = Network(az[d], el[d], np.asarray(subnetwork, int), float(fitness))
 
+    def _whole_networks(self, genes):
+        """Score whole networks (B, 2M) of genes by the global fitness at their grid directions
+        (graded unless the paper's criterion) and keep the best: (fitness (B,), spacing
+        violations (B,), index of the best)."""
+        s = self.settings
+        dirs = self.directions(genes)
+        ev = self.evaluator.evaluate(dirs, penalise_incomplete=True, graded=self.graded)
+        viol = self.violations(dirs)
+        best = _best_index(ev, viol)
+        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, ev.fitness[best],
+                   ev.n_visible[best], viol[best])
+        return ev.fitness, viol, best
+
     def _carry_elite(self, children, elite_rows):
         """Elitism (the paper's 4.6 "heuristic provisions"): the best network found so far
         replaces randomly chosen children, so selection can never lose it."""
@@ -429,13 +442,7 @@ class CanonicalGA(_Engine):
     def _generation(self):
         s = self.settings
         pop = self.population
-        dirs = self.directions(pop)
-        ev = self.evaluator.evaluate(dirs, penalise_incomplete=True, graded=self.graded)
-        f = ev.fitness
-        viol = self.violations(dirs)
-        best = _best_index(ev, viol)
-        self._keep(pop[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best],
-                   viol[best])
+        f, viol, best = self._whole_networks(pop)
         self._log(f, f[best])
         children = variation.reproduce(pop, _penalised(f, viol), self.limits, self.rng,
                                  s.crossover_probability, s.mutation_probability, s.sbx_eta,
@@ -451,14 +458,7 @@ class RandomSearch(_Engine):
     def _generation(self):
         s = self.settings
         az, el = self.random_angles((s.population, s.cameras))
-        genes = self.interleave(az, el)
-        dirs = self.directions(genes)
-        ev = self.evaluator.evaluate(dirs, penalise_incomplete=True, graded=self.graded)
-        f = ev.fitness
-        viol = self.violations(dirs)
-        best = _best_index(ev, viol)
-        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best],
-                   viol[best])
+        f, _, _ = self._whole_networks(self.interleave(az, el))
         self._log(f, self.record.best.fitness)
 
 
@@ -497,14 +497,7 @@ class RingHeuristic(_Engine):
         els = np.arange(np.ceil(lo / 10.0) * 10.0, hi + 1e-9, 10.0)
         if len(els) == 0:
             els = np.array([0.5 * (lo + hi)])
-        genes = ring_networks(s.cameras, els, self.limits)
-        dirs = self.directions(genes)
-        ev = self.evaluator.evaluate(dirs, penalise_incomplete=True, graded=self.graded)
-        f = ev.fitness
-        viol = self.violations(dirs)
-        best = _best_index(ev, viol)
-        self._keep(genes[best], np.arange(s.cameras) // s.subnet_size, f[best], ev.n_visible[best],
-                   viol[best])
+        f, _, best = self._whole_networks(ring_networks(s.cameras, els, self.limits))
         self._log(f, f[best])
 
 
@@ -524,13 +517,9 @@ class GivenNetwork(_Engine):
         return 1
 
     def _generation(self):
-        s = self.settings
-        genes = self.interleave(self.given[:, 0], self.given[:, 1])[None]
-        dirs = self.directions(genes)
-        ev = self.evaluator.evaluate(dirs, penalise_incomplete=True, graded=self.graded)
-        self._keep(genes[0], np.arange(s.cameras) // s.subnet_size, ev.fitness[0],
-                   ev.n_visible[0], self.violations(dirs)[0])
-        self._log(ev.fitness, ev.fitness[0])
+        f, _, _ = self._whole_networks(
+            self.interleave(self.given[:, 0], self.given[:, 1])[None])
+        self._log(f, f[0])
 
 
 ENGINES = {"parisian": ParisianEngine, "canonical": CanonicalGA, "ring": RingHeuristic,
