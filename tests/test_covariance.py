@@ -126,6 +126,41 @@ def test_batched_criterion_equals_single_point_covariance():
         np.testing.assert_allclose(f1, ref, rtol=1e-9)
 
 
+def test_batched_covariances_match_the_formula_and_mark_the_degenerate():
+    """covariance_matrices against S^-1 T S^-1 (linear) and S^-1 (ML) built here from the
+    observation matrices, on points seen by several cameras, by one, and by two coincident ones
+    (NaN there, as covariance_matrix gives None)."""
+    rng = np.random.default_rng(11)
+    az = np.concatenate([rng.uniform(0, 360, 4), [200.0, 200.0]])
+    P, _ = _cameras(az, np.concatenate([rng.uniform(0, 70, 4), [30.0, 30.0]]))
+    X = rng.uniform(-0.3, 0.3, (12, 3))
+    sigma = rng.uniform(0.05, 0.5, (12, 6))
+    G, w = cov.observation_terms(P, X)
+    seen = np.zeros((12, 6), bool)
+    seen[:9, :4] = True          # four cameras
+    seen[9, 0] = True            # one camera
+    seen[10:, 4:] = True         # the two coincident cameras
+    for model in ("linear", "ml"):
+        terms = np.where(seen[..., None], cov.model_terms(G, w, sigma, model), 0.0)
+        Q = cov.covariance_matrices(terms.sum(1), seen.sum(1), model)
+        for i in range(12):
+            if i >= 9:
+                assert np.isnan(Q[i]).all()
+                assert cov.covariance_matrix(terms[i].sum(0), seen[i].sum(), model) is None
+                continue
+            Gi = cov.full3(G[i, :4])                                  # (4, 3, 3)
+            if model == "linear":
+                S = Gi.sum(0)
+                T = (w[i, :4, None, None] ** 2 * sigma[i, :4, None, None] ** 2 * Gi).sum(0)
+                ref = np.linalg.inv(S) @ T @ np.linalg.inv(S)
+            else:
+                ref = np.linalg.inv((Gi / (w[i, :4, None, None] * sigma[i, :4, None, None])
+                                     ** 2).sum(0))
+            np.testing.assert_allclose(Q[i], ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+            np.testing.assert_allclose(cov.ellipsoid_semi_axes(Q[i]),
+                                       cov.ellipsoid_semi_axes(Q[:9])[i], rtol=1e-12)
+
+
 def test_noise_model_values():
     a, b, g = 79.74, 1.31e-3, 8e-3
     assert cov.sigma_incidence(0.0) == pytest.approx(2 * b * np.exp(a / 90) + g, rel=1e-12)

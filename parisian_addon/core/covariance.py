@@ -178,16 +178,22 @@ def criterion(sums, count, model=LINEAR, axis=-1):
     return f1[0] if np.ndim(sums) == 1 else f1
 
 
+def covariance_matrices(sums, count, model=LINEAR):
+    """Full Lambda_X (T, 3, 3) of T points from their summed terms (T, 12 linear or 6 ML) and
+    observation counts (T,), NaN where a point is not reconstructable (the criterion's own test:
+    fewer than 2 rays or parallel ones); the 3x3 inverses are taken together."""
+    sums = np.asarray(sums, dtype=np.float64)
+    good = ~_diagonal(sums, count, model, -1)[2]
+    out = np.full((len(sums), 3, 3), np.nan)
+    Sinv = np.linalg.inv(full3(sums[good, :6]))
+    out[good] = Sinv @ full3(sums[good, 6:12]) @ Sinv if model == LINEAR else Sinv
+    return out
+
+
 def covariance_matrix(sums, count, model=LINEAR):
     """Full Lambda_X (3, 3) for one point from its summed terms, or None if not reconstructable."""
-    sums = np.asarray(sums, dtype=np.float64)
-    S = full3(sums[:6])
-    if _diagonal(sums, count, model, -1)[2][0]:  # the criterion's own test: < 2 rays or parallel
-        return None
-    if model == LINEAR:
-        Sinv = np.linalg.inv(S)
-        return Sinv @ full3(sums[6:]) @ Sinv
-    return np.linalg.inv(S)
+    Q = covariance_matrices(np.asarray(sums, float)[None], np.reshape(count, (1,)), model)[0]
+    return None if np.isnan(Q[0, 0]) else Q
 
 
 def point_covariance(P, X, sigma, model=LINEAR):
@@ -198,5 +204,6 @@ def point_covariance(P, X, sigma, model=LINEAR):
 
 
 def ellipsoid_semi_axes(cov):
-    """Error-ellipsoid semi-axes (1 sigma, scene units), largest first."""
-    return np.sqrt(np.clip(np.linalg.eigvalsh(cov), 0.0, None))[::-1]
+    """Error-ellipsoid semi-axes (1 sigma, scene units), largest first: (3,) for one (3, 3)
+    covariance, (..., 3) for a stack of them."""
+    return np.sqrt(np.clip(np.linalg.eigvalsh(cov), 0.0, None))[..., ::-1]

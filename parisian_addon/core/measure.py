@@ -381,20 +381,14 @@ def predicted_covariances(P, X, target, camera, sigma, model=cov.LINEAR):
 
     P (C, 3, 4); X (T, 3) the points; per observation: ``target``, ``camera`` (indices) and
     ``sigma`` (px). The terms are ``covariance.observation_terms`` / ``model_terms`` summed per
-    target, the degeneracy test is ``covariance.criterion``'s, and Lambda_X is what
-    ``covariance.covariance_matrix`` gives (S^-1 T S^-1 linear, S^-1 ML) with the 3x3 inverses
-    taken together. Returns (T, 3, 3), NaN for targets that are not reconstructable."""
+    target, and Lambda_X is ``covariance.covariance_matrices`` of the sums (S^-1 T S^-1 linear,
+    S^-1 ML). Returns (T, 3, 3), NaN for targets that are not reconstructable."""
     G, w = cov.observation_terms(P, X)
     t, c = np.asarray(target), np.asarray(camera)
     terms = cov.model_terms(G[t, c], w[t, c], np.asarray(sigma, float), model)
     sums = np.zeros((len(X), terms.shape[1]))
     np.add.at(sums, t, terms)
-    count = np.bincount(t, minlength=len(X))
-    good = np.isfinite(cov.criterion(sums, count, model))
-    out = np.full((len(X), 3, 3), np.nan)
-    Sinv = np.linalg.inv(cov.full3(sums[good, :6]))
-    out[good] = Sinv @ cov.full3(sums[good, 6:]) @ Sinv if model == cov.LINEAR else Sinv
-    return out
+    return cov.covariance_matrices(sums, np.bincount(t, minlength=len(X)), model)
 
 
 # ---------------------------------------------------------------- chi-square(3)

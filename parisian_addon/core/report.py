@@ -35,7 +35,8 @@ def unit_name(mm_per_unit):
 
 
 def evaluate_cameras(problem, cameras):
-    """Exact observations and covariances of every target for cameras (fresh ray casts)."""
+    """Exact observations and covariances of every target for cameras (fresh ray casts):
+    ``covariances`` (T, 3, 3), NaN where a target is not reconstructable."""
     s = problem.settings
     intr = problem.intrinsics
     K = intr.K()
@@ -55,7 +56,7 @@ def evaluate_cameras(problem, cameras):
         Q, used = bundle.bundle_adjustment(P, problem.X, mask, sigma, K, s.self_calibration)
         out["cameras_left_out"] = [int(j) for j in np.nonzero(~used)[0]]
         ok = ~np.isnan(Q[:, 0, 0])
-        out["covariances"] = [Q[t] if ok[t] else None for t in range(len(Q))]
+        out["covariances"] = Q
         out["f1"] = np.where(ok, np.nan_to_num(np.diagonal(Q, axis1=1, axis2=2)).max(axis=1),
                              np.inf)
         return out
@@ -64,8 +65,7 @@ def evaluate_cameras(problem, cameras):
     terms = np.where(mask[..., None], terms, 0.0)
     sums = out["sums"] = terms.sum(axis=1)
     out["f1"] = cov.criterion(sums, counts, s.covariance)
-    out["covariances"] = [cov.covariance_matrix(sums[t], counts[t], s.covariance)
-                          for t in range(len(sums))]
+    out["covariances"] = cov.covariance_matrices(sums, counts, s.covariance)
     return out
 
 
@@ -113,9 +113,13 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
     targets = []
     sig_total = []
     reasons = problem.exclusion_reasons
+    Q = ev["covariances"]
+    known = ~np.isnan(Q[:, 0, 0]) & ~problem.excluded
+    semi_axes = np.zeros((len(Q), 3))
+    semi_axes[known] = cov.ellipsoid_semi_axes(Q[known])
     for t in range(len(problem.X)):
         obs_idx = np.nonzero(ev["mask"][t])[0]
-        covm = None if problem.excluded[t] else ev["covariances"][t]
+        covm = Q[t] if known[t] else None
         entry = {"face": int(problem.target_faces[t]),
                  "position": problem.X[t].tolist(), "normal": problem.n[t].tolist(),
                  "region": int(problem.target_region[t]), "excluded": bool(problem.excluded[t]),
@@ -125,7 +129,7 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                  "covariance": None if covm is None else covm.tolist()}
         if covm is not None:
             entry["sigma_total"] = float(np.sqrt(np.trace(covm)))
-            entry["semi_axes"] = cov.ellipsoid_semi_axes(covm).tolist()
+            entry["semi_axes"] = semi_axes[t].tolist()
             sig_total.append(entry["sigma_total"])
         targets.append(entry)
     f1_exact = np.where(problem.excluded, np.inf, ev["f1"])
