@@ -3,6 +3,7 @@ settings).
 
     python scripts/bench_refine.py [--seeds 6] [--first 0] [--methods parisian canonical]
     python scripts/bench_refine.py --equal-cpu [--seeds 40] [--first 20] [--generations 100]
+    python scripts/bench_refine.py --equal-cpu --curves docs/results/equal_cpu_curves.png
     python scripts/bench_refine.py --table1 N [--islands 1] [--methods parisian] [--seeds 10]
 
 Prints, per engine (and for "greedy": the refinement of the feasibility step's greedy network
@@ -14,7 +15,8 @@ refined network as a share of the best known network recorded by the engine stud
 ``--equal-cpu``: without refinement, the one-population Parisian engine against the canonical GA
 given the same CPU time (what ``--generations`` of the Parisian engine cost), seed by seed (mean
 shares, the seeds each wins, and the mean paired difference with its standard error: a
-difference within two standard errors is a tie).
+difference within two standard errors is a tie); with ``--curves PNG`` instead, the mean best
+grid fitness of both against CPU time, plotted.
 ``--table1 N``: the Table 1 setting instead (M 12, N cameras per subnetwork, population 50),
 against the best known M 12 network.
 """
@@ -71,6 +73,60 @@ def equal_cpu(prob, best, seeds, generations=100):
             "seeds_parisian_ahead": f"{sum(p > q for p, q in zip(par, can))}/{len(par)}"}
 
 
+def budget_curves(prob, best_network, seeds, generations, png):
+    """Mean best grid fitness so far against CPU seconds, the one-population Parisian engine
+    (``generations``) and the canonical GA given each seed's Parisian CPU time, as a share of
+    the best known network's own grid fitness (at the nearest grid directions of its cameras):
+    a figure (png) and its curves (JSON beside it)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ev, grid = prob.evaluator, prob.database.grid
+    az, el = np.asarray(best_network, float)
+    reference = float(ev.evaluate(grid.nearest(az, el)[None], penalise_incomplete=True,
+                                  graded=True).fitness[0])
+    runs = {"parisian": [], "canonical": []}
+    for seed in seeds:
+        budget = None
+        for method in ("parisian", "canonical"):
+            e = build(method, ev, grid, EngineSettings(
+                seed=seed, islands=1, generations=generations if method == "parisian" else 10 ** 6))
+            cpu, share, t0 = [], [], time.process_time()
+            while True:
+                going = e.step()
+                cpu.append(time.process_time() - t0)
+                share.append(e.result().fitness / reference)
+                if not going or (budget is not None and cpu[-1] >= budget):
+                    break
+            budget = cpu[-1] if budget is None else budget
+            runs[method].append((np.array(cpu), np.array(share)))
+    end = min(c[-1] for c, _ in runs["parisian"])
+    t = np.linspace(0.0, end, 101)[1:]
+    curves = {"cpu_s": t.round(4).tolist(), "reference_grid_fitness": reference,
+              "seeds": f"{seeds[0]}-{seeds[-1]}", "parisian_generations": generations}
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for method, label in (("parisian", "improved Parisian, one population"),
+                          ("canonical", "canonical GA")):
+        # the best so far at each time: that of the last generation finished by then (0 before)
+        at = np.array([[s[np.searchsorted(c, x, side="right") - 1]
+                        if x >= c[0] else 0.0 for x in t] for c, s in runs[method]])
+        curves[method] = at.mean(axis=0).round(4).tolist()
+        ax.plot(t, at.mean(axis=0), label=label)
+    ax.set_xlabel("CPU time (s, one thread)")
+    ax.set_ylabel("mean best grid fitness / best known's")
+    ax.set_title(f"Built-in object, M 9, N 3, population 30: {len(seeds)} seeds, "
+                 f"{generations} Parisian generations")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    with open(os.path.splitext(png)[0] + ".json", "w") as f:
+        json.dump(curves, f, indent=1)
+    return {"figure": png, "end_cpu_s": round(end, 3),
+            "parisian_final": curves["parisian"][-1], "canonical_final": curves["canonical"][-1]}
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=6)
@@ -89,6 +145,9 @@ def main():
     p.add_argument("--generations", type=int, default=100,
                    help="with --equal-cpu: the Parisian engine's generations (the CPU budget both "
                         "engines get; the paper's setting is 100)")
+    p.add_argument("--curves", metavar="PNG",
+                   help="with --equal-cpu: also plot the mean best grid fitness of both engines "
+                        "against CPU time to PNG (and its curves to the .json beside it)")
     p.add_argument("--table1", type=int, metavar="N", default=None,
                    help="the Table 1 setting: M 12, N cameras per subnetwork, population 50")
     args = p.parse_args()
@@ -105,6 +164,15 @@ def main():
     with open(study) as f:
         best = json.load(f)["settings"]["best_known"]["M12" if args.table1 else "M9N3"]["value"]
     out["best_known"] = best
+    if args.curves:
+        if not args.equal_cpu:
+            p.error("--curves goes with --equal-cpu")
+        with open(study) as f:
+            network = json.load(f)["settings"]["best_known"]["M9N3"]["network"]
+        out["curves"] = budget_curves(prob, network, range(args.first, args.first + args.seeds),
+                                      args.generations, args.curves)
+        print(json.dumps(out, indent=1))
+        return
     if args.equal_cpu:
         out.update(equal_cpu(prob, best, range(args.first, args.first + args.seeds),
                              args.generations))
