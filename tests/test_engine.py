@@ -1,11 +1,13 @@
 """The optimisers on the built-in object: steppable, deterministic, better than chance."""
+import dataclasses
+
 import bpy
 import numpy as np
 import pytest
 
 from parisian_addon.blender import mesh as bm
 from parisian_addon.core import planner
-from parisian_addon.core import report
+from parisian_addon.core import engines, report
 from parisian_addon.core.engines import Network
 
 
@@ -134,3 +136,47 @@ def test_a_population_of_exactly_j_subnetworks_plans_and_fewer_is_refused(mesh, 
     with pytest.raises(ValueError, match="aggregate of J = 6"):
         ParisianEngine(problem.evaluator, problem.database.grid,
                        EngineSettings(cameras=12, subnet_size=2, population=5))
+
+
+def _one_camera_moves(engine):
+    """Rows of the population that equal a member of the best aggregate in every camera but
+    one: (row, member, azimuth change wrapped to +-180, elevation change) for each."""
+    elite = engine.record.best_genes.reshape(engine.J, -1)
+    found = []
+    for r, row in enumerate(engine.population):
+        for m, member in enumerate(elite):
+            same = np.all((row == member).reshape(-1, 2), axis=1)
+            if np.count_nonzero(~same) == 1:
+                c = int(np.nonzero(~same)[0][0])
+                d_az = (row[2 * c] - member[2 * c] + 180.0) % 360.0 - 180.0
+                found.append((r, m, d_az, row[2 * c + 1] - member[2 * c + 1]))
+    return found
+
+
+def test_elite_steps_move_one_camera_of_each_aggregate_member(mesh):
+    # with crossover and mutation off, the children are copies of the first population, so the
+    # only rows one camera away from a member of the best aggregate are the elite steps
+    problem = planner.prepare(mesh, planner.PlanSettings(population=12, generations=5, islands=1))
+    steps_az = []
+    for seed in range(50):
+        settings = problem.settings.engine_settings()
+        engine = engines.build("parisian", problem.evaluator, problem.database.grid,
+                                       dataclasses.replace(settings, seed=seed,
+                                                           crossover_probability=0.0,
+                                                           mutation_probability=0.0))
+        engine.step()
+        moves = _one_camera_moves(engine)
+        assert sorted(m for _, m, _, _ in moves) == list(range(engine.J))   # one per member
+        assert not set(r for r, *_ in moves) & set(engine.elite_slots.tolist())
+        lo, hi = engine.limits
+        assert all(lo <= engine.population[r, 1::2].min() and engine.population[r, 1::2].max()
+                   <= hi for r, *_ in moves)
+        steps_az += [d for _, _, d, _ in moves]
+    # normal steps of 30 degrees: 150 draws, sample deviation within about 3 standard errors
+    assert 24.0 < np.std(steps_az) < 36.0 and abs(np.mean(steps_az)) < 8.0
+    off = engines.build("parisian", problem.evaluator, problem.database.grid,
+                                dataclasses.replace(settings, seed=0, elite_step_deg=0.0,
+                                                    crossover_probability=0.0,
+                                                    mutation_probability=0.0))
+    off.step()
+    assert _one_camera_moves(off) == []

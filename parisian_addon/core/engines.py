@@ -344,6 +344,29 @@ class ParisianEngine(_Engine):
                                  s.mutation_eta)
         elite = self.record.best_genes.reshape(self.J, -1)
         self.population = self._carry_elite(children, elite)
+        self._elite_steps(elite)
+
+    def _elite_steps(self, elite):
+        """One child per member of the best aggregate (``elite``, (J, 2N) genes) in place of a
+        child that holds no elite row: a copy of the member with one camera, drawn at random,
+        moved by a normal step of ``elite_step_deg`` in azimuth and elevation (clipped to the
+        band). Its context fitness is then the global fitness of the best network with that one
+        camera moved: a local search inside the population, at no extra evaluation
+        (docs/design.md, section Engines)."""
+        step = self.settings.elite_step_deg
+        taken = () if self.elite_slots is None else self.elite_slots
+        free = np.setdiff1d(np.arange(len(self.population)), taken)
+        J = len(elite)
+        if step <= 0 or len(free) < J:
+            return
+        rows = self.rng.choice(free, J, replace=False)
+        moved = elite.copy()
+        member, camera = np.arange(J), 2 * self.rng.integers(0, elite.shape[1] // 2, J)
+        moved[member, camera] = np.mod(moved[member, camera] + self.rng.normal(0.0, step, J),
+                                       360.0)
+        moved[member, camera + 1] = np.clip(moved[member, camera + 1]
+                                            + self.rng.normal(0.0, step, J), *self.limits)
+        self.population[rows] = moved
 
     def _context(self, acc, cnt, dirs, members, distances):
         """Context fitness (K,): the global fitness of the aggregate with the individual in place

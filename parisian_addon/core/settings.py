@@ -136,6 +136,12 @@ class EngineSettings:
     mutation_eta: float = setting(
         variation.MUTATION_ETA, f"Distribution index of polynomial mutation (dimensionless). "
         f"Default {variation.MUTATION_ETA:g} (pymoo)", group="engine", min=0.0, soft_max=100.0)
+    elite_step_deg: float = setting(
+        30.0, "Improved Parisian variant: each generation every member of the best aggregate "
+        "gets one child that is a copy of it with one camera moved by a normal step of this "
+        "standard deviation (azimuth and elevation, degrees); the context fitness scores it as "
+        "that move of the best network. 0: off", group="engine", label="Elite step",
+        unit="deg", min=0.0, max=180.0, digits=1, cli="--elite-step")
     elitism: bool = setting(
         True, "Carry the best network found so far into the next generation (the paper's "
         "heuristic provisions). Default on", group="engine")

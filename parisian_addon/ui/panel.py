@@ -267,6 +267,9 @@ class PARISIAN_PT_optimiser(_Panel, bpy.types.Panel):
         col.prop(props, "lambda1")
         col.prop(props, "lambda2")
         col.prop(props, "sharing_radius")
+        sub = col.column(align=True)
+        sub.active = props.parisian_variant == "improved"
+        sub.prop(props, "elite_step_deg")
         col = layout.column(align=True)
         col.active = props.method in ("parisian", "canonical")
         col.prop(props, "crossover_probability", text="Crossover")
