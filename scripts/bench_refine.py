@@ -145,6 +145,9 @@ def main():
     p.add_argument("--generations", type=int, default=100,
                    help="with --equal-cpu: the Parisian engine's generations (the CPU budget both "
                         "engines get; the paper's setting is 100)")
+    p.add_argument("--elite-step", type=float, default=EngineSettings.elite_step_deg,
+                   help="the improved Parisian engine's elite step, degrees (0: off; default "
+                        "the engine's)")
     p.add_argument("--curves", metavar="PNG",
                    help="with --equal-cpu: also plot the mean best grid fitness of both engines "
                         "against CPU time to PNG (and its curves to the .json beside it)")
@@ -182,7 +185,8 @@ def main():
     for method in args.methods:
         te, tr, share, complete = [], [], [], 0
         for seed in range(args.first, args.first + args.seeds):
-            es = EngineSettings(seed=seed, islands=args.islands, **shape)
+            es = EngineSettings(seed=seed, islands=args.islands, elite_step_deg=args.elite_step,
+                                **shape)
             t0 = time.process_time()
             if method == "greedy":     # no engine: the refinement of the greedy start alone
                 greedy = planner.greedy_start(prob)

@@ -180,3 +180,11 @@ def test_elite_steps_move_one_camera_of_each_aggregate_member(mesh):
                                                     mutation_probability=0.0))
     off.step()
     assert _one_camera_moves(off) == []
+    # automatic (-1): 30 degrees in one population, off in islands; a value given is kept
+    islands = engines.build("parisian", problem.evaluator, problem.database.grid,
+                            dataclasses.replace(settings, islands=3))
+    assert [i.settings.elite_step_in_use for i in islands.islands] == [0.0] * 3
+    given = engines.build("parisian", problem.evaluator, problem.database.grid,
+                          dataclasses.replace(settings, islands=3, elite_step_deg=12.0))
+    assert [i.settings.elite_step_in_use for i in given.islands] == [12.0] * 3
+    assert engine.settings.elite_step_deg == -1.0 and engine.settings.elite_step_in_use == 30.0

@@ -128,6 +128,7 @@ def test_automatic_islands_follow_the_network_size(problem):
         _, rep = planner.plan(mesh, s)
         ran[M] = rep["settings"]["islands_in_use"]
         assert rep["settings"]["islands"] == 0
+        assert rep["settings"]["elite_step_in_use"] == 0.0     # automatic: off in islands
         assert f"method parisian ({ran[M]} islands)" in report.summary_lines(rep)[1]
     assert ran == {6: 6, 12: 6, 27: 6}
     for M, islands in ((36, 6), (39, 3), (60, 3)):
@@ -136,15 +137,18 @@ def test_automatic_islands_follow_the_network_size(problem):
     _, one = planner.plan(mesh, dataclasses.replace(problem.settings, population=8, generations=4,
                                                  refine=False))
     assert one["settings"]["islands_in_use"] == 1
+    assert one["settings"]["elite_step_in_use"] == 30.0     # automatic: on in one population
     assert "islands" not in report.summary_lines(one)[1]
     _, paper = planner.plan(mesh, dataclasses.replace(problem.settings, population=8,
                                                       generations=4, parisian_variant="paper"))
     assert paper["settings"]["islands_in_use"] == 1
+    assert paper["settings"]["elite_step_in_use"] is None
     assert "islands" not in report.summary_lines(paper)[1]
     for method in ("ring", "canonical"):
         _, other = planner.plan(mesh, dataclasses.replace(problem.settings, method=method,
                                                           population=8, generations=4))
         assert other["settings"]["islands_in_use"] is None
+        assert other["settings"]["elite_step_in_use"] is None
 
 
 def test_the_climb_relocates_a_camera_anywhere_on_the_sphere(problem, monkeypatch):

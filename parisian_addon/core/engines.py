@@ -349,11 +349,11 @@ class ParisianEngine(_Engine):
     def _elite_steps(self, elite):
         """One child per member of the best aggregate (``elite``, (J, 2N) genes) in place of a
         child that holds no elite row: a copy of the member with one camera, drawn at random,
-        moved by a normal step of ``elite_step_deg`` in azimuth and elevation (clipped to the
-        band). Its context fitness is then the global fitness of the best network with that one
+        moved by a normal step of ``elite_step_in_use`` degrees in azimuth and elevation
+        (clipped to the band). Its context fitness is then the global fitness of the best network with that one
         camera moved: a local search inside the population, at no extra evaluation
         (docs/design.md, section Engines)."""
-        step = self.settings.elite_step_deg
+        step = self.settings.elite_step_in_use
         taken = () if self.elite_slots is None else self.elite_slots
         free = np.setdiff1d(np.arange(len(self.population)), taken)
         J = len(elite)
@@ -427,8 +427,11 @@ class Islands(_Engine):
         k = min(settings.islands_in_use, settings.generations)
         shares = [settings.generations // k + (i < settings.generations % k) for i in range(k)]
         streams = np.random.SeedSequence(settings.seed).generate_state(k)
+        # the automatic elite step (-1) is off in islands: the refinement climbs their results
+        step = 0.0 if settings.elite_step_deg < 0 else settings.elite_step_deg
         self.islands = [ParisianEngine(evaluator, grid, dataclasses.replace(
-            settings, generations=g, seed=int(st)), seed_angles if i == 0 else None)
+            settings, generations=g, seed=int(st), elite_step_deg=step),
+            seed_angles if i == 0 else None)
             for i, (g, st) in enumerate(zip(shares, streams))]
         self.turns = [i for r in range(shares[0]) for i in range(k) if r < shares[i]]
 

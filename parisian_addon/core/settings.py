@@ -81,6 +81,9 @@ def setting(default, help, *, group, label=None, unit=None, min=None, max=None, 
     return field(default=default, metadata=meta)
 
 
+# the improved Parisian engine's elite step in one population, degrees (``elite_step_deg`` -1)
+ELITE_STEP_DEG = 30.0
+
 # perturbations of the refinement (``PlanSettings.refine_kicks``; also what the refinement of an
 # ``EngineSettings`` gets): docs/design.md, section Engines, "Refinement"
 REFINE_KICKS = 0
@@ -137,11 +140,14 @@ class EngineSettings:
         variation.MUTATION_ETA, f"Distribution index of polynomial mutation (dimensionless). "
         f"Default {variation.MUTATION_ETA:g} (pymoo)", group="engine", min=0.0, soft_max=100.0)
     elite_step_deg: float = setting(
-        30.0, "Improved Parisian variant: each generation every member of the best aggregate "
+        -1.0, "Improved Parisian variant: each generation every member of the best aggregate "
         "gets one child that is a copy of it with one camera moved by a normal step of this "
         "standard deviation (azimuth and elevation, degrees); the context fitness scores it as "
-        "that move of the best network. 0: off", group="engine", label="Elite step",
-        unit="deg", min=0.0, max=180.0, digits=1, cli="--elite-step")
+        f"that move of the best network. -1 (default): {ELITE_STEP_DEG:g} when the engine runs "
+        "as one population (without the refinement, or one island), off in islands (the "
+        "refinement then does the local search: with the steps, M 12 plans ended 0.3-1.9 "
+        "points lower); 0: off", group="engine", label="Elite step (-1: auto)", unit="deg",
+        min=-1.0, max=180.0, digits=1, cli="--elite-step")
     elitism: bool = setting(
         True, "Carry the best network found so far into the next generation (the paper's "
         "heuristic provisions). Default on", group="engine")
@@ -186,6 +192,12 @@ class EngineSettings:
         """The islands in use (0 means ``auto_islands`` of the cameras;
         ``PlanSettings.engine_settings`` resolves 0 by the refinement setting first)."""
         return self.islands or auto_islands(self.cameras)
+
+    @property
+    def elite_step_in_use(self) -> float:
+        """The elite step of one population (degrees; -1 means ``ELITE_STEP_DEG``; ``Islands``
+        gives its islands 0 for -1)."""
+        return ELITE_STEP_DEG if self.elite_step_deg < 0 else self.elite_step_deg
 
     def engine_settings(self) -> "EngineSettings":
         """The optimiser's part of these settings, with ``islands`` 0 resolved by ``refine``."""
