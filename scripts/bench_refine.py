@@ -41,14 +41,15 @@ from parisian_addon.core import planner, refine, visibility as vis  # noqa: E402
 from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
 
 
-def equal_cpu(prob, best, seeds, generations=100):
+def equal_cpu(prob, best, seeds, generations=100, elite_step=-1.0):
     """Exact share of the best known of the one-population Parisian engine run for
     ``generations`` and of the canonical GA stopped once it has used the same CPU time (same
     seed), without refinement."""
     par, can, gens, cpu = [], [], [], []
     for seed in seeds:
         e = build("parisian", prob.evaluator, prob.database.grid,
-                  EngineSettings(seed=seed, islands=1, generations=generations))
+                  EngineSettings(seed=seed, islands=1, generations=generations,
+                                 elite_step_deg=elite_step))
         t0 = time.process_time()
         e.run()
         budget = time.process_time() - t0
@@ -63,6 +64,7 @@ def equal_cpu(prob, best, seeds, generations=100):
         gens.append(c.generation)
     diff = np.array(par) - np.array(can)
     return {"seeds": f"{seeds[0]}-{seeds[-1]}", "parisian_generations": generations,
+            "elite_step_deg": elite_step,
             "parisian_mean_cpu_s": round(float(np.mean(cpu)), 3),
             "mean_difference": round(float(diff.mean()), 4),
             "difference_standard_error": round(float(diff.std(ddof=1) / np.sqrt(len(diff))), 4)
@@ -73,7 +75,7 @@ def equal_cpu(prob, best, seeds, generations=100):
             "seeds_parisian_ahead": f"{sum(p > q for p, q in zip(par, can))}/{len(par)}"}
 
 
-def budget_curves(prob, best_network, seeds, generations, png):
+def budget_curves(prob, best_network, seeds, generations, png, elite_step=-1.0):
     """Mean best grid fitness so far against CPU seconds, the one-population Parisian engine
     (``generations``) and the canonical GA given each seed's Parisian CPU time, as a share of
     the best known network's own grid fitness (at the nearest grid directions of its cameras):
@@ -91,7 +93,8 @@ def budget_curves(prob, best_network, seeds, generations, png):
         budget = None
         for method in ("parisian", "canonical"):
             e = build(method, ev, grid, EngineSettings(
-                seed=seed, islands=1, generations=generations if method == "parisian" else 10 ** 6))
+                seed=seed, islands=1, elite_step_deg=elite_step,
+                generations=generations if method == "parisian" else 10 ** 6))
             cpu, share, t0 = [], [], time.process_time()
             while True:
                 going = e.step()
@@ -173,12 +176,12 @@ def main():
         with open(study) as f:
             network = json.load(f)["settings"]["best_known"]["M9N3"]["network"]
         out["curves"] = budget_curves(prob, network, range(args.first, args.first + args.seeds),
-                                      args.generations, args.curves)
+                                      args.generations, args.curves, args.elite_step)
         print(json.dumps(out, indent=1))
         return
     if args.equal_cpu:
         out.update(equal_cpu(prob, best, range(args.first, args.first + args.seeds),
-                             args.generations))
+                             args.generations, args.elite_step))
         print(json.dumps(out, indent=1))
         return
     out["islands"] = EngineSettings(islands=args.islands, **shape).islands_in_use
