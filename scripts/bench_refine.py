@@ -107,7 +107,8 @@ def budget_curves(prob, best_network, seeds, generations, png, elite_step=-1.0):
     end = min(c[-1] for c, _ in runs["parisian"])
     t = np.linspace(0.0, end, 101)[1:]
     curves = {"cpu_s": t.round(4).tolist(), "reference_grid_fitness": reference,
-              "seeds": f"{seeds[0]}-{seeds[-1]}", "parisian_generations": generations}
+              "seeds": f"{seeds[0]}-{seeds[-1]}", "parisian_generations": generations,
+              "elite_step_deg": elite_step}
     fig, ax = plt.subplots(figsize=(7, 4))
     for method, label in (("parisian", "improved Parisian, one population"),
                           ("canonical", "canonical GA")):
@@ -152,8 +153,9 @@ def main():
                    help="the improved Parisian engine's elite step, degrees (0: off; default "
                         "the engine's)")
     p.add_argument("--curves", metavar="PNG",
-                   help="with --equal-cpu: also plot the mean best grid fitness of both engines "
-                        "against CPU time to PNG (and its curves to the .json beside it)")
+                   help="with --equal-cpu, instead of its table: plot the mean best grid "
+                        "fitness of both engines against CPU time to PNG (and its curves to the "
+                        ".json beside it)")
     p.add_argument("--table1", type=int, metavar="N", default=None,
                    help="the Table 1 setting: M 12, N cameras per subnetwork, population 50")
     args = p.parse_args()

@@ -157,8 +157,11 @@ def test_batched_covariances_match_the_formula_and_mark_the_degenerate():
                 ref = np.linalg.inv((Gi / (w[i, :4, None, None] * sigma[i, :4, None, None])
                                      ** 2).sum(0))
             np.testing.assert_allclose(Q[i], ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
-            np.testing.assert_allclose(cov.ellipsoid_semi_axes(Q[i]),
-                                       cov.ellipsoid_semi_axes(Q[:9])[i], rtol=1e-12)
+            # the semi-axes of the stack: squares summing to the trace, multiplying to the det
+            axes = cov.ellipsoid_semi_axes(Q[:9])[i]
+            assert np.all(np.diff(axes) <= 0)
+            np.testing.assert_allclose((axes ** 2).sum(), np.trace(ref), rtol=1e-9)
+            np.testing.assert_allclose(np.prod(axes ** 2), np.linalg.det(ref), rtol=1e-6)
 
 
 def test_noise_model_values():

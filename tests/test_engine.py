@@ -182,9 +182,17 @@ def test_elite_steps_move_one_camera_of_each_aggregate_member(mesh):
     assert _one_camera_moves(off) == []
     # automatic (-1): 30 degrees in one population, off in islands; a value given is kept
     islands = engines.build("parisian", problem.evaluator, problem.database.grid,
-                            dataclasses.replace(settings, islands=3))
+                            dataclasses.replace(settings, islands=3, crossover_probability=0.0,
+                                                mutation_probability=0.0))
     assert [i.settings.elite_step_in_use for i in islands.islands] == [0.0] * 3
     given = engines.build("parisian", problem.evaluator, problem.database.grid,
                           dataclasses.replace(settings, islands=3, elite_step_deg=12.0))
     assert [i.settings.elite_step_in_use for i in given.islands] == [12.0] * 3
     assert engine.settings.elite_step_deg == -1.0 and engine.settings.elite_step_in_use == 30.0
+    islands.step(), islands.step(), islands.step()          # one generation on each island
+    assert all(i.generation == 1 and _one_camera_moves(i) == [] for i in islands.islands)
+    # a population with fewer free rows than members: as many steps as free rows
+    small = engines.build("parisian", problem.evaluator, problem.database.grid,
+                          dataclasses.replace(settings, population=4))
+    small.step()
+    assert len(_one_camera_moves(small)) == 1

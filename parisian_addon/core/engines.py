@@ -348,24 +348,27 @@ class ParisianEngine(_Engine):
 
     def _elite_steps(self, elite):
         """One child per member of the best aggregate (``elite``, (J, 2N) genes) in place of a
-        child that holds no elite row: a copy of the member with one camera, drawn at random,
-        moved by a normal step of ``elite_step_in_use`` degrees in azimuth and elevation
-        (clipped to the band). Its context fitness is then the global fitness of the best network with that one
-        camera moved: a local search inside the population, at no extra evaluation
-        (docs/design.md, section Engines)."""
+        child that holds no elite row (members drawn at random when fewer such children are
+        left): a copy of the member with one camera, drawn at random, moved by a normal step of
+        ``elite_step_in_use`` degrees in azimuth and elevation (clipped to the band). Its
+        nearest member is almost always the one it came from, so its context fitness is almost
+        always the global fitness of the best network with that one camera moved: a local
+        search inside the population, at no extra evaluation (docs/design.md, section
+        Engines)."""
         step = self.settings.elite_step_in_use
         taken = () if self.elite_slots is None else self.elite_slots
         free = np.setdiff1d(np.arange(len(self.population)), taken)
         J = len(elite)
-        if step <= 0 or len(free) < J:
+        k = min(J, len(free))
+        if step <= 0 or k == 0:
             return
-        rows = self.rng.choice(free, J, replace=False)
-        moved = elite.copy()
-        member, camera = np.arange(J), 2 * self.rng.integers(0, elite.shape[1] // 2, J)
-        moved[member, camera] = np.mod(moved[member, camera] + self.rng.normal(0.0, step, J),
-                                       360.0)
-        moved[member, camera + 1] = np.clip(moved[member, camera + 1]
-                                            + self.rng.normal(0.0, step, J), *self.limits)
+        rows = self.rng.choice(free, k, replace=False)
+        member = np.arange(J) if k == J else np.sort(self.rng.choice(J, k, replace=False))
+        moved = elite[member]
+        i, camera = np.arange(k), 2 * self.rng.integers(0, elite.shape[1] // 2, k)
+        moved[i, camera] = np.mod(moved[i, camera] + self.rng.normal(0.0, step, k), 360.0)
+        moved[i, camera + 1] = np.clip(moved[i, camera + 1] + self.rng.normal(0.0, step, k),
+                                       *self.limits)
         self.population[rows] = moved
 
     def _context(self, acc, cnt, dirs, members, distances):
