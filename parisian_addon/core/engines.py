@@ -430,11 +430,8 @@ class Islands(_Engine):
         k = min(settings.islands_in_use, settings.generations)
         shares = [settings.generations // k + (i < settings.generations % k) for i in range(k)]
         streams = np.random.SeedSequence(settings.seed).generate_state(k)
-        # the automatic elite step (-1) is off in islands: the refinement climbs their results
-        step = 0.0 if settings.elite_step_deg < 0 else settings.elite_step_deg
         self.islands = [ParisianEngine(evaluator, grid, dataclasses.replace(
-            settings, generations=g, seed=int(st), elite_step_deg=step),
-            seed_angles if i == 0 else None)
+            settings, generations=g, seed=int(st)), seed_angles if i == 0 else None)
             for i, (g, st) in enumerate(zip(shares, streams))]
         self.turns = [i for r in range(shares[0]) for i in range(k) if r < shares[i]]
 

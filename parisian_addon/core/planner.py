@@ -532,12 +532,10 @@ class PlanPipeline:
             len(self.engine.islands) if isinstance(self.engine, engines.Islands)
             else 1 if isinstance(self.engine, engines.ParisianEngine) else None)
         # what the elite step (-1: automatic) came to in the improved engine, degrees
-        improved = (self.engine.islands[0] if isinstance(self.engine, engines.Islands)
-                    else self.engine)
+        improved = isinstance(self.engine, (engines.Islands, engines.ParisianEngine)) \
+            and not self.engine.settings.paper
         report["settings"]["elite_step_in_use"] = (
-            improved.settings.elite_step_in_use
-            if isinstance(improved, engines.ParisianEngine) and not improved.settings.paper
-            else None)
+            self.engine.settings.elite_step_in_use if improved else None)
         self.report = report
         self.phase = "done"
         self._steps.close()

@@ -117,6 +117,7 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
     known = ~np.isnan(Q[:, 0, 0]) & ~problem.excluded
     semi_axes = np.zeros((len(Q), 3))
     semi_axes[known] = cov.ellipsoid_semi_axes(Q[known])
+    sigma_total = np.sqrt(np.trace(np.where(known[:, None, None], Q, 0.0), axis1=1, axis2=2))
     for t in range(len(problem.X)):
         obs_idx = np.nonzero(ev["mask"][t])[0]
         covm = Q[t] if known[t] else None
@@ -128,7 +129,7 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                                    "sigma_px": float(ev["sigma"][t, j])} for j in obs_idx],
                  "covariance": None if covm is None else covm.tolist()}
         if covm is not None:
-            entry["sigma_total"] = float(np.sqrt(np.trace(covm)))
+            entry["sigma_total"] = float(sigma_total[t])
             entry["semi_axes"] = semi_axes[t].tolist()
             sig_total.append(entry["sigma_total"])
         targets.append(entry)

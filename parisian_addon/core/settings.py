@@ -195,9 +195,12 @@ class EngineSettings:
 
     @property
     def elite_step_in_use(self) -> float:
-        """The elite step of one population (degrees; -1 means ``ELITE_STEP_DEG``; ``Islands``
-        gives its islands 0 for -1)."""
-        return ELITE_STEP_DEG if self.elite_step_deg < 0 else self.elite_step_deg
+        """The elite step in degrees: the setting, or for -1 ``ELITE_STEP_DEG`` in one
+        population and 0 in islands (``islands_in_use`` > 1: the same for the ``Islands``
+        engine and each of its islands)."""
+        if self.elite_step_deg >= 0:
+            return self.elite_step_deg
+        return ELITE_STEP_DEG if self.islands_in_use == 1 else 0.0
 
     def engine_settings(self) -> "EngineSettings":
         """The optimiser's part of these settings, with ``islands`` 0 resolved by ``refine``."""
