@@ -123,6 +123,33 @@ def test_hausdorff_and_sharing_hand_cases():
                                      1 + (1 - 0.5 / 0.75)])
 
 
+def _hausdorff_brute_force(a, b):
+    """max over both ways of (max over one set of the distance to the nearest of the other)."""
+    def one_way(p, q):
+        return max(min(float(np.linalg.norm(x - y)) for y in q) for x in p)
+    return max(one_way(a, b), one_way(b, a))
+
+
+@pytest.mark.parametrize("n", [1, 3, 5])
+def test_hausdorff_on_the_unit_sphere_equals_brute_force(n):
+    rng = np.random.default_rng(40 + n)
+    points = rng.normal(size=(7, n, 3))
+    points /= np.linalg.norm(points, axis=-1, keepdims=True)
+    expected = np.array([[_hausdorff_brute_force(a, b) for b in points] for a in points])
+    np.testing.assert_allclose(engines.hausdorff(points), expected, atol=1e-12)
+    unit = engines.hausdorff_unit(points)
+    np.testing.assert_allclose(unit, expected, atol=1e-6)   # sqrt(2 - 2 cos) near 0
+    np.testing.assert_array_equal(unit, unit.T)
+
+
+def test_hausdorff_unit_is_not_the_one_way_distance():
+    # a is inside b, so a -> b is 0 while b -> a is the chord to b's far point
+    a = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    b = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    d = engines.hausdorff_unit(np.stack([a, b]))
+    assert d[0, 1] == pytest.approx(np.sqrt(2.0)) and d[1, 0] == pytest.approx(np.sqrt(2.0))
+
+
 def test_aggregation_skips_individuals_within_the_sharing_radius():
     f = np.array([5.0, 4.0, 3.0, 2.0, 1.0])
     dist = np.full((5, 5), 2.0)

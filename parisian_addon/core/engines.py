@@ -227,11 +227,13 @@ def hausdorff(points):
 
 def hausdorff_unit(points):
     """``hausdorff`` for points on the unit sphere (K, n, 3), from one matrix product: the
-    chord is sqrt(2 - 2 cos), and the nearest point is the one of largest cosine."""
+    chord is sqrt(2 - 2 cos), and the nearest point is the one of largest cosine.
+    ``one_way[a, b]`` is the cosine of the directed distance from set a to set b (the worst
+    point of a to its nearest in b); the symmetric distance takes the worse of both ways."""
     K, n, _ = points.shape
     c = (points.reshape(K * n, 3) @ points.reshape(K * n, 3).T).reshape(K, n, K, n)
-    near = np.minimum(c.max(axis=3).min(axis=1), c.max(axis=1).min(axis=2).T)  # (K, K)
-    return np.sqrt(np.clip(2.0 - 2.0 * near, 0.0, None))
+    one_way = c.max(axis=3).min(axis=1)                                   # (K, K)
+    return np.sqrt(np.clip(2.0 - 2.0 * np.minimum(one_way, one_way.T), 0.0, None))
 
 
 def sharing_divisor(distances, radius):
