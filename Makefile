@@ -14,9 +14,10 @@ BLENDER_EXT = $(shell $(PY) -c "import importlib.util, pathlib; print(pathlib.Pa
 
 venv: $(STAMP)
 
-$(STAMP): requirements-dev.txt
+$(STAMP): requirements-dev.txt scripts/fetch_wheels.sh
 	$(PYTHON_BOOTSTRAP) -m venv $(VENV)
 	$(PY) -m pip install -r requirements-dev.txt
+	scripts/fetch_wheels.sh $(PY)
 	touch $@
 
 test: $(STAMP)
@@ -39,11 +40,11 @@ mutation: $(STAMP)
 
 zip: $(STAMP)
 	mkdir -p $(DIST)
-	$(PY) $(BLENDER_EXT) build --source-dir . --output-dir $(DIST)
+	$(PY) $(BLENDER_EXT) build --source-dir . --output-dir $(DIST) --split-platforms
 
 clean:
 	rm -rf $(DIST) results .pytest_cache
 	find . \( -path ./$(VENV) -o -path ./.cache \) -prune -o -name __pycache__ -type d -exec rm -rf {} +
 
 distclean: clean
-	rm -rf $(VENV)
+	rm -rf $(VENV) wheels

@@ -50,7 +50,18 @@ def _center(text):
     return tuple(v)
 
 
-_TYPES = {"resolution": parse_resolution, "center": _center}
+def _cameras(text):
+    """M: a whole number, or "auto" (the fewest cameras, ``PlanSettings.cameras_auto``)."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"cameras must be a whole number or auto, not "
+                                         f"{text!r}") from None
+
+
+_TYPES = {"resolution": parse_resolution, "center": _center, "cameras": _cameras}
 
 
 def _add_setting(group, f):
@@ -109,8 +120,10 @@ def build_parser():
 
 def settings_from_args(args) -> PlanSettings:
     """The validated settings of parsed arguments."""
-    s = PlanSettings(**{f.name: getattr(args, f.name) for f in settings.schema()
-                        if f.metadata["cli"]})
+    values = {f.name: getattr(args, f.name) for f in settings.schema() if f.metadata["cli"]}
+    if values["cameras"] == "auto":   # M is chosen by the plan: three subnetworks until then
+        values["cameras"], values["cameras_auto"] = 3 * values["subnet_size"], True
+    s = PlanSettings(**values)
     s.validate()
     return s
 

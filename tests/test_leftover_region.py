@@ -1,5 +1,5 @@
 """Automatic tagging keeps the targets that the greedy M-camera network leaves out in a region of
-their own (planner.automatic_regions_steps), so that the other regions can be captured together;
+their own (tagging.automatic_regions_steps), so that the other regions can be captured together;
 the plan then captures them (the greedy network is a start of the refinement)."""
 import os
 import sys

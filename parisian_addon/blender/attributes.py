@@ -18,7 +18,7 @@ import zlib
 
 import numpy as np
 
-from ..core import planner, precision
+from ..core import precision, tagging
 
 REGION = "parisian_region"
 REGION_COLOR = "parisian_region_color"
@@ -106,12 +106,12 @@ def _checksum(face_region):
 
 def write_tagged_regions(obj, face_region, settings):
     """Store automatically tagged regions (``write_regions``) with their colours, and record on
-    the object that they were tagged for ``settings`` (``planner.tagging_settings``, and a
+    the object that they were tagged for ``settings`` (``tagging.tagging_settings``, and a
     checksum of what was written: see ``stale_tagged_regions``). Returns True if written."""
     if not write_regions(obj, face_region):
         return False
     write_region_colors(obj, face_region)
-    obj[REGIONS_TAGGED] = json.dumps({"settings": planner.tagging_settings(settings),
+    obj[REGIONS_TAGGED] = json.dumps({"settings": tagging.tagging_settings(settings),
                                       "checksum": _checksum(face_region)})
     return True
 
@@ -140,7 +140,7 @@ def retag_if_stale(obj, settings):
     note None when nothing changes. Painted regions are kept as they are."""
     if settings.retag_regions:
         return settings, None
-    changed = stale_tagged_regions(obj, planner.tagging_settings(settings))
+    changed = stale_tagged_regions(obj, tagging.tagging_settings(settings))
     if not changed:
         return settings, None
     what = ", ".join(f"{k.replace('_', ' ')} {_plain(old)} (now {_plain(new)})"

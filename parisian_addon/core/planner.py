@@ -18,15 +18,17 @@ from . import camera as cam
 from . import covariance as cov
 from . import feasibility as feas
 from . import geometry
-from . import regions as reg
 from . import visibility as vis
 from . import refine as refine_stage
 from .bundle import BUNDLE, BundleEvaluator
 from . import engines
+from . import exact
+from . import exact_stage
 from .engines import Network
 from .fitness import NetworkEvaluator
 from .report import build_report
-from .settings import PlanSettings, schema
+from .settings import PlanSettings
+from .tagging import automatic_regions_steps, choose_targets, painted_regions
 
 @dataclass
 class MeshData:
@@ -112,97 +114,6 @@ def _database_key(X, n, sphere, intr, s: PlanSettings, geometry_key=None):
     h.update(repr((sphere, intr, s.max_incidence, s.grid_step, s.covariance, s.noise(),
                    s.sigma_scale)).encode())
     return h.hexdigest()
-
-
-def painted_regions(mesh: MeshData, s: PlanSettings):
-    """Face regions 0..R-1 from the stored attribute when it has R values (hand-painted regions
-    are respected) and no re-tag is asked for, else None."""
-    if mesh.face_region is not None and not s.retag_regions:
-        labels, values = reg.compact_regions(mesh.face_region)
-        if len(values) == s.regions:
-            return labels
-    return None
-
-
-def choose_targets(mesh: MeshData, check, normals, s: PlanSettings):
-    """Target faces (T,), points (T, 3) and normals (T, 3): the centroids of the usable faces (an
-    area-weighted sample of ``max_targets`` of them on a dense mesh); on a mesh with fewer usable
-    faces than ``min_targets``, that many points spread over the surface by area."""
-    usable = check.usable
-    count = min(s.min_targets, s.max_targets)
-    if usable.sum() >= count:
-        faces = reg.sample_targets(np.where(usable, mesh.areas, 0.0), s.max_targets, s.seed)
-        faces = faces[usable[faces]]
-        return faces, mesh.centroids[faces], normals[faces]
-    faces, points = reg.sample_surface(mesh.vertices, mesh.polygons, mesh.areas, usable, count,
-                                       s.seed)
-    return faces, points, normals[faces]
-
-
-VIEW_WEIGHTS = (0.0, 1.5, 3.0, 6.0)   # weights of the visibility feature tried by automatic tagging
-TAGGING_ENGINE_FIELDS = ("cameras", "subnet_size", "seed", "min_camera_spacing_deg")
-
-
-def tagging_settings(s: PlanSettings) -> dict:
-    """The settings automatic tagging depends on (the targets, the visibility database, the
-    greedy network), as plain values: regions tagged under other values are stale."""
-    out = {}
-    for f in schema():
-        group = f.metadata.get("group")
-        if (group in ("targets", "sphere", "camera") and f.name != "retag_regions") or \
-                f.name in TAGGING_ENGINE_FIELDS:
-            v = getattr(s, f.name)
-            out[f.name] = list(v) if isinstance(v, tuple) else v
-    return out
-
-
-def automatic_regions_steps(mesh: MeshData, s: PlanSettings, db, target_faces, X, n, excluded,
-                            greedy):
-    """Target and face regions from a k-means on position, normal and where each target is seen
-    from: the first weight of the visibility feature (``VIEW_WEIGHTS``) for which a greedy
-    N-camera subnetwork captures every region, else the one that captures the most.
-
-    The targets that the greedy M-camera network of the feasibility step (the first M of
-    ``greedy``, ``feasibility.greedy_sequence``) does not reconstruct form the last region by
-    themselves, and the k-means tags
-    the other R - 1 regions on the rest: those regions can then be captured together (that
-    network does it), where a few hard targets spread over every region would leave each one
-    uncaptured. A generator: yields 1.0 after each weight tried (UI timers), returns
-    (face_region, target_region)."""
-    enough = (~excluded).sum() >= s.regions
-    valid = ~excluded if enough else np.ones(len(X), bool)
-    view = reg.visibility_features(db.visible, db.grid.n_azimuth, db.grid.n_elevation)
-    dirs = feas.direction_vectors(db.grid)
-    leftover = np.zeros(len(X), bool)
-    if enough and s.regions >= 2:   # the feasibility step's M-camera network, on ~excluded
-        leftover[valid] = db.visible[greedy[:s.cameras]][:, valid].sum(axis=0) < 2
-    split = leftover.any() and (valid & ~leftover).sum() >= s.regions - 1
-    tagged = valid & ~leftover if split else valid
-    n_tagged = s.regions - 1 if split else s.regions
-    best = None
-    for weight in VIEW_WEIGHTS:
-        labels = reg.tag_targets(X[tagged], n[tagged], np.ones(int(tagged.sum())), n_tagged,
-                                 s.seed, view[tagged], weight)
-        captured = 0
-        for r in range(n_tagged):
-            vis = db.visible[:, tagged][:, labels == r]
-            need = max(1, int(np.ceil(s.capture_fraction * vis.shape[1] - 1e-9)))
-            captured += feas.greedy_network(vis, s.subnet_size, dirs, need,
-                                            0.5 * db.grid.step_deg)[1] >= need
-        if best is None or captured > best[0]:
-            best = (captured, labels)
-        if captured == n_tagged:
-            break
-        yield 1.0
-    target_region = np.empty(len(X), np.int64)
-    target_region[tagged] = best[1]
-    target_region[valid & ~tagged] = s.regions - 1
-    if (~valid).any():  # excluded targets: the region of the nearest tagged one
-        target_region[~valid] = reg.nearest_labels(X[~valid], X[valid], target_region[valid])
-    face_region = reg.faces_from_targets(mesh.centroids, target_faces, X, target_region)
-    # several targets on one face (a mesh with fewer faces than min_targets) share its region,
-    # so that the regions read back from the mesh are these
-    return face_region, face_region[target_faces]
 
 
 def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
@@ -417,6 +328,12 @@ class PlanPipeline:
         self._refine = None
         self.refine_fraction = 0.0
         self.network = None          # the engine's best network, refined once refined
+        self.mesh = mesh
+        self.count_result = None     # --cameras auto: the exact count (``exact.ExactResult``)
+        self.exact_result = None     # the exact stage's solve at M, None where it did not run
+        self.choice = None           # the networks the exact stage compared (``_choose``)
+        self._stage = None           # the count's or the exact stage's generator
+        self._solve = None           # the exact solve, running in HiGHS's thread meanwhile
         self._steps = prepare_steps(mesh, settings)
 
     @property
@@ -443,8 +360,10 @@ class PlanPipeline:
         if self.phase == "optimise":
             return 0.3 + 0.6 * self.generation / max(self.total_generations, 1)
         if self.phase == "refine":
-            return 0.9 + 0.1 * self.refine_fraction
-        return 1.0
+            return 0.9 + 0.05 * self.refine_fraction
+        if self.phase == "exact":
+            return 0.95
+        return 0.3 if self.phase == "count" else 1.0
 
     def best_network(self) -> Network | None:
         return self.engine.result() if self.engine is not None else None
@@ -468,8 +387,15 @@ class PlanPipeline:
                 self.refine_fraction = next(self._refine)
             except StopIteration as stop:
                 self.network = stop.value
-                self.phase = "report"
+                self._start_exact()
             self.timing["refine_s"] += time.perf_counter() - t0
+        elif self.phase in ("count", "exact"):
+            try:
+                next(self._stage)
+            except StopIteration as stop:
+                (self._counted if self.phase == "count" else self._choose)(*stop.value)
+            key = "count_s" if self.phase in ("count", "prepare") else "exact_s"
+            self.timing[key] = self.timing.get(key, 0.0) + time.perf_counter() - t0
         elif self.phase == "report":
             self._build_report()
         return not self.done
@@ -480,6 +406,13 @@ class PlanPipeline:
             self.cameras = cameras_from_entries(self.problem, self.seed_cameras)
             self.phase = "report"
             return
+        if s.cameras_auto and self.count_result is None:
+            if exact.available():
+                self._stage = exact_stage.count_cameras_steps(self.problem)
+                self.phase = "count"
+                return
+            self.notes.append(f"--cameras auto needs highspy, which cannot be imported: "
+                              f"planned with {s.cameras} cameras")
         seed_angles = None
         if self.seed_cameras and s.method == "greedy":
             self.notes.append("the greedy method starts from the feasibility step's network: "
@@ -488,6 +421,10 @@ class PlanPipeline:
             given = cameras_from_entries(self.problem, self.seed_cameras)
             seed_angles = [(c["azimuth_deg"], c["elevation_deg"]) for c in given]
         self.engine = make_engine(self.problem, seed_angles)
+        if s.exact and exact.available():   # solved while the engine and refinement run
+            greedy = greedy_start(self.problem)
+            self._solve = exact_stage.started(exact_stage.coverage_steps(
+                search_problem(self.problem), greedy[0] if greedy else None))
         if self.problem.searches_surrogate:
             self.notes.append("the bundle criterion does not add up over cameras: the network "
                               "was searched on the fixed-pose ML criterion (whose covariance is "
@@ -501,15 +438,62 @@ class PlanPipeline:
                               "better")
         self.phase = "optimise"
 
+    def _counted(self, result, cameras):
+        """--cameras auto: plan at the count found (the database is cached: a fresh prepare at
+        the new M re-tags the regions and the feasibility step for it)."""
+        s = self.settings
+        self.count_result = result
+        if cameras is None:
+            share = "every" if s.coverage_min >= 1 else f"{100 * s.coverage_min:g}% of the"
+            raise PlanError(f"no network keeping the minimum spacing of "
+                            f"{s.min_camera_spacing_deg:g} degrees reconstructs {share} "
+                            f"reconstructable targets: lower --coverage-min or --min-spacing")
+        self.notes.append(exact_stage.count_note(result, cameras, s.coverage_min))
+        self.settings = dataclasses.replace(
+            s, cameras=cameras, population=max(s.population, cameras // s.subnet_size))
+        self._steps = prepare_steps(self.mesh, self.settings)
+        self.phase = "prepare"
+
+    def _start_exact(self):
+        """The exact stage after the refinement (``exact_stage``), or the report."""
+        self.phase = "report"
+        s = self.settings
+        if not s.exact:
+            return
+        if self._solve is None:
+            self.notes.append("the exact stage needs highspy, which cannot be imported: the plan "
+                              "ran without it (summary.optimality gives the Lagrangian bound)")
+            return
+        self._stage = self._exact_steps()
+        self.phase = "exact"
+
+    def _exact_steps(self):
+        """``exact_stage.exact_steps`` on this plan; returns (candidates,) for ``_choose``."""
+        search = search_problem(self.problem)
+        polish = self.settings.refine and search.settings.covariance != BUNDLE
+        candidates, self.exact_result = yield from exact_stage.exact_steps(
+            self.problem, search, self.network, self.mm_per_unit, polish, self._solve)
+        return (candidates,)
+
+    def _choose(self, candidates):
+        """Keep the best candidate (``exact_stage.choose``)."""
+        best, self.choice = exact_stage.choose(candidates)
+        self.network = candidates[best][1]
+        if best:
+            self.notes.append(f"the exact stage's network ({candidates[best][0]}) measures more "
+                              f"than the refined one: it is the plan")
+        self.phase = "report"
+
     def _start_refine(self):
         self.network = self.engine.result()
-        self.phase = "report"
         if not self.settings.refine:
+            self._start_exact()
             return
         search = search_problem(self.problem)
         if search.settings.covariance == BUNDLE:
             self.notes.append("no refinement with the bundle criterion (its terms do not add "
                               "up per camera)")
+            self._start_exact()
             return
         greedy = [] if self.settings.method == "greedy" else greedy_start(self.problem)
         self._refine = refine_stage.refine_steps(search, self.network, self.settings,
@@ -536,11 +520,27 @@ class PlanPipeline:
             and not self.engine.settings.paper
         report["settings"]["elite_step_in_use"] = (
             self.engine.settings.elite_step_in_use if improved else None)
+        summary = report["summary"]
+        if self.engine is not None:   # a plan (Evaluate has no search to bound)
+            summary["optimality"] = exact_stage.optimality(self.problem, self.exact_result,
+                                                           summary["n_reconstructable"])
+        if self.choice is not None:
+            summary["optimality"]["networks_compared"] = self.choice
+        summary["cameras_lower_bound"] = (self.count_result.bound if self.count_result
+                                          is not None else None)
+        if self.count_result is not None:
+            summary["cameras_auto"] = {"coverage_min": self.settings.coverage_min,
+                                       **self.count_result.to_dict()}
         self.report = report
         self.phase = "done"
         self._steps.close()
-        if self._refine is not None:
-            self._refine.close()
+        self._close_stages()
+
+    def _close_stages(self):
+        """Close the refinement, the count or exact stage and the exact solve (cancelled)."""
+        for stage in (self._refine, self._stage, self._solve):
+            if stage is not None:
+                stage.close()
 
     def can_keep_result(self):
         """True when a cancel now would still give a network (after the first generation)."""
@@ -556,6 +556,11 @@ class PlanPipeline:
             self._refine.close()
             self.network = self.engine.result()
             self.notes.append("cancelled during refinement: the engine's network, unrefined")
+        if self.phase in ("count", "exact"):   # the refined network (exact), or nothing (count)
+            self._close_stages()
+            self.exact_result = None
+            if self.phase == "exact":
+                self.notes.append("cancelled during the exact stage: the refined network")
         if not self.can_keep_result():
             self.phase = "done"
             return False
@@ -564,8 +569,9 @@ class PlanPipeline:
         return True
 
     def close(self):
-        """Release the database build (an aborted plan)."""
+        """Release the database build and the exact solve (an aborted plan)."""
         self._steps.close()
+        self._close_stages()
         if not self.done:
             self.phase = "done"
 

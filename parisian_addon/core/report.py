@@ -145,7 +145,11 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
     rms = float(np.sqrt(np.mean(st ** 2))) if len(st) else None
     to_mm = (lambda v: None if v is None else v * mm_per_unit)
     n_valid = int(valid.sum())
-    summary = {"n_reconstructable": n_recon, "n_valid_targets": n_valid,
+    spec = s.sigma_max if s.sigma_max > 0 else None
+    n_within = int(np.sum(known & (sigma_total * mm_per_unit <= spec))) if spec else None
+    summary = {"sigma_max_mm": spec, "n_within_spec": n_within,
+               "coverage_at_spec": n_within / max(n_valid, 1) if spec else None,
+               "n_reconstructable": n_recon, "n_valid_targets": n_valid,
                "coverage": n_recon / max(n_valid, 1),
                "all_reconstructed": bool(n_valid and n_recon == n_valid),
                "all_regions_captured": all(g["captured"] for g in regions if g["n_targets"]),
@@ -204,7 +208,7 @@ def summary_lines(report):
     mm = lambda v: "n/a" if v is None or not math.isfinite(v) else f"{v:.4f} mm"
     rel = s["relative_precision"]
     islands = report["settings"].get("islands_in_use")
-    lines = [
+    lines = spec_lines(report) + [
         f"object {o['name']}: {o['n_faces']} faces, {o['n_targets']} targets "
         f"({o['n_excluded']} excluded: no two allowed views), {o['n_regions']} regions "
         f"({o['regions_source']}), sphere radius {o['sphere_radius']:.4g} {o.get('unit', '')}"
@@ -238,18 +242,50 @@ def summary_lines(report):
     if o["n_targets"] < FEW_TARGETS:
         lines.append(f"warning: only {o['n_targets']} targets: too few for the figures to mean "
                      f"much (raise --min-targets)")
+    lines.extend(optimality_lines(report))
     t = report["timing"]
     lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
                  f"refine {t.get('refine_s', 0.0):.2f} s, total {t['total_s']:.2f} s")
     return lines
 
 
+def spec_lines(report):
+    """The headline with a precision spec: the share of the valid targets measured within it."""
+    s = report["summary"]
+    if not s.get("sigma_max_mm"):
+        return []
+    return [f"within the spec sigma <= {s['sigma_max_mm']:g} mm: "
+            f"{100 * s['coverage_at_spec']:.1f}% of the valid targets ({s['n_within_spec']} of "
+            f"{s['n_valid_targets']})"]
+
+
+def optimality_lines(report):
+    """How close the plan is to the best network of its size on the grid (``optimality``), and
+    the camera count of --cameras auto."""
+    s = report["summary"]
+    o = s.get("optimality")
+    lines = []
+    if o:
+        how = ("proven optimal" if o["proven_optimal"] else
+               f"gap {o['gap_targets']} targets ({100 * o['gap']:.1f}% of the valid targets)")
+        lines.append(f"optimality: {o['reconstructed']} targets reconstructed; no network of "
+                     f"{o['cameras']} grid cameras reconstructs more than {o['upper_bound']} "
+                     f"({'solver' if o['bound_source'] == 'milp' else 'Lagrangian'} bound): {how}")
+    if s.get("cameras_lower_bound") is not None:
+        lines.append(f"cameras: {len(report['cameras'])} planned, at least "
+                     f"{s['cameras_lower_bound']} needed (proven)")
+    return lines
+
+
 def summary_text(report):
-    """One line of headline figures (the status bar, ``--quiet``)."""
+    """One line of headline figures (the status bar, ``--quiet``): the share within the spec
+    first when there is one."""
     s = report["summary"]
     worst = s["worst_sigma_total_mm"]
     w = f"{worst:.4g} mm" if worst is not None else "n/a"
-    return (f"{len(report['cameras'])} cameras, worst sigma {w}, coverage "
+    spec = (f"{100 * s['coverage_at_spec']:.1f}% within {s['sigma_max_mm']:g} mm, "
+            if s.get("sigma_max_mm") else "")
+    return (f"{spec}{len(report['cameras'])} cameras, worst sigma {w}, coverage "
             f"{100 * s['coverage']:.1f}%, regions {s['regions_captured']}/{s['regions_required']}")
 
 

@@ -81,6 +81,9 @@ def setting(default, help, *, group, label=None, unit=None, min=None, max=None, 
     return field(default=default, metadata=meta)
 
 
+# seconds of each exact solve (``PlanSettings.exact_time_limit_s``)
+DEFAULT_EXACT_TIME_LIMIT_S = 5.0
+
 # the improved Parisian engine's elite step in one population, degrees (``elite_step_deg`` -1)
 ELITE_STEP_DEG = 30.0
 
@@ -227,6 +230,28 @@ class PlanSettings(EngineSettings):
         group="engine", label="Refinement Kicks", min=0, soft_max=50)
     method: str = setting("parisian", "Optimiser (none: evaluate --cameras-from). Paper: "
                           "Parisian, against the canonical GA", group="engine", items=METHOD_ITEMS)
+    exact: bool = setting(
+        True, "The exact stage after the refinement: the grid problem (M spaced grid directions "
+        "reconstructing the most targets) solved with HiGHS under a time limit, warm-started "
+        "from the refined network, then polished; the plan keeps the best of the networks it "
+        "found by what the user measures (targets within the spec, then coverage, then the "
+        "worst target's precision) and reports the proven bound (summary.optimality). Needs "
+        "highspy (bundled); without it the plan runs without the stage and says so",
+        group="engine", label="Exact stage")
+    exact_time_limit_s: float = setting(
+        DEFAULT_EXACT_TIME_LIMIT_S, f"Time limit of each exact solve, seconds (the network found "
+        f"by then is used, with the bound proven by then). Default "
+        f"{DEFAULT_EXACT_TIME_LIMIT_S:g}", group="engine", label="Exact time limit", min=0.0,
+        exclusive_min=True, soft_max=600.0, ui_min=0.1, cli="--exact-time-limit")
+    cameras_auto: bool = setting(
+        False, "Choose M: the fewest cameras (a multiple of N) that reconstruct every target "
+        "any network on this sphere can reconstruct (or --coverage-min of them), found by the "
+        "exact solver with a proven lower bound (summary.cameras_lower_bound); then the plan "
+        "at that M. Command line: --cameras auto", group="engine", label="Auto", cli=False)
+    coverage_min: float = setting(
+        1.0, "With --cameras auto: the share of the reconstructable targets the fewest cameras "
+        "must reconstruct. Default 1 (all)", group="engine", label="Coverage min", min=0.0,
+        max=1.0, exclusive_min=True, ui_min=0.01)
     # ------------------------------------------------------------ targets and regions
     regions: int = setting(
         6, "Number of regions R the faces are partitioned into; a network must capture every "
@@ -321,6 +346,13 @@ class PlanSettings(EngineSettings):
     noise_g: float = setting(cov.PAPER_NOISE["g"], "g of the image-noise model, pixels. Paper: "
                              "8e-3", group="precision", label="Noise g", unit="px", min=0.0,
                              digits=5)
+    sigma_max: float = setting(
+        0.0, "Precision spec, millimetres (whatever the scene unit): a target counts as measured "
+        "when reconstructed with sigma (sqrt trace of its covariance) at most this; the report "
+        "gives summary.coverage_at_spec, the share of the valid targets measured within it, and "
+        "the plan keeps the network that measures the most within it. 0 (default): no spec",
+        group="precision", label="Precision spec", unit="mm", min=0.0, soft_max=10.0,
+        digits=4, cli="--sigma-max")
     sigma_scale: float = setting(1.0, "Global factor on the image noise sigma(x) "
                                  "(dimensionless). Default 1", group="precision",
                                  label="Noise scale", min=0.0, exclusive_min=True,

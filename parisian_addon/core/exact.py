@@ -1,0 +1,270 @@
+"""The exact stage: the grid problem solved by a mixed-integer program (docs/design.md,
+"The exact stage").
+
+On the visibility database's grid (D directions, ``visible`` (D, T) bool over the targets that
+count), a network is a set of grid directions no two closer than the minimum spacing, and a
+target is reconstructed when two of them observe it. Two programs, solved with HiGHS
+(``highspy``) under a time limit:
+
+- ``max_coverage``: M directions reconstructing the most targets,
+  max sum_g w_g y_g  s.t.  2 y_g <= sum_d V_dg x_d,  sum_d x_d = M,  x_d + x_e <= 1 for every
+  pair closer than the spacing,  x, y binary;
+- ``min_cameras``: the fewest directions reconstructing every target (or a share of them).
+
+Targets seen from the same directions are one group ``g`` of weight ``w_g`` (the count of its
+targets); targets seen from fewer than two directions never count and are left out. Each
+result carries the solver's proven bound, so a network is known optimal, or within a stated
+gap, on this grid. The module imports no Blender and needs ``highspy`` only when it solves:
+``available()`` says whether it can.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .engines import too_close
+
+def available() -> bool:
+    """True when HiGHS (``highspy``) can be imported."""
+    try:
+        import highspy  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@dataclass
+class ExactResult:
+    """A solve: ``directions`` the chosen grid indices (sorted); ``value`` the objective it
+    reaches (targets reconstructed, or cameras); ``bound`` the solver's proven bound on the
+    optimum (an upper bound for ``max_coverage``, a lower bound for ``min_cameras``; integer,
+    rounded the safe way); ``optimal`` proven; ``status`` HiGHS's model status in words;
+    ``seconds`` the solve's wall time; ``feasible`` False when no network satisfies the
+    constraints (then ``directions`` is empty)."""
+
+    directions: list
+    value: int
+    bound: int
+    optimal: bool
+    status: str
+    seconds: float
+    feasible: bool = True
+
+    def to_dict(self):
+        return {"value": self.value, "bound": self.bound, "optimal": self.optimal,
+                "status": self.status, "solve_s": self.seconds, "feasible": self.feasible}
+
+
+def target_groups(visible):
+    """Targets with the same observing directions, as (columns (D, G) bool, weights (G,)):
+    targets seen from fewer than two directions are left out (no network reconstructs them)."""
+    V = np.asarray(visible, bool)
+    V = V[:, V.sum(axis=0) >= 2]
+    if V.shape[1] == 0:
+        return V, np.zeros(0, np.int64)
+    packed = np.packbits(V, axis=0)                       # (ceil(D/8), T) bytes per column
+    _, first, counts = np.unique(packed.T, axis=0, return_index=True, return_counts=True)
+    return V[:, first], counts.astype(np.int64)
+
+
+def close_pairs(directions, min_separation_deg):
+    """Pairs (P, 2) of direction indices closer than the spacing (``engines.too_close``)."""
+    if min_separation_deg <= 0 or len(directions) < 2:
+        return np.zeros((0, 2), np.int64)
+    close = np.triu(too_close(directions @ directions.T, min_separation_deg), k=1)
+    return np.argwhere(close)
+
+
+def reconstructed(visible, chosen):
+    """(T,) bool: targets seen at least twice from the ``chosen`` direction indices."""
+    V = np.asarray(visible, bool)
+    return V[list(chosen)].sum(axis=0) >= 2 if len(chosen) else np.zeros(V.shape[1], bool)
+
+
+def keeps_spacing(chosen, directions, min_separation_deg):
+    """True when no two ``chosen`` directions are closer than the spacing."""
+    d = directions[list(chosen)]
+    close = too_close(d @ d.T, min_separation_deg) if min_separation_deg > 0 else \
+        np.zeros((len(d), len(d)), bool)
+    np.fill_diagonal(close, False)
+    return not close.any()
+
+
+def run_steps(steps):
+    """Run a ``*_steps`` generator of this module to its end and return its result."""
+    while True:
+        try:
+            next(steps)
+        except StopIteration as stop:
+            return stop.value
+
+
+class _Program:
+    """Columns x_d (D, binary) then y_g (G, binary), rows built as lists of sparse rows."""
+
+    def __init__(self, D, G):
+        self.D, self.G = D, G
+        self.rows = []           # (indices, values, lower, upper)
+
+    def add(self, index, value, lower, upper):
+        self.rows.append((np.asarray(index, np.int32), np.asarray(value, np.float64), lower,
+                          upper))
+
+    def _highs(self, cost, maximise, time_limit_s, start, threads):
+        import highspy
+        inf = highspy.kHighsInf
+        n = self.D + self.G
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = n, len(self.rows)
+        lp.col_cost_ = np.asarray(cost, np.float64)
+        lp.col_lower_ = np.zeros(n)
+        lp.col_upper_ = np.ones(n)
+        lp.row_lower_ = np.array([-inf if r[2] is None else r[2] for r in self.rows], np.float64)
+        lp.row_upper_ = np.array([inf if r[3] is None else r[3] for r in self.rows], np.float64)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+        lp.a_matrix_.start_ = np.concatenate(
+            [[0], np.cumsum([len(r[0]) for r in self.rows])]).astype(np.int32)
+        lp.a_matrix_.index_ = np.concatenate([r[0] for r in self.rows] + [np.zeros(0, np.int32)])
+        lp.a_matrix_.value_ = np.concatenate([r[1] for r in self.rows] + [np.zeros(0)])
+        lp.integrality_ = [highspy.HighsVarType.kInteger] * n
+        lp.sense_ = highspy.ObjSense.kMaximize if maximise else highspy.ObjSense.kMinimize
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", bool(os.environ.get("PARISIAN_HIGHS_LOG")))
+        h.setOptionValue("time_limit", float(time_limit_s))
+        h.setOptionValue("threads", int(threads))
+        h.setOptionValue("mip_rel_gap", 0.0)
+        h.setOptionValue("mip_abs_gap", 0.99)     # integer objective: a gap below 1 is proven
+        # the root LP by the interior-point method, no analytic centre: on a 4k-face scan (1224
+        # directions, 1935 targets) the first network in 2 s instead of 10 (docs/design.md)
+        h.setOptionValue("mip_lp_solver", "ipm")
+        h.setOptionValue("mip_find_analytic_centre", False)
+        h.HandleUserInterrupt = True              # cancelSolve() stops it (a cancelled plan)
+        h.passModel(lp)
+        if start is not None:
+            sol = highspy.HighsSolution()
+            sol.col_value = list(np.asarray(start, np.float64))
+            h.setSolution(sol)
+        return h
+
+    def solve_steps(self, cost, maximise, time_limit_s, start=None, threads=1, tick_s=0.05):
+        """Solve in HiGHS's own thread: a generator yielding the share of the time limit used
+        about every ``tick_s`` seconds (UI timers); closing it cancels the solve. Returns
+        (x or None, dual bound, proven optimal, status in words, seconds, proven infeasible)."""
+        import highspy
+        h = self._highs(cost, maximise, time_limit_s, start, threads)
+        t0 = time.perf_counter()
+        h.startSolve()
+        try:
+            while not h.wait(tick_s)[0]:
+                yield min(1.0, (time.perf_counter() - t0) / time_limit_s)
+        except GeneratorExit:
+            h.cancelSolve()
+            h.wait()
+            raise
+        seconds = time.perf_counter() - t0
+        status = h.getModelStatus()
+        info = h.getInfo()
+        has_solution = info.primal_solution_status == 2     # kSolutionStatusFeasible
+        x = np.asarray(h.getSolution().col_value) if has_solution else None
+        return (x, float(info.mip_dual_bound), status == highspy.HighsModelStatus.kOptimal,
+                h.modelStatusToString(status), seconds,
+                status == highspy.HighsModelStatus.kInfeasible)
+
+
+def max_coverage_steps(visible, cameras, directions, min_separation_deg, time_limit_s,
+                       start=None, threads=1):
+    """``cameras`` grid directions (spaced) reconstructing the most of the targets ``visible``
+    (D, T); ``start``: direction indices of a known network (a warm start, used when it keeps
+    the spacing). A generator (``_Program.solve_steps``) returning an ``ExactResult`` whose
+    ``bound`` is the solver's upper bound on the targets any spaced network of that many grid
+    directions reconstructs."""
+    V = np.asarray(visible, bool)
+    D = V.shape[0]
+    cols, weights = target_groups(V)
+    G = len(weights)
+    prog = _Program(D, G)
+    prog.add(np.arange(D), np.ones(D), cameras, cameras)
+    for g in range(G):                                   # 2 y_g - sum_d V_dg x_d <= 0
+        seen = np.nonzero(cols[:, g])[0]
+        prog.add(np.concatenate([[D + g], seen]), np.concatenate([[2.0], -np.ones(len(seen))]),
+                 None, 0.0)
+    for a, b in close_pairs(directions, min_separation_deg):
+        prog.add([a, b], [1.0, 1.0], None, 1.0)
+    x0 = None
+    if start is not None and len(start) == cameras and len(set(start)) == cameras and \
+            keeps_spacing(start, directions, min_separation_deg):
+        x0 = np.zeros(D + G)
+        x0[list(start)] = 1.0
+        x0[D:] = cols[list(start)].sum(axis=0) >= 2
+    cost = np.concatenate([np.zeros(D), weights.astype(np.float64)])
+    x, dual, optimal, words, seconds, infeasible = yield from prog.solve_steps(
+        cost, True, time_limit_s, x0, threads)
+    total = int(weights.sum())
+    if x is None:
+        return ExactResult([], 0, 0 if infeasible else total, infeasible, words, seconds,
+                           feasible=not infeasible)
+    chosen = sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
+    value = int(reconstructed(V, chosen).sum())
+    bound = value if optimal else min(total, int(math.floor(dual + 1e-6)))
+    return ExactResult(chosen, value, max(bound, value), optimal or value >= bound, words,
+                       seconds)
+
+
+def min_cameras_steps(visible, directions, min_separation_deg, share, time_limit_s, start=None,
+                      threads=1):
+    """The fewest grid directions (spaced) reconstructing every target of ``visible`` (D, T),
+    or ``ceil(share x T)`` of them; targets seen from fewer than two directions count against
+    the share (leave them out first: ``feasibility.spread_enough``). ``start``: direction
+    indices of a network that reaches the goal (a warm start). A generator returning an
+    ``ExactResult`` whose ``bound`` is the solver's lower bound on the count."""
+    V = np.asarray(visible, bool)
+    D, T = V.shape
+    need = int(math.ceil(share * T - 1e-9))
+    if (V.sum(axis=0) < 2).sum() > T - need:
+        return ExactResult([], 0, 0, True, "Infeasible", 0.0, feasible=False)
+    cols, weights = target_groups(V)
+    G = len(weights)
+    partial = need < T
+    prog = _Program(D, G if partial else 0)
+    for g in range(G):
+        seen = np.nonzero(cols[:, g])[0]
+        if partial:                                      # 2 y_g - sum_d V_dg x_d <= 0
+            prog.add(np.concatenate([[D + g], seen]),
+                     np.concatenate([[2.0], -np.ones(len(seen))]), None, 0.0)
+        else:                                            # sum_d V_dg x_d >= 2
+            prog.add(seen, np.ones(len(seen)), 2.0, None)
+    if partial:
+        prog.add(D + np.arange(G), weights.astype(np.float64), float(need), None)
+    for a, b in close_pairs(directions, min_separation_deg):
+        prog.add([a, b], [1.0, 1.0], None, 1.0)
+    x0 = None
+    if start is not None and len(start) and keeps_spacing(start, directions,
+                                                          min_separation_deg) and \
+            reconstructed(V, start).sum() >= need:
+        x0 = np.zeros(prog.D + prog.G)
+        x0[list(start)] = 1.0
+        if partial:
+            x0[D:] = cols[list(start)].sum(axis=0) >= 2
+    cost = np.concatenate([np.ones(D), np.zeros(prog.G)])
+    x, dual, optimal, words, seconds, infeasible = yield from prog.solve_steps(
+        cost, False, time_limit_s, x0, threads)
+    if x is None:
+        return ExactResult([], 0, 0, infeasible, words, seconds, feasible=False)
+    chosen = sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
+    bound = len(chosen) if optimal else max(0, int(math.ceil(dual - 1e-6)))
+    return ExactResult(chosen, len(chosen), min(bound, len(chosen)),
+                       optimal or bound >= len(chosen), words, seconds)
+
+
+def max_coverage(*args, **kwargs) -> ExactResult:
+    """``max_coverage_steps`` run to its end."""
+    return run_steps(max_coverage_steps(*args, **kwargs))
+
+
+def min_cameras(*args, **kwargs) -> ExactResult:
+    """``min_cameras_steps`` run to its end."""
+    return run_steps(min_cameras_steps(*args, **kwargs))

@@ -1,0 +1,199 @@
+"""The plan's exact stage, its camera count and the choice of its network (docs/design.md,
+"The exact stage" and "What the plan keeps").
+
+``count_cameras_steps`` finds the fewest cameras for ``--cameras auto``; ``coverage_steps``
+solves the grid problem at M from the refined network; ``measure`` evaluates a network the way
+the report does (fresh ray casts) and ``choice_key`` ranks networks by what the user measures;
+``optimality`` states the proven bound. Plain numpy and ``exact`` (HiGHS); no Blender.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import exact
+from . import feasibility as feas
+from .engines import Network
+from .refine import refine_steps
+from .report import evaluate_cameras, region_fitness
+
+
+def grid_problem(problem):
+    """The grid problem of a ``planner.Problem``: (visible (D, T') over the valid targets,
+    direction vectors (D, 3), the networks' minimum spacing in degrees)."""
+    db = problem.database
+    return (db.visible[:, ~problem.excluded], feas.direction_vectors(db.grid),
+            float(problem.settings.min_camera_spacing_deg))
+
+
+def network_on_grid(problem, directions, subnet_size):
+    """A ``Network`` at grid direction indices: subnetworks of ``subnet_size`` neighbours in
+    azimuth order (the solver does not divide the network; the report's collections need it)."""
+    az, el = problem.database.grid.angles()
+    order = sorted(directions, key=lambda d: (az[d], el[d]))
+    return Network(az[order].astype(float), el[order].astype(float),
+                   np.arange(len(order)) // subnet_size, 0.0)
+
+
+def snapped(problem, network):
+    """The distinct grid direction indices nearest to a network's cameras."""
+    grid = problem.database.grid
+    idx = grid.nearest(np.asarray(network.azimuth_deg, float),
+                       np.asarray(network.elevation_deg, float))
+    return sorted(set(int(d) for d in idx))
+
+
+def coverage_steps(problem, network):
+    """The exact stage's solve at M, warm-started from ``network`` snapped to the grid (or
+    none): a generator (``exact.max_coverage_steps``) returning (``ExactResult``, the solver's
+    ``Network`` or None). The solve runs in HiGHS's own thread: the plan starts it before the
+    engine (``started``) and collects it after the refinement."""
+    s = problem.settings
+    V, dirs, spacing = grid_problem(problem)
+    start = snapped(problem, network) if network is not None else None
+    result = yield from exact.max_coverage_steps(V, s.cameras, dirs, spacing,
+                                                 s.exact_time_limit_s, start)
+    net = network_on_grid(problem, result.directions, s.subnet_size) \
+        if len(result.directions) == s.cameras else None
+    return result, net
+
+
+def started(steps):
+    """A solve generator advanced to its first yield (the model built, the solver started), or
+    one that returns the result at once when the solve ended before it."""
+    try:
+        next(steps)
+    except StopIteration as stop:
+        return _finished(stop.value)
+    return steps
+
+
+def _finished(value):
+    """A generator that yields nothing and returns ``value``."""
+    return value
+    yield  # noqa: unreachable: makes this a generator
+
+
+def count_cameras_steps(problem):
+    """``--cameras auto``: the fewest spaced grid directions reconstructing every valid target
+    (or ``coverage_min`` of them), warm-started from the feasibility step's greedy network. A
+    generator returning (``ExactResult``, M: that count rounded up to a multiple of N, at least
+    N; None when no spaced network reaches the goal)."""
+    s = problem.settings
+    V, dirs, spacing = grid_problem(problem)
+    greedy = problem.greedy_directions
+    start = greedy if exact.keeps_spacing(greedy, dirs, spacing) else None
+    result = yield from exact.min_cameras_steps(V, dirs, spacing, s.coverage_min,
+                                                s.exact_time_limit_s, start)
+    if not result.feasible:
+        return result, None
+    n = s.subnet_size
+    return result, max(n, int(math.ceil(result.value / n)) * n)
+
+
+def count_note(result, cameras, coverage_min):
+    """The report's note on a ``--cameras auto`` count."""
+    proof = "proven the fewest" if result.optimal else f"at least {result.bound} needed"
+    goal = "all the" if coverage_min >= 1 else f"{100 * coverage_min:g}% of the"
+    return (f"--cameras auto: {result.value} grid cameras reconstruct {goal} reconstructable "
+            f"targets ({proof}); planned with {cameras} (a multiple of N)")
+
+
+@dataclass
+class Measures:
+    """What the user measures with a network (exact, as the report): ``reconstructed`` valid
+    targets seen by two cameras, ``within_spec`` those with sigma (sqrt trace, mm) at most the
+    spec (all reconstructed ones without a spec), ``worst_f1`` the paper's criterion over the
+    reconstructed targets (scene units^2, inf when none), ``regions_captured`` painted regions
+    captured (0 with automatic regions)."""
+
+    reconstructed: int
+    within_spec: int
+    worst_f1: float
+    regions_captured: int
+
+
+def measure(problem, network, mm_per_unit):
+    """``Measures`` of a network, from fresh ray casts (``report.evaluate_cameras``)."""
+    s = problem.settings
+    Mw, _ = problem.sphere.cameras(network.azimuth_deg, network.elevation_deg,
+                                   problem.intrinsics.K())
+    ev = evaluate_cameras(problem, [{"matrix_world": m} for m in Mw])
+    valid = ~problem.excluded
+    f1 = np.where(valid, ev["f1"], np.inf)
+    ok = np.isfinite(f1)
+    Q = ev["covariances"]
+    with np.errstate(invalid="ignore"):
+        sigma_mm = np.sqrt(np.trace(np.nan_to_num(Q, nan=np.inf), axis1=1, axis2=2)) * mm_per_unit
+    within = ok & (sigma_mm <= s.sigma_max) if s.sigma_max > 0 else ok
+    painted = 0
+    if problem.regions_source == "attribute":
+        painted = sum(g["captured"] for g in region_fitness(problem, f1)[0])
+    return Measures(int(ok.sum()), int(within.sum()), float(f1[ok].max()) if ok.any()
+                    else math.inf, painted)
+
+
+def choice_key(m: Measures):
+    """The order of networks (larger is better): painted regions captured (the user's hard
+    requirements), then targets within the spec, then targets reconstructed, then the worst
+    target's precision (docs/design.md, "What the plan keeps")."""
+    return (m.regions_captured, m.within_spec, m.reconstructed, -m.worst_f1)
+
+
+def exact_steps(problem, search, refined, mm_per_unit, polish, solve):
+    """The exact stage of a plan, after the refinement: ``solve`` (``started(coverage_steps(
+    search, ...))``, running since the engine started) is collected unless the ``refined``
+    network already reconstructs every valid target (then it is cancelled); the solver's
+    network, and with ``polish`` that network refined (``refine.refine_steps``), are measured
+    beside the refined one. A generator returning (candidates: (name, Network, Measures),
+    refined first; the ``ExactResult`` or None)."""
+    candidates = [("refined", refined, measure(problem, refined, mm_per_unit))]
+    yield 0.0
+    if candidates[0][2].reconstructed >= int((~problem.excluded).sum()):
+        solve.close()
+        return candidates, None
+    result, solver = yield from solve
+    if solver is None:
+        return candidates, result
+    nets = [("exact", solver)]
+    if polish:
+        nets.append(("exact, refined", (yield from refine_steps(search, solver, search.settings,
+                                                                 candidates=[solver]))))
+    for name, net in nets:
+        candidates.append((name, net, measure(problem, net, mm_per_unit)))
+        yield 1.0
+    return candidates, result
+
+
+def choose(candidates):
+    """The index of the best candidate by ``choice_key`` (the first of equals) and the
+    report's record of the comparison."""
+    best = max(range(len(candidates)), key=lambda i: (choice_key(candidates[i][2]), -i))
+    record = {"kept": candidates[best][0], "candidates": [
+        {"name": n, "reconstructed": m.reconstructed, "within_spec": m.within_spec,
+         "regions_captured": m.regions_captured,
+         "worst_f1": m.worst_f1 if math.isfinite(m.worst_f1) else None}
+        for n, _, m in candidates]}
+    return best, record
+
+
+def optimality(problem, result, reconstructed):
+    """``summary.optimality``: the proven upper bound on the valid targets a network of M grid
+    directions reconstructs (the solver's, else the feasibility step's Lagrangian bound, the
+    smaller of the two), the plan's count, the gap and whether the plan is proven optimal.
+    ``result``: the exact stage's ``ExactResult`` or None."""
+    lagrangian = problem.feasibility["coverage_bound"]["targets"]
+    bound, source = lagrangian, "lagrangian"
+    if result is not None and result.feasible and result.bound <= lagrangian:
+        bound, source = result.bound, "milp"
+    n_valid = int((~problem.excluded).sum())
+    gap = max(0, bound - reconstructed)
+    return {"cameras": problem.settings.cameras, "upper_bound": int(bound),
+            "bound_source": source, "reconstructed": int(reconstructed),
+            "gap_targets": int(gap), "gap": gap / n_valid if n_valid else 0.0,
+            "proven_optimal": reconstructed >= bound,
+            "solver": None if result is None else result.to_dict(),
+            "note": "the bound holds for networks of grid directions of the visibility "
+                    "database with the minimum spacing; an off-grid polish may exceed it"}

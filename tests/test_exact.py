@@ -1,0 +1,217 @@
+"""The exact stage against an independent exact answer: a brute force over every subset of
+directions on small random instances (max coverage, its bound, the fewest cameras, a share of
+the targets), and the plan's use of it on a coarse grid where the brute force is still cheap."""
+import itertools
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+from parisian_addon.blender import mesh as bm
+from parisian_addon.core import exact, exact_stage, planner
+from parisian_addon.core.settings import PlanSettings
+
+pytestmark = pytest.mark.skipif(not exact.available(), reason="highspy is not installed")
+
+
+def _instance(seed):
+    rng = np.random.default_rng(seed)
+    D, T = int(rng.integers(6, 11)), int(rng.integers(5, 30))
+    visible = rng.random((D, T)) < rng.uniform(0.2, 0.6)
+    directions = rng.normal(size=(D, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    spacing = float(rng.choice([0.0, 30.0, 60.0]))
+    return visible, directions, spacing, int(rng.integers(2, 5))
+
+
+def _spaced(subset, directions, spacing):
+    """Brute-force spacing test: every pair's angle, from arccos."""
+    d = directions[list(subset)]
+    angles = np.degrees(np.arccos(np.clip(d @ d.T, -1.0, 1.0)))
+    pairs = angles[np.triu_indices(len(d), 1)]
+    return spacing <= 0 or bool(np.all(pairs > spacing + 1e-6))
+
+
+def _twice(visible, subset):
+    return sum(1 for t in range(visible.shape[1]) if sum(visible[d, t] for d in subset) >= 2)
+
+
+def _brute_max(visible, directions, spacing, cameras):
+    """The most targets seen twice by any spaced subset of ``cameras`` directions (None if none)."""
+    best = None
+    for subset in itertools.combinations(range(len(visible)), cameras):
+        if _spaced(subset, directions, spacing):
+            n = _twice(visible, subset)
+            best = n if best is None else max(best, n)
+    return best
+
+
+def _brute_min(visible, directions, spacing, need):
+    """The fewest spaced directions that see ``need`` targets twice (None if no subset does)."""
+    for k in range(1, len(visible) + 1):
+        for subset in itertools.combinations(range(len(visible)), k):
+            if _spaced(subset, directions, spacing) and _twice(visible, subset) >= need:
+                return k
+    return None
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_max_coverage_equals_the_brute_force_optimum_and_its_bound_holds(seed):
+    visible, directions, spacing, cameras = _instance(seed)
+    best = _brute_max(visible, directions, spacing, cameras)
+    r = exact.max_coverage(visible, cameras, directions, spacing, 20.0)
+    if best is None:
+        assert not r.feasible and r.directions == []
+        return
+    assert r.feasible and r.optimal
+    assert r.value == best
+    assert r.bound >= best
+    assert len(r.directions) == cameras and _spaced(r.directions, directions, spacing)
+    assert _twice(visible, r.directions) == r.value     # the value is what it chose
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_min_cameras_equals_the_brute_force_minimum(seed):
+    visible, directions, spacing, _ = _instance(100 + seed)
+    reach = visible[:, visible.sum(axis=0) >= 2]
+    best = _brute_min(reach, directions, spacing, reach.shape[1])
+    r = exact.min_cameras(reach, directions, spacing, 1.0, 20.0)
+    if best is None:
+        assert not r.feasible
+        return
+    assert r.feasible and r.optimal and r.value == best and r.bound == best
+    assert _twice(reach, r.directions) == reach.shape[1]
+    assert _spaced(r.directions, directions, spacing)
+
+
+@pytest.mark.parametrize("seed, share", [(s, sh) for s in range(6) for sh in (0.5, 0.8)])
+def test_min_cameras_for_a_share_of_the_targets_equals_the_brute_force(seed, share):
+    visible, directions, spacing, _ = _instance(200 + seed)
+    need = math.ceil(share * visible.shape[1] - 1e-9)
+    best = _brute_min(visible, directions, spacing, need)
+    r = exact.min_cameras(visible, directions, spacing, share, 20.0)
+    if best is None:
+        assert not r.feasible
+        return
+    assert r.optimal and r.value == best
+    assert _twice(visible, r.directions) >= need
+
+
+def test_targets_seen_from_the_same_directions_are_one_group_of_their_count():
+    rng = np.random.default_rng(7)
+    base = rng.random((9, 6)) < 0.5
+    base[:2] = True                                       # every column seen at least twice
+    visible = base[:, [0, 1, 1, 2, 3, 3, 3, 4, 5, 5]]
+    visible = np.concatenate([visible, np.eye(9, 1, dtype=bool)], axis=1)   # seen once: out
+    cols, weights = exact.target_groups(visible)
+    assert sorted(weights.tolist()) == sorted([1, 2, 1, 3, 1, 2])
+    for g in range(len(weights)):
+        same = (visible == cols[:, [g]]).all(axis=0).sum()
+        assert same == weights[g]
+
+
+def test_a_warm_start_that_breaks_the_spacing_is_ignored_and_the_optimum_found():
+    visible, directions, spacing, cameras = _instance(3)
+    close = exact.close_pairs(directions, spacing)
+    assert len(close), "instance 3 must have close pairs"
+    start = list(close[0]) + [d for d in range(len(visible)) if d not in close[0]][:cameras - 2]
+    r = exact.max_coverage(visible, cameras, directions, spacing, 20.0, start=start)
+    assert r.value == _brute_max(visible, directions, spacing, cameras)
+
+
+@pytest.fixture(scope="module")
+def coarse_problem():
+    """The built-in object on a 30-degree grid: 48 directions, brute force over subsets of 3;
+    automatic regions (painted ones come first in the choice: see the test below)."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    mesh = bm.mesh_data(bm.create_default_object(bpy.context))
+    return mesh, PlanSettings(grid_step=30.0, cameras=3, subnet_size=3, population=8,
+                              generations=5, seed=1, retag_regions=True)
+
+
+def _grid_twice(V, subsets):
+    """Targets seen twice (B,) by each of the direction subsets (B, k), from ``V`` (D, T)."""
+    return (V[subsets].sum(axis=1) >= 2).sum(axis=1)
+
+
+def _grid_spaced(dirs, spacing, subsets):
+    """(B,) bool: no pair of a subset closer than ``spacing`` (angles from arccos)."""
+    u = dirs[subsets]                                        # (B, k, 3)
+    angles = np.degrees(np.arccos(np.clip(u @ np.swapaxes(u, 1, 2), -1.0, 1.0)))
+    i, j = np.triu_indices(subsets.shape[1], 1)
+    return (angles[:, i, j] > spacing + 1e-6).all(axis=1)
+
+
+def _grid_brute(problem, cameras):
+    """The most valid targets any spaced subset of ``cameras`` grid directions sees twice."""
+    V, dirs, spacing = exact_stage.grid_problem(problem)
+    subsets = np.array(list(itertools.combinations(range(len(V)), cameras)))
+    return int(_grid_twice(V, subsets)[_grid_spaced(dirs, spacing, subsets)].max())
+
+
+def _grid_brute_min(problem):
+    """The fewest spaced grid directions that see every valid target twice."""
+    V, dirs, spacing = exact_stage.grid_problem(problem)
+    for k in range(2, len(V) + 1):
+        subsets = np.array(list(itertools.combinations(range(len(V)), k)))
+        ok = _grid_spaced(dirs, spacing, subsets)
+        if (_grid_twice(V, subsets[ok]) == V.shape[1]).any():
+            return k
+    return None
+
+
+def test_the_plan_reconstructs_at_least_the_grid_optimum_and_its_bound_holds(coarse_problem):
+    mesh, s = coarse_problem
+    problem, report = planner.plan(mesh, s)
+    best = _grid_brute(problem, 3)
+    o = report["summary"]["optimality"]
+    assert o["upper_bound"] >= best
+    assert report["summary"]["n_reconstructable"] >= best
+    if o["solver"] is not None:             # the solve ran (the refined network missed some)
+        assert o["solver"]["value"] == best and o["solver"]["optimal"]
+
+
+def test_painted_regions_come_before_coverage_in_the_choice(coarse_problem):
+    mesh, s = coarse_problem
+    s = PlanSettings(**{**s.to_dict(), "resolution": tuple(s.resolution), "retag_regions": False})
+    problem, report = planner.plan(mesh, s)
+    assert problem.regions_source == "attribute"
+    compared = report["summary"]["optimality"]["networks_compared"]["candidates"]
+    kept = report["summary"]["optimality"]["networks_compared"]["kept"]
+    most = max(c["regions_captured"] for c in compared)
+    among = [c for c in compared if c["regions_captured"] == most]
+    assert next(c for c in compared if c["name"] == kept) in among
+    assert report["summary"]["regions_captured"] == most
+    assert report["summary"]["n_reconstructable"] == max(c["reconstructed"] for c in among)
+    # on this object the solver's network reconstructs more but captures fewer painted regions
+    assert max(c["reconstructed"] for c in compared) > report["summary"]["n_reconstructable"]
+
+
+def test_cameras_auto_lands_on_the_brute_force_minimum_rounded_up_to_n(coarse_problem):
+    mesh, s = coarse_problem
+    s = PlanSettings(**{**s.to_dict(), "resolution": tuple(s.resolution), "cameras_auto": True,
+                        "subnet_size": 2, "cameras": 6, "grid_step": 45.0})
+    problem, report = planner.plan(mesh, s)
+    least = _grid_brute_min(problem)
+    assert report["summary"]["cameras_lower_bound"] == least
+    assert len(report["cameras"]) == math.ceil(least / 2) * 2
+    assert report["summary"]["n_reconstructable"] == report["summary"]["n_valid_targets"]
+
+
+def test_coverage_at_spec_is_a_recount_from_the_reports_covariances(coarse_problem):
+    mesh, s = coarse_problem
+    _, plain = planner.plan(mesh, s)
+    sigmas = [t["sigma_total"] * plain["summary"]["mm_per_unit"] for t in plain["targets"]
+              if t["covariance"] is not None and not t["excluded"]]
+    spec = float(np.median(sigmas))
+    s = PlanSettings(**{**s.to_dict(), "resolution": tuple(s.resolution), "sigma_max": spec})
+    _, report = planner.plan(mesh, s)
+    mm = report["summary"]["mm_per_unit"]
+    n_valid = sum(not t["excluded"] for t in report["targets"])
+    within = sum(1 for t in report["targets"] if t["covariance"] is not None and not t["excluded"]
+                 and math.sqrt(np.trace(np.asarray(t["covariance"]))) * mm <= spec)
+    assert report["summary"]["sigma_max_mm"] == spec
+    assert report["summary"]["n_within_spec"] == within
+    assert report["summary"]["coverage_at_spec"] == pytest.approx(within / n_valid)
+    assert 0 < within < n_valid             # the median spec splits the targets
