@@ -215,3 +215,42 @@ def test_coverage_at_spec_is_a_recount_from_the_reports_covariances(coarse_probl
     assert report["summary"]["n_within_spec"] == within
     assert report["summary"]["coverage_at_spec"] == pytest.approx(within / n_valid)
     assert 0 < within < n_valid             # the median spec splits the targets
+
+
+def test_the_more_cameras_fix_quotes_the_proven_minimum(coarse_problem):
+    mesh, s = coarse_problem
+    s = PlanSettings(**{**s.to_dict(), "resolution": tuple(s.resolution), "grid_step": 45.0})
+    problem, report = planner.plan(mesh, s)
+    fixes = [g for g in report["feasibility"]["suggestions"] if g.get("setting") == "cameras"]
+    assert len(fixes) == 1 and fixes[0]["proven"]
+    least = _grid_brute_min(problem)
+    assert fixes[0]["cameras_lower_bound"] == least
+    assert fixes[0]["value"] == math.ceil(least / s.subnet_size) * s.subnet_size
+    assert f"{least} cameras do it, proven the fewest" in fixes[0]["text"]
+
+
+def test_pareto_holds_the_kept_network_and_no_network_another_candidate_beats(coarse_problem):
+    mesh, s = coarse_problem
+    _, report = planner.plan(mesh, s)
+    compared = report["summary"]["optimality"]["networks_compared"]["candidates"]
+    names = {c["name"] for c in compared}
+    assert {"refined", "greedy", "ring"} <= names
+    rows = report["pareto"]
+    assert [r["name"] for r in rows if r["kept"]] == [report["summary"]["optimality"][
+        "networks_compared"]["kept"]]
+    # recount each row from its own cameras with --method none, and check that no other row
+    # beats it on both coverage and p95 sigma
+    for r in rows:
+        again = planner.plan(mesh, PlanSettings(**{**s.to_dict(), "resolution":
+                                                   tuple(s.resolution), "method": "none"}),
+                             seed_cameras=r["cameras"])[1]
+        assert again["summary"]["n_reconstructable"] == r["reconstructed"]
+        sig = sorted(t["sigma_total"] * again["summary"]["mm_per_unit"] for t in again["targets"]
+                     if t["covariance"] is not None and not t["excluded"])
+        assert np.percentile(sig, 95) == pytest.approx(r["p95_sigma_mm"], rel=1e-9)
+        for o in rows:
+            if o is not r:
+                assert not (o["reconstructed"] >= r["reconstructed"] and
+                            o["p95_sigma_mm"] <= r["p95_sigma_mm"] and
+                            (o["reconstructed"] > r["reconstructed"] or
+                             o["p95_sigma_mm"] < r["p95_sigma_mm"]))

@@ -76,16 +76,17 @@ def _finished(value):
     yield  # noqa: unreachable: makes this a generator
 
 
-def count_cameras_steps(problem):
+def count_cameras_steps(problem, share=None):
     """``--cameras auto``: the fewest spaced grid directions reconstructing every valid target
-    (or ``coverage_min`` of them), warm-started from the feasibility step's greedy network. A
-    generator returning (``ExactResult``, M: that count rounded up to a multiple of N, at least
-    N; None when no spaced network reaches the goal)."""
+    (or ``share``, default ``coverage_min``, of them), warm-started from the feasibility step's
+    greedy network. A generator returning (``ExactResult``, M: that count rounded up to a
+    multiple of N, at least N; None when no spaced network reaches the goal)."""
     s = problem.settings
     V, dirs, spacing = grid_problem(problem)
     greedy = problem.greedy_directions
     start = greedy if exact.keeps_spacing(greedy, dirs, spacing) else None
-    result = yield from exact.min_cameras_steps(V, dirs, spacing, s.coverage_min,
+    result = yield from exact.min_cameras_steps(V, dirs, spacing,
+                                                s.coverage_min if share is None else share,
                                                 s.exact_time_limit_s, start)
     if not result.feasible:
         return result, None
@@ -101,18 +102,51 @@ def count_note(result, cameras, coverage_min):
             f"targets ({proof}); planned with {cameras} (a multiple of N)")
 
 
+def wants_more_cameras(feasibility):
+    """True when the feasibility step suggests more cameras (a greedy count, not proven)."""
+    return any(g.get("setting") == "cameras" for g in feasibility["suggestions"])
+
+
+def prove_camera_suggestions(feasibility, result, cameras, settings):
+    """Replace the feasibility step's "use more cameras" suggestion (a greedy count) by the
+    exact one: ``result`` of ``count_cameras_steps(problem, 1.0)`` and ``cameras`` its count
+    rounded up to a multiple of N (None: no spaced network reconstructs every valid target).
+    The greedy text is kept where the solve found no network."""
+    for g in feasibility["suggestions"]:
+        if g.get("setting") != "cameras":
+            continue
+        now = settings.cameras
+        if cameras is None and result.status == "Infeasible":
+            g.update(text=f"no number of cameras keeping the minimum spacing of "
+                          f"{settings.min_camera_spacing_deg:g} degrees reconstructs every "
+                          f"reconstructable target (proven); lower the spacing, or plan for "
+                          f"most of them with --cameras auto --coverage-min", value=None,
+                     proven=True)
+            del g["setting"]
+        elif cameras is not None:
+            least = result.bound if not result.optimal else result.value
+            proof = (f"{result.value} cameras do it, proven the fewest" if result.optimal else
+                     f"{result.value} cameras do it, at least {least} are needed (proven)")
+            g.update(text=f"use more cameras: {cameras} reconstruct every reconstructable "
+                          f"target ({proof}; a multiple of N = {settings.subnet_size}; {now} "
+                          f"now)", value=cameras, proven=True, cameras_lower_bound=least)
+
+
 @dataclass
 class Measures:
     """What the user measures with a network (exact, as the report): ``reconstructed`` valid
     targets seen by two cameras, ``within_spec`` those with sigma (sqrt trace, mm) at most the
     spec (all reconstructed ones without a spec), ``worst_f1`` the paper's criterion over the
     reconstructed targets (scene units^2, inf when none), ``regions_captured`` painted regions
-    captured (0 with automatic regions)."""
+    captured (0 with automatic regions); ``worst_sigma_mm``, ``p95_sigma_mm`` over the
+    reconstructed targets (None when none)."""
 
     reconstructed: int
     within_spec: int
     worst_f1: float
     regions_captured: int
+    worst_sigma_mm: float | None = None
+    p95_sigma_mm: float | None = None
 
 
 def measure(problem, network, mm_per_unit):
@@ -131,8 +165,10 @@ def measure(problem, network, mm_per_unit):
     painted = 0
     if problem.regions_source == "attribute":
         painted = sum(g["captured"] for g in region_fitness(problem, f1)[0])
+    sig = sigma_mm[ok]
     return Measures(int(ok.sum()), int(within.sum()), float(f1[ok].max()) if ok.any()
-                    else math.inf, painted)
+                    else math.inf, painted, float(sig.max()) if len(sig) else None,
+                    float(np.percentile(sig, 95)) if len(sig) else None)
 
 
 def choice_key(m: Measures):
@@ -142,15 +178,18 @@ def choice_key(m: Measures):
     return (m.regions_captured, m.within_spec, m.reconstructed, -m.worst_f1)
 
 
-def exact_steps(problem, search, refined, mm_per_unit, polish, solve):
+def exact_steps(problem, search, refined, mm_per_unit, polish, solve, others=()):
     """The exact stage of a plan, after the refinement: ``solve`` (``started(coverage_steps(
     search, ...))``, running since the engine started) is collected unless the ``refined``
     network already reconstructs every valid target (then it is cancelled); the solver's
     network, and with ``polish`` that network refined (``refine.refine_steps``), are measured
-    beside the refined one. A generator returning (candidates: (name, Network, Measures),
-    refined first; the ``ExactResult`` or None)."""
+    beside the refined one and ``others`` ((name, Network): known networks such as the greedy
+    one and the ring, measured always). A generator returning (candidates: (name, Network,
+    Measures), refined first; the ``ExactResult`` or None)."""
     candidates = [("refined", refined, measure(problem, refined, mm_per_unit))]
-    yield 0.0
+    for name, net in others:
+        yield 0.0
+        candidates.append((name, net, measure(problem, net, mm_per_unit)))
     if candidates[0][2].reconstructed >= int((~problem.excluded).sum()):
         solve.close()
         return candidates, None
@@ -177,6 +216,30 @@ def choose(candidates):
          "worst_f1": m.worst_f1 if math.isfinite(m.worst_f1) else None}
         for n, _, m in candidates]}
     return best, record
+
+
+def _row(name, network, m: Measures):
+    """A network of ``pareto``: its figures and cameras (angles, degrees; subnetworks)."""
+    return {"name": name, "reconstructed": m.reconstructed, "within_spec": m.within_spec,
+            "worst_sigma_mm": m.worst_sigma_mm, "p95_sigma_mm": m.p95_sigma_mm,
+            "cameras": [{"azimuth_deg": float(a) % 360.0, "elevation_deg": float(e),
+                         "subnetwork": int(j)} for a, e, j in
+                        zip(network.azimuth_deg, network.elevation_deg, network.subnetwork)]}
+
+
+def pareto(candidates, kept):
+    """The report's ``pareto``: the candidates no other beats on both targets reconstructed and
+    p95 sigma (one of equals), best coverage first; ``kept`` (a name) marks the plan's."""
+    def p95(m):
+        return math.inf if m.p95_sigma_mm is None else m.p95_sigma_mm
+    rows = []
+    for i, (name, net, m) in enumerate(candidates):
+        beaten = any((o.reconstructed >= m.reconstructed and p95(o) <= p95(m)) and
+                     (o.reconstructed > m.reconstructed or p95(o) < p95(m) or j < i)
+                     for j, (_, _, o) in enumerate(candidates) if j != i)
+        if not beaten or name == kept:
+            rows.append(dict(_row(name, net, m), kept=name == kept))
+    return sorted(rows, key=lambda r: (-r["reconstructed"], r["p95_sigma_mm"] or math.inf))
 
 
 def optimality(problem, result, reconstructed):

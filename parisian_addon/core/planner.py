@@ -332,6 +332,7 @@ class PlanPipeline:
         self.count_result = None     # --cameras auto: the exact count (``exact.ExactResult``)
         self.exact_result = None     # the exact stage's solve at M, None where it did not run
         self.choice = None           # the networks the exact stage compared (``_choose``)
+        self.pareto = None           # the non-dominated ones (report ``pareto``)
         self._stage = None           # the count's or the exact stage's generator
         self._solve = None           # the exact solve, running in HiGHS's thread meanwhile
         self._steps = prepare_steps(mesh, settings)
@@ -471,17 +472,27 @@ class PlanPipeline:
         """``exact_stage.exact_steps`` on this plan; returns (candidates,) for ``_choose``."""
         search = search_problem(self.problem)
         polish = self.settings.refine and search.settings.covariance != BUNDLE
+        greedy = greedy_start(self.problem)
+        others = [("greedy", greedy[0])] if greedy else []
+        ring = engines.build("ring", search.evaluator, search.database.grid,
+                             search.settings.engine_settings())
+        others.append(("ring", ring.run()))
         candidates, self.exact_result = yield from exact_stage.exact_steps(
-            self.problem, search, self.network, self.mm_per_unit, polish, self._solve)
+            self.problem, search, self.network, self.mm_per_unit, polish, self._solve, others)
+        feasibility = self.problem.feasibility
+        if exact_stage.wants_more_cameras(feasibility):    # the count it quotes, proven
+            result, cameras = yield from exact_stage.count_cameras_steps(self.problem, 1.0)
+            exact_stage.prove_camera_suggestions(feasibility, result, cameras, self.settings)
         return (candidates,)
 
     def _choose(self, candidates):
         """Keep the best candidate (``exact_stage.choose``)."""
         best, self.choice = exact_stage.choose(candidates)
         self.network = candidates[best][1]
+        self.pareto = exact_stage.pareto(candidates, candidates[best][0])
         if best:
-            self.notes.append(f"the exact stage's network ({candidates[best][0]}) measures more "
-                              f"than the refined one: it is the plan")
+            self.notes.append(f"the {candidates[best][0]} network measures more than the "
+                              f"refined one (exact stage): it is the plan")
         self.phase = "report"
 
     def _start_refine(self):
@@ -528,6 +539,8 @@ class PlanPipeline:
             summary["optimality"]["networks_compared"] = self.choice
         summary["cameras_lower_bound"] = (self.count_result.bound if self.count_result
                                           is not None else None)
+        if self.pareto is not None:
+            report["pareto"] = self.pareto
         if self.count_result is not None:
             summary["cameras_auto"] = {"coverage_min": self.settings.coverage_min,
                                        **self.count_result.to_dict()}

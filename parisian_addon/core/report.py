@@ -243,6 +243,7 @@ def summary_lines(report):
         lines.append(f"warning: only {o['n_targets']} targets: too few for the figures to mean "
                      f"much (raise --min-targets)")
     lines.extend(optimality_lines(report))
+    lines.extend(pareto_lines(report))
     t = report["timing"]
     lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
                  f"refine {t.get('refine_s', 0.0):.2f} s, total {t['total_s']:.2f} s")
@@ -274,6 +275,26 @@ def optimality_lines(report):
     if s.get("cameras_lower_bound") is not None:
         lines.append(f"cameras: {len(report['cameras'])} planned, at least "
                      f"{s['cameras_lower_bound']} needed (proven)")
+    return lines
+
+
+def pareto_lines(report):
+    """The printed table of ``pareto`` (more than one network)."""
+    rows = report.get("pareto") or []
+    if len(rows) < 2:
+        return []
+    n_valid = report["summary"]["n_valid_targets"] or 1
+    mm = lambda v: "n/a" if v is None else f"{v:.4f}"
+    spec = report["summary"].get("sigma_max_mm")
+    lines = ["non-dominated networks of the run (coverage against p95 sigma; cameras in "
+             "the report's pareto):",
+             f"  {'network':<16} {'coverage':>9} {'p95 mm':>9} {'worst mm':>9}"
+             + (f" {'in spec':>8}" if spec else "")]
+    for r in rows:
+        lines.append(f"  {r['name'] + (' *' if r['kept'] else ''):<16} "
+                     f"{100 * r['reconstructed'] / n_valid:8.1f}% {mm(r['p95_sigma_mm']):>9} "
+                     f"{mm(r['worst_sigma_mm']):>9}"
+                     + (f" {100 * r['within_spec'] / n_valid:7.1f}%" if spec else ""))
     return lines
 
 

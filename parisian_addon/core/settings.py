@@ -82,7 +82,7 @@ def setting(default, help, *, group, label=None, unit=None, min=None, max=None, 
 
 
 # seconds of each exact solve (``PlanSettings.exact_time_limit_s``)
-DEFAULT_EXACT_TIME_LIMIT_S = 5.0
+DEFAULT_EXACT_TIME_LIMIT_S = 10.0
 
 # the improved Parisian engine's elite step in one population, degrees (``elite_step_deg`` -1)
 ELITE_STEP_DEG = 30.0
