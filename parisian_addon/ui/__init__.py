@@ -7,7 +7,8 @@ import bpy
 
 from ..blender import camera_draw
 
-from . import ops, panel, plot, props, runner
+from . import ops, panel, plot, props
+from .jobs import scheduler
 
 MODULES = (props, ops, panel)
 
@@ -17,11 +18,11 @@ def register():
         for cls in module.CLASSES:
             bpy.utils.register_class(cls)
     props.register_properties()
-    runner.register()
+    scheduler.register()
 
 
 def unregister():
-    runner.unregister()
+    scheduler.unregister()
     camera_draw.remove_handler()
     plot.free_previews()
     props.unregister_properties()

@@ -117,7 +117,7 @@ def fix_value(setting_value, is_angle):
 
 
 def status_line(oc, message):
-    """The Run panel's line for a finished plan: the runner's message, with the outcome."""
+    """The Run panel's line for a finished plan: the job's message, with the outcome."""
     if oc["state"] == "ok":
         return message
     missed = sum(1 for r in oc["regions"] if r["n_targets"] and not r["captured"])

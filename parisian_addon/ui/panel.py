@@ -9,8 +9,9 @@ import bpy
 from ..blender import attributes as battr
 from ..blender import scene as bscene
 from . import outcome as uoutcome
-from . import plot, results, runner
+from . import plot, results
 from . import props as uprops
+from .jobs import scheduler
 
 CATEGORY = "Camera Planner"
 
@@ -127,7 +128,7 @@ class PARISIAN_PT_targets(_Panel, bpy.types.Panel):
         col.prop(props, "keep_painted")
         col.prop(props, "retag_regions")
         col.prop(props, "show_colors")
-        run = runner.active("tag")
+        run = scheduler.active("tag")
         if run is not None and run.running:
             # the Cancel button takes the Tag Regions button's place
             layout.operator("parisian.cancel_tagging", text="Cancel (Esc)", icon='CANCEL',
@@ -137,7 +138,7 @@ class PARISIAN_PT_targets(_Panel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("parisian.tag_regions", icon='MOD_EXPLODE')
         row.operator("parisian.show_colors", text="Show", icon='COLOR').mode = 'REGIONS'
-        last = runner.last("tag")
+        last = scheduler.last("tag")
         if last is not None and obj is not None and last.object_name == obj.name:
             _draw_last(layout, context, last)
 
@@ -288,7 +289,7 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        run = runner.active("plan")
+        run = scheduler.active("plan")
         col = layout.column()
         row = col.row()
         row.scale_y = 1.6
@@ -312,7 +313,7 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
         # highlighted only when it can run (a disabled highlighted button looks clickable)
         row.operator("parisian.plan_cameras", icon='OUTLINER_OB_CAMERA',
                      depress=bpy.ops.parisian.plan_cameras.poll())
-        _draw_last(col, context, runner.last("plan"))
+        _draw_last(col, context, scheduler.last("plan"))
         props = uprops.get(context.scene)
         box = layout.box()
         box.label(text="Evaluate your own cameras", icon='CAMERA_DATA')
@@ -473,7 +474,7 @@ class PARISIAN_PT_export(_Panel, bpy.types.Panel):
         sub.active = props.render_engine == "CYCLES"
         sub.prop(props, "render_denoise")
         col.prop(props, "render_even_light")
-        job = runner.active("render")
+        job = scheduler.active("render")
         if job is not None and job.running:
             # the Cancel button takes the Render button's place while the images are rendered
             col.operator("parisian.cancel_render", text="Cancel (Esc)", icon='CANCEL',
@@ -483,14 +484,14 @@ class PARISIAN_PT_export(_Panel, bpy.types.Panel):
             wrapped_label(col, context, job.message, icon='RENDER_STILL')
         else:
             col.operator("parisian.render_plan", icon='RENDER_STILL')
-            _draw_last(col, context, runner.last("render"))
+            _draw_last(col, context, scheduler.last("render"))
         col = layout.column()
         col.prop(props, "colmap_dir")
         col.operator("parisian.export_colmap", icon='EXPORT')
         col.prop(props, "nerf_path")
         col.operator("parisian.export_nerf", icon='EXPORT')
         col = layout.column()
-        job = runner.active("validate")
+        job = scheduler.active("validate")
         if job is not None and job.running:
             col.operator("parisian.cancel_validation", text="Cancel (Esc)", icon='CANCEL',
                          depress=True)
@@ -498,7 +499,7 @@ class PARISIAN_PT_export(_Panel, bpy.types.Panel):
             wrapped_label(col, context, job.message, icon='CHECKMARK')
         else:
             col.operator("parisian.validate_plan", icon='CHECKMARK')
-            _draw_last(col, context, runner.last("validate"))
+            _draw_last(col, context, scheduler.last("validate"))
         layout.operator("parisian.import_plan", icon='IMPORT')
 
 

@@ -22,5 +22,5 @@ def addon():
 def fresh_file():
     bpy.ops.wm.read_homefile(app_template="")
     yield
-    from parisian_addon.ui import runner
-    runner.stop("end of test")
+    from parisian_addon.ui.jobs import scheduler
+    scheduler.stop("end of test")

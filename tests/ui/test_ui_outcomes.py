@@ -188,13 +188,13 @@ def test_render_settings_of_the_panel_and_everything_restored(tmp_path):
     props().render_even_light = True
     # one image per tick: while rendering the world is the uniform one and the sun is off
     assert bpy.ops.parisian.render_plan(directory=str(tmp_path), mode='TIMER') == {'FINISHED'}
-    from parisian_addon.ui import runner
-    runner.tick()
+    from parisian_addon.ui.jobs import scheduler
+    scheduler.tick()
     bg = next(n for n in scene.world.node_tree.nodes if n.type == 'BACKGROUND')
     assert scene.world is not world and sun.hide_render
     assert tuple(bg.inputs["Color"].default_value)[:3] == (1.0, 1.0, 1.0)
-    while runner.is_running("render"):
-        runner.tick()
+    while scheduler.is_running("render"):
+        scheduler.tick()
     assert scene.world is world and not sun.hide_render
     assert (scene.render.engine, scene.render.resolution_x, scene.render.resolution_y,
             scene.camera) == before

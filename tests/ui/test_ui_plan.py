@@ -121,8 +121,8 @@ def test_mesh_with_modifiers_plans_on_the_evaluated_mesh():
     assert len(bscene.result_cameras("Cube")) == 6
     assert rep["object"]["modifiers"] == ["Subdivision"]
     # faces differ from the base mesh: each of the 6 faces shows its nearest target, and said so
-    from parisian_addon.ui import runner
-    assert any("nearest target" in n for n in runner.last().notes)
+    from parisian_addon.ui.jobs import scheduler
+    assert any("nearest target" in n for n in scheduler.last().notes)
     assert cube.data.color_attributes.get("parisian_sigma") is not None
     face_mm = np.empty(6, np.float32)
     cube.data.attributes["parisian_sigma_mm"].data.foreach_get("value", face_mm)
@@ -216,34 +216,34 @@ def test_operators_refuse_while_a_plan_runs():
 # ---------------------------------------------------------------- the timer-driven run
 
 def _start_timer_run(generations=40):
-    from parisian_addon.ui import runner
+    from parisian_addon.ui.jobs import scheduler
     default_object()
     fast(generations=generations)
     assert bpy.ops.parisian.plan_cameras(mode='TIMER') == {'FINISHED'}
-    run = runner.active()
+    run = scheduler.active()
     assert run is not None and run.running
-    return runner, run
+    return scheduler, run
 
 
 def test_timer_run_slices_and_finishes():
-    runner, run = _start_timer_run(generations=20)
-    assert bpy.app.timers.is_registered(runner._timer)
+    scheduler, run = _start_timer_run(generations=20)
+    assert bpy.app.timers.is_registered(scheduler._timer)
     ticks = 0
-    while runner.tick():
+    while scheduler.tick():
         ticks += 1
         assert not bscene.result_collections(OBJ)  # nothing is built until the end
-    assert run.status == "FINISHED" and runner.active() is None and ticks >= 1
+    assert run.status == "FINISHED" and scheduler.active() is None and ticks >= 1
     assert len(bscene.result_cameras(OBJ)) == 9 and result(OBJ).generations_run == 20
     # slices stay short (the last one builds the report and the collections)
     assert np.median(run.slice_times) < 0.2
 
 
 def test_cancel_keeps_the_best_network_so_far():
-    runner, run = _start_timer_run(generations=40)
+    scheduler, run = _start_timer_run(generations=40)
     while run.generation < 3:
-        runner.tick()
+        scheduler.tick()
     assert bpy.ops.parisian.cancel_plan() == {'FINISHED'}
-    assert run.status == "CANCELLED" and runner.active() is None
+    assert run.status == "CANCELLED" and scheduler.active() is None
     r = result(OBJ)
     assert r.cancelled and 3 <= r.generations_run < 40 and r.generations_total == 40
     assert len(bscene.result_cameras(OBJ)) == 9
@@ -253,9 +253,9 @@ def test_cancel_keeps_the_best_network_so_far():
 def test_what_the_plan_decided_reaches_the_panel_notes():
     """The report's notes (here: a cancel during the refinement keeps the engine's network)
     are the run's notes, which the sidebar shows and the operator reports."""
-    runner, run = _start_timer_run(generations=5)
+    scheduler, run = _start_timer_run(generations=5)
     while run.pipeline.phase != "refine":
-        assert runner.tick()
+        assert scheduler.tick()
     assert bpy.ops.parisian.cancel_plan() == {'FINISHED'}
     assert run.status == "CANCELLED"
     note = "cancelled during refinement: the engine's network, unrefined"
@@ -263,40 +263,40 @@ def test_what_the_plan_decided_reaches_the_panel_notes():
 
 
 def test_cancel_before_the_first_generation_builds_nothing():
-    runner, run = _start_timer_run()
+    scheduler, run = _start_timer_run()
     bpy.ops.parisian.cancel_plan()
     assert run.status == "CANCELLED" and "nothing was created" in run.message
     assert not bscene.result_collections(OBJ) and len(props().results) == 0
 
 
 def test_deleting_the_object_mid_run_stops_cleanly():
-    runner, run = _start_timer_run()
+    scheduler, run = _start_timer_run()
     while run.generation < 2:
-        runner.tick()
+        scheduler.tick()
     bpy.data.objects.remove(bpy.data.objects[OBJ])
-    assert runner.tick() is False
-    assert run.status == "ABORTED" and "deleted" in run.message and runner.active() is None
+    assert scheduler.tick() is False
+    assert run.status == "ABORTED" and "deleted" in run.message and scheduler.active() is None
     assert not [c for c in bpy.data.collections if c.get(battr.PLAN_FOR)]
     assert not [o for o in bpy.data.objects if o.get(battr.SUBNETWORK) is not None]
     assert len(props().results) == 0
 
 
 def test_loading_a_file_mid_run_stops_cleanly():
-    runner, run = _start_timer_run()
-    runner.tick()
+    scheduler, run = _start_timer_run()
+    scheduler.tick()
     bpy.ops.wm.read_homefile(app_template="")
-    assert run.status == "ABORTED" and runner.active() is None
-    assert not bpy.app.timers.is_registered(runner._timer)
+    assert run.status == "ABORTED" and scheduler.active() is None
+    assert not bpy.app.timers.is_registered(scheduler._timer)
     assert not [c for c in bpy.data.collections if c.get(battr.PLAN_FOR)]
 
 
 def test_disabling_the_addon_mid_run_stops_cleanly():
-    runner, run = _start_timer_run()
-    runner.tick()
+    scheduler, run = _start_timer_run()
+    scheduler.tick()
     parisian_addon.unregister()
     try:
-        assert run.status == "ABORTED" and runner.active() is None
-        assert not bpy.app.timers.is_registered(runner._timer)
+        assert run.status == "ABORTED" and scheduler.active() is None
+        assert not bpy.app.timers.is_registered(scheduler._timer)
         assert not [c for c in bpy.data.collections if c.get(battr.PLAN_FOR)]
     finally:
         parisian_addon.register()
@@ -322,23 +322,23 @@ def test_other_meshes_block_views_unless_told_otherwise():
 def test_a_plan_waits_while_its_mesh_is_in_edit_mode():
     """Edit Mode mid-run: the run pauses (a mesh in Edit Mode takes no attributes), goes on in
     object mode and builds the plan."""
-    runner, run = _start_timer_run(generations=20)
+    scheduler, run = _start_timer_run(generations=20)
     while run.generation < 2:
-        runner.tick()
+        scheduler.tick()
     bpy.ops.object.mode_set(mode='EDIT')
     g = run.generation
-    assert runner.tick() is True and run.generation == g and "edit mode" in run.message
+    assert scheduler.tick() is True and run.generation == g and "edit mode" in run.message
     bpy.ops.object.mode_set(mode='OBJECT')
-    while runner.tick():
+    while scheduler.tick():
         pass
     assert run.status == "FINISHED" and len(bscene.result_cameras(OBJ)) == 9
     assert battr.read_regions(bpy.data.objects[OBJ].data) is not None
 
 
 def test_a_plan_cancelled_in_edit_mode_builds_nothing_and_says_why():
-    runner, run = _start_timer_run(generations=20)
+    scheduler, run = _start_timer_run(generations=20)
     while run.generation < 2:
-        runner.tick()
+        scheduler.tick()
     bpy.ops.object.mode_set(mode='EDIT')
     bpy.ops.parisian.cancel_plan()
     assert run.status == "FAILED" and "edit mode" in run.message

@@ -67,14 +67,14 @@ def test_tag_regions_keeps_apart_what_the_cameras_cannot_reach_and_the_plan_capt
     mesh, names that region and captures the five others on this scan (a geometry-only k-means
     left the few hard targets in every region: no plan captured more than two)."""
     from parisian_addon.core import planner
-    from parisian_addon.ui import runner
+    from parisian_addon.ui.jobs import scheduler
     obj = _scan()
     assert battr.read_regions(obj.data) is None
     assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
     labels = battr.read_regions(obj.data)
     assert sorted(np.unique(labels)) == list(range(6))
     assert obj.data.color_attributes.active_color.name == battr.REGION_COLOR
-    tagged = runner.last("tag")
+    tagged = scheduler.last("tag")
     assert tagged.status == "FINISHED" and "captures 5 of them together" in tagged.message
     assert "region 5 holds the" in tagged.message and tagged.feasibility["leftover_region"] == 5
     database = next(iter(planner._DATABASE_CACHE.values()))
@@ -118,22 +118,22 @@ def test_regions_tagged_for_other_settings_are_tagged_again_and_painted_ones_are
 
 def test_tag_regions_from_a_timer_shows_progress_and_a_cancel_leaves_the_mesh_alone():
     from parisian_addon.core import planner
-    from parisian_addon.ui import runner
+    from parisian_addon.ui.jobs import scheduler
     obj = _scan()
     planner._DATABASE_CACHE.clear()    # the database is built a slice at a time
     assert bpy.ops.parisian.tag_regions(mode='TIMER') == {'FINISHED'}
-    run = runner.active("tag")
+    run = scheduler.active("tag")
     assert run is not None and run.running and 0.0 < run.progress < 0.9
     assert "region tagging is running" in poll_message(bpy.ops.parisian.plan_cameras)
-    runner.tick()
+    scheduler.tick()
     assert bpy.ops.parisian.cancel_tagging() == {'FINISHED'}
-    assert run.status == "CANCELLED" and runner.active() is None
+    assert run.status == "CANCELLED" and scheduler.active() is None
     assert battr.read_regions(obj.data) is None
     assert obj.data.color_attributes.get(battr.REGION_COLOR) is None
     assert bpy.ops.parisian.tag_regions(mode='TIMER') == {'FINISHED'}
-    run = runner.active("tag")
+    run = scheduler.active("tag")
     fractions = [run.progress]
-    while runner.tick():
+    while scheduler.tick():
         fractions.append(run.progress)
     assert run.status == "FINISHED" and run.progress == 1.0
     assert len(fractions) > 2 and np.all(np.diff(fractions) >= 0)
@@ -142,14 +142,14 @@ def test_tag_regions_from_a_timer_shows_progress_and_a_cancel_leaves_the_mesh_al
 
 def test_tagging_stops_when_the_mesh_goes_into_edit_mode_and_leaves_it_alone():
     from parisian_addon.core import planner
-    from parisian_addon.ui import runner
+    from parisian_addon.ui.jobs import scheduler
     obj = _scan()
     planner._DATABASE_CACHE.clear()
     assert bpy.ops.parisian.tag_regions(mode='TIMER') == {'FINISHED'}
-    run = runner.active("tag")
+    run = scheduler.active("tag")
     assert run.running
     bpy.ops.object.mode_set(mode='EDIT')
-    assert runner.tick() is False
+    assert scheduler.tick() is False
     assert run.status == "ABORTED" and "edit mode" in run.message
     bpy.ops.object.mode_set(mode='OBJECT')
     assert battr.read_regions(obj.data) is None
@@ -161,8 +161,8 @@ def test_tagging_a_mesh_whose_modifiers_add_faces_stores_the_regions_on_its_own_
     obj.modifiers.new("sub", "SUBSURF").levels = 1
     props().regions = 4
     assert bpy.ops.parisian.tag_regions() == {'FINISHED'}
-    from parisian_addon.ui import runner
-    assert "modifiers change the face count" in runner.last("tag").message
+    from parisian_addon.ui.jobs import scheduler
+    assert "modifiers change the face count" in scheduler.last("tag").message
     labels = battr.read_regions(obj.data)
     assert len(labels) == len(obj.data.polygons) and sorted(np.unique(labels)) == [0, 1, 2, 3]
     # a plan reads them through the modifier (each new face keeps its face's region)

@@ -15,19 +15,20 @@ from ui_helpers import OBJ, default_object, fast, props, report_of, result
 # ---------------------------------------------------------------- registration and settings
 
 def test_register_unregister_is_clean():
-    from parisian_addon.ui import ops, panel, props as uprops, runner
+    from parisian_addon.ui import ops, panel, props as uprops
+    from parisian_addon.ui.jobs import scheduler
     classes = uprops.CLASSES + ops.CLASSES + panel.CLASSES
     assert all(c.is_registered for c in classes)
     assert hasattr(bpy.types.Scene, "parisian_planner")
-    assert runner._on_load_pre in bpy.app.handlers.load_pre
-    assert all(fn in getattr(bpy.app.handlers, name) for name, fn in runner._HANDLERS)
+    assert scheduler._on_load_pre in bpy.app.handlers.load_pre
+    assert all(fn in getattr(bpy.app.handlers, name) for name, fn in scheduler._HANDLERS)
     assert bpy.ops.parisian.plan_cameras.idname() == "PARISIAN_OT_plan_cameras"
     parisian_addon.unregister()
     try:
         assert not any(c.is_registered for c in classes)
         assert not hasattr(bpy.types.Scene, "parisian_planner")
-        assert runner._on_load_pre not in bpy.app.handlers.load_pre
-        assert not any(fn in getattr(bpy.app.handlers, name) for name, fn in runner._HANDLERS)
+        assert scheduler._on_load_pre not in bpy.app.handlers.load_pre
+        assert not any(fn in getattr(bpy.app.handlers, name) for name, fn in scheduler._HANDLERS)
         assert not hasattr(bpy.types, "PARISIAN_OT_plan_cameras")
         assert not hasattr(bpy.types, "PARISIAN_PT_run")
     finally:

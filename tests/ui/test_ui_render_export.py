@@ -71,7 +71,7 @@ def _cameras_json(folder):
 
 def test_render_operator(tmp_path):
     """The blocking path (the wheel, like blender -b): every image inside execute()."""
-    from parisian_addon.ui import runner
+    from parisian_addon.ui.jobs import scheduler
     before = _planned_for_render()
     out = tmp_path / "img"
     assert bpy.ops.parisian.render_plan(directory=str(out), resolution=(32, 18)) == {'FINISHED'}
@@ -79,41 +79,42 @@ def test_render_operator(tmp_path):
     data = _cameras_json(out)
     assert not data["cancelled"] and len(data["images"]) == 4
     assert {(i["width"], i["height"]) for i in data["images"]} == {(32, 18)}
-    assert _render_state() == before and runner.active() is None
-    job = runner.last("render")
+    assert _render_state() == before and scheduler.active() is None
+    job = scheduler.last("render")
     assert job.status == "FINISHED" and job.ticks == 4 and job.done == 4
-    assert runner.last("plan") is not None  # the Run panel keeps the plan's outcome
+    assert scheduler.last("plan") is not None  # the Run panel keeps the plan's outcome
 
 
 def _start_render_job(out, cameras=4):
-    from parisian_addon.ui import runner
+    from parisian_addon.ui.jobs import scheduler
+    from parisian_addon.ui.jobs.render import RenderJob
     before = _planned_for_render(cameras)
     assert bpy.ops.parisian.render_plan(directory=str(out), resolution=(32, 18),
                                         mode='TIMER') == {'FINISHED'}
-    job = runner.active()
-    assert isinstance(job, runner.RenderJob) and job.running and bpy.app.timers.is_registered(
-        runner._timer)
+    job = scheduler.active()
+    assert isinstance(job, RenderJob) and job.running and bpy.app.timers.is_registered(
+        scheduler._timer)
     assert job.done == 0 and job.total == cameras and not _pngs(out)  # nothing before a tick
-    return runner, job, before
+    return scheduler, job, before
 
 
 def test_render_job_one_image_per_tick(tmp_path):
     out = tmp_path / "img"
-    runner, job, before = _start_render_job(out)
+    scheduler, job, before = _start_render_job(out)
     # one job at a time: the other operators say why they wait
     for op in (bpy.ops.parisian.render_plan, bpy.ops.parisian.plan_cameras,
                bpy.ops.parisian.export_colmap):
         assert "a render is running (0/4 images)" in poll_message(op)
     assert "no plan is running" in poll_message(bpy.ops.parisian.cancel_plan)
     with pytest.raises(RuntimeError):
-        runner.start(job)
+        scheduler.start(job)
     seen = []
-    while runner.tick():
+    while scheduler.tick():
         seen.append((job.done, job.progress, len(_pngs(out))))
         assert "a render is running" in poll_message(bpy.ops.parisian.render_plan)
     assert seen == [(1, 0.25, 1), (2, 0.5, 2), (3, 0.75, 3)]
     assert job.status == "FINISHED" and job.done == 4 and job.ticks == 4
-    assert runner.active() is None and runner.last("render") is job
+    assert scheduler.active() is None and scheduler.last("render") is job
     assert len(_pngs(out)) == 4 and not _cameras_json(out)["cancelled"]
     assert _render_state() == before
     assert len(job.image_times) == 4 and job.seconds_per_image() > 0
@@ -122,14 +123,14 @@ def test_render_job_one_image_per_tick(tmp_path):
 
 def test_render_job_cancel_keeps_the_images_done(tmp_path):
     out = tmp_path / "img"
-    runner, job, before = _start_render_job(out)
-    runner.tick()
-    runner.tick()
+    scheduler, job, before = _start_render_job(out)
+    scheduler.tick()
+    scheduler.tick()
     assert job.done == 2 and job.running
     assert bpy.context.scene.render.resolution_x == 32  # the render's own settings meanwhile
     assert bpy.ops.parisian.cancel_render() == {'FINISHED'}
     assert job.status == "CANCELLED" and "after 2/4 images" in job.message
-    assert runner.active() is None and runner.tick() is False
+    assert scheduler.active() is None and scheduler.tick() is False
     assert len(_pngs(out)) == 2
     data = _cameras_json(out)
     assert data["cancelled"] and [i["file"] for i in data["images"]] == _pngs(out)
@@ -140,8 +141,8 @@ def test_render_job_cancel_keeps_the_images_done(tmp_path):
 
 def test_render_job_cancel_before_the_first_image(tmp_path):
     out = tmp_path / "img"
-    runner, job, before = _start_render_job(out)
-    runner.cancel()
+    scheduler, job, before = _start_render_job(out)
+    scheduler.cancel()
     assert job.status == "CANCELLED" and "nothing was rendered" in job.message
     assert not _pngs(out) and _render_state() == before
 
@@ -149,8 +150,8 @@ def test_render_job_cancel_before_the_first_image(tmp_path):
 @pytest.mark.parametrize("how", ["load", "disable", "save", "camera deleted"])
 def test_render_job_stopped_cleanly_mid_render(tmp_path, how):
     out = tmp_path / "img"
-    runner, job, before = _start_render_job(out)
-    runner.tick()
+    scheduler, job, before = _start_render_job(out)
+    scheduler.tick()
     assert job.done == 1
     if how == "load":
         bpy.ops.wm.read_homefile(app_template="")
@@ -160,15 +161,15 @@ def test_render_job_stopped_cleanly_mid_render(tmp_path, how):
         bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "saved.blend"))
     else:
         bpy.data.objects.remove(bpy.data.objects[job.camera_names[-1]])
-        assert runner.tick() is False
+        assert scheduler.tick() is False
     try:
         assert job.status == "ABORTED" and "after 1/4 images" in job.message, job.message
-        assert runner.active() is None and len(_pngs(out)) == 1
+        assert scheduler.active() is None and len(_pngs(out)) == 1
         assert _cameras_json(out)["cancelled"]
         if how in ("save", "camera deleted"):
             assert _render_state() == before  # restored before the file was written
         if how == "disable":
-            assert not bpy.app.timers.is_registered(runner._timer)
+            assert not bpy.app.timers.is_registered(scheduler._timer)
     finally:
         if how == "disable":
             parisian_addon.register()

@@ -39,17 +39,17 @@ def test_validate_plan_writes_its_verdict_and_restores_the_scene(tmp_path):
 
 
 def test_validation_job_one_slice_per_tick_and_cancel(tmp_path):
-    from parisian_addon.ui import runner
+    from parisian_addon.ui.jobs import scheduler
     _small_plan()
     before = _state()
     assert bpy.ops.parisian.validate_plan(mode='TIMER', directory=str(tmp_path / "v")) == {'FINISHED'}
-    job = runner.active("validate")
+    job = scheduler.active("validate")
     assert job is not None and job.running
-    runner.tick()
-    runner.tick()
+    scheduler.tick()
+    scheduler.tick()
     assert 0 < job.progress < 1 and "validating" in job.message
     assert "validation is running" in poll_message(bpy.ops.parisian.plan_cameras)
     assert bpy.ops.parisian.cancel_validation() == {'FINISHED'}
-    assert job.status == "CANCELLED" and runner.active() is None
+    assert job.status == "CANCELLED" and scheduler.active() is None
     assert _state() == before
     assert not (tmp_path / "v" / "validation.json").exists()

@@ -1,6 +1,6 @@
 """What the operators share: poll checks that say why an operator is disabled
 (``poll_message_set``: the button's tooltip), output paths, the modal job base that drives a
-``runner`` job from the UI, the Cancel base, and the base of operators that need a plan."""
+job (``ui.jobs``) from the UI, the Cancel base, and the base of operators that need a plan."""
 from __future__ import annotations
 
 import os
@@ -11,7 +11,8 @@ from bpy.props import EnumProperty
 from ...blender import mesh as bmesh
 from ...core import planner
 from .. import props as uprops
-from .. import results, runner
+from .. import results
+from ..jobs import scheduler
 
 
 def fail(cls, message):
@@ -22,7 +23,7 @@ def fail(cls, message):
 def poll_idle(cls, context):
     if context.scene is None or not hasattr(context.scene, "parisian_planner"):
         return fail(cls, "no scene")
-    job = runner.active()
+    job = scheduler.active()
     if job is not None and job.running:
         return fail(cls, job.busy_text())
     return True
@@ -90,8 +91,8 @@ MODE = EnumProperty(
 
 
 class JobOperator:
-    """Invoke, modal and cancel of the operators that start a runner job from the UI: the job
-    runs from ``bpy.app.timers``; the operator stays modal only to catch Esc (everything else
+    """Invoke, modal and cancel of the operators that start a job (``ui.jobs``) from the UI: the
+    job runs from ``bpy.app.timers``; the operator stays modal only to catch Esc (everything else
     passes through) and to report the end.  Subclasses give ``_make_run`` and ``_report_end``."""
 
     _run = None
@@ -102,10 +103,10 @@ class JobOperator:
         if run is None:
             return {'CANCELLED'}
         if self.mode == 'TIMER':
-            runner.start(run, use_timer=True)
+            scheduler.start(run, use_timer=True)
             return {'FINISHED'}
         run.run_to_end()
-        runner.set_last(run)
+        scheduler.set_last(run)
         return self._report_end(run)
 
     def invoke(self, context, event):
@@ -114,11 +115,11 @@ class JobOperator:
         run = self._make_run(context)
         if run is None:
             return {'CANCELLED'}
-        runner.start(run, use_timer=True)
+        scheduler.start(run, use_timer=True)
         self._run = run
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
-        runner.set_watch_timer(wm, self._timer)
+        scheduler.set_watch_timer(wm, self._timer)
         wm.modal_handler_add(self)
         return {'RUNNING_MODAL'}
 
@@ -126,9 +127,9 @@ class JobOperator:
         run = self._run
         if run is None:
             return self._end(context, {'CANCELLED'})
-        if run.running and runner.active() is run:
+        if run.running and scheduler.active() is run:
             if event.type == 'ESC' and event.value == 'PRESS':
-                runner.cancel()
+                scheduler.cancel()
             else:
                 return {'PASS_THROUGH'}
         # the job has ended (finished, cancelled, aborted or failed)
@@ -137,15 +138,15 @@ class JobOperator:
     def _end(self, context, result):
         if self._timer is not None:
             context.window_manager.event_timer_remove(self._timer)
-            runner.set_watch_timer(None, None)
+            scheduler.set_watch_timer(None, None)
             self._timer = None
         self._run = None
         return result
 
     def cancel(self, context):
         # the window manager ends the operator (another file loaded, window closed)
-        if self._run is not None and runner.active() is self._run:
-            runner.stop("interrupted")
+        if self._run is not None and scheduler.active() is self._run:
+            scheduler.stop("interrupted")
         self._end(context, {'CANCELLED'})
 
 
@@ -157,12 +158,12 @@ class CancelJob:
 
     @classmethod
     def poll(cls, context):
-        if not runner.is_running(cls.kind):
+        if not scheduler.is_running(cls.kind):
             return fail(cls, f"no {cls.what or cls.kind} is running")
         return True
 
     def execute(self, context):
-        run = runner.cancel()
+        run = scheduler.cancel()
         if run is not None:
             self.report({'WARNING'}, run.message)
         return {'FINISHED'}

@@ -13,8 +13,10 @@ from ...blender import scene as bscene
 from ...core import planner
 from ...core.report import summary_text
 from .. import props as uprops
-from .. import results, runner
+from .. import results
 from .. import outcome as uoutcome
+from ..jobs import scheduler
+from ..jobs.plan import PlanRun
 from . import view
 from .base import MODE, CancelJob, JobOperator, fail, poll_idle, poll_target, settings_and_mesh
 
@@ -46,15 +48,15 @@ class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
         settings, mesh = got
         settings, retagged = battr.retag_if_stale(obj, settings)
         try:
-            run = runner.PlanRun(scene_name=scene.name, object_name=obj.name, settings=settings,
-                                 mesh=mesh, mm_per_unit=bmesh.mm_per_unit(scene),
-                                 notes=[retagged] if retagged else [])
+            run = PlanRun(scene_name=scene.name, object_name=obj.name, settings=settings,
+                          mesh=mesh, mm_per_unit=bmesh.mm_per_unit(scene),
+                          notes=[retagged] if retagged else [])
         except (planner.PlanError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return None
         run.tick(budget=0.0)  # bad input fails before the first step: report it from here
         if run.status == "FAILED":
-            runner.set_last(run)
+            scheduler.set_last(run)
             self.report({'ERROR'}, run.message)
             return None
         return run

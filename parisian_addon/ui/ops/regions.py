@@ -8,7 +8,9 @@ from bpy.props import BoolProperty, EnumProperty
 from ...blender import attributes as battr
 from ...core import regions as creg
 from .. import props as uprops
-from .. import results, runner
+from .. import results
+from ..jobs import scheduler
+from ..jobs.tag_regions import TagRegionsJob
 from .base import MODE, CancelJob, JobOperator, poll_target, settings_and_mesh
 
 
@@ -50,7 +52,7 @@ class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
         painted = battr.read_regions(obj.data)
         if not keep or painted is None:
             return None
-        runner.forget("tag")
+        scheduler.forget("tag")
         labels, values = creg.compact_regions(painted)
         battr.write_region_colors(obj, labels)
         results.show_in_viewports(context, props)
@@ -64,17 +66,17 @@ class PARISIAN_OT_tag_regions(JobOperator, bpy.types.Operator):
         return {'FINISHED'}
 
     def _make_run(self, context):
-        runner.forget("tag")
+        scheduler.forget("tag")
         obj, _ = results.checked_target(context)
         got = settings_and_mesh(self, context, obj)
         if got is None:
             return None
         settings, mesh = got
-        run = runner.TagRegionsJob(scene_name=context.scene.name, object_name=obj.name,
-                                   settings=settings, mesh=mesh)
+        run = TagRegionsJob(scene_name=context.scene.name, object_name=obj.name,
+                            settings=settings, mesh=mesh)
         run.tick()  # bad input fails before the first step: report it from here
         if run.status == "FAILED":
-            runner.set_last(run)
+            scheduler.set_last(run)
             self.report({'ERROR'}, run.message)
             return None
         return run

@@ -8,7 +8,7 @@ from bpy.props import EnumProperty, IntVectorProperty, StringProperty
 from ...blender import render
 from ...blender import scene as bscene
 from .. import props as uprops
-from .. import runner
+from ..jobs.render import RenderJob
 from .base import MODE, CancelJob, JobOperator, PlanFileOperator
 
 
@@ -59,8 +59,8 @@ class PARISIAN_OT_render_plan(JobOperator, PlanFileOperator, bpy.types.Operator)
                                     engine=engine, resolution=resolution,
                                     denoise=False if no_denoise else denoise,
                                     even_light=props.render_even_light)
-        job = runner.RenderJob(scene_name=scene.name, object_name=name, steps=steps,
-                               total=len(report["cameras"]), out_dir=out, camera_names=names)
+        job = RenderJob(scene_name=scene.name, object_name=name, steps=steps,
+                        total=len(report["cameras"]), out_dir=out, camera_names=names)
         if no_denoise:
             job.notes.append("rendered without denoising (no OpenImageDenoise in this Blender)")
         return job

@@ -8,7 +8,7 @@ from bpy.props import FloatProperty, StringProperty
 
 from ...blender import targets
 from .. import props as uprops
-from .. import runner
+from ..jobs.validate import ValidateJob
 from .base import MODE, CancelJob, JobOperator, PlanFileOperator
 
 
@@ -42,8 +42,7 @@ class PARISIAN_OT_validate_plan(JobOperator, PlanFileOperator, bpy.types.Operato
         except ValueError as exc:
             self.report({'ERROR'}, str(exc))
             return None
-        return runner.ValidateJob(scene_name=scene.name, object_name=name, steps=steps,
-                                  out_dir=out)
+        return ValidateJob(scene_name=scene.name, object_name=name, steps=steps, out_dir=out)
 
     def _report_end(self, run):
         for note in run.notes:
