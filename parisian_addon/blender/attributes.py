@@ -8,7 +8,8 @@ sigma in millimetres). Custom properties: the sigma range of the colours on the 
 ``CAMERA_INDEX``, ``RESOLUTION``), on temporary render objects (``RENDER_TEMP``).
 
 Colour attributes are FLOAT_COLOR on the face corners, one colour per face: Blender's viewport
-shows colour attributes of the point and corner domains only.
+shows colour attributes of the point and corner domains only. The subnetworks' colours: their
+collections' colour tags (``COLOR_TAGS``) and the theme's colours of those (``subnetwork_rgba``).
 """
 from __future__ import annotations
 
@@ -42,6 +43,20 @@ def region_color(index):
     base = REGION_COLORS[index % len(REGION_COLORS)]
     k = index // len(REGION_COLORS)
     return tuple(min(1.0, c + 0.12 * k) for c in base)
+
+
+# the collection colour tags of the subnetworks, and the colours of Blender's default theme for
+# them (COLOR_01..08)
+COLOR_TAGS = [f"COLOR_0{i}" for i in range(1, 9)]
+SUBNET_RGBA = [(0.886, 0.376, 0.357, 1), (0.945, 0.639, 0.333, 1), (0.945, 0.863, 0.333, 1),
+               (0.482, 0.8, 0.482, 1), (0.365, 0.714, 0.918, 1), (0.553, 0.349, 0.855, 1),
+               (0.776, 0.451, 0.722, 1), (0.478, 0.329, 0.255, 1)]
+
+
+def subnetwork_rgba(sub):
+    """The display colour of a subnetwork's cameras (that of its collection's colour tag); grey
+    for given cameras (sub < 0)."""
+    return SUBNET_RGBA[sub % 8] if sub >= 0 else (0.8, 0.8, 0.8, 1)
 
 
 # ---------------------------------------------------------------- faces

@@ -4,14 +4,13 @@ Blender draws camera objects in the theme's wire colour whatever their object co
 handler (added when a plan is built in a GUI session, removed by ``remove_handler``) draws over
 every visible planned camera (objects with ``SUBNETWORK``) the outline Blender draws for it
 (``Camera.view_frame``: the frame at the display size, and the lines to the camera's origin) in
-``scene.subnetwork_rgba``, the colour of its collection's colour tag. Nothing is stored.
+``attributes.subnetwork_rgba``, the colour of its collection's colour tag. Nothing is stored.
 """
 from __future__ import annotations
 
 import bpy
 
-from .attributes import SUBNETWORK
-from .scene import subnetwork_rgba
+from .attributes import SUBNETWORK, subnetwork_rgba
 
 _HANDLE = None
 

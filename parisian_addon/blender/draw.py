@@ -1,5 +1,5 @@
 """Drawing in the 3D viewports: the live preview of a running plan's best network as camera
-frustums, one colour per subnetwork (the colours of ``scene.SUBNET_RGBA``).
+frustums, one colour per subnetwork (the colours of ``attributes.SUBNET_RGBA``).
 
 ``set_preview(lines)`` hands over what to draw: [(subnetwork, (2k, 3) segment end points)], or
 None to draw nothing; the draw handler is added on the first call in a GUI session and removed by
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import bpy
 
-from .scene import SUBNET_RGBA
+from .attributes import SUBNET_RGBA
 
 _HANDLE = None
 _LINES = None       # [(subnetwork, (2k, 3) float32 points)]

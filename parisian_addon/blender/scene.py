@@ -6,14 +6,11 @@ import os
 import bpy
 from mathutils import Matrix
 
-from .attributes import CAMERA_INDEX, PLAN_FOR, RESOLUTION, SUBNETWORK
+from . import camera_draw
+from .attributes import (CAMERA_INDEX, COLOR_TAGS, PLAN_FOR, RESOLUTION, SUBNETWORK,
+                         subnetwork_rgba)
 
-COLOR_TAGS = [f"COLOR_0{i}" for i in range(1, 9)]
 CAMERA_DISPLAY_FRACTION = 0.08   # planned cameras are drawn this fraction of the sphere radius
-# the colours of Blender's default theme for the collection colour tags COLOR_01..08
-SUBNET_RGBA = [(0.886, 0.376, 0.357, 1), (0.945, 0.639, 0.333, 1), (0.945, 0.863, 0.333, 1),
-               (0.482, 0.8, 0.482, 1), (0.365, 0.714, 0.918, 1), (0.553, 0.349, 0.855, 1),
-               (0.776, 0.451, 0.722, 1), (0.478, 0.329, 0.255, 1)]
 
 
 def result_collections(object_name):
@@ -52,12 +49,6 @@ def set_camera_data(cam_data, settings):
         cam_data.display_size = CAMERA_DISPLAY_FRACTION * radius
 
 
-def subnetwork_rgba(sub):
-    """The display colour of a subnetwork's cameras (that of its collection's colour tag); grey
-    for given cameras (sub < 0)."""
-    return SUBNET_RGBA[sub % 8] if sub >= 0 else (0.8, 0.8, 0.8, 1)
-
-
 def build_result(scene, object_name, report):
     """One parent collection for the object, a child per subnetwork holding its camera objects.
 
@@ -90,8 +81,7 @@ def build_result(scene, object_name, report):
         ob.color = subnetwork_rgba(sub)
         children[sub].objects.link(ob)
         c["name"] = ob.name
-    from . import camera_draw      # planned cameras drawn in their subnetwork's colour
-    camera_draw.add_handler()
+    camera_draw.add_handler()      # planned cameras drawn in their subnetwork's colour
     return parent
 
 
