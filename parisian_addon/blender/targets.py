@@ -7,14 +7,7 @@ the bundle adjustment from approximate poses (``core.adjust.analyse_bundle``, th
 section); a UI timer drives it and cancels with ``gen.close()``; ``validate_plan`` runs it to
 completion.
 
-Targets: a disc (``SEGMENTS``-gon fan) per plan target, on the plane of its face through the
-target point, lifted along the normal onto the surface under it plus ``LIFT`` times its radius
-(``disc_lifts``: no depth fighting, no part sunk into a curved surface; the lifted centre is the
-reference position the errors are measured from), sized by
-``measure.disc_radii``, kept inside its face (but not below half its size: small faces would
-give invisible discs; a disc that overhangs onto a rising surface is lifted, one partly hidden
-is not measured) and at most a quarter of the distance to the nearest other target
-(neighbouring blobs stay apart at low resolutions). All discs are one mesh object in their own
+Targets: a disc per plan target (``target_discs``), all of them one mesh object in their own
 collection, removed afterwards.
 
 Rendering reuses ``render.render_steps`` (camera objects, resolution, restoring its settings).
@@ -29,6 +22,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from typing import NamedTuple
 
 import bpy
 import numpy as np
@@ -38,17 +32,10 @@ from ..core import bundle as bundle_criterion
 from ..core import camera as cam
 from . import mesh as bmesh
 from . import render
+from .target_discs import (MIN_SHARE, TAG, add_targets, disc_sizes, remove_targets, rim_hidden,
+                           tangents)
 
-COLLECTION = "Parisian validation targets"
-TAG = "parisian_validation_temp"
-SEGMENTS = 32
-LIFT = 0.05            # disc lift along the normal, in disc radii
-EDGE_SHARE = 0.8       # a disc's radius at most this share of its distance to the face's edges
-SPACING_SHARE = 0.25   # ... and this share of the distance to the nearest other target
-MIN_SHARE = 0.5        # the face-edge cap never makes a disc smaller than this share of its size;
-                       # a disc the spacing cap makes smaller is not measured ("crowded")
 DARK = (0.05, 0.05, 0.05, 1.0)
-WHITE = (1.0, 1.0, 1.0, 1.0)
 ENGINES = ("BLENDER_WORKBENCH", "CYCLES")
 
 
@@ -105,140 +92,6 @@ class _LookState:
             if ob is not None:
                 ob.color = c
                 ob.is_holdout = self.holdout[name]
-
-
-def _tangents(n):
-    """Two unit vectors spanning the plane normal to n."""
-    n = np.asarray(n, float) / np.linalg.norm(n)
-    a = np.eye(3)[int(np.argmin(np.abs(n)))]
-    t1 = np.cross(n, a)
-    t1 /= np.linalg.norm(t1)
-    return t1, np.cross(n, t1)
-
-
-def disc_limits(md, report):
-    """Per target, EDGE_SHARE times the distance from its point to its face's edges (world
-    units) on the mesh data ``md``; inf where the report gives no face index."""
-    out = np.full(len(report["targets"]), np.inf)
-    for i, t in enumerate(report["targets"]):
-        f = t.get("face")
-        if f is not None and 0 <= f < len(md.polygons):
-            out[i] = EDGE_SHARE * measure.edge_distance(md.vertices, md.polygons[f], t["position"])
-    return out
-
-
-def disc_lifts(md, report, centers, normals, radii, points=8):
-    """Per disc, how far (scene units) to lift it along its normal so that it lies on top of the
-    surface under it: the highest point of the mesh above the disc's plane under its centre and
-    ``points`` points on each of two rings (half and full radius), found by casting rays down
-    the normal from one radius above, and at least the highest vertex of its own face above that
-    plane (a twisted quad is rendered along a diagonal that the BVH may not share), plus LIFT
-    radii. Curved or non-planar faces would otherwise hide part of a flat disc."""
-    tree = md.blocked.tree
-    ang = 2 * np.pi * np.arange(points) / points
-    out = np.zeros(len(centers))
-    for i, (c, n, r) in enumerate(zip(centers, normals, radii)):
-        if not np.isfinite(r):
-            continue
-        t1, t2 = _tangents(n)
-        ring = np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2
-        pts = np.vstack([c[None], c + 0.5 * r * ring, c + r * ring]) + r * n
-        f = report["targets"][i].get("face")
-        top = 0.0
-        if f is not None and 0 <= f < len(md.polygons):
-            top = max(0.0, float(np.max((md.vertices[md.polygons[f]] - c) @ n)))
-        for p in pts:
-            hit = tree.ray_cast(tuple(p), tuple(-n), 2 * r)
-            if hit[0] is not None:
-                top = max(top, r - hit[3])
-        out[i] = top + LIFT * r
-    return out
-
-
-def rim_hidden(md, report, centers, normals, radii, camera_centers, points=8):
-    """(T, C) bool: True where a ray from one of ``points`` points on the disc's rim (lifted
-    like the disc, plus the planner's ray offset) to the camera centre hits the mesh. The plan
-    checks the target point only; a disc whose rim is hidden is partly covered, and its
-    centroid is biased, so such observations are not measured ("partial")."""
-    T = len(centers)
-    out = np.zeros((T, len(camera_centers)), bool)
-    size = float(np.linalg.norm(np.ptp(md.vertices, axis=0)))
-    ang = 2 * np.pi * np.arange(points) / points
-    orig, dirs, dist, own, where = [], [], [], [], []
-    for i, t in enumerate(report["targets"]):
-        if not np.isfinite(radii[i]):
-            continue
-        t1, t2 = _tangents(normals[i])
-        rim = (centers[i] + 1e-5 * size * normals[i]
-               + radii[i] * (np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2))
-        for o in t.get("observations", []):
-            c = int(o["camera"])
-            d = camera_centers[c] - rim
-            L = np.linalg.norm(d, axis=1)
-            orig.append(rim)
-            dirs.append(d / L[:, None])
-            dist.append(L)
-            own.append(np.full(points, t.get("face", -1)))
-            where.append((i, c))
-    if not where:
-        return out
-    hit = np.asarray(md.blocked(np.concatenate(orig), np.concatenate(dirs), np.concatenate(dist),
-                                np.concatenate(own)), bool).reshape(len(where), points)
-    for (i, c), h in zip(where, hit.any(axis=1)):
-        out[i, c] = h
-    return out
-
-
-def add_targets(scene, centers, normals, radii, engine="BLENDER_WORKBENCH"):
-    """One mesh object of discs (centre (T, 3), normal (T, 3), radius (T,), NaN radius: none) in
-    a new collection linked to the scene; returns the collection."""
-    verts, faces = [], []
-    ang = 2 * np.pi * np.arange(SEGMENTS) / SEGMENTS
-    for c, n, r in zip(centers, normals, radii):
-        if not np.isfinite(r):
-            continue
-        t1, t2 = _tangents(n)
-        k = len(verts)
-        ring = c + r * (np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2)
-        verts.append(np.asarray(c, float))
-        verts.extend(ring)
-        faces.extend((k, k + 1 + j, k + 1 + (j + 1) % SEGMENTS) for j in range(SEGMENTS))
-    coll = bpy.data.collections.new(COLLECTION)
-    coll[TAG] = True
-    scene.collection.children.link(coll)
-    me = bpy.data.meshes.new(COLLECTION)
-    me.from_pydata([tuple(v) for v in verts], [], faces)
-    me.update()
-    mat = bpy.data.materials.new(COLLECTION)
-    mat[TAG] = True
-    mat.diffuse_color = WHITE
-    if engine == "CYCLES":
-        mat.use_nodes = True
-        nodes = mat.node_tree.nodes
-        out = next(n for n in nodes if n.type == 'OUTPUT_MATERIAL')
-        emit = nodes.new("ShaderNodeEmission")
-        emit.inputs["Strength"].default_value = 1.0  # Raw view: white, linear in coverage
-        mat.node_tree.links.new(emit.outputs[0], out.inputs["Surface"])
-    me.materials.append(mat)
-    ob = bpy.data.objects.new(COLLECTION, me)
-    ob[TAG] = True
-    ob.color = WHITE
-    coll.objects.link(ob)
-    return coll
-
-
-def remove_targets(coll):
-    """Delete a collection made by ``add_targets`` with its object, mesh and material."""
-    for ob in list(coll.objects):
-        me = ob.data
-        bpy.data.objects.remove(ob)
-        if me is not None and me.users == 0:
-            mats = [m for m in me.materials if m is not None]
-            bpy.data.meshes.remove(me)
-            for m in mats:
-                if m.get(TAG) and m.users == 0:
-                    bpy.data.materials.remove(m)
-    bpy.data.collections.remove(coll)
 
 
 def calibrate_offset(engine, aa, samples, target_px, out_dir, size=(320, 240), grid=(6, 4)):
@@ -330,6 +183,165 @@ def load_intensity(path):
     return px[..., :3].mean(axis=2) * px[..., 3]
 
 
+def _check_input(scene, object_name, report, engine, target_px, pose_rotation_deg,
+                 pose_centre_share):
+    """The scene object to validate. ValueError for an unknown engine, a target size (pixels)
+    not above 0, approximate poses turned 90 degrees or more or moved their whole distance to
+    the targets or more, a plan without observed targets, or no such object."""
+    if engine not in ENGINES:
+        raise ValueError(f"unknown validation engine {engine!r} (one of {', '.join(ENGINES)})")
+    if target_px <= 0:
+        raise ValueError("the target size must be positive (pixels)")
+    if not (0 <= pose_rotation_deg < 90 and 0 <= pose_centre_share < 1):
+        raise ValueError("the approximate poses' errors must be below 90 degrees and below their "
+                         f"distance to the targets (got {pose_rotation_deg:g} degrees, "
+                         f"{100 * pose_centre_share:g} %)")
+    targets = report.get("targets") or []
+    if not targets or not any(t.get("observations") for t in targets):
+        raise ValueError("the plan has no observed targets to validate")
+    obj = scene.objects.get(object_name)
+    if obj is None:
+        raise ValueError(f"no object named {object_name!r} in the scene")
+    return obj
+
+
+def _moved_targets(report, observations, P_true, ref, count):
+    """The targets a ``target_offset_mm`` check moves: the first ``count`` observed ones that
+    take part in the plan's bundle adjustment (the known-pose and the bundle analyses must then
+    both catch them), or the first observed ones when none does. ``observations``: (target,
+    observation) pairs; ``ref`` (T, 3): the disc centres."""
+    planned = np.zeros((len(report["targets"]), len(report["cameras"])), bool)
+    for i, o in observations:
+        planned[i, int(o["camera"])] = True
+    observed = np.nonzero(planned.any(axis=1))[0].tolist()
+    try:
+        in_bundle, _ = bundle_criterion.members(P_true, ref, planned,
+                                                np.where(planned, 1.0, np.inf))
+    except np.linalg.LinAlgError:
+        in_bundle = np.zeros(len(report["targets"]), bool)
+    return ([i for i in observed if in_bundle[i]] or observed)[:int(count)]
+
+
+class _Expected(NamedTuple):
+    """What each image should show, in pixels unless said: per target the drawn and nominal disc
+    radii (T,), scene units; per target and camera the predicted centre (T, C, 2) from the
+    validator's projections, the depth (T, C), scene units, and whether the rim is hidden
+    (T, C); per camera the focal length (C,) of the true projections and the observations
+    {camera: [(target, observation)]}; the search window's half size, the largest centroid
+    offset accepted and the renderer's constant shift (2,)."""
+    radii: np.ndarray
+    nominal: np.ndarray
+    pred: np.ndarray
+    depth: np.ndarray
+    hidden: np.ndarray
+    focal_px: np.ndarray
+    by_camera: dict
+    half_px: float
+    max_offset_px: float
+    shift_px: np.ndarray
+
+
+def _measure_image(img, c, expected):
+    """The measurements of the targets camera ``c`` observes in its image ``img`` (linear
+    intensity (H, W)), the shift taken off their centroids, and the centroids claimed (pixels).
+    Status "crowded" for a disc the spacing cap made too small, "partial" for one whose rim is
+    hidden."""
+    e = expected
+    measurements, claimed = [], []
+    for i, o in e.by_camera.get(c, []):
+        r_px = e.radii[i] * e.focal_px[c] / e.depth[i, c]
+        area = math.pi * r_px ** 2 * math.cos(math.radians(o["incidence_deg"]))
+        if e.radii[i] < MIN_SHARE * e.nominal[i]:  # too close to another target
+            m = {"status": "crowded", "uv": None, "area": 0.0, "n_blobs": 0}
+        else:
+            m = measure.measure_target(img, e.pred[i, c] + e.shift_px, e.half_px,
+                                       max_offset=e.max_offset_px)
+        if e.hidden[i, c] and m["status"] == "ok":
+            m["status"] = "partial"
+        if m["uv"] is not None:
+            m["uv"] = [m["uv"][0] - e.shift_px[0], m["uv"][1] - e.shift_px[1]]
+        m.update(target=i, camera=c, incidence_deg=float(o["incidence_deg"]),
+                 area_expected=area,
+                 predicted=[float(v) for v in e.pred[i, c]])
+        measurements.append(m)
+        if m["uv"] is not None:
+            claimed.append(m["uv"])
+    return measurements, claimed
+
+
+def _render_and_measure(scene, object_name, report, img_dir, drawn, normals, expected, rng, *,
+                        engine, aa, samples, resolution, noise, blur):
+    """Generator: the discs added at ``drawn`` (T, 3) facing ``normals``, then one render and
+    its measurements per ``next`` (images degraded by ``noise`` and ``blur``, see
+    ``validate_steps``), yielding ``(fraction, label)``. The look is restored and the discs
+    removed at the end, on ``close`` and on error. Returns (measurements, the unclaimed blobs of
+    each image, render seconds, measuring seconds)."""
+    yield 0.03, "adding targets"
+    look = _LookState(scene)
+    coll = add_targets(scene, drawn, normals, expected.radii, engine)
+    measurements, extra = [], []
+    gen = None
+    try:
+        if engine == "BLENDER_WORKBENCH":
+            look.apply_workbench(aa)
+        else:
+            look.apply_cycles()
+        gen = render.render_steps(scene, object_name, report, img_dir, samples=samples,
+                                  engine=engine, resolution=resolution, transparent=True,
+                                  denoise=False)
+        t_render = t_measure = 0.0
+        ncam = len(report["cameras"])
+        while True:
+            t1 = time.perf_counter()
+            try:
+                done, total, path = next(gen)
+            except StopIteration:
+                break
+            t2 = time.perf_counter()
+            c = done - 1
+            img = measure.degrade(load_intensity(path), noise, blur, rng)
+            found, claimed = _measure_image(img, c, expected)
+            measurements.extend(found)
+            extra.append(_extra_blobs(img, claimed, expected.pred[:, c], expected.half_px, c))
+            t_render += t2 - t1
+            t_measure += time.perf_counter() - t2
+            yield 0.05 + 0.85 * done / ncam, f"rendered and measured image {done} of {total}"
+        gen = None
+    finally:
+        if gen is not None:
+            gen.close()
+        look.restore()
+        remove_targets(coll)
+    return measurements, extra, t_render, t_measure
+
+
+def _bundle_section(report, resolution, focal_scale, cam_centers, measurements, ref, fit, mm,
+                    rotation_deg, centre_share, seed):
+    """The result's "bundle" section: the measurements adjusted from approximate poses (the
+    true ones turned by ``rotation_deg`` and moved by ``centre_share`` of their distance to the
+    targets, directions drawn with the seed ``[seed, 1]``) and compared with the bundle
+    criterion (``core.adjust.analyse_bundle``); status "failed" when the adjustment fails.
+    ``fit``: the fitted noise model; ``mm``: millimetres per scene unit."""
+    poses = [cam.world_to_camera_cv(c["matrix_world"]) for c in report["cameras"]]
+    try:
+        return adjust.analyse_bundle(
+            measure.scaled_intrinsics(report, resolution, focal_scale),
+            np.array([p[0] for p in poses]), cam_centers, measurements, ref, fit, mm,
+            rotation_deg, centre_share, np.random.default_rng([seed, 1]))
+    except (adjust.AdjustmentError, np.linalg.LinAlgError) as exc:
+        return {"status": "failed", "message": str(exc), "decision": {"pass": False, "checks": {}}}
+
+
+def _add_extra_detections(result, extra):
+    """The bright blobs no measurement claimed (``extra``: a list per image) into ``result``:
+    their count, how many lie near a target the plan does not list, and the blobs."""
+    extras = [e for es in extra for e in es]
+    result["observations"]["extra"] = len(extras)
+    result["observations"]["extra_near_unlisted_target"] = sum(e["near_target"] is not None
+                                                               for e in extras)
+    result["extra_detections"] = extras
+
+
 def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
                    engine="BLENDER_WORKBENCH", resolution=None, samples=16, noise=0.0, blur=0.0,
                    focal_scale=1.0, target_offset_mm=0.0, offset_targets=1, seed=0, aa="16",
@@ -352,21 +364,10 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     targets, directions seeded by ``seed``) and compare with the bundle criterion
     (``core.adjust.analyse_bundle``, the result's "bundle" section). Renders go to
     ``out_dir``/images. Raises ValueError for bad input before the first yield."""
-    if engine not in ENGINES:
-        raise ValueError(f"unknown validation engine {engine!r} (one of {', '.join(ENGINES)})")
-    if target_px <= 0:
-        raise ValueError("the target size must be positive (pixels)")
-    if not (0 <= pose_rotation_deg < 90 and 0 <= pose_centre_share < 1):
-        raise ValueError("the approximate poses' errors must be below 90 degrees and below their "
-                         f"distance to the targets (got {pose_rotation_deg:g} degrees, "
-                         f"{100 * pose_centre_share:g} %)")
-    targets = report.get("targets") or []
-    if not targets or not any(t.get("observations") for t in targets):
-        raise ValueError("the plan has no observed targets to validate")
-    obj = scene.objects.get(object_name)
-    if obj is None:
-        raise ValueError(f"no object named {object_name!r} in the scene")
+    obj = _check_input(scene, object_name, report, engine, target_px, pose_rotation_deg,
+                       pose_centre_share)
     t0 = time.perf_counter()
+    targets = report["targets"]
     mm = float(report.get("summary", {}).get("mm_per_unit", 1000.0))
     P_true = measure.scaled_projections(report, resolution)
     P_known = measure.scaled_projections(report, resolution, focal_scale)
@@ -374,117 +375,42 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     n = np.array([t["normal"] for t in targets], float)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     md = bmesh.mesh_data(obj)
-    nominal = measure.disc_radii(report, P_true, target_px)
-    edge = np.maximum(disc_limits(md, report), MIN_SHARE * nominal)
-    radii = np.minimum(nominal, np.minimum(edge, SPACING_SHARE * measure.nearest_distance(X)))
-    lifts = disc_lifts(md, report, X, n, radii)
+    nominal, radii, lifts = disc_sizes(md, report, P_true, X, n, target_px)
     ref = X + lifts[:, None] * n
-    drawn = ref.copy()
     obs = [(i, o) for i, t in enumerate(targets) for o in t.get("observations", [])]
-    moved = []
-    if target_offset_mm:
-        # moved targets that take part in the plan's bundle adjustment, where some do: both
-        # the known-pose and the bundle analyses must then catch them
-        planned = np.zeros((len(targets), len(report["cameras"])), bool)
-        for i, o in obs:
-            planned[i, int(o["camera"])] = True
-        observed = np.nonzero(planned.any(axis=1))[0].tolist()
-        try:
-            in_bundle, _ = bundle_criterion.members(P_true, ref, planned,
-                                                    np.where(planned, 1.0, np.inf))
-        except np.linalg.LinAlgError:
-            in_bundle = np.zeros(len(targets), bool)
-        moved = ([i for i in observed if in_bundle[i]] or observed)[:int(offset_targets)]
-        for i in moved:
-            drawn[i] += target_offset_mm / mm * _tangents(n[i])[0]
+    moved = _moved_targets(report, obs, P_true, ref, offset_targets) if target_offset_mm else []
+    drawn = ref.copy()
+    for i in moved:
+        drawn[i] += target_offset_mm / mm * tangents(n[i])[0]
     by_cam = {}
     for i, o in obs:
         by_cam.setdefault(int(o["camera"]), []).append((i, o))
     cam_centers = np.array([c["matrix_world"] for c in report["cameras"]], float)[:, :3, 3]
     hidden = rim_hidden(md, report, drawn, n, radii, cam_centers)
     pred, depth = measure.project(P_known, ref)
-    f = np.sqrt(np.abs(np.linalg.det(P_true[:, :, :3])))
     half = 1.5 * target_px + 6.0
     rng = np.random.default_rng(seed)
-    measurements, extra = [], []
     img_dir = os.path.join(out_dir, "images")
     calib = {"offset": [0.0, 0.0], "std": None, "n": 0}
     if calibrate:
         yield 0.0, "calibrating the renderer"
         calib = calibrate_offset(engine, aa, samples, target_px, img_dir)
-    shift = np.asarray(calib["offset"], float)
-    yield 0.03, "adding targets"
-    look = _LookState(scene)
-    coll = add_targets(scene, drawn, n, radii, engine)
-    gen = None
-    try:
-        if engine == "BLENDER_WORKBENCH":
-            look.apply_workbench(aa)
-        else:
-            look.apply_cycles()
-        gen = render.render_steps(scene, object_name, report, img_dir, samples=samples,
-                                  engine=engine, resolution=resolution, transparent=True,
-                                  denoise=False)
-        t_render = t_measure = 0.0
-        ncam = len(report["cameras"])
-        while True:
-            t1 = time.perf_counter()
-            try:
-                done, total, path = next(gen)
-            except StopIteration:
-                break
-            t2 = time.perf_counter()
-            c = done - 1
-            img = measure.degrade(load_intensity(path), noise, blur, rng)
-            claimed = []
-            for i, o in by_cam.get(c, []):
-                r_px = radii[i] * f[c] / depth[i, c]
-                area = math.pi * r_px ** 2 * math.cos(math.radians(o["incidence_deg"]))
-                if radii[i] < MIN_SHARE * nominal[i]:  # too close to another target
-                    m = {"status": "crowded", "uv": None, "area": 0.0, "n_blobs": 0}
-                else:
-                    m = measure.measure_target(img, pred[i, c] + shift, half,
-                                               max_offset=0.5 * target_px)
-                if hidden[i, c] and m["status"] == "ok":
-                    m["status"] = "partial"
-                if m["uv"] is not None:
-                    m["uv"] = [m["uv"][0] - shift[0], m["uv"][1] - shift[1]]
-                m.update(target=i, camera=c, incidence_deg=float(o["incidence_deg"]),
-                         area_expected=area,
-                         predicted=[float(v) for v in pred[i, c]])
-                measurements.append(m)
-                if m["uv"] is not None:
-                    claimed.append(m["uv"])
-            extra.append(_extra_blobs(img, claimed, pred[:, c], half, c))
-            t_render += t2 - t1
-            t_measure += time.perf_counter() - t2
-            yield 0.05 + 0.85 * done / ncam, f"rendered and measured image {done} of {total}"
-        gen = None
-    finally:
-        if gen is not None:
-            gen.close()
-        look.restore()
-        remove_targets(coll)
+    expected = _Expected(radii=radii, nominal=nominal, pred=pred, depth=depth, hidden=hidden,
+                         focal_px=np.sqrt(np.abs(np.linalg.det(P_true[:, :, :3]))),
+                         by_camera=by_cam, half_px=half, max_offset_px=0.5 * target_px,
+                         shift_px=np.asarray(calib["offset"], float))
+    measurements, extra, t_render, t_measure = yield from _render_and_measure(
+        scene, object_name, report, img_dir, drawn, n, expected, rng, engine=engine, aa=aa,
+        samples=samples, resolution=resolution, noise=noise, blur=blur)
     t3 = time.perf_counter()
     measure.flag_partial(measurements)
     result = measure.analyse(report, P_known, measurements, ref, mm)
     t4 = time.perf_counter()
     if bundle:
-        poses = [cam.world_to_camera_cv(c["matrix_world"]) for c in report["cameras"]]
-        try:
-            result["bundle"] = adjust.analyse_bundle(
-                measure.scaled_intrinsics(report, resolution, focal_scale),
-                np.array([p[0] for p in poses]), cam_centers, measurements, ref,
-                result["noise"]["fit"], mm, pose_rotation_deg, pose_centre_share,
-                np.random.default_rng([seed, 1]))
-        except (adjust.AdjustmentError, np.linalg.LinAlgError) as exc:
-            result["bundle"] = {"status": "failed", "message": str(exc),
-                                "decision": {"pass": False, "checks": {}}}
-    extras = [e for es in extra for e in es]
-    result["observations"]["extra"] = len(extras)
-    result["observations"]["extra_near_unlisted_target"] = sum(e["near_target"] is not None
-                                                               for e in extras)
-    result["extra_detections"] = extras
+        result["bundle"] = _bundle_section(report, resolution, focal_scale, cam_centers,
+                                           measurements, ref, result["noise"]["fit"], mm,
+                                           pose_rotation_deg, pose_centre_share, seed)
+    _add_extra_detections(result, extra)
     result["measurements"] = measurements
     result["settings"] = {"target_px": target_px, "engine": engine,
                           "resolution": list(resolution) if resolution else
