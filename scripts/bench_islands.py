@@ -30,7 +30,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np  # noqa: E402
 
 import engines_study as es  # noqa: E402
-import reproduce_paper as rp  # noqa: E402
+import study_common as sc  # noqa: E402
 
 OBJECTS = {"built-in": "built-in", "torus": "torus 4000 faces", "suzanne": "Suzanne subdivided"}
 
@@ -42,7 +42,7 @@ def run(job):
     r = es.run_one(job)
     M, N = job[3], job[4]
     az, el = (np.asarray(v, float) for v in r["refined_network"])
-    _, regions, _ = rp.exact_regions(es.problem_for(job),
+    _, regions, _ = sc.exact_regions(es.problem_for(job),
                                      Network(az, el, np.arange(M) // N, 0.0))
     got = [g for g in regions if g["captured"]]
     r["regions_captured"] = len(got)

@@ -36,7 +36,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import numpy as np  # noqa: E402
 
-import reproduce_paper as rp  # noqa: E402
+import study_common as sc  # noqa: E402
 from parisian_addon.core import planner, refine, visibility as vis  # noqa: E402
 from parisian_addon.core.engines import EngineSettings, build  # noqa: E402
 
@@ -59,8 +59,8 @@ def equal_cpu(prob, best, seeds, generations=100, elite_step=-1.0):
         t0 = time.process_time()
         while c.step() and time.process_time() - t0 < budget:
             pass
-        par.append(rp.exact(prob, e.result())[0] / best)
-        can.append(rp.exact(prob, c.result())[0] / best)
+        par.append(sc.exact(prob, e.result())[0] / best)
+        can.append(sc.exact(prob, c.result())[0] / best)
         gens.append(c.generation)
     diff = np.array(par) - np.array(can)
     return {"seeds": f"{seeds[0]}-{seeds[-1]}", "parisian_generations": generations,
@@ -161,7 +161,7 @@ def main():
     args = p.parse_args()
     if args.table1 and args.equal_cpu:
         p.error("--equal-cpu compares at the paper's M 9 setting only")
-    prob = rp.setup_problem()
+    prob = sc.setup_problem()
     shape = {}
     if args.table1:
         shape = {"cameras": 12, "subnet_size": args.table1, "population": 50}
@@ -206,7 +206,7 @@ def main():
             r = vis.run_steps(refine.refine_steps(prob, start, es, candidates=candidates))
             te.append(t1 - t0)
             tr.append(time.process_time() - t1)
-            glob, _, captured_all = rp.exact(prob, r)
+            glob, _, captured_all = sc.exact(prob, r)
             share.append(glob / best)
             complete += captured_all
         total = np.add(te, tr)

@@ -26,13 +26,13 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
-import reproduce_paper as rp  # noqa: E402
+import study_common as sc  # noqa: E402
 from parisian_addon.core.settings import auto_islands  # noqa: E402
 
 IMPROVED = {}                                   # the defaults (islands by M: these plans refine)
 ONE_ISLAND = {"islands": 1}                     # the improved engine as one population
 CANONICAL = {}
-PAPER = rp.PAPER_ENGINE
+PAPER = sc.PAPER_ENGINE
 PROBLEMS = {}                                   # name -> Problem, set before the workers fork
 OPTIONS = {"improved": "the default", "one island": "`--islands 1`",
            "paper": "`--parisian-variant paper`", "canonical": "`--method canonical`",
@@ -41,7 +41,7 @@ OPTIONS = {"improved": "the default", "one island": "`--islands 1`",
 
 def setup(names):
     from parisian_addon.core import planner
-    PROBLEMS["built-in"] = rp.setup_problem()
+    PROBLEMS["built-in"] = sc.setup_problem()
     if len(names) > 1:
         import bench_engine
         for label, md in bench_engine.test_meshes()[1:]:
@@ -72,7 +72,7 @@ def run_one(job):
         t1 = time.process_time()
         r = vis.run_steps(refine.refine_steps(problem, Network(az, el, np.arange(M) // N, 0.0), es,
                                               grid_reach=reach))
-        f, _, complete = rp.exact(problem, r)
+        f, _, complete = sc.exact(problem, r)
         return {"job": list(job[:11]), "refined_exact": f, "refined_complete": complete,
                 "refine_cpu_s": time.process_time() - t1,
                 "refined_network": [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]}
@@ -81,10 +81,10 @@ def run_one(job):
         if not greedy:
             raise ValueError(f"{name}: no greedy network of {M} cameras keeps the spacing")
         start = greedy[0]
-        f0, _, complete0 = rp.exact(problem, start)
+        f0, _, complete0 = sc.exact(problem, start)
         t1 = time.process_time()
         r = vis.run_steps(refine.refine_steps(problem, start, es, grid_reach=reach))
-        f, _, complete = rp.exact(problem, r)
+        f, _, complete = sc.exact(problem, r)
         return {"job": [name, method, kw, M, N, pop, gens, seed, do_refine, budget],
                 "generations_run": 0, "optimise_cpu_s": 0.0, "cpu": [0.0], "best_so_far": [f0],
                 "engine_exact": f0, "engine_complete": complete0, "engine_graded": f0,
@@ -104,7 +104,7 @@ def run_one(job):
     out = {"job": [name, method, kw, M, N, pop, gens, seed, do_refine, budget],
            "generations_run": engine.generation, "optimise_cpu_s": cpu[-1], "cpu": cpu,
            "best_so_far": np.maximum.accumulate(best).tolist()}
-    out["engine_exact"], _, out["engine_complete"] = rp.exact(problem, net)
+    out["engine_exact"], _, out["engine_complete"] = sc.exact(problem, net)
     out["engine_graded"] = net.fitness   # the graded criterion at the result's grid directions
     if do_refine:
         t1 = time.process_time()
@@ -112,7 +112,7 @@ def run_one(job):
                                               candidates=engine.candidates()
                                               + planner.greedy_start(problem)))
         out["refine_cpu_s"] = time.process_time() - t1
-        out["refined_exact"], _, out["refined_complete"] = rp.exact(problem, r)
+        out["refined_exact"], _, out["refined_complete"] = sc.exact(problem, r)
         out["refined_network"] = [r.azimuth_deg.tolist(), r.elevation_deg.tolist()]
     return out
 
@@ -303,7 +303,7 @@ def engines(args):
     with open(os.path.join(args.out, "engines.md"), "w") as f:
         f.write(md)
     if args.docs:
-        rp.write_docs(args.docs, engines=md)
+        sc.write_docs(args.docs, engines=md)
     print(md)
 
 

@@ -63,14 +63,14 @@ def test_writing_the_docs_keeps_the_other_sections(tmp_path):
     """The paper part and the engines section are rewritten; what other scripts wrote after the
     engines section (the objects table) stays."""
     sys.path.insert(0, os.path.join(ROOT, "scripts"))
-    import reproduce_paper as rp
+    import study_common as sc
     page = tmp_path / "results.md"
-    page.write_text(f"# old paper\n\n{rp.ENGINES_BEGIN}\nold engines\n{rp.ENGINES_END}\n\n"
+    page.write_text(f"# old paper\n\n{sc.ENGINES_BEGIN}\nold engines\n{sc.ENGINES_END}\n\n"
                     "## Objects nobody tuned for\n\ntable\n")
-    rp.write_docs(str(page), engines="new engines\n")
+    sc.write_docs(str(page), engines="new engines\n")
     text = page.read_text()
     assert "old engines" not in text and "new engines" in text and "# old paper" in text
     assert text.rstrip().endswith("## Objects nobody tuned for\n\ntable")
-    rp.write_docs(str(page), paper="# new paper\n")
+    sc.write_docs(str(page), paper="# new paper\n")
     text = page.read_text()
     assert text.startswith("# new paper") and "new engines" in text and "table" in text
