@@ -23,54 +23,28 @@ import json
 import math
 import os
 import re
-import subprocess
 import sys
-import time
-import traceback
 
 import bpy
 import numpy as np
 from mathutils import Vector
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import gui_helpers  # noqa: E402
 import screen_text  # noqa: E402
+from gui_helpers import (Record, addon_module, click, region, view3d, wait_until,  # noqa: E402
+                         win)
 
 argv = sys.argv[sys.argv.index("--") + 1:]
 ZIP, OUT = argv[0], argv[1]
 OBJECT = "Scan"
 TAB = "Camera Planner"
-checks, timing, shots = [], {}, []
-T0 = time.perf_counter()
+REC = Record("gui_scan", OUT, "verdict_scan.json")
+log, check, screenshot = REC.log, REC.check, REC.screenshot
+timing = REC.timing
 COUNT_LABEL = "Regions captured "            # the Results headline line (ui/outcome.py)
 LEGEND_ALPHABET = "0123456789.\u00b5m ()bestwor"
 MM_PER_UNIT = {"\u00b5m": 1e-3, "mm": 1.0, "m": 1e3}
-
-
-def log(*a):
-    print(f"[gui_scan {time.perf_counter() - T0:6.2f}s]", *a, flush=True)
-
-
-def check(name, ok, detail=""):
-    checks.append({"name": name, "ok": bool(ok), "detail": str(detail)})
-    log("CHECK", "ok  " if ok else "FAIL", name, detail)
-    return ok
-
-
-def addon_module(name):
-    key = next((k for k in sys.modules if k.endswith(f".parisian_addon.{name}")), None)
-    return sys.modules[key] if key else None
-
-
-def win():
-    return bpy.context.window_manager.windows[0]
-
-
-def view3d():
-    return next(a for a in win().screen.areas if a.type == 'VIEW_3D')
-
-
-def region(area, kind):
-    return next(r for r in area.regions if r.type == kind)
 
 
 def ui_context():
@@ -78,30 +52,9 @@ def ui_context():
     return bpy.context.temp_override(window=win(), area=area, region=region(area, 'UI'))
 
 
-def screenshot(name):
-    path = os.path.join(OUT, name)
-    subprocess.run(["import", "-window", "root", path], check=True, timeout=30)
-    shots.append(path)
-    return path
-
-
 def grab():
     """The screen as an (H, W, 3) int array (top row first)."""
-    path = "/tmp/parisian_gui_scan_grab.ppm"
-    subprocess.run(["import", "-window", "root", "-depth", "8", f"ppm:{path}"], check=True,
-                   timeout=30)
-    data = open(path, "rb").read()
-    parts, pos = [], 0
-    while len(parts) < 4:
-        while data[pos:pos + 1].isspace():
-            pos += 1
-        end = pos
-        while not data[end:end + 1].isspace():
-            end += 1
-        parts.append(data[pos:end])
-        pos = end
-    w, h = int(parts[1]), int(parts[2])
-    return np.frombuffer(data[pos + 1:pos + 1 + w * h * 3], np.uint8).reshape(h, w, 3).astype(int)
+    return gui_helpers.grab("/tmp/parisian_gui_scan_grab.ppm").astype(int)
 
 
 def crop(img, reg, right_margin=0):
@@ -196,16 +149,6 @@ def colour_pixels(img, reg, rgb, tol):
     return int(np.all(np.abs(sub - np.asarray(rgb)) <= tol, axis=2).sum())
 
 
-def click(x, y):
-    w = win()
-    w.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
-    yield 0.25
-    w.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y)
-    yield 0.05
-    w.event_simulate('LEFTMOUSE', 'RELEASE', x=x, y=y)
-    yield 0.25
-
-
 def scroll_sidebar(steps, down=True):
     ui = region(view3d(), 'UI')
     x, y = ui.x + ui.width // 2, ui.y + ui.height // 2
@@ -232,25 +175,16 @@ def find_on_screen(reader, steps=5, tries=8):
         scrolled += steps
 
 
-def wait_until(cond, timeout, step=0.05):
-    t = time.perf_counter()
-    while not cond():
-        if time.perf_counter() - t > timeout:
-            return False
-        yield step
-    return True
-
-
 def report_of(props):
     entry = next(r for r in props.results if r.object_name == OBJECT and r.kind == "PLAN")
     return entry, json.loads(bpy.data.texts[entry.text_name].as_string())
 
 
-def replan(runner, props):
+def replan(scheduler, props):
     """Plan Cameras as the sidebar starts it, waited for; returns (results entry, report)."""
     with ui_context():
         bpy.ops.parisian.plan_cameras('INVOKE_DEFAULT')
-    run = runner.active()
+    run = scheduler.active()
     yield from wait_until(lambda: run is None or not run.running, 120.0)
     yield 1.0
     return report_of(props)
@@ -277,8 +211,8 @@ def script():
     region(area, 'UI').active_panel_category = TAB
     area.tag_redraw()
     yield 0.8
-    runner, outcome, plot, panel, attributes = (addon_module(m) for m in (
-        "ui.runner", "ui.outcome", "ui.plot", "ui.panel", "blender.attributes"))
+    scheduler, outcome, plot, panel, attributes = (addon_module(m) for m in (
+        "ui.jobs.scheduler", "ui.outcome", "ui.plot", "ui.panel", "blender.attributes"))
     scene = bpy.context.scene
     props = scene.parisian_planner
     props.population, props.generations, props.min_targets = 20, 100, 300
@@ -288,7 +222,7 @@ def script():
     # --- tag the regions
     with ui_context():
         bpy.ops.parisian.tag_regions('INVOKE_DEFAULT')
-    tag = runner.active("tag")
+    tag = scheduler.active("tag")
     check("Tag Regions runs as a timer job (the visibility database a slice at a time)",
           tag is not None and tag.running, tag and tag.status)
     yield from wait_until(lambda: tag is None or not tag.running, 60.0)
@@ -313,8 +247,8 @@ def script():
     r3d = view3d().spaces.active.region_3d
     distance_before = r3d.view_distance
     yield from click(*buttons[0][:2])
-    ok = yield from wait_until(lambda: runner.active() is not None, 3.0)
-    run = runner.active()
+    ok = yield from wait_until(lambda: scheduler.active() is not None, 3.0)
+    run = scheduler.active()
     check("Plan Cameras started by a click", ok and run is not None)
     # the live preview stays in view: once the sphere is known the view is fitted to it
     yield from wait_until(lambda: run is None or not run.running or run.generation >= 1, 60.0)
@@ -333,7 +267,7 @@ def script():
     yield 1.0
     entry, rep = report_of(props)
     oc = entry.outcome()
-    last = runner.last("plan")
+    last = scheduler.last("plan")
     check("the failing plan ends with a warning, not a success",
           oc["state"] == "missed" and "not captured" in outcome.status_line(oc, last.message),
           outcome.status_line(oc, last.message))
@@ -402,7 +336,7 @@ def script():
         props.elevation_min = math.radians(fix["value"])
 
     # --- re-plan with the fix
-    entry, rep = yield from replan(runner, props)
+    entry, rep = yield from replan(scheduler, props)
     oc2 = entry.outcome()
     check("the regions Tag Regions made for the old band are tagged again for the new one",
           any("tagged automatically for elevation min" in n for n in rep.get("notes", [])),
@@ -497,7 +431,7 @@ def script():
     world_before = scene.world
     with ui_context():
         bpy.ops.parisian.render_plan('INVOKE_DEFAULT', directory=folder)
-    job = runner.active()
+    job = scheduler.active()
     lights_off = []
     while job is not None and job.running:
         lights_off.append(light.hide_render)
@@ -549,7 +483,7 @@ def script():
     check("one click applied the 'more cameras' fix", props.cameras == more["value"],
           f"{more['text']}: cameras = {props.cameras}")
     yield from scroll_sidebar(scrolled + 10, down=False)
-    entry, rep = yield from replan(runner, props)
+    entry, rep = yield from replan(scheduler, props)
     want = (rep["summary"]["regions_captured"], rep["object"]["n_regions"])
     shown, detail, _, scrolled = yield from find_on_screen(count_on_screen)
     check(f"with {props.cameras} cameras the screenshot shows the report's captured count "
@@ -559,28 +493,4 @@ def script():
     screenshot("scan_7_more_cameras.png")
 
 
-def finish():
-    passed = bool(checks) and all(c["ok"] for c in checks)
-    with open(os.path.join(OUT, "verdict_scan.json"), "w") as f:
-        json.dump({"passed": passed, "checks": checks, "timing": timing, "screenshots": shots,
-                   "session_s": round(time.perf_counter() - T0, 1)}, f, indent=1)
-    log("VERDICT", "PASS" if passed else "FAIL")
-    sys.stdout.flush()
-    os._exit(0 if passed else 1)
-
-
-CORO = script()
-
-
-def drive():
-    try:
-        return max(0.0, float(next(CORO)))
-    except StopIteration:
-        finish()
-    except Exception:
-        check("no exception in the test script", False, traceback.format_exc())
-        finish()
-    return None
-
-
-bpy.app.timers.register(drive, first_interval=1.0, persistent=True)
+REC.run(script())

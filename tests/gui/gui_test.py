@@ -21,49 +21,27 @@ import os
 import subprocess
 import sys
 import time
-import traceback
 
 import bpy
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from gui_helpers import (GRAB_PPM, Record, addon_module, click, grab, key, region,  # noqa: E402
+                         view3d, wait_until, win)
 
 argv = sys.argv[sys.argv.index("--") + 1:]
 ZIP, OUT, SCENE = argv[0], argv[1], argv[2]
 OBJECT = "ParisianTestObject"
 TAB = "Camera Planner"
-checks, timing, shots = [], {}, []
-T0 = time.perf_counter()
-
-
-def log(*a):
-    print(f"[gui_test {time.perf_counter() - T0:6.2f}s]", *a, flush=True)
-
-
-def check(name, ok, detail=""):
-    checks.append({"name": name, "ok": bool(ok), "detail": str(detail)})
-    log("CHECK", "ok  " if ok else "FAIL", name, detail)
-    return ok
+REC = Record("gui_test", OUT, "verdict.json")
+log, check, screenshot = REC.log, REC.check, REC.screenshot
+timing, shots = REC.timing, REC.shots
 
 
 # ---------------------------------------------------------------- helpers
 
-def win():
-    return bpy.context.window_manager.windows[0]
-
-
-def view3d():
-    for area in win().screen.areas:
-        if area.type == 'VIEW_3D':
-            return area
-    raise RuntimeError("no 3D viewport")
-
-
-def region(area, kind):
-    return next(r for r in area.regions if r.type == kind)
-
-
-def runner():
-    name = next((k for k in sys.modules if k.endswith(".parisian_addon.ui.runner")), None)
-    return sys.modules[name] if name else None
+def scheduler():
+    return addon_module("ui.jobs.scheduler")
 
 
 def plan_parents():
@@ -73,34 +51,6 @@ def plan_parents():
 def plan_cameras():
     return [o for c in plan_parents() for ch in c.children_recursive for o in ch.objects
             if o.type == 'CAMERA']
-
-
-def screenshot(name):
-    path = os.path.join(OUT, name)
-    subprocess.run(["import", "-window", "root", path], check=True, timeout=30)
-    shots.append(path)
-    log("screenshot", path)
-    return path
-
-
-def grab():
-    """The screen as an (H, W, 3) uint8 array (top row first)."""
-    path = "/tmp/parisian_gui_grab.ppm"
-    subprocess.run(["import", "-window", "root", "-depth", "8", f"ppm:{path}"], check=True,
-                   timeout=30)
-    with open(path, "rb") as f:
-        data = f.read()
-    parts, pos = [], 0
-    while len(parts) < 4:  # P6, width, height, maxval (no comments written by ImageMagick)
-        while data[pos:pos + 1].isspace():
-            pos += 1
-        end = pos
-        while not data[end:end + 1].isspace():
-            end += 1
-        parts.append(data[pos:end])
-        pos = end
-    w, h = int(parts[1]), int(parts[2])
-    return np.frombuffer(data[pos + 1:pos + 1 + w * h * 3], np.uint8).reshape(h, w, 3)
 
 
 def find_highlighted_button(img=None):
@@ -123,17 +73,6 @@ def find_highlighted_button(img=None):
     cy = top + int(first.mean())
     cx = x0 + int(cols.mean())
     return cx, H - cy  # window coordinates: origin bottom-left
-
-
-def click(x, y, **mods):
-    """A left click at window coordinates (a generator: yield from it)."""
-    w = win()
-    w.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
-    yield 0.25
-    w.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y, **mods)
-    yield 0.05
-    w.event_simulate('LEFTMOUSE', 'RELEASE', x=x, y=y, **mods)
-    yield 0.25
 
 
 def sidebar_text_rows(img=None):
@@ -171,29 +110,10 @@ def open_only_the_last_panel():
     return True
 
 
-def key(kind, x, y, **mods):
-    w = win()
-    w.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
-    yield 0.1
-    w.event_simulate(kind, 'PRESS', x=x, y=y, **mods)
-    yield 0.05
-    w.event_simulate(kind, 'RELEASE', x=x, y=y, **mods)
-    yield 0.4
-
-
 def viewport_point():
     area = view3d()
     wr = region(area, 'WINDOW')
     return wr.x + wr.width // 3, wr.y + wr.height // 2
-
-
-def wait_until(cond, timeout, step=0.05):
-    t = time.perf_counter()
-    while not cond():
-        if time.perf_counter() - t > timeout:
-            return False
-        yield step
-    return True
 
 
 # an independent timer: its ticks keep coming while the plan runs if the UI stays responsive
@@ -219,7 +139,7 @@ def tick_stats(times):
 
 def start_run_by_click(button, move_away=True):
     yield from click(*button)
-    ok = yield from wait_until(lambda: runner().active() is not None, 3.0)
+    ok = yield from wait_until(lambda: scheduler().active() is not None, 3.0)
     if move_away:  # like a user who looks at the viewport: no tooltip over the Cancel button
         win().event_simulate('MOUSEMOVE', 'NOTHING', x=viewport_point()[0], y=viewport_point()[1])
     return ok
@@ -302,10 +222,10 @@ def script():
     started = yield from start_run_by_click(button)
     if not check("Plan Cameras started by a click", started):
         return
-    run = runner().active()
+    run = scheduler().active()
     during_taken = False
     t_run = time.perf_counter()
-    while runner().active() is run and time.perf_counter() - t_run < 120:
+    while scheduler().active() is run and time.perf_counter() - t_run < 120:
         if not during_taken and run.generation >= 0.4 * run.total_generations:
             screenshot("2_during.png")
             during_taken = True
@@ -383,10 +303,10 @@ def script():
     button = find_highlighted_button() or button
     started = yield from start_run_by_click(button)
     check("re-plan started", started)
-    run = runner().active()
+    run = scheduler().active()
     yield from wait_until(lambda: run.generation >= 15 or not run.running, 30.0)
     yield from click(*button)
-    yield from wait_until(lambda: runner().active() is None, 3.0)
+    yield from wait_until(lambda: scheduler().active() is None, 3.0)
     yield 0.3
     entry = next((r for r in bpy.context.scene.parisian_planner.results
                   if r.object_name == OBJECT and r.kind == 'PLAN'), None)
@@ -400,10 +320,10 @@ def script():
     # --- run 3: Esc
     button = find_highlighted_button() or button
     started = yield from start_run_by_click(button)
-    run = runner().active()
+    run = scheduler().active()
     yield from wait_until(lambda: run is None or run.generation >= 10 or not run.running, 30.0)
     yield from key('ESC', vx, vy)
-    yield from wait_until(lambda: runner().active() is None, 3.0)
+    yield from wait_until(lambda: scheduler().active() is None, 3.0)
     check("Esc stops the run and keeps the best network",
           started and run.status == "CANCELLED" and len(plan_parents()) == 1
           and len(plan_cameras()) == 9, f"{run and run.status}: {run and run.message}")
@@ -414,7 +334,7 @@ def script():
         bpy.context.scene.parisian_planner.generations = 100
         t = time.perf_counter()
         res = bpy.ops.parisian.plan_cameras(mode='BLOCKING')
-        blocking = runner().last()
+        blocking = scheduler().last()
     check("blocking plan inside the GUI", res == {'FINISHED'} and blocking.status == "FINISHED",
           res)
     bst = blocking.stats()
@@ -433,12 +353,12 @@ def script():
             return bpy.ops.parisian.plan_cameras('INVOKE_DEFAULT')
 
     res = invoke_plan()
-    run = runner().active()
+    run = scheduler().active()
     yield from wait_until(lambda: run.generation >= 5 or not run.running, 30.0)
     bpy.ops.wm.open_mainfile(filepath=SCENE)
     yield 1.0
     check("loading a file mid-run stops it, nothing built",
-          res == {'RUNNING_MODAL'} and run.status == "ABORTED" and runner().active() is None
+          res == {'RUNNING_MODAL'} and run.status == "ABORTED" and scheduler().active() is None
           and len(plan_parents()) == 0, f"{res} {run.status}: {run.message}")
     obj = bpy.data.objects[OBJECT]
     for o in bpy.context.view_layer.objects:
@@ -448,10 +368,10 @@ def script():
 
     # --- run 5: the object deleted mid-run
     res = invoke_plan()
-    run = runner().active()
+    run = scheduler().active()
     yield from wait_until(lambda: run.generation >= 5 or not run.running, 30.0)
     bpy.data.objects.remove(bpy.data.objects[OBJECT])
-    yield from wait_until(lambda: runner().active() is None, 3.0)
+    yield from wait_until(lambda: scheduler().active() is None, 3.0)
     yield 0.3
     check("deleting the object mid-run stops it, nothing built",
           run.status == "ABORTED" and len(plan_parents()) == 0
@@ -466,15 +386,15 @@ def script():
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
     res = invoke_plan()
-    rmod = runner()
-    run = rmod.active()
+    sched = scheduler()
+    run = sched.active()
     yield from wait_until(lambda: run.generation >= 5 or not run.running, 30.0)
     bpy.ops.preferences.addon_disable(module=module)
     yield 1.0
     check("disabling the add-on mid-run stops it, nothing built, unregistered",
           run.status == "ABORTED" and len(plan_parents()) == 0
           and not hasattr(bpy.types.Scene, "parisian_planner")
-          and not bpy.app.timers.is_registered(rmod._timer),
+          and not bpy.app.timers.is_registered(sched._timer),
           f"{run.status}: {run.message}")
 
 
@@ -521,7 +441,7 @@ def render_steps(w):
         temps = [o.name for o in bpy.data.objects if o.get("parisian_render_temp")]
         return check(f"{how} stops the render after >= 1 image, keeps the images done, "
                      f"restores the scene",
-                     job.status in ("CANCELLED", "ABORTED") and runner().active() is None
+                     job.status in ("CANCELLED", "ABORTED") and scheduler().active() is None
                      and 1 <= job.done < job.total and len(files) == job.done
                      and data is not None and data["cancelled"]
                      and [i["file"] for i in data["images"]] == files
@@ -535,7 +455,7 @@ def render_steps(w):
     TICKS["times"].clear()
     TICKS["on"] = True
     res = invoke_render(folder)
-    job = runner().active()
+    job = scheduler().active()
     if not check("Render Images started from the panel's context (timer-driven)",
                  res == {'RUNNING_MODAL'} and job is not None and job.kind == "render",
                  f"{res} {job}"):
@@ -547,12 +467,12 @@ def render_steps(w):
         yield 0.01
     seen.append((round(time.perf_counter() - t, 3), job.ticks, job.done))
     img = grab()   # the progress bar and the Cancel button that took the Render button's place
-    subprocess.run(["convert", "ppm:/tmp/parisian_gui_grab.ppm",
+    subprocess.run(["convert", f"ppm:{GRAB_PPM}",
                     os.path.join(OUT, "6_rendering.png")], check=True, timeout=30)
     shots.append(os.path.join(OUT, "6_rendering.png"))
     cancel_button = find_highlighted_button(img)
     yield from key('ESC', vx, vy)
-    yield from wait_until(lambda: runner().active() is None, 30.0)
+    yield from wait_until(lambda: scheduler().active() is None, 30.0)
     TICKS["on"] = False
     dones = [d for _, _, d in seen]
     check("render progress advances one image per timer tick while the UI keeps running",
@@ -576,20 +496,20 @@ def render_steps(w):
     # --- render 2: the Cancel button (found on the screenshot above)
     folder = "/tmp/parisian_gui_renders/button"
     res = invoke_render(folder)
-    job = runner().active()
+    job = scheduler().active()
     yield from wait_until(lambda: job.done >= 1 or not job.running, 30.0)
     if cancel_button is not None:
         yield from click(*cancel_button)
-    yield from wait_until(lambda: runner().active() is None, 30.0)
+    yield from wait_until(lambda: scheduler().active() is None, 30.0)
     stopped_cleanly(job, folder, "the Cancel button")
 
     # --- render 3: an undo (Ctrl+Z) mid-render stops it before the undo step is loaded
     folder = "/tmp/parisian_gui_renders/undo"
     res = invoke_render(folder)
-    job = runner().active()
+    job = scheduler().active()
     yield from wait_until(lambda: job.done >= 1 or not job.running, 30.0)
     yield from key('Z', vx, vy, ctrl=True)
-    yield from wait_until(lambda: runner().active() is None, 30.0)
+    yield from wait_until(lambda: scheduler().active() is None, 30.0)
     stopped_cleanly(job, folder, "an undo", restored=False)
     check("the undo stopped the render (not the end of it)", job.status == "ABORTED"
           and "undo" in job.message, f"{job.status}: {job.message}")
@@ -598,30 +518,5 @@ def render_steps(w):
           f"{render_state()} (before {before})")
 
 
-def finish():
-    passed = bool(checks) and all(c["ok"] for c in checks)
-    with open(os.path.join(OUT, "verdict.json"), "w") as f:
-        json.dump({"passed": passed, "checks": checks, "timing": timing, "screenshots": shots,
-                   "session_s": round(time.perf_counter() - T0, 1)}, f, indent=1)
-    log("VERDICT", "PASS" if passed else "FAIL")
-    sys.stdout.flush()
-    os._exit(0 if passed else 1)  # quit_blender would return 0 whatever happened
-
-
-CORO = script()
-
-
-def drive():
-    try:
-        wait = next(CORO)
-        return max(0.0, float(wait))
-    except StopIteration:
-        finish()
-    except Exception:
-        check("no exception in the test script", False, traceback.format_exc())
-        finish()
-    return None
-
-
 bpy.app.timers.register(tick_counter, first_interval=0.0, persistent=True)
-bpy.app.timers.register(drive, first_interval=1.0, persistent=True)
+REC.run(script())
