@@ -320,6 +320,23 @@ def write_obj(path, vertices, faces):
             f.write("f " + " ".join(str(int(i) + 1) for i in face) + "\n")
 
 
+def open_cup(radius=0.04, height=0.09, segments=32):
+    """An open cup (scene units ~ metres): a cylinder wall and a bottom disc, open at the top,
+    every face wound outwards; an open mesh, so each side of a face is its own target. Returns
+    (vertices (V, 3), triangles (F, 3))."""
+    a = 2 * np.pi * np.arange(segments) / segments
+    ring = np.stack([radius * np.cos(a), radius * np.sin(a), np.zeros(segments)], 1)
+    top = ring + [0.0, 0.0, height]
+    vertices = np.vstack([ring, top, [[0.0, 0.0, 0.0]]])
+    centre = 2 * segments
+    faces = []
+    for i in range(segments):
+        j = (i + 1) % segments
+        faces += [[i, j, segments + j], [i, segments + j, segments + i]]   # wall, outwards
+        faces.append([centre, j, i])                                       # bottom, down
+    return vertices, np.array(faces)
+
+
 BUILDERS = {"scan": scan, "open_terrain": open_terrain, "suzanne": suzanne,
             "cavity_box": cavity_box, "flipped_default": flipped_default,
-            "dense_scan": dense_scan}
+            "dense_scan": dense_scan, "open_cup": open_cup}

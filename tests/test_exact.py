@@ -254,3 +254,38 @@ def test_pareto_holds_the_kept_network_and_no_network_another_candidate_beats(co
                             o["p95_sigma_mm"] <= r["p95_sigma_mm"] and
                             (o["reconstructed"] > r["reconstructed"] or
                              o["p95_sigma_mm"] < r["p95_sigma_mm"]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_max_regions_equals_the_brute_force_most_regions(seed):
+    visible, directions, spacing, cameras = _instance(300 + seed)
+    region = np.random.default_rng(seed).integers(0, 3, visible.shape[1])
+    needed = [max(1, int(np.ceil(0.6 * np.sum(region == r)))) for r in range(3)]
+    best = None
+    for subset in itertools.combinations(range(len(visible)), cameras):
+        if _spaced(subset, directions, spacing):
+            twice = visible[list(subset)].sum(axis=0) >= 2
+            n = sum(int(twice[region == r].sum() >= needed[r]) for r in range(3))
+            best = n if best is None else max(best, n)
+    r = exact.max_regions(visible, region, needed, cameras, directions, spacing, 20.0)
+    if best is None:
+        assert not r.feasible
+        return
+    assert r.optimal and r.value == best and r.bound >= best
+
+
+def test_painted_regions_the_plan_misses_are_proven_out_of_reach(coarse_problem):
+    mesh, s = coarse_problem
+    s = PlanSettings(**{**s.to_dict(), "resolution": tuple(s.resolution), "retag_regions": False,
+                        "grid_step": 45.0})
+    problem, report = planner.plan(mesh, s)
+    painted = report["summary"]["optimality"]["painted_regions"]
+    V, dirs, spacing = exact_stage.grid_problem(problem)
+    region = problem.target_region[~problem.excluded]
+    subsets = np.array(list(itertools.combinations(range(len(V)), 3)))
+    subsets = subsets[_grid_spaced(dirs, spacing, subsets)]
+    twice = V[subsets].sum(axis=1) >= 2                     # (B, T)
+    most = max(sum(bool(t[region == r].all()) for r in range(s.regions) if (region == r).any())
+               for t in twice)
+    assert painted["upper_bound"] == most and painted["proven_most"]
+    assert report["summary"]["regions_captured"] == most < painted["required"]

@@ -61,10 +61,12 @@ def test_database_agrees_with_brute_force_visibility():
     db = problem.database
     tris, tri_faces = vis.triangulate(md.polygons)
     brute = vis.BruteForceRayCaster(md.vertices, tris, tri_faces)
-    assert problem.two_sided   # the default object is open at the bottom
+    # the default object is open at the bottom: each side of a face is its own target, seen
+    # from its side only
+    assert problem.sides_split and not problem.two_sided
     ref = vis.build_database(db.grid, problem.sphere, problem.intrinsics, problem.X, problem.n,
                              s.max_incidence, brute, problem.offset,
-                             target_faces=problem.target_faces, two_sided=True)
+                             target_faces=problem.target_faces, two_sided=False)
     assert db.visible.sum() > 0.15 * db.visible.size
     assert np.count_nonzero(db.visible != ref.visible) <= 2
     # culling happened before ray casting: fewer rays than pairs
@@ -74,7 +76,7 @@ def test_database_agrees_with_brute_force_visibility():
     i = 7
     C = problem.sphere.positions(az[i], el[i])
     to_c = C - problem.X
-    inc = np.degrees(np.arccos(np.abs(np.sum(to_c * problem.n, 1)) / np.linalg.norm(to_c, axis=1)))
+    inc = np.degrees(np.arccos(np.sum(to_c * problem.n, 1) / np.linalg.norm(to_c, axis=1)))
     assert not np.any(db.visible[i] & (inc >= s.max_incidence))
     np.testing.assert_allclose(db.incidence_deg[i], inc, atol=1e-3)
 
@@ -252,10 +254,11 @@ def test_rays_not_cast_are_exactly_those_nothing_blocks():
                                   problem.offset, target_faces=problem.target_faces,
                                   two_sided=problem.two_sided, free=free)
 
-    every = database(None)
-    assert problem.database.rays < 0.8 * every.rays
-    np.testing.assert_array_equal(problem.database.visible, every.visible)
-    np.testing.assert_array_equal(problem.database.terms, every.terms)
+    every, skipping = database(None), database(problem.free_sides)
+    assert skipping.rays < 0.8 * every.rays
+    for db in (skipping, problem.database):
+        np.testing.assert_array_equal(db.visible, every.visible)
+        np.testing.assert_array_equal(db.terms, every.terms)
     # the occluder's vertices belong to the test: without them the wall's planes are missed and
     # rays it blocks would count as free
     wrong = database(vis.free_sides(problem.X, problem.n, md.vertices[:len(verts)],

@@ -260,6 +260,55 @@ def min_cameras_steps(visible, directions, min_separation_deg, share, time_limit
                        optimal or bound >= len(chosen), words, seconds)
 
 
+def max_regions_steps(visible, region, needed, cameras, directions, min_separation_deg,
+                      time_limit_s, start=None, threads=1):
+    """``cameras`` grid directions (spaced) capturing the most regions: region r (``region``
+    (T,) of each target of ``visible`` (D, T), 0..R-1) is captured when ``needed[r]`` of its
+    targets are reconstructed. A generator returning an ``ExactResult`` whose ``value`` is the
+    regions that network captures and ``bound`` the solver's upper bound on any network's:
+
+        max sum_r z_r  s.t.  2 y_t <= sum_d V_dt x_d,  sum_(t in r) y_t >= needed_r z_r,
+                             sum_d x_d = M,  spacing,  x, y, z binary."""
+    V = np.asarray(visible, bool)
+    region = np.asarray(region)
+    D, T = V.shape
+    R = len(needed)
+    prog = _Program(D, T + R)
+    prog.add(np.arange(D), np.ones(D), cameras, cameras)
+    for t in range(T):
+        seen = np.nonzero(V[:, t])[0]
+        prog.add(np.concatenate([[D + t], seen]), np.concatenate([[2.0], -np.ones(len(seen))]),
+                 None, 0.0)
+    for r in range(R):
+        members = D + np.nonzero(region == r)[0]
+        prog.add(np.concatenate([members, [D + T + r]]),
+                 np.concatenate([np.ones(len(members)), [-float(needed[r])]]), 0.0, None)
+    for a, b in close_pairs(directions, min_separation_deg):
+        prog.add([a, b], [1.0, 1.0], None, 1.0)
+
+    def captured(chosen):
+        twice = reconstructed(V, chosen)
+        return np.array([twice[region == r].sum() >= needed[r] for r in range(R)])
+    x0 = None
+    if start is not None and len(start) == cameras and len(set(start)) == cameras and \
+            keeps_spacing(start, directions, min_separation_deg):
+        x0 = np.zeros(D + T + R)
+        x0[list(start)] = 1.0
+        x0[D:D + T] = reconstructed(V, start)
+        x0[D + T:] = captured(start)
+    cost = np.concatenate([np.zeros(D + T), np.ones(R)])
+    x, dual, optimal, words, seconds, infeasible = yield from prog.solve_steps(
+        cost, True, time_limit_s, x0, threads)
+    if x is None:
+        return ExactResult([], 0, 0 if infeasible else R, infeasible, words, seconds,
+                           feasible=not infeasible)
+    chosen = sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
+    value = int(captured(chosen).sum())
+    bound = value if optimal else min(R, int(math.floor(dual + 1e-6)))
+    return ExactResult(chosen, value, max(bound, value), optimal or value >= bound, words,
+                       seconds)
+
+
 def max_coverage(*args, **kwargs) -> ExactResult:
     """``max_coverage_steps`` run to its end."""
     return run_steps(max_coverage_steps(*args, **kwargs))
@@ -268,3 +317,8 @@ def max_coverage(*args, **kwargs) -> ExactResult:
 def min_cameras(*args, **kwargs) -> ExactResult:
     """``min_cameras_steps`` run to its end."""
     return run_steps(min_cameras_steps(*args, **kwargs))
+
+
+def max_regions(*args, **kwargs) -> ExactResult:
+    """``max_regions_steps`` run to its end."""
+    return run_steps(max_regions_steps(*args, **kwargs))

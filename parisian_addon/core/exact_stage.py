@@ -147,6 +147,7 @@ class Measures:
     regions_captured: int
     worst_sigma_mm: float | None = None
     p95_sigma_mm: float | None = None
+    missed_regions: tuple = ()     # painted regions with targets that it does not capture
 
 
 def measure(problem, network, mm_per_unit):
@@ -162,13 +163,15 @@ def measure(problem, network, mm_per_unit):
     with np.errstate(invalid="ignore"):
         sigma_mm = np.sqrt(np.trace(np.nan_to_num(Q, nan=np.inf), axis1=1, axis2=2)) * mm_per_unit
     within = ok & (sigma_mm <= s.sigma_max) if s.sigma_max > 0 else ok
-    painted = 0
+    painted, missed = 0, ()
     if problem.regions_source == "attribute":
-        painted = sum(g["captured"] for g in region_fitness(problem, f1)[0])
+        regions = region_fitness(problem, f1)[0]
+        painted = sum(g["captured"] for g in regions)
+        missed = tuple(g["index"] for g in regions if g["n_targets"] and not g["captured"])
     sig = sigma_mm[ok]
     return Measures(int(ok.sum()), int(within.sum()), float(f1[ok].max()) if ok.any()
                     else math.inf, painted, float(sig.max()) if len(sig) else None,
-                    float(np.percentile(sig, 95)) if len(sig) else None)
+                    float(np.percentile(sig, 95)) if len(sig) else None, missed)
 
 
 def choice_key(m: Measures):
@@ -178,32 +181,89 @@ def choice_key(m: Measures):
     return (m.regions_captured, m.within_spec, m.reconstructed, -m.worst_f1)
 
 
+@dataclass
+class StageResult:
+    """What the exact stage leaves for the report: ``candidates`` (name, Network, Measures),
+    the refined network first; ``coverage`` the solve at M (``ExactResult``) or None;
+    ``regions`` the painted-regions solve (``ExactResult``) or None."""
+
+    candidates: list
+    coverage: exact.ExactResult | None = None
+    regions: exact.ExactResult | None = None
+
+
 def exact_steps(problem, search, refined, mm_per_unit, polish, solve, others=()):
-    """The exact stage of a plan, after the refinement: ``solve`` (``started(coverage_steps(
-    search, ...))``, running since the engine started) is collected unless the ``refined``
-    network already reconstructs every valid target (then it is cancelled); the solver's
-    network, and with ``polish`` that network refined (``refine.refine_steps``), are measured
-    beside the refined one and ``others`` ((name, Network): known networks such as the greedy
-    one and the ring, measured always). A generator returning (candidates: (name, Network,
-    Measures), refined first; the ``ExactResult`` or None)."""
-    candidates = [("refined", refined, measure(problem, refined, mm_per_unit))]
+    """The exact stage of a plan, after the refinement (docs/design.md, "The exact stage"):
+
+    - ``solve`` (``started(coverage_steps(search, ...))``, running since the engine started) is
+      collected unless the ``refined`` network already reconstructs every valid target (then it
+      is cancelled); the solver's network, and with ``polish`` that network refined
+      (``refine.refine_steps``), become candidates beside the refined one and ``others``
+      ((name, Network): known networks such as the greedy one and the ring);
+    - painted regions that the best candidate misses: the most regions a network can capture at
+      M, solved (``exact.max_regions_steps``); its network is a candidate too;
+    - a "use more cameras" fix of the feasibility step gets the exact count
+      (``prove_camera_suggestions``).
+
+    A generator returning a ``StageResult``."""
+    out = StageResult([("refined", refined, measure(problem, refined, mm_per_unit))])
     for name, net in others:
         yield 0.0
-        candidates.append((name, net, measure(problem, net, mm_per_unit)))
-    if candidates[0][2].reconstructed >= int((~problem.excluded).sum()):
+        out.candidates.append((name, net, measure(problem, net, mm_per_unit)))
+    if out.candidates[0][2].reconstructed >= int((~problem.excluded).sum()):
         solve.close()
-        return candidates, None
-    result, solver = yield from solve
-    if solver is None:
-        return candidates, result
-    nets = [("exact", solver)]
-    if polish:
-        nets.append(("exact, refined", (yield from refine_steps(search, solver, search.settings,
-                                                                 candidates=[solver]))))
-    for name, net in nets:
-        candidates.append((name, net, measure(problem, net, mm_per_unit)))
-        yield 1.0
-    return candidates, result
+    else:
+        out.coverage, solver = yield from solve
+        if solver is not None:
+            nets = [("exact", solver)]
+            if polish:
+                nets.append(("exact, refined", (yield from refine_steps(
+                    search, solver, search.settings, candidates=[solver]))))
+            for name, net in nets:
+                out.candidates.append((name, net, measure(problem, net, mm_per_unit)))
+                yield 1.0
+    best = out.candidates[choose(out.candidates)[0]]
+    if best[2].missed_regions:
+        out.regions, net = yield from regions_steps(problem, best[1])
+        if net is not None:
+            out.candidates.append(("exact regions", net, measure(problem, net, mm_per_unit)))
+    if wants_more_cameras(problem.feasibility):
+        result, cameras = yield from count_cameras_steps(problem, 1.0)
+        prove_camera_suggestions(problem.feasibility, result, cameras, problem.settings)
+    return out
+
+
+def regions_steps(problem, network):
+    """The most painted regions a network of M spaced grid directions captures
+    (``exact.max_regions_steps`` over the valid targets, ``capture_fraction`` of each region),
+    warm-started from ``network``: a generator returning (``ExactResult``, its Network or
+    None)."""
+    s = problem.settings
+    V, dirs, spacing = grid_problem(problem)
+    region = problem.target_region[~problem.excluded]
+    sizes = np.bincount(region, minlength=s.regions)
+    needed = np.ceil(s.capture_fraction * sizes - 1e-9).astype(int)
+    result = yield from exact.max_regions_steps(V, region, needed, s.cameras, dirs, spacing,
+                                                s.exact_time_limit_s, snapped(problem, network))
+    net = network_on_grid(problem, result.directions, s.subnet_size) \
+        if len(result.directions) == s.cameras else None
+    return result, net
+
+
+def regions_summary(result, captured, required):
+    """``summary.optimality.painted_regions``: the plan's captured painted regions against the
+    proven most at this M, and a line for people."""
+    proven = result.feasible and captured >= result.bound
+    if proven and result.bound < required:
+        text = (f"at most {result.bound} of the {required} painted regions can be captured by "
+                f"a network of this size (proven); the plan captures {captured}")
+    elif proven:
+        text = f"the plan captures {captured} of {required} painted regions, the most possible"
+    else:
+        text = (f"the plan captures {captured} of {required} painted regions; no proof that "
+                f"more cannot be (solver bound {result.bound}, {result.status})")
+    return {"captured": int(captured), "required": int(required), "upper_bound": result.bound,
+            "proven_most": bool(proven), "solver": result.to_dict(), "text": text}
 
 
 def choose(candidates):

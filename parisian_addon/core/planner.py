@@ -26,9 +26,11 @@ from . import exact
 from . import exact_stage
 from .engines import Network
 from .fitness import NetworkEvaluator
+from .network_cameras import PlanError, cameras_from_entries, cameras_from_network
 from .report import build_report
 from .settings import PlanSettings
-from .tagging import automatic_regions_steps, choose_targets, painted_regions
+from .tagging import (automatic_regions_steps, both_sides, choose_targets, painted_regions,
+                      sides_kept)
 
 @dataclass
 class MeshData:
@@ -54,10 +56,6 @@ class MeshData:
     blocker_vertices: np.ndarray | None = field(repr=False, default=None)
 
 
-class PlanError(ValueError):
-    """Bad input for a plan: a one-line message for the user."""
-
-
 @dataclass
 class Problem:
     """A mesh prepared for planning: targets, regions, viewing sphere and visibility database."""
@@ -78,6 +76,7 @@ class Problem:
     offset: float
     regions_source: str          # "attribute" or "automatic"
     check: geometry.MeshCheck    # unusable faces, orientation (two-sided visibility)
+    sides_split: bool = False    # an open mesh: each side of a face is its own target
     feasibility: dict = None     # ``feasibility.analyse``
     exclusion_reasons: np.ndarray = None  # (T,) ``feasibility.exclusion_reasons``
     surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
@@ -97,7 +96,9 @@ class Problem:
 
     @property
     def two_sided(self):
-        return self.check.two_sided
+        """Back sides count as observations: an inconsistently wound closed mesh (an open one
+        has each side as its own target, ``sides_split``)."""
+        return self.check.two_sided and not self.sides_split
 
     @property
     def n_regions(self):
@@ -152,7 +153,15 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
     target_faces, X, n = choose_targets(mesh, check, normals, s)
     offset = 1e-5 * max(float(np.linalg.norm(hi - lo)), 1e-9)
     grid = vis.DirectionGrid(s.grid_step, s.elevation_min, s.elevation_max)
-    key = _database_key(X, n, sphere, intr, s, (mesh.geometry_key, check.two_sided))
+    # an open mesh has two surfaces (a wall's inside and outside): each side its own target,
+    # seen from its own side only; a closed one with mixed windings keeps two-sided
+    # observations, which the parity of crossings restricts to its outside (``enclosure``)
+    split = check.two_sided and not check.closed_mod2
+    if split:
+        target_faces, X, n, point = both_sides(target_faces, X, n,
+                                               sphere.positions(*grid.angles()), s.max_incidence)
+    two_sided = check.two_sided and not split
+    key = _database_key(X, n, sphere, intr, s, (mesh.geometry_key, two_sided))
     db = _DATABASE_CACHE.get(key)
     if db is None:
         # rays leaving a target on a plane that supports all the blocking geometry are not cast;
@@ -169,13 +178,20 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
         db = yield from vis.build_database_steps(grid, sphere, intr, X, n, s.max_incidence,
                                                  mesh.blocked, offset, model, s.noise(),
                                                  s.sigma_scale, target_faces=target_faces,
-                                                 two_sided=check.two_sided, free=free,
+                                                 two_sided=two_sided, free=free,
                                                  enclosure=enclosure)
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
         _DATABASE_CACHE[key] = db
     yield 1.0   # the regions and the evaluator below take a slice of their own (UI timers)
     excluded = ~feas.spread_enough(db.visible, feas.direction_vectors(grid),
                                    s.min_camera_spacing_deg)
+    if split:   # the better-seen side of each point, and the other where a network can see it
+        keep = sides_kept(point, db.visible.sum(axis=0), excluded)
+        sub = (key, hashlib.sha1(keep.tobytes()).hexdigest())   # cached beside the full one
+        if sub not in _DATABASE_CACHE:
+            _DATABASE_CACHE[sub] = db.columns(keep)
+        db, X, n, target_faces = _DATABASE_CACHE[sub], X[keep], n[keep], target_faces[keep]
+        excluded = excluded[keep]
     greedy = feas.greedy_sequence(db.visible[:, ~excluded], s, grid)
     face_region = painted_regions(mesh, s)
     if face_region is not None:
@@ -195,7 +211,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
             yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                       intr, db, network_evaluator, offset, source, check,
-                      greedy_directions=greedy, free_sides=db.free_sides,
+                      sides_split=split, greedy_directions=greedy, free_sides=db.free_sides,
                       enclosure=db.enclosure)
     yield 1.0
     if s.covariance == BUNDLE and evaluator:
@@ -251,50 +267,6 @@ def greedy_start(problem: Problem):
     return [Network(az[dirs], el[dirs], np.arange(s.cameras) // s.subnet_size, 0.0)]
 
 
-# ---------------------------------------------------------------- cameras and the exact report
-
-def cameras_from_network(problem: Problem, network: Network):
-    """Camera dicts (name, subnetwork, angles, location, matrix_world) of an optimised network."""
-    sphere = problem.sphere
-    Mw, _ = sphere.cameras(network.azimuth_deg, network.elevation_deg, problem.intrinsics.K())
-    out = []
-    for i in range(len(network.azimuth_deg)):
-        out.append({"name": f"Cam_{int(network.subnetwork[i]):02d}_{i:02d}",
-                    "subnetwork": int(network.subnetwork[i]),
-                    "azimuth_deg": float(np.mod(network.azimuth_deg[i], 360.0)),
-                    "elevation_deg": float(network.elevation_deg[i]), "matrix_world": Mw[i]})
-    return out
-
-
-def cameras_from_entries(problem: Problem, entries):
-    """Camera dicts from a plan JSON's ``cameras`` list: each entry gives azimuth/elevation (on
-    the sphere), a location (it then looks at the centre) or a matrix_world."""
-    sphere = problem.sphere
-    out = []
-    for i, e in enumerate(entries):
-        name = str(e.get("name", f"Cam_user_{i:02d}"))
-        sub = int(e.get("subnetwork", -1))
-        if "matrix_world" in e:
-            Mw = np.asarray(e["matrix_world"], float)
-            if Mw.shape != (4, 4) or not np.all(np.isfinite(Mw)):
-                raise PlanError(f"camera {i}: matrix_world must be 4 rows of 4 numbers")
-        elif "location" in e:
-            loc = np.asarray(e["location"], float)
-            if loc.shape != (3,) or np.linalg.norm(loc - sphere.center) < 1e-12:
-                raise PlanError(f"camera {i}: location must be 3 numbers away from the centre")
-            Mw = cam.matrix_world(loc, *cam.look_at_rotation(loc, sphere.center))
-        elif "azimuth_deg" in e and "elevation_deg" in e:
-            Mw, _ = sphere.cameras([float(e["azimuth_deg"])], [float(e["elevation_deg"])],
-                                   problem.intrinsics.K())
-            Mw = Mw[0]
-        else:
-            raise PlanError(f"camera {i} needs azimuth_deg/elevation_deg, location or matrix_world")
-        az, el, _ = cam.angles_from_location(Mw[:3, 3], sphere.center)
-        out.append({"name": name, "subnetwork": sub, "azimuth_deg": az, "elevation_deg": el,
-                    "matrix_world": Mw})
-    return out
-
-
 # ---------------------------------------------------------------- the steppable pipeline
 
 class PlanPipeline:
@@ -333,6 +305,7 @@ class PlanPipeline:
         self.exact_result = None     # the exact stage's solve at M, None where it did not run
         self.choice = None           # the networks the exact stage compared (``_choose``)
         self.pareto = None           # the non-dominated ones (report ``pareto``)
+        self.regions_result = None   # painted regions missed: the most capturable, solved
         self._stage = None           # the count's or the exact stage's generator
         self._solve = None           # the exact solve, running in HiGHS's thread meanwhile
         self._steps = prepare_steps(mesh, settings)
@@ -469,21 +442,18 @@ class PlanPipeline:
         self.phase = "exact"
 
     def _exact_steps(self):
-        """``exact_stage.exact_steps`` on this plan; returns (candidates,) for ``_choose``."""
+        """``exact_stage.exact_steps`` on this plan, beside the greedy network and the ring;
+        returns (candidates,) for ``_choose``."""
         search = search_problem(self.problem)
-        polish = self.settings.refine and search.settings.covariance != BUNDLE
         greedy = greedy_start(self.problem)
-        others = [("greedy", greedy[0])] if greedy else []
         ring = engines.build("ring", search.evaluator, search.database.grid,
-                             search.settings.engine_settings())
-        others.append(("ring", ring.run()))
-        candidates, self.exact_result = yield from exact_stage.exact_steps(
-            self.problem, search, self.network, self.mm_per_unit, polish, self._solve, others)
-        feasibility = self.problem.feasibility
-        if exact_stage.wants_more_cameras(feasibility):    # the count it quotes, proven
-            result, cameras = yield from exact_stage.count_cameras_steps(self.problem, 1.0)
-            exact_stage.prove_camera_suggestions(feasibility, result, cameras, self.settings)
-        return (candidates,)
+                             search.settings.engine_settings()).run()
+        out = yield from exact_stage.exact_steps(
+            self.problem, search, self.network, self.mm_per_unit,
+            self.settings.refine and search.settings.covariance != BUNDLE, self._solve,
+            [("greedy", net) for net in greedy] + [("ring", ring)])
+        self.exact_result, self.regions_result = out.coverage, out.regions
+        return (out.candidates,)
 
     def _choose(self, candidates):
         """Keep the best candidate (``exact_stage.choose``)."""
@@ -541,6 +511,9 @@ class PlanPipeline:
                                           is not None else None)
         if self.pareto is not None:
             report["pareto"] = self.pareto
+        if self.regions_result is not None:
+            summary["optimality"]["painted_regions"] = exact_stage.regions_summary(
+                self.regions_result, summary["regions_captured"], summary["regions_required"])
         if self.count_result is not None:
             summary["cameras_auto"] = {"coverage_min": self.settings.coverage_min,
                                        **self.count_result.to_dict()}

@@ -149,7 +149,7 @@ def precision_lines(report):
 def face_sigma_colors(face_centers, report, by_face=True):
     """Linear RGB (F, 3) per face, the sigma range (scene units) and the target each face shows
     (F,) from the report's targets: with ``by_face`` a face that carries a target gets the colour
-    of that target's sigma (``precision_colors``' log scale; magenta when not reconstructed),
+    of that target's sigma (of its best-measured one when it carries two) (``precision_colors``' log scale; magenta when not reconstructed),
     every other face that of the nearest target (``face_centers`` (F, 3), world space); without
     it (the report's faces are not these, e.g. after a topology-changing modifier) every face
     takes the nearest target's. Grey, no range and no targets when the plan has no targets."""
@@ -161,10 +161,13 @@ def face_sigma_colors(face_centers, report, by_face=True):
     rng = sigma_range(sig)
     target_rgb = precision_colors(sig, rng)
     face_target = np.full(F, -1)
-    if by_face:
+    if by_face:   # a face with two targets (the sides of an open mesh) shows the better one
         faces = np.array([int(t.get("face", -1)) for t in targets])
-        inside = (faces >= 0) & (faces < F)
-        face_target[faces[inside]] = np.nonzero(inside)[0]
+        inside = np.nonzero((faces >= 0) & (faces < F))[0]
+        order = inside[np.lexsort((np.nan_to_num(sig[inside], nan=np.inf), faces[inside]))]
+        first = np.ones(len(order), bool)
+        first[1:] = faces[order][1:] != faces[order][:-1]
+        face_target[faces[order[first]]] = order[first]
     missing = np.nonzero(face_target < 0)[0]
     if len(missing):
         X = np.array([t["position"] for t in targets], float)

@@ -174,6 +174,8 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                    "n_regions": problem.n_regions, "regions_source": problem.regions_source,
                    "occluders": list(mesh.occluders), "unit": unit_name(mm_per_unit),
                    "mesh_check": problem.check.to_dict(),
+                   # an open mesh: each side of a face is its own target (docs/design.md)
+                   "sides_split": bool(getattr(problem, "sides_split", False)),
                    "modifiers": list(mesh.modifiers),
                    "modifier_evaluation": "viewport settings (what the 3D View shows)",
                    "size": size},
@@ -272,6 +274,8 @@ def optimality_lines(report):
         lines.append(f"optimality: {o['reconstructed']} targets reconstructed; no network of "
                      f"{o['cameras']} grid cameras reconstructs more than {o['upper_bound']} "
                      f"({'solver' if o['bound_source'] == 'milp' else 'Lagrangian'} bound): {how}")
+    if o and o.get("painted_regions"):
+        lines.append(f"painted regions: {o['painted_regions']['text']}")
     if s.get("cameras_lower_bound") is not None:
         lines.append(f"cameras: {len(report['cameras'])} planned, at least "
                      f"{s['cameras_lower_bound']} needed (proven)")

@@ -21,6 +21,35 @@ def painted_regions(mesh, s: PlanSettings):
     return None
 
 
+def both_sides(target_faces, X, n, centres, max_incidence_deg):
+    """Each side of the faces of an open mesh as a candidate target (docs/design.md, "Targets"):
+    every point with its normal, then with the opposite normal where some allowed camera position
+    (``centres`` (D, 3)) faces that side within the incidence limit. Returns (faces, X, n,
+    point: the index of each side's point in ``X``)."""
+    cos_limit = np.cos(np.radians(max_incidence_deg))
+    back = np.zeros(len(X), bool)
+    for a in range(0, len(X), 2048):                   # (chunk, D) at a time
+        to = centres[None, :, :] - X[a:a + 2048, None, :]
+        cos = np.einsum("tdj,tj->td", to, -n[a:a + 2048]) / np.linalg.norm(to, axis=-1)
+        back[a:a + 2048] = (cos > cos_limit).any(axis=1)
+    point = np.concatenate([np.arange(len(X)), np.nonzero(back)[0]])
+    return target_faces[point], X[point], np.concatenate([n, -n[back]]), point
+
+
+def sides_kept(point, n_seen, excluded):
+    """Which sides of ``both_sides`` are targets, in order: for every point the side seen from
+    more grid directions (``n_seen``; the given normal on a tie), so the winding does not
+    matter, then the other sides that a network can reconstruct (not ``excluded``). Returns
+    indices into the sides."""
+    sides = np.arange(len(point))
+    given = sides < (point.max() + 1 if len(point) else 0)
+    order = np.lexsort((~given, -np.asarray(n_seen), point))       # per point: best side first
+    first = np.ones(len(order), bool)
+    first[1:] = point[order][1:] != point[order][:-1]
+    primary, other = order[first], order[~first]
+    return np.concatenate([primary, np.sort(other[~excluded[other]])])
+
+
 def choose_targets(mesh, check, normals, s: PlanSettings):
     """Target faces (T,), points (T, 3) and normals (T, 3): the centroids of the usable faces (an
     area-weighted sample of ``max_targets`` of them on a dense mesh); on a mesh with fewer usable

@@ -12,6 +12,8 @@ add-on, a numpy brute force in tests).
 """
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import dataclass
 from typing import Callable
 
@@ -194,6 +196,14 @@ class VisibilityDatabase:
     n_in_view: np.ndarray = None      # (T,) directions that see it in the image at any incidence
     free_sides: np.ndarray = None     # (T, 2) the ``free_sides`` whose rays were not cast, or None
     enclosure: tuple = None           # ``observe``'s, or None
+
+    def columns(self, keep):
+        """The database of the targets ``keep`` (indices) only, in that order."""
+        pick = lambda a, axis: None if a is None else np.take(a, keep, axis=axis)
+        return dataclasses.replace(
+            self, visible=self.visible[:, keep], incidence_deg=self.incidence_deg[:, keep],
+            terms=self.terms[:, keep], n_unoccluded=pick(self.n_unoccluded, 0),
+            n_in_view=pick(self.n_in_view, 0), free_sides=pick(self.free_sides, 0))
 
 
 def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X,
