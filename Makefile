@@ -24,7 +24,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 # The real-Blender GUI test: Blender 4.3 in a cached Debian chroot under Xvfb (needs root).
-test-gui:
+test-gui: $(STAMP)
 	scripts/run_gui_test.sh results/gui
 
 demo: $(STAMP)

@@ -50,6 +50,9 @@ mkdir -p "$HOSTWORK/src" "$HOSTWORK/dist" "$HOSTWORK/out" "$HOSTWORK/user"
 (cd "$REPO" && git ls-files -co --exclude-standard -z | grep -zv '^\.cache/' \
     | xargs -0 -r sh -c 'for f; do [ -f "$f" ] && printf "%s\0" "$f"; done' sh \
     | tar --null -T - -cf -) | tar -xf - -C "$HOSTWORK/src"
+# the bundled wheels are downloaded, not tracked (scripts/fetch_wheels.sh, run by make venv)
+[ -d "$REPO/wheels" ] || { log "FAIL: no wheels/ folder: run make venv first"; exit 1; }
+cp -r "$REPO/wheels" "$HOSTWORK/src/"
 
 # ---- 2. the extension zip, built by Blender 4.3's own builder
 t0=$(date +%s%N)

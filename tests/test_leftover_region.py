@@ -59,7 +59,8 @@ def test_the_targets_the_greedy_network_misses_form_the_last_region(scan_problem
 
 
 def test_a_plan_on_the_scan_captures_every_region_the_greedy_network_captures():
-    problem, rep = planner.plan(_scan(), PlanSettings(seed=4, generations=30))
+    # the engine and the refinement (regions first); the exact stage then ranks coverage first
+    problem, rep = planner.plan(_scan(), PlanSettings(seed=4, generations=30, exact=False))
     R = problem.settings.regions
     assert rep["feasibility"]["leftover_region"] == R - 1
     assert [r["captured"] for r in rep["regions"]][:R - 1] == [True] * (R - 1)
@@ -68,6 +69,14 @@ def test_a_plan_on_the_scan_captures_every_region_the_greedy_network_captures():
     u = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
     cos = np.clip(u @ u.T, -1, 1)[np.triu_indices(len(u), 1)]
     assert np.degrees(np.arccos(cos)).min() >= problem.settings.min_camera_spacing_deg - 1e-6
+
+
+def test_with_the_exact_stage_the_plan_reconstructs_at_least_what_the_greedy_network_does():
+    problem, rep = planner.plan(_scan(), PlanSettings(seed=4, generations=30))
+    greedy = rep["feasibility"]["coverage_bound"]["greedy_targets"]
+    assert rep["summary"]["n_reconstructable"] >= greedy
+    compared = rep["summary"]["optimality"]["networks_compared"]["candidates"]
+    assert rep["summary"]["n_reconstructable"] == max(c["reconstructed"] for c in compared)
 
 
 def test_no_leftover_region_where_the_greedy_network_reaches_every_target():

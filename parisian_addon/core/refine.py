@@ -205,7 +205,7 @@ def _move_bounds(ev, cand, base_acc, base_cnt, base_f1, worst, few=None):
     f, _ = few(cand) if few is not None else _few_targets(ev, cand, worst, base_acc, base_cnt)
     lower = np.maximum(lower, np.where(np.isfinite(f), f, np.float32(0.0)).max(axis=1))
     twice = ((base_cnt[None] + counts) >= 2).sum(axis=1)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):   # 0 / 0 where lower is 0
         return np.where(lower > 0, twice / lower.astype(np.float64), np.inf)
 
 

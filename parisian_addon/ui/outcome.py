@@ -96,17 +96,43 @@ def outcome(report):
             "relative_precision": s.get("relative_precision"),
             "n_reconstructable": int(s.get("n_reconstructable", 0)),
             "n_valid": int(s.get("n_valid_targets", 0)),
-            "n_targets": int(o["n_targets"]), "few_targets": int(o["n_targets"]) < FEW_TARGETS}
+            "n_targets": int(o["n_targets"]), "few_targets": int(o["n_targets"]) < FEW_TARGETS,
+            "spec": ({"sigma_max_mm": s["sigma_max_mm"], "coverage": s["coverage_at_spec"],
+                      "n_within": s["n_within_spec"]} if s.get("sigma_max_mm") else None),
+            "optimality": _optimality_text(s.get("optimality")),
+            "cameras_lower_bound": s.get("cameras_lower_bound"),
+            "pareto": [{"name": r["name"], "kept": r["kept"],
+                        "coverage": r["reconstructed"] / max(int(s.get("n_valid_targets", 0)), 1),
+                        "p95_sigma_mm": r["p95_sigma_mm"]} for r in report.get("pareto") or []]}
+
+
+def _optimality_text(o):
+    """One line on the proven bound (``summary.optimality``), or None."""
+    if not o:
+        return None
+    if o["proven_optimal"]:
+        return f"Proven optimal: no {o['cameras']}-camera grid network reconstructs more"
+    return (f"Within {o['gap_targets']} targets ({100 * o['gap']:.1f}%) of the proven bound "
+            f"({o['upper_bound']})")
 
 
 def headline(oc, worst_mm, rms_mm, coverage, captured, n_regions):
-    """The headline lines of a result: sigma, coverage, regions, relative precision."""
-    lines = [f"Worst \u03c3 {length_text(worst_mm)}, RMS {length_text(rms_mm)}",
+    """The headline lines of a result: the share within the precision spec first when there is
+    one, then sigma, coverage, regions, relative precision, the proven bound."""
+    spec = oc.get("spec")
+    lines = [f"Within spec \u03c3 \u2264 {length_text(spec['sigma_max_mm'])}: "
+             f"{100 * spec['coverage']:.1f}% ({spec['n_within']}/{oc['n_valid']} targets)"] \
+        if spec else []
+    lines += [f"Worst \u03c3 {length_text(worst_mm)}, RMS {length_text(rms_mm)}",
              f"Coverage {100 * coverage:.1f}% ({oc['n_reconstructable']}/{oc['n_valid']} targets)",
              f"Regions captured {captured}/{n_regions}"]
     rel = oc.get("relative_precision")
     if rel:
         lines.append(f"Relative precision 1:{rel:,.0f}")
+    if oc.get("optimality"):
+        lines.append(oc["optimality"])
+    if oc.get("cameras_lower_bound") is not None:
+        lines.append(f"At least {oc['cameras_lower_bound']} cameras needed (proven)")
     return lines
 
 

@@ -244,8 +244,17 @@ class PARISIAN_PT_optimiser(_Panel, bpy.types.Panel):
         sub.prop(props, "refine_kicks")
         col.prop(props, "min_camera_spacing_deg")
         col.prop(props, "criterion")
+        col = layout.column()
+        col.prop(props, "exact")
+        sub = col.row()
+        sub.active = props.exact
+        sub.prop(props, "exact_time_limit_s")
         col = layout.column(align=True)
-        col.prop(props, "cameras")
+        row = col.row(align=True)
+        row.prop(props, "cameras")
+        row.prop(props, "cameras_auto", toggle=True)
+        if props.cameras_auto:
+            col.prop(props, "coverage_min")
         col.prop(props, "subnet_size")
         J = props.cameras // props.subnet_size
         if props.cameras % props.subnet_size:
@@ -290,6 +299,12 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         run = scheduler.active("plan")
+        props = uprops.get(context.scene)
+        if run is None or not run.running:
+            spec = layout.column()
+            spec.use_property_split = True
+            spec.use_property_decorate = False
+            spec.prop(props, "sigma_max")
         col = layout.column()
         row = col.row()
         row.scale_y = 1.6
@@ -314,7 +329,6 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
         row.operator("parisian.plan_cameras", icon='OUTLINER_OB_CAMERA',
                      depress=bpy.ops.parisian.plan_cameras.poll())
         _draw_last(col, context, scheduler.last("plan"))
-        props = uprops.get(context.scene)
         box = layout.box()
         box.label(text="Evaluate your own cameras", icon='CAMERA_DATA')
         box.use_property_split = True
@@ -357,7 +371,7 @@ def _draw_summary(layout, context, entry):
                                                else None, entry.coverage,
                                                entry.regions_captured, entry.n_regions)):
         row = col.row()
-        row.alert = i == 2 and not entry.all_captured
+        row.alert = line.startswith("Regions captured") and not entry.all_captured
         row.label(text=line)
     sub = col.row()
     sub.active = False      # secondary
@@ -371,6 +385,24 @@ def _draw_summary(layout, context, entry):
                       else "Nothing is reconstructed", icon='ERROR', alert=True)
         _draw_fixes(box, context, oc)
     return oc
+
+
+def _draw_pareto(layout, oc, object_name):
+    """The non-dominated networks of the run (coverage against p95 sigma), each with a button
+    that makes it the plan (``parisian.apply_pareto``)."""
+    rows = oc.get("pareto") or []
+    if len(rows) < 2:
+        return
+    box = layout.box().column(align=True)
+    box.label(text="Trade-off: coverage against p95 σ", icon='SORTSIZE')
+    for i, r in enumerate(rows):
+        row = box.row(align=True)
+        row.label(text=f"{r['name']}: {100 * r['coverage']:.1f}%, "
+                       f"p95 {uoutcome.length_text(r['p95_sigma_mm'])}",
+                  icon='CHECKMARK' if r["kept"] else 'BLANK1')
+        if not r["kept"]:
+            op = row.operator("parisian.apply_pareto", text="Use")
+            op.object_name, op.index = object_name, i
 
 
 def _draw_fixes(layout, context, oc):
@@ -421,6 +453,8 @@ class PARISIAN_PT_results(_Panel, bpy.types.Panel):
                 box.label(text=f"cancelled at generation {plan.generations_run}/"
                           f"{plan.generations_total}", icon='CANCEL')
             oc = _draw_summary(box, context, plan)
+            if oc is not None:
+                _draw_pareto(box, oc, obj.name)
             plot.draw_plot(box, f"plan:{obj.name}", plan.history())
             if oc is not None:
                 draw_region_legend(box, context, oc)

@@ -17,12 +17,14 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        FloatVectorProperty, IntProperty, PointerProperty, StringProperty)
 
+from ..blender.mesh import mm_per_unit
 from ..core import settings
 from ..core.settings import PlanSettings
 
 EVAL_SOURCE_ITEMS = [("SELECTED", "Selected cameras", "The selected camera objects"),
                      ("COLLECTION", "Collection", "Every camera in a collection")]
-_SPECIAL = ("radius", "center", "resolution", "occluders")  # fields with a switch or two properties
+# fields with a switch, two properties or a unit of their own
+_SPECIAL = ("radius", "center", "resolution", "occluders", "sigma_max")
 OCCLUDER_ITEMS = [("ALL", "All other meshes", "Every other mesh visible in the view layer blocks "
                    "views (fixtures, a turntable, other objects)"),
                   ("NONE", "None", "Only the target itself blocks views"),
@@ -55,6 +57,11 @@ class ParisianResult(bpy.types.PropertyGroup):
                                 "millimetres")
     coverage: FloatProperty(name="Coverage", subtype='FACTOR', min=0.0, max=1.0,
                             description="Fraction of the valid targets that are reconstructable")
+    sigma_max_mm: FloatProperty(name="Precision spec", description="The plan's precision spec, "
+                                "millimetres (0: none)")
+    coverage_at_spec: FloatProperty(name="Within spec", subtype='FACTOR', min=0.0, max=1.0,
+                                    description="Fraction of the valid targets measured within "
+                                    "the precision spec")
     all_captured: BoolProperty(name="All regions captured")
     regions_captured: IntProperty(name="Regions captured")
     n_regions: IntProperty(name="Regions")
@@ -132,6 +139,11 @@ def _setting_properties():
             props["occluder_collection"] = PointerProperty(
                 name="Occluder collection", type=bpy.types.Collection,
                 description="The collection whose meshes block views")
+        elif f.name == "sigma_max":   # a length in the scene's unit (the setting is in mm)
+            props["sigma_max"] = FloatProperty(
+                name=name, default=0.0, min=0.0, soft_max=0.01, subtype='DISTANCE',
+                unit='LENGTH', precision=5, description=text.replace(
+                    "millimetres (whatever the scene unit)", "in the scene's unit"))
         elif f.name == "resolution":
             for axis, value in zip("xy", d):
                 props[f"resolution_{axis}"] = IntProperty(
@@ -247,7 +259,9 @@ def settings_dict(props) -> dict:
     coll = props.occluder_collection
     d["occluders"] = {"ALL": "all", "NONE": "none"}.get(
         props.occluder_mode, coll.name if coll is not None else "none")
+    d["sigma_max"] = _short(props.sigma_max * mm_per_unit(props.id_data))   # scene unit -> mm
     return d
+
 
 
 def plan_settings(props, **overrides) -> PlanSettings:
@@ -274,6 +288,8 @@ def apply_settings(props, d):
             props.center = d["center"]
     if d.get("resolution"):
         props.resolution_x, props.resolution_y = (int(v) for v in d["resolution"])
+    if "sigma_max" in d:
+        props.sigma_max = float(d["sigma_max"] or 0.0) / mm_per_unit(props.id_data)
     if d.get("occluders"):
         coll = bpy.data.collections.get(d["occluders"])
         props.occluder_mode = {"all": "ALL", "none": "NONE"}.get(

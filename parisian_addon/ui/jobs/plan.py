@@ -122,6 +122,12 @@ class PlanRun(Job):
         elif phase == "optimise":
             self.step_times.append(time.perf_counter() - t0)
             self._update_best()
+        if pipe.phase == "count":
+            self.message = "the fewest cameras (exact solver)"
+        elif pipe.phase == "refine":
+            self.message = "refining the network"
+        elif pipe.phase == "exact":
+            self.message = "exact stage (HiGHS): proving the bound"
         if pipe.done:
             self._finish()
 

@@ -12,6 +12,7 @@ from ...blender import mesh as bmesh
 from ...blender import scene as bscene
 from ...core import planner
 from ...core.report import summary_text
+from ...core.settings import PlanSettings, schema
 from .. import props as uprops
 from .. import results
 from .. import outcome as uoutcome
@@ -268,6 +269,53 @@ class PARISIAN_OT_reset_settings(bpy.types.Operator):
         return {'FINISHED'}
 
 
+class PARISIAN_OT_apply_pareto(bpy.types.Operator):
+    """Make this network of the run's trade-off the plan: its cameras replace the planned ones,
+    evaluated exactly with the plan's settings"""
+
+    bl_idname = "parisian.apply_pareto"
+    bl_label = "Use This Network"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    object_name: StringProperty(name="Object", description="The planned object")
+    index: IntProperty(name="Index", description="The network's row in the report's pareto",
+                       min=0)
+
+    @classmethod
+    def poll(cls, context):
+        return poll_idle(cls, context)
+
+    def execute(self, context):
+        scene = context.scene
+        obj = scene.objects.get(self.object_name)
+        _, entry = uprops.find_result(uprops.get(scene), self.object_name, "PLAN")
+        report = results.load_report(entry)
+        rows = (report or {}).get("pareto") or []
+        if obj is None or obj.type != 'MESH' or not 0 <= self.index < len(rows):
+            self.report({'ERROR'}, f"no trade-off network {self.index} for {self.object_name!r}")
+            return {'CANCELLED'}
+        names = {f.name for f in schema()}
+        given = {k: v for k, v in report["settings"].items() if k in names}
+        given.update(method="none", resolution=tuple(given["resolution"]),
+                     center=None if given.get("center") is None else tuple(given["center"]))
+        try:
+            settings = PlanSettings(**given)
+            mesh = bmesh.mesh_data(obj, context.evaluated_depsgraph_get(),
+                                   bmesh.scene_occluders(scene, obj, settings.occluders))
+            problem, new = planner.plan(mesh, settings, rows[self.index]["cameras"],
+                                        mm_per_unit=bmesh.mm_per_unit(scene))
+        except (planner.PlanError, ValueError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        new["settings"]["method"] = report["settings"]["method"]
+        new["pareto"] = [dict(r, kept=j == self.index) for j, r in enumerate(rows)]
+        new["notes"].append(f"the {rows[self.index]['name']} network of the run's trade-off, "
+                            f"chosen by hand")
+        results.finish_plan(scene, obj, problem, new, context=context)
+        self.report({'INFO'}, f"{obj.name}: {summary_text(new)}")
+        return {'FINISHED'}
+
 
 CLASSES = (PARISIAN_OT_plan_cameras, PARISIAN_OT_cancel_plan, PARISIAN_OT_evaluate_cameras,
-           PARISIAN_OT_clear_plan, PARISIAN_OT_select_cameras, PARISIAN_OT_reset_settings)
+           PARISIAN_OT_clear_plan, PARISIAN_OT_select_cameras, PARISIAN_OT_reset_settings,
+           PARISIAN_OT_apply_pareto)
