@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass
 
@@ -151,19 +152,29 @@ class _Program:
         return h
 
     def solve_steps(self, cost, maximise, time_limit_s, start=None, threads=1, tick_s=0.05):
-        """Solve in HiGHS's own thread: a generator yielding the share of the time limit used
-        about every ``tick_s`` seconds (UI timers); closing it cancels the solve. Returns
-        (x or None, dual bound, proven optimal, status in words, seconds, proven infeasible)."""
+        """Solve in a thread of its own (HiGHS releases the GIL while it runs): a generator
+        yielding the share of the time limit used about every ``tick_s`` seconds (UI timers);
+        closing it asks the solve to stop and does not wait (HiGHS checks between its steps,
+        which can be seconds apart in the root LP; the thread ends by itself, at the latest at
+        the time limit). Not ``Highs.startSolve``: its locks are shared by every ``Highs``, so a
+        solve still stopping would refuse the next one. Returns (x or None, dual bound, proven
+        optimal, status in words, seconds, proven infeasible)."""
         import highspy
         h = self._highs(cost, maximise, time_limit_s, start, threads)
+        finished = threading.Event()
+
+        def work():
+            try:
+                h.run()
+            finally:
+                finished.set()
         t0 = time.perf_counter()
-        h.startSolve()
+        threading.Thread(target=work, daemon=True, name="parisian-highs").start()
         try:
-            while not h.wait(tick_s)[0]:
+            while not finished.wait(tick_s):
                 yield min(1.0, (time.perf_counter() - t0) / time_limit_s)
         except GeneratorExit:
             h.cancelSolve()
-            h.wait()
             raise
         seconds = time.perf_counter() - t0
         status = h.getModelStatus()

@@ -251,16 +251,18 @@ def make_engine(problem: Problem, seed_angles=None):
                          seed_angles)
 
 
-def greedy_start(problem: Problem):
+def greedy_start(problem: Problem, directions=None):
     """[the feasibility step's greedy network of M cameras as a ``Network``]: a start of the
     refinement beside the engine's, for every method, so a refined plan captures at least the
     regions that network captures together. A greedy network that stops before M cameras
     (every target seen twice, or no allowed direction adds one) is completed by
-    ``feasibility.padded``; [] if even that cannot place M cameras."""
+    ``feasibility.padded``; [] if even that cannot place M cameras. ``directions``: other grid
+    directions to complete instead (the fewest cameras of --cameras auto)."""
     s = problem.settings
     grid = problem.database.grid
-    dirs = feas.padded(problem.greedy_directions[:s.cameras], feas.direction_vectors(grid),
-                       s.cameras, feas.network_spacing(s, grid))
+    start = problem.greedy_directions[:s.cameras] if directions is None else directions
+    dirs = feas.padded(list(start), feas.direction_vectors(grid), s.cameras,
+                       feas.network_spacing(s, grid))
     if len(dirs) != s.cameras:
         return []
     az, el = grid.angles()
@@ -396,7 +398,8 @@ class PlanPipeline:
             seed_angles = [(c["azimuth_deg"], c["elevation_deg"]) for c in given]
         self.engine = make_engine(self.problem, seed_angles)
         if s.exact and exact.available():   # solved while the engine and refinement run
-            greedy = greedy_start(self.problem)
+            # warm start: the fewest cameras of --cameras auto completed to M, else the greedy
+            greedy = self._auto_start() or greedy_start(self.problem)
             self._solve = exact_stage.started(exact_stage.coverage_steps(
                 search_problem(self.problem), greedy[0] if greedy else None))
         if self.problem.searches_surrogate:
@@ -412,16 +415,23 @@ class PlanPipeline:
                               "better")
         self.phase = "optimise"
 
+    def _auto_start(self):
+        """[--cameras auto: the count's network completed to M as a ``Network``], or []."""
+        if self.count_result is None or not self.count_result.directions:
+            return []
+        return greedy_start(self.problem, self.count_result.directions)
+
     def _counted(self, result, cameras):
         """--cameras auto: plan at the count found (the database is cached: a fresh prepare at
         the new M re-tags the regions and the feasibility step for it)."""
         s = self.settings
         self.count_result = result
         if cameras is None:
-            share = "every" if s.coverage_min >= 1 else f"{100 * s.coverage_min:g}% of the"
+            share = ("every reconstructable target" if s.coverage_min >= 1 else
+                     f"{100 * s.coverage_min:g}% of the reconstructable targets")
             raise PlanError(f"no network keeping the minimum spacing of "
                             f"{s.min_camera_spacing_deg:g} degrees reconstructs {share} "
-                            f"reconstructable targets: lower --coverage-min or --min-spacing")
+                            f"(proven): lower --coverage-min or --min-spacing")
         self.notes.append(exact_stage.count_note(result, cameras, s.coverage_min))
         self.settings = dataclasses.replace(
             s, cameras=cameras, population=max(s.population, cameras // s.subnet_size))
@@ -445,13 +455,13 @@ class PlanPipeline:
         """``exact_stage.exact_steps`` on this plan, beside the greedy network and the ring;
         returns (candidates,) for ``_choose``."""
         search = search_problem(self.problem)
-        greedy = greedy_start(self.problem)
         ring = engines.build("ring", search.evaluator, search.database.grid,
                              search.settings.engine_settings()).run()
+        others = ([("greedy", net) for net in greedy_start(self.problem)] +
+                  [("fewest cameras", net) for net in self._auto_start()] + [("ring", ring)])
         out = yield from exact_stage.exact_steps(
             self.problem, search, self.network, self.mm_per_unit,
-            self.settings.refine and search.settings.covariance != BUNDLE, self._solve,
-            [("greedy", net) for net in greedy] + [("ring", ring)])
+            self.settings.refine and search.settings.covariance != BUNDLE, self._solve, others)
         self.exact_result, self.regions_result = out.coverage, out.regions
         return (out.candidates,)
 

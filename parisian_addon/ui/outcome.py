@@ -118,7 +118,7 @@ def _optimality_text(o):
 
 def headline(oc, worst_mm, rms_mm, coverage, captured, n_regions):
     """The headline lines of a result: the share within the precision spec first when there is
-    one, then sigma, coverage, regions, relative precision, the proven bound."""
+    one, then sigma, coverage, regions, relative precision."""
     spec = oc.get("spec")
     lines = [f"Within spec \u03c3 \u2264 {length_text(spec['sigma_max_mm'])}: "
              f"{100 * spec['coverage']:.1f}% ({spec['n_within']}/{oc['n_valid']} targets)"] \
@@ -129,8 +129,12 @@ def headline(oc, worst_mm, rms_mm, coverage, captured, n_regions):
     rel = oc.get("relative_precision")
     if rel:
         lines.append(f"Relative precision 1:{rel:,.0f}")
-    if oc.get("optimality"):
-        lines.append(oc["optimality"])
+    return lines
+
+
+def optimality_lines(oc):
+    """The proven bound and the least camera count of a result, for the Results panel's end."""
+    lines = [oc["optimality"]] if oc.get("optimality") else []
     if oc.get("cameras_lower_bound") is not None:
         lines.append(f"At least {oc['cameras_lower_bound']} cameras needed (proven)")
     return lines

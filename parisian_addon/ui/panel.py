@@ -300,11 +300,11 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
         layout = self.layout
         run = scheduler.active("plan")
         props = uprops.get(context.scene)
-        if run is None or not run.running:
-            spec = layout.column()
-            spec.use_property_split = True
-            spec.use_property_decorate = False
-            spec.prop(props, "sigma_max")
+        spec = layout.column()      # always drawn: the Cancel button takes the Plan button's place
+        spec.use_property_split = True
+        spec.use_property_decorate = False
+        spec.active = run is None or not run.running
+        spec.prop(props, "sigma_max")
         col = layout.column()
         row = col.row()
         row.scale_y = 1.6
@@ -387,19 +387,25 @@ def _draw_summary(layout, context, entry):
     return oc
 
 
-def _draw_pareto(layout, oc, object_name):
-    """The non-dominated networks of the run (coverage against p95 sigma), each with a button
-    that makes it the plan (``parisian.apply_pareto``)."""
+def _draw_optimality(layout, oc, object_name):
+    """The plan's proven bound and the least camera count, then the non-dominated networks of
+    the run (coverage against p95 sigma), each with a button that makes it the plan
+    (``parisian.apply_pareto``)."""
+    lines = uoutcome.optimality_lines(oc)
     rows = oc.get("pareto") or []
-    if len(rows) < 2:
+    if not lines and len(rows) < 2:
         return
     box = layout.box().column(align=True)
+    for line in lines:
+        box.label(text=line, icon='INFO')
+    if len(rows) < 2:
+        return
     box.label(text="Trade-off: coverage against p95 σ", icon='SORTSIZE')
     for i, r in enumerate(rows):
         row = box.row(align=True)
         row.label(text=f"{r['name']}: {100 * r['coverage']:.1f}%, "
                        f"p95 {uoutcome.length_text(r['p95_sigma_mm'])}",
-                  icon='CHECKMARK' if r["kept"] else 'BLANK1')
+                  icon='RADIOBUT_ON' if r["kept"] else 'RADIOBUT_OFF')
         if not r["kept"]:
             op = row.operator("parisian.apply_pareto", text="Use")
             op.object_name, op.index = object_name, i
@@ -453,8 +459,6 @@ class PARISIAN_PT_results(_Panel, bpy.types.Panel):
                 box.label(text=f"cancelled at generation {plan.generations_run}/"
                           f"{plan.generations_total}", icon='CANCEL')
             oc = _draw_summary(box, context, plan)
-            if oc is not None:
-                _draw_pareto(box, oc, obj.name)
             plot.draw_plot(box, f"plan:{obj.name}", plan.history())
             if oc is not None:
                 draw_region_legend(box, context, oc)
@@ -486,6 +490,9 @@ class PARISIAN_PT_results(_Panel, bpy.types.Panel):
         row.operator("parisian.frame_plan", icon='ZOOM_ALL')
         row.prop(props, "frame_after_plan", text="Auto")
         layout.operator("parisian.clear_plan", icon='TRASH')
+        oc = plan.outcome() if plan is not None else None
+        if oc is not None:      # at the end: the figures above keep their places
+            _draw_optimality(layout, oc, obj.name)
 
 
 class PARISIAN_PT_export(_Panel, bpy.types.Panel):
