@@ -192,7 +192,7 @@ class StageResult:
     regions: exact.ExactResult | None = None
 
 
-def exact_steps(problem, search, refined, mm_per_unit, polish, solve, others=()):
+def exact_steps(problem, search, refined, mm_per_unit, polish, solve, others=(), count=None):
     """The exact stage of a plan, after the refinement (docs/design.md, "The exact stage"):
 
     - ``solve`` (``started(coverage_steps(search, ...))``, running since the engine started) is
@@ -203,7 +203,8 @@ def exact_steps(problem, search, refined, mm_per_unit, polish, solve, others=())
     - painted regions that the best candidate misses: the most regions a network can capture at
       M, solved (``exact.max_regions_steps``); its network is a candidate too;
     - a "use more cameras" fix of the feasibility step gets the exact count
-      (``prove_camera_suggestions``).
+      (``prove_camera_suggestions``): ``count``, ``started(count_cameras_steps(problem, 1.0))``
+      running since the engine started too, or solved here.
 
     A generator returning a ``StageResult``."""
     out = StageResult([("refined", refined, measure(problem, refined, mm_per_unit))])
@@ -228,7 +229,7 @@ def exact_steps(problem, search, refined, mm_per_unit, polish, solve, others=())
         if net is not None:
             out.candidates.append(("exact regions", net, measure(problem, net, mm_per_unit)))
     if wants_more_cameras(problem.feasibility):
-        result, cameras = yield from count_cameras_steps(problem, 1.0)
+        result, cameras = yield from (count or count_cameras_steps(problem, 1.0))
         prove_camera_suggestions(problem.feasibility, result, cameras, problem.settings)
     return out
 

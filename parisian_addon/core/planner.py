@@ -310,6 +310,7 @@ class PlanPipeline:
         self.regions_result = None   # painted regions missed: the most capturable, solved
         self._stage = None           # the count's or the exact stage's generator
         self._solve = None           # the exact solve, running in HiGHS's thread meanwhile
+        self._count_proof = None     # the count a "use more cameras" fix quotes, meanwhile
         self._steps = prepare_steps(mesh, settings)
 
     @property
@@ -402,6 +403,9 @@ class PlanPipeline:
             greedy = self._auto_start() or greedy_start(self.problem)
             self._solve = exact_stage.started(exact_stage.coverage_steps(
                 search_problem(self.problem), greedy[0] if greedy else None))
+            if exact_stage.wants_more_cameras(self.problem.feasibility):   # the fix's count
+                self._count_proof = exact_stage.started(
+                    exact_stage.count_cameras_steps(self.problem, 1.0))
         if self.problem.searches_surrogate:
             self.notes.append("the bundle criterion does not add up over cameras: the network "
                               "was searched on the fixed-pose ML criterion (whose covariance is "
@@ -461,7 +465,8 @@ class PlanPipeline:
                   [("fewest cameras", net) for net in self._auto_start()] + [("ring", ring)])
         out = yield from exact_stage.exact_steps(
             self.problem, search, self.network, self.mm_per_unit,
-            self.settings.refine and search.settings.covariance != BUNDLE, self._solve, others)
+            self.settings.refine and search.settings.covariance != BUNDLE, self._solve, others,
+            self._count_proof)
         self.exact_result, self.regions_result = out.coverage, out.regions
         return (out.candidates,)
 
@@ -534,7 +539,7 @@ class PlanPipeline:
 
     def _close_stages(self):
         """Close the refinement, the count or exact stage and the exact solve (cancelled)."""
-        for stage in (self._refine, self._stage, self._solve):
+        for stage in (self._refine, self._stage, self._solve, self._count_proof):
             if stage is not None:
                 stage.close()
 
