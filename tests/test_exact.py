@@ -289,3 +289,35 @@ def test_painted_regions_the_plan_misses_are_proven_out_of_reach(coarse_problem)
                for t in twice)
     assert painted["upper_bound"] == most and painted["proven_most"]
     assert report["summary"]["regions_captured"] == most < painted["required"]
+
+
+def test_every_target_means_the_most_a_spaced_network_reaches_when_not_all_can_be(monkeypatch):
+    """Two targets seen only from two close pairs of directions: no spaced network sees both
+    twice. The count's goal is then the most a spaced network reconstructs, proven by a brute
+    force over every subset."""
+    from types import SimpleNamespace
+    dirs = np.array([[1, 0, 0], [np.cos(0.1), np.sin(0.1), 0], [0, 1, 0], [0, 0, 1],
+                     [-1, 0, 0]], float)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    V = np.zeros((5, 4), bool)
+    V[[0, 2], 0] = True            # target 0: directions 0 and 2
+    V[[1, 3], 1] = True            # target 1: directions 1 (close to 0) and 3
+    V[[2, 3, 4], 2] = True
+    V[[3, 4], 3] = True
+    problem = SimpleNamespace(
+        greedy_directions=[2, 3, 4],
+        settings=PlanSettings(min_camera_spacing_deg=20.0, subnet_size=2, exact_time_limit_s=10))
+    monkeypatch.setattr(exact_stage, "grid_problem", lambda p: (V, dirs, 20.0))
+    result, cameras = exact.run_steps(exact_stage.count_cameras_steps(problem, 1.0))
+    best_cover = _brute_max_any(V, dirs, 20.0)
+    assert exact.min_cameras(V, dirs, 20.0, 1.0, 10).feasible is False
+    assert result.reachable == best_cover == 3 and result.reachable_proven
+    assert result.value == _brute_min(V, dirs, 20.0, best_cover) and result.optimal
+    assert cameras == math.ceil(result.value / 2) * 2
+
+
+def _brute_max_any(visible, directions, spacing):
+    """The most targets any spaced subset (of any size) sees twice."""
+    return max(_twice(visible, subset) for k in range(1, len(visible) + 1)
+               for subset in itertools.combinations(range(len(visible)), k)
+               if _spaced(subset, directions, spacing))

@@ -54,10 +54,15 @@ class ExactResult:
     status: str
     seconds: float
     feasible: bool = True
+    reachable: int | None = None      # min_cameras of exact_stage.count_cameras_steps: its goal
+    reachable_proven: bool = True     # that goal is the proven most (or the share asked for)
 
     def to_dict(self):
         return {"value": self.value, "bound": self.bound, "optimal": self.optimal,
-                "status": self.status, "solve_s": self.seconds, "feasible": self.feasible}
+                "status": self.status, "solve_s": self.seconds, "feasible": self.feasible,
+                **({"reachable_targets": self.reachable,
+                    "reachable_proven": self.reachable_proven}
+                   if self.reachable is not None else {})}
 
 
 def target_groups(visible):
@@ -188,17 +193,18 @@ class _Program:
 
 def max_coverage_steps(visible, cameras, directions, min_separation_deg, time_limit_s,
                        start=None, threads=1):
-    """``cameras`` grid directions (spaced) reconstructing the most of the targets ``visible``
-    (D, T); ``start``: direction indices of a known network (a warm start, used when it keeps
-    the spacing). A generator (``_Program.solve_steps``) returning an ``ExactResult`` whose
-    ``bound`` is the solver's upper bound on the targets any spaced network of that many grid
-    directions reconstructs."""
+    """``cameras`` grid directions (spaced; None: any number) reconstructing the most of the
+    targets ``visible`` (D, T); ``start``: direction indices of a known network (a warm start,
+    used when it keeps the spacing). A generator (``_Program.solve_steps``) returning an
+    ``ExactResult`` whose ``bound`` is the solver's upper bound on the targets any spaced
+    network of that many grid directions reconstructs."""
     V = np.asarray(visible, bool)
     D = V.shape[0]
     cols, weights = target_groups(V)
     G = len(weights)
     prog = _Program(D, G)
-    prog.add(np.arange(D), np.ones(D), cameras, cameras)
+    if cameras is not None:
+        prog.add(np.arange(D), np.ones(D), cameras, cameras)
     for g in range(G):                                   # 2 y_g - sum_d V_dg x_d <= 0
         seen = np.nonzero(cols[:, g])[0]
         prog.add(np.concatenate([[D + g], seen]), np.concatenate([[2.0], -np.ones(len(seen))]),
@@ -206,7 +212,8 @@ def max_coverage_steps(visible, cameras, directions, min_separation_deg, time_li
     for a, b in close_pairs(directions, min_separation_deg):
         prog.add([a, b], [1.0, 1.0], None, 1.0)
     x0 = None
-    if start is not None and len(start) == cameras and len(set(start)) == cameras and \
+    if start is not None and len(set(start)) == len(start) and \
+            (cameras is None or len(start) == cameras) and \
             keeps_spacing(start, directions, min_separation_deg):
         x0 = np.zeros(D + G)
         x0[list(start)] = 1.0

@@ -79,27 +79,52 @@ def _finished(value):
 def count_cameras_steps(problem, share=None):
     """``--cameras auto``: the fewest spaced grid directions reconstructing every valid target
     (or ``share``, default ``coverage_min``, of them), warm-started from the feasibility step's
-    greedy network. A generator returning (``ExactResult``, M: that count rounded up to a
-    multiple of N, at least N; None when no spaced network reaches the goal)."""
+    greedy network. Where no spaced network reconstructs every valid target (the spacing keeps
+    some of them apart), "every" means the most that any spaced network reconstructs, solved
+    first (``max_coverage`` with any number of cameras; its share is then the goal). A
+    generator returning (``ExactResult``, M: that count rounded up to a multiple of N, at least
+    N; None when no spaced network reaches the goal); the result's ``reachable`` is the goal in
+    targets."""
     s = problem.settings
     V, dirs, spacing = grid_problem(problem)
     greedy = problem.greedy_directions
     start = greedy if exact.keeps_spacing(greedy, dirs, spacing) else None
-    result = yield from exact.min_cameras_steps(V, dirs, spacing,
-                                                s.coverage_min if share is None else share,
-                                                s.exact_time_limit_s, start)
+    share = s.coverage_min if share is None else share
+    result = yield from exact.min_cameras_steps(V, dirs, spacing, share, s.exact_time_limit_s,
+                                                start)
+    result.reachable = int(math.ceil(share * V.shape[1] - 1e-9))
+    if not result.feasible and share >= 1 and result.status == "Infeasible" and V.shape[1]:
+        most = yield from exact.max_coverage_steps(V, None, dirs, spacing, s.exact_time_limit_s,
+                                                   start)
+        if most.feasible and most.value:
+            result = yield from exact.min_cameras_steps(V, dirs, spacing,
+                                                        most.value / V.shape[1],
+                                                        s.exact_time_limit_s, most.directions)
+            result.reachable = most.value
+            result.reachable_proven = most.optimal
     if not result.feasible:
         return result, None
     n = s.subnet_size
     return result, max(n, int(math.ceil(result.value / n)) * n)
 
 
-def count_note(result, cameras, coverage_min):
+def _goal_text(result, n_valid, coverage_min):
+    """What a count reaches, in words: every valid target, a share, or the most reachable."""
+    if coverage_min < 1:
+        return f"{100 * coverage_min:g}% of the reconstructable targets"
+    if result.reachable is not None and result.reachable < n_valid:
+        proof = "proven the most" if result.reachable_proven else "the most found"
+        return (f"the {result.reachable} of the {n_valid} reconstructable targets that a spaced "
+                f"network can reconstruct together ({proof})")
+    return "every reconstructable target"
+
+
+def count_note(result, cameras, coverage_min, n_valid):
     """The report's note on a ``--cameras auto`` count."""
     proof = "proven the fewest" if result.optimal else f"at least {result.bound} needed"
-    goal = "all the" if coverage_min >= 1 else f"{100 * coverage_min:g}% of the"
-    return (f"--cameras auto: {result.value} grid cameras reconstruct {goal} reconstructable "
-            f"targets ({proof}); planned with {cameras} (a multiple of N)")
+    return (f"--cameras auto: {result.value} grid cameras reconstruct "
+            f"{_goal_text(result, n_valid, coverage_min)} ({proof}); planned with {cameras} "
+            f"(a multiple of N)")
 
 
 def wants_more_cameras(feasibility):
@@ -107,29 +132,24 @@ def wants_more_cameras(feasibility):
     return any(g.get("setting") == "cameras" for g in feasibility["suggestions"])
 
 
-def prove_camera_suggestions(feasibility, result, cameras, settings):
+def prove_camera_suggestions(feasibility, result, cameras, settings, n_valid):
     """Replace the feasibility step's "use more cameras" suggestion (a greedy count) by the
     exact one: ``result`` of ``count_cameras_steps(problem, 1.0)`` and ``cameras`` its count
-    rounded up to a multiple of N (None: no spaced network reconstructs every valid target).
-    The greedy text is kept where the solve found no network."""
+    rounded up to a multiple of N (None: the solve found no network). The greedy text is kept
+    where the solve found no network; the suggestion goes where M is enough already."""
+    if cameras is not None and cameras <= settings.cameras:   # enough already: no fix
+        feasibility["suggestions"][:] = [g for g in feasibility["suggestions"]
+                                         if g.get("setting") != "cameras"]
     for g in feasibility["suggestions"]:
-        if g.get("setting") != "cameras":
+        if g.get("setting") != "cameras" or cameras is None:
             continue
-        now = settings.cameras
-        if cameras is None and result.status == "Infeasible":
-            g.update(text=f"no number of cameras keeping the minimum spacing of "
-                          f"{settings.min_camera_spacing_deg:g} degrees reconstructs every "
-                          f"reconstructable target (proven); lower the spacing, or plan for "
-                          f"most of them with --cameras auto --coverage-min", value=None,
-                     proven=True)
-            del g["setting"]
-        elif cameras is not None:
-            least = result.bound if not result.optimal else result.value
-            proof = (f"{result.value} cameras do it, proven the fewest" if result.optimal else
-                     f"{result.value} cameras do it, at least {least} are needed (proven)")
-            g.update(text=f"use more cameras: {cameras} reconstruct every reconstructable "
-                          f"target ({proof}; a multiple of N = {settings.subnet_size}; {now} "
-                          f"now)", value=cameras, proven=True, cameras_lower_bound=least)
+        least = result.value if result.optimal else result.bound
+        proof = (f"{result.value} cameras do it, proven the fewest" if result.optimal else
+                 f"{result.value} cameras do it, at least {least} are needed (proven)")
+        g.update(text=f"use more cameras: {cameras} reconstruct "
+                      f"{_goal_text(result, n_valid, 1.0)} ({proof}; a multiple of N = "
+                      f"{settings.subnet_size}; {settings.cameras} now)", value=cameras,
+                 proven=True, cameras_lower_bound=least)
 
 
 @dataclass
@@ -230,7 +250,8 @@ def exact_steps(problem, search, refined, mm_per_unit, polish, solve, others=(),
             out.candidates.append(("exact regions", net, measure(problem, net, mm_per_unit)))
     if wants_more_cameras(problem.feasibility):
         result, cameras = yield from (count or count_cameras_steps(problem, 1.0))
-        prove_camera_suggestions(problem.feasibility, result, cameras, problem.settings)
+        prove_camera_suggestions(problem.feasibility, result, cameras, problem.settings,
+                                 int((~problem.excluded).sum()))
     return out
 
 

@@ -436,7 +436,8 @@ class PlanPipeline:
             raise PlanError(f"no network keeping the minimum spacing of "
                             f"{s.min_camera_spacing_deg:g} degrees reconstructs {share} "
                             f"(proven): lower --coverage-min or --min-spacing")
-        self.notes.append(exact_stage.count_note(result, cameras, s.coverage_min))
+        self.notes.append(exact_stage.count_note(result, cameras, s.coverage_min,
+                                                 int((~self.problem.excluded).sum())))
         self.settings = dataclasses.replace(
             s, cameras=cameras, population=max(s.population, cameras // s.subnet_size))
         self._steps = prepare_steps(self.mesh, self.settings)
