@@ -321,3 +321,33 @@ def _brute_max_any(visible, directions, spacing):
     return max(_twice(visible, subset) for k in range(1, len(visible) + 1)
                for subset in itertools.combinations(range(len(visible)), k)
                if _spaced(subset, directions, spacing))
+
+
+def test_a_solve_stopped_by_its_time_limit_keeps_its_warm_start_and_claims_no_proof():
+    """A scan-sized random instance and a limit far too short for the root LP: the solver has
+    no bound (infinity) and may not even have taken the warm start."""
+    rng = np.random.default_rng(5)
+    V = rng.random((400, 1500)) < 0.3
+    dirs = rng.normal(size=(400, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    start = [0]
+    for d in range(1, 400):
+        if len(start) < 10 and exact.keeps_spacing(start + [d], dirs, 15.0):
+            start.append(d)
+    got = int(exact.reconstructed(V, start).sum())
+    for limit in (0.01, 0.05):
+        r = exact.max_coverage(V, 10, dirs, 15.0, limit, start=start)
+        assert r.feasible and r.value >= got and r.bound >= r.value
+        assert r.optimal == (r.status == "Optimal" or r.value >= r.bound)
+        m = exact.min_cameras(V, dirs, 15.0, 0.5, limit, start=exact.max_coverage(
+            V, None, dirs, 15.0, 20.0).directions)
+        assert m.status != "Infeasible" and m.bound >= 2
+
+
+def test_an_empty_region_is_never_captured_by_the_regions_solve():
+    V = np.zeros((4, 4), bool)
+    V[[0, 1], 0] = V[[0, 1], 1] = V[[2, 3], 2] = V[[2, 3], 3] = True
+    dirs = np.eye(4, 3) + [[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 1]]
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    r = exact.max_regions(V, np.array([0, 0, 1, 1]), [2, 2, 0], 2, dirs, 0.0, 10.0)
+    assert r.optimal and r.value == 1 and r.bound == 1      # region 2 has no target

@@ -100,6 +100,17 @@ def keeps_spacing(chosen, directions, min_separation_deg):
     return not close.any()
 
 
+def _upper(dual, trivial):
+    """An integer upper bound from the solver's dual bound (``trivial`` when it has none: a
+    solve stopped in its root LP reports infinity)."""
+    return min(trivial, int(math.floor(dual + 1e-6))) if math.isfinite(dual) else trivial
+
+
+def _lower(dual):
+    """An integer lower bound from the solver's dual bound (0 when it has none)."""
+    return max(0, int(math.ceil(dual - 1e-6))) if math.isfinite(dual) else 0
+
+
 def run_steps(steps):
     """Run a ``*_steps`` generator of this module to its end and return its result."""
     while True:
@@ -186,6 +197,8 @@ class _Program:
         info = h.getInfo()
         has_solution = info.primal_solution_status == 2     # kSolutionStatusFeasible
         x = np.asarray(h.getSolution().col_value) if has_solution else None
+        if x is None and start is not None and status != highspy.HighsModelStatus.kInfeasible:
+            x = np.asarray(start, np.float64)       # stopped before it took the warm start
         return (x, float(info.mip_dual_bound), status == highspy.HighsModelStatus.kOptimal,
                 h.modelStatusToString(status), seconds,
                 status == highspy.HighsModelStatus.kInfeasible)
@@ -227,7 +240,7 @@ def max_coverage_steps(visible, cameras, directions, min_separation_deg, time_li
                            feasible=not infeasible)
     chosen = sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
     value = int(reconstructed(V, chosen).sum())
-    bound = value if optimal else min(total, int(math.floor(dual + 1e-6)))
+    bound = value if optimal else _upper(dual, total)
     return ExactResult(chosen, value, max(bound, value), optimal or value >= bound, words,
                        seconds)
 
@@ -270,10 +283,12 @@ def min_cameras_steps(visible, directions, min_separation_deg, share, time_limit
     cost = np.concatenate([np.ones(D), np.zeros(prog.G)])
     x, dual, optimal, words, seconds, infeasible = yield from prog.solve_steps(
         cost, False, time_limit_s, x0, threads)
-    if x is None:
-        return ExactResult([], 0, 0, infeasible, words, seconds, feasible=False)
+    # any target reconstructed needs two cameras: the least bound worth stating
+    floor = 2 if need > 0 else 0
+    if x is None:   # proven infeasible, or no network found within the limit
+        return ExactResult([], 0, floor, infeasible, words, seconds, feasible=not infeasible)
     chosen = sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
-    bound = len(chosen) if optimal else max(0, int(math.ceil(dual - 1e-6)))
+    bound = len(chosen) if optimal else max(floor, _lower(dual))
     return ExactResult(chosen, len(chosen), min(bound, len(chosen)),
                        optimal or bound >= len(chosen), words, seconds)
 
@@ -299,14 +314,19 @@ def max_regions_steps(visible, region, needed, cameras, directions, min_separati
                  None, 0.0)
     for r in range(R):
         members = D + np.nonzero(region == r)[0]
+        if len(members) == 0:            # a region without targets is never captured
+            prog.add([D + T + r], [1.0], None, 0.0)
+            continue
         prog.add(np.concatenate([members, [D + T + r]]),
-                 np.concatenate([np.ones(len(members)), [-float(needed[r])]]), 0.0, None)
+                 np.concatenate([np.ones(len(members)), [-float(max(1, needed[r]))]]), 0.0,
+                 None)
     for a, b in close_pairs(directions, min_separation_deg):
         prog.add([a, b], [1.0, 1.0], None, 1.0)
 
     def captured(chosen):
         twice = reconstructed(V, chosen)
-        return np.array([twice[region == r].sum() >= needed[r] for r in range(R)])
+        return np.array([(region == r).any() and twice[region == r].sum() >= max(1, needed[r])
+                         for r in range(R)])
     x0 = None
     if start is not None and len(start) == cameras and len(set(start)) == cameras and \
             keeps_spacing(start, directions, min_separation_deg):
@@ -322,7 +342,7 @@ def max_regions_steps(visible, region, needed, cameras, directions, min_separati
                            feasible=not infeasible)
     chosen = sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
     value = int(captured(chosen).sum())
-    bound = value if optimal else min(R, int(math.floor(dual + 1e-6)))
+    bound = value if optimal else _upper(dual, R)
     return ExactResult(chosen, value, max(bound, value), optimal or value >= bound, words,
                        seconds)
 

@@ -275,16 +275,17 @@ def regions_steps(problem, network):
 def regions_summary(result, captured, required):
     """``summary.optimality.painted_regions``: the plan's captured painted regions against the
     proven most at this M, and a line for people."""
-    proven = result.feasible and captured >= result.bound
-    if proven and result.bound < required:
-        text = (f"at most {result.bound} of the {required} painted regions can be captured by "
+    bound = min(result.bound, required)
+    proven = result.feasible and captured >= bound
+    if proven and bound < required:
+        text = (f"at most {bound} of the {required} painted regions can be captured by "
                 f"a network of this size (proven); the plan captures {captured}")
     elif proven:
         text = f"the plan captures {captured} of {required} painted regions, the most possible"
     else:
         text = (f"the plan captures {captured} of {required} painted regions; no proof that "
-                f"more cannot be (solver bound {result.bound}, {result.status})")
-    return {"captured": int(captured), "required": int(required), "upper_bound": result.bound,
+                f"more cannot be (solver bound {bound}, {result.status})")
+    return {"captured": int(captured), "required": int(required), "upper_bound": bound,
             "proven_most": bool(proven), "solver": result.to_dict(), "text": text}
 
 

@@ -77,6 +77,7 @@ class Problem:
     regions_source: str          # "attribute" or "automatic"
     check: geometry.MeshCheck    # unusable faces, orientation (two-sided visibility)
     sides_split: bool = False    # an open mesh: each side of a face is its own target
+    sides_dropped: int = 0       # second sides faced by some camera that no network can see
     feasibility: dict = None     # ``feasibility.analyse``
     exclusion_reasons: np.ndarray = None  # (T,) ``feasibility.exclusion_reasons``
     surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
@@ -157,6 +158,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
     # seen from its own side only; a closed one with mixed windings keeps two-sided
     # observations, which the parity of crossings restricts to its outside (``enclosure``)
     split = check.two_sided and not check.closed_mod2
+    sides_dropped = 0
     if split:
         target_faces, X, n, point = both_sides(target_faces, X, n,
                                                sphere.positions(*grid.angles()), s.max_incidence)
@@ -187,6 +189,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
                                    s.min_camera_spacing_deg)
     if split:   # the better-seen side of each point, and the other where a network can see it
         keep = sides_kept(point, db.visible.sum(axis=0), excluded)
+        sides_dropped = len(point) - len(keep)
         sub = (key, hashlib.sha1(keep.tobytes()).hexdigest())   # cached beside the full one
         if sub not in _DATABASE_CACHE:
             _DATABASE_CACHE[sub] = db.columns(keep)
@@ -211,7 +214,8 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
             yield 1.0
     problem = Problem(mesh, s, face_region, target_faces, X, n, target_region, excluded, sphere,
                       intr, db, network_evaluator, offset, source, check,
-                      sides_split=split, greedy_directions=greedy, free_sides=db.free_sides,
+                      sides_split=split, sides_dropped=sides_dropped,
+                      greedy_directions=greedy, free_sides=db.free_sides,
                       enclosure=db.enclosure)
     yield 1.0
     if s.covariance == BUNDLE and evaluator:
@@ -433,9 +437,13 @@ class PlanPipeline:
         if cameras is None:
             share = ("every reconstructable target" if s.coverage_min >= 1 else
                      f"{100 * s.coverage_min:g}% of the reconstructable targets")
-            raise PlanError(f"no network keeping the minimum spacing of "
-                            f"{s.min_camera_spacing_deg:g} degrees reconstructs {share} "
-                            f"(proven): lower --coverage-min or --min-spacing")
+            if result.status == "Infeasible":
+                raise PlanError(f"no network keeping the minimum spacing of "
+                                f"{s.min_camera_spacing_deg:g} degrees reconstructs {share} "
+                                f"(proven): lower --coverage-min or --min-spacing")
+            raise PlanError(f"--cameras auto found no network that reconstructs {share} within "
+                            f"the exact time limit ({s.exact_time_limit_s:g} s): raise "
+                            f"--exact-time-limit or give --cameras")
         self.notes.append(exact_stage.count_note(result, cameras, s.coverage_min,
                                                  int((~self.problem.excluded).sum())))
         self.settings = dataclasses.replace(
@@ -564,6 +572,7 @@ class PlanPipeline:
             if self.phase == "exact":
                 self.notes.append("cancelled during the exact stage: the refined network")
         if not self.can_keep_result():
+            self._close_stages()
             self.phase = "done"
             return False
         self.cancelled = True

@@ -176,6 +176,7 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                    "mesh_check": problem.check.to_dict(),
                    # an open mesh: each side of a face is its own target (docs/design.md)
                    "sides_split": bool(getattr(problem, "sides_split", False)),
+                   "sides_dropped": int(getattr(problem, "sides_dropped", 0)),
                    "modifiers": list(mesh.modifiers),
                    "modifier_evaluation": "viewport settings (what the 3D View shows)",
                    "size": size},
@@ -278,7 +279,7 @@ def optimality_lines(report):
         lines.append(f"painted regions: {o['painted_regions']['text']}")
     if s.get("cameras_lower_bound") is not None:
         lines.append(f"cameras: {len(report['cameras'])} planned, at least "
-                     f"{s['cameras_lower_bound']} needed (proven)")
+                     f"{s['cameras_lower_bound']} needed for the same targets (proven)")
     return lines
 
 
