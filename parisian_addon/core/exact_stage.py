@@ -76,12 +76,13 @@ def _finished(value):
     yield  # noqa: unreachable: makes this a generator
 
 
-def count_cameras_steps(problem, share=None):
+def count_cameras_steps(problem, share=None, most_reachable=True):
     """``--cameras auto``: the fewest spaced grid directions reconstructing every valid target
     (or ``share``, default ``coverage_min``, of them), warm-started from the feasibility step's
     greedy network. Where no spaced network reconstructs every valid target (the spacing keeps
     some of them apart), "every" means the most that any spaced network reconstructs, solved
-    first (``max_coverage`` with any number of cameras; its share is then the goal). A
+    first (``max_coverage`` with any number of cameras; its share is then the goal; not with
+    ``most_reachable`` False: the count of a fix, which must fit the plan's budget). A
     generator returning (``ExactResult``, M: that count rounded up to a multiple of N, at least
     N; None when no spaced network reaches the goal); the result's ``reachable`` is the goal in
     targets."""
@@ -93,7 +94,8 @@ def count_cameras_steps(problem, share=None):
     result = yield from exact.min_cameras_steps(V, dirs, spacing, share, s.exact_time_limit_s,
                                                 start)
     result.reachable = int(math.ceil(share * V.shape[1] - 1e-9))
-    if not result.feasible and share >= 1 and result.status == "Infeasible" and V.shape[1]:
+    if most_reachable and not result.feasible and share >= 1 and \
+            result.status == "Infeasible" and V.shape[1]:
         most = yield from exact.max_coverage_steps(V, None, dirs, spacing, s.exact_time_limit_s,
                                                    start)
         if most.feasible and most.value:
@@ -141,7 +143,17 @@ def prove_camera_suggestions(feasibility, result, cameras, settings, n_valid):
         feasibility["suggestions"][:] = [g for g in feasibility["suggestions"]
                                          if g.get("setting") != "cameras"]
     for g in feasibility["suggestions"]:
-        if g.get("setting") != "cameras" or cameras is None:
+        if g.get("setting") != "cameras":
+            continue
+        if cameras is None and result.status == "Infeasible":
+            g.update(text=f"no number of cameras keeping the minimum spacing of "
+                          f"{settings.min_camera_spacing_deg:g} degrees reconstructs every "
+                          f"reconstructable target (proven): --cameras auto plans the fewest "
+                          f"for the most that a spaced network can reconstruct", value=None,
+                     proven=True)
+            del g["setting"]
+            continue
+        if cameras is None:
             continue
         least = result.value if result.optimal else result.bound
         proof = (f"{result.value} cameras do it, proven the fewest" if result.optimal else
@@ -249,7 +261,7 @@ def exact_steps(problem, search, refined, mm_per_unit, polish, solve, others=(),
         if net is not None:
             out.candidates.append(("exact regions", net, measure(problem, net, mm_per_unit)))
     if wants_more_cameras(problem.feasibility):
-        result, cameras = yield from (count or count_cameras_steps(problem, 1.0))
+        result, cameras = yield from (count or count_cameras_steps(problem, 1.0, False))
         prove_camera_suggestions(problem.feasibility, result, cameras, problem.settings,
                                  int((~problem.excluded).sum()))
     return out

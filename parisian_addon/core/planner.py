@@ -409,7 +409,7 @@ class PlanPipeline:
                 search_problem(self.problem), greedy[0] if greedy else None))
             if exact_stage.wants_more_cameras(self.problem.feasibility):   # the fix's count
                 self._count_proof = exact_stage.started(
-                    exact_stage.count_cameras_steps(self.problem, 1.0))
+                    exact_stage.count_cameras_steps(self.problem, 1.0, most_reachable=False))
         if self.problem.searches_surrogate:
             self.notes.append("the bundle criterion does not add up over cameras: the network "
                               "was searched on the fixed-pose ML criterion (whose covariance is "
