@@ -222,7 +222,9 @@ def summary_lines(report):
         f"global fitness {f['global']:.6g} ({f['covariance_model']})",
         f"coverage {s['coverage'] * 100:.1f}% of targets reconstructable "
         f"({s['n_reconstructable']} of {s['n_valid_targets']}), regions captured "
-        f"{s['regions_captured']}/{s['regions_required']}",
+        f"{s['regions_captured']}/{s['regions_required']}"
+        + (" (automatic regions: ranked after coverage)"
+           if o.get("regions_source") == "automatic" and s.get("optimality") else ""),
         f"target sigma (sqrt trace) over the reconstructed targets: worst "
         f"{mm(s['worst_sigma_total_mm'])}, RMS {mm(s['rms_sigma_total_mm'])}, relative "
         f"precision {'n/a' if rel is None else f'1:{rel:.0f}'}",
