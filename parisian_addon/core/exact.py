@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .engines import too_close
+from .engines import spacing_violations, too_close
+from .visibility import run_steps
 
 def available() -> bool:
     """True when HiGHS (``highspy``) can be imported."""
@@ -93,11 +94,12 @@ def reconstructed(visible, chosen):
 
 def keeps_spacing(chosen, directions, min_separation_deg):
     """True when no two ``chosen`` directions are closer than the spacing."""
-    d = directions[list(chosen)]
-    close = too_close(d @ d.T, min_separation_deg) if min_separation_deg > 0 else \
-        np.zeros((len(d), len(d)), bool)
-    np.fill_diagonal(close, False)
-    return not close.any()
+    return spacing_violations(directions[list(chosen)][None], min_separation_deg)[0] == 0
+
+
+def _chosen(x, D):
+    """The chosen direction indices (sorted) of a solution ``x`` whose first D columns are x_d."""
+    return sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
 
 
 def _upper(dual, trivial):
@@ -111,15 +113,6 @@ def _lower(dual):
     return max(0, int(math.ceil(dual - 1e-6))) if math.isfinite(dual) else 0
 
 
-def run_steps(steps):
-    """Run a ``*_steps`` generator of this module to its end and return its result."""
-    while True:
-        try:
-            next(steps)
-        except StopIteration as stop:
-            return stop.value
-
-
 class _Program:
     """Columns x_d (D, binary) then y_g (G, binary), rows built as lists of sparse rows."""
 
@@ -130,6 +123,32 @@ class _Program:
     def add(self, index, value, lower, upper):
         self.rows.append((np.asarray(index, np.int32), np.asarray(value, np.float64), lower,
                           upper))
+
+    def add_cameras(self, cameras):
+        """sum_d x_d = cameras (None: any number)."""
+        if cameras is not None:
+            self.add(np.arange(self.D), np.ones(self.D), cameras, cameras)
+
+    def add_seen_twice(self, cols):
+        """2 y_(D+g) - sum_d V_dg x_d <= 0 for every column g of ``cols`` (D, G) bool: y_g can
+        be 1 only where two chosen directions see column g."""
+        for g in range(cols.shape[1]):
+            seen = np.nonzero(cols[:, g])[0]
+            self.add(np.concatenate([[self.D + g], seen]),
+                     np.concatenate([[2.0], -np.ones(len(seen))]), None, 0.0)
+
+    def add_spacing(self, directions, min_separation_deg):
+        """x_d + x_e <= 1 for every pair closer than the spacing."""
+        for a, b in close_pairs(directions, min_separation_deg):
+            self.add([a, b], [1.0, 1.0], None, 1.0)
+
+    def start(self, directions, seen_twice=None):
+        """A warm start: x at ``directions``, then ``seen_twice`` (the y and z values)."""
+        x0 = np.zeros(self.D + self.G)
+        x0[list(directions)] = 1.0
+        if seen_twice is not None:
+            x0[self.D:] = seen_twice
+        return x0
 
     def _highs(self, cost, maximise, time_limit_s, start, threads):
         import highspy
@@ -216,21 +235,14 @@ def max_coverage_steps(visible, cameras, directions, min_separation_deg, time_li
     cols, weights = target_groups(V)
     G = len(weights)
     prog = _Program(D, G)
-    if cameras is not None:
-        prog.add(np.arange(D), np.ones(D), cameras, cameras)
-    for g in range(G):                                   # 2 y_g - sum_d V_dg x_d <= 0
-        seen = np.nonzero(cols[:, g])[0]
-        prog.add(np.concatenate([[D + g], seen]), np.concatenate([[2.0], -np.ones(len(seen))]),
-                 None, 0.0)
-    for a, b in close_pairs(directions, min_separation_deg):
-        prog.add([a, b], [1.0, 1.0], None, 1.0)
+    prog.add_cameras(cameras)
+    prog.add_seen_twice(cols)
+    prog.add_spacing(directions, min_separation_deg)
     x0 = None
     if start is not None and len(set(start)) == len(start) and \
             (cameras is None or len(start) == cameras) and \
             keeps_spacing(start, directions, min_separation_deg):
-        x0 = np.zeros(D + G)
-        x0[list(start)] = 1.0
-        x0[D:] = cols[list(start)].sum(axis=0) >= 2
+        x0 = prog.start(start, cols[list(start)].sum(axis=0) >= 2)
     cost = np.concatenate([np.zeros(D), weights.astype(np.float64)])
     x, dual, optimal, words, seconds, infeasible = yield from prog.solve_steps(
         cost, True, time_limit_s, x0, threads)
@@ -238,7 +250,7 @@ def max_coverage_steps(visible, cameras, directions, min_separation_deg, time_li
     if x is None:
         return ExactResult([], 0, 0 if infeasible else total, infeasible, words, seconds,
                            feasible=not infeasible)
-    chosen = sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
+    chosen = _chosen(x, D)
     value = int(reconstructed(V, chosen).sum())
     bound = value if optimal else _upper(dual, total)
     return ExactResult(chosen, value, max(bound, value), optimal or value >= bound, words,
@@ -261,25 +273,19 @@ def min_cameras_steps(visible, directions, min_separation_deg, share, time_limit
     G = len(weights)
     partial = need < T
     prog = _Program(D, G if partial else 0)
-    for g in range(G):
-        seen = np.nonzero(cols[:, g])[0]
-        if partial:                                      # 2 y_g - sum_d V_dg x_d <= 0
-            prog.add(np.concatenate([[D + g], seen]),
-                     np.concatenate([[2.0], -np.ones(len(seen))]), None, 0.0)
-        else:                                            # sum_d V_dg x_d >= 2
-            prog.add(seen, np.ones(len(seen)), 2.0, None)
-    if partial:
+    if partial:         # y_g for the groups, and their weights reach the share
+        prog.add_seen_twice(cols)
         prog.add(D + np.arange(G), weights.astype(np.float64), float(need), None)
-    for a, b in close_pairs(directions, min_separation_deg):
-        prog.add([a, b], [1.0, 1.0], None, 1.0)
+    else:               # sum_d V_dg x_d >= 2 for every group
+        for g in range(G):
+            seen = np.nonzero(cols[:, g])[0]
+            prog.add(seen, np.ones(len(seen)), 2.0, None)
+    prog.add_spacing(directions, min_separation_deg)
     x0 = None
     if start is not None and len(start) and keeps_spacing(start, directions,
                                                           min_separation_deg) and \
             reconstructed(V, start).sum() >= need:
-        x0 = np.zeros(prog.D + prog.G)
-        x0[list(start)] = 1.0
-        if partial:
-            x0[D:] = cols[list(start)].sum(axis=0) >= 2
+        x0 = prog.start(start, cols[list(start)].sum(axis=0) >= 2 if partial else None)
     cost = np.concatenate([np.ones(D), np.zeros(prog.G)])
     x, dual, optimal, words, seconds, infeasible = yield from prog.solve_steps(
         cost, False, time_limit_s, x0, threads)
@@ -287,7 +293,7 @@ def min_cameras_steps(visible, directions, min_separation_deg, share, time_limit
     floor = 2 if need > 0 else 0
     if x is None:   # proven infeasible, or no network found within the limit
         return ExactResult([], 0, floor, infeasible, words, seconds, feasible=not infeasible)
-    chosen = sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
+    chosen = _chosen(x, D)
     bound = len(chosen) if optimal else max(floor, _lower(dual))
     return ExactResult(chosen, len(chosen), min(bound, len(chosen)),
                        optimal or bound >= len(chosen), words, seconds)
@@ -307,11 +313,8 @@ def max_regions_steps(visible, region, needed, cameras, directions, min_separati
     D, T = V.shape
     R = len(needed)
     prog = _Program(D, T + R)
-    prog.add(np.arange(D), np.ones(D), cameras, cameras)
-    for t in range(T):
-        seen = np.nonzero(V[:, t])[0]
-        prog.add(np.concatenate([[D + t], seen]), np.concatenate([[2.0], -np.ones(len(seen))]),
-                 None, 0.0)
+    prog.add_cameras(cameras)
+    prog.add_seen_twice(V)
     for r in range(R):
         members = D + np.nonzero(region == r)[0]
         if len(members) == 0:            # a region without targets is never captured
@@ -320,8 +323,7 @@ def max_regions_steps(visible, region, needed, cameras, directions, min_separati
         prog.add(np.concatenate([members, [D + T + r]]),
                  np.concatenate([np.ones(len(members)), [-float(max(1, needed[r]))]]), 0.0,
                  None)
-    for a, b in close_pairs(directions, min_separation_deg):
-        prog.add([a, b], [1.0, 1.0], None, 1.0)
+    prog.add_spacing(directions, min_separation_deg)
 
     def captured(chosen):
         twice = reconstructed(V, chosen)
@@ -330,17 +332,14 @@ def max_regions_steps(visible, region, needed, cameras, directions, min_separati
     x0 = None
     if start is not None and len(start) == cameras and len(set(start)) == cameras and \
             keeps_spacing(start, directions, min_separation_deg):
-        x0 = np.zeros(D + T + R)
-        x0[list(start)] = 1.0
-        x0[D:D + T] = reconstructed(V, start)
-        x0[D + T:] = captured(start)
+        x0 = prog.start(start, np.concatenate([reconstructed(V, start), captured(start)]))
     cost = np.concatenate([np.zeros(D + T), np.ones(R)])
     x, dual, optimal, words, seconds, infeasible = yield from prog.solve_steps(
         cost, True, time_limit_s, x0, threads)
     if x is None:
         return ExactResult([], 0, 0 if infeasible else R, infeasible, words, seconds,
                            feasible=not infeasible)
-    chosen = sorted(int(d) for d in np.nonzero(x[:D] > 0.5)[0])
+    chosen = _chosen(x, D)
     value = int(captured(chosen).sum())
     bound = value if optimal else _upper(dual, R)
     return ExactResult(chosen, value, max(bound, value), optimal or value >= bound, words,

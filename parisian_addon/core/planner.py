@@ -371,11 +371,12 @@ class PlanPipeline:
                 self._start_exact()
             self.timing["refine_s"] += time.perf_counter() - t0
         elif self.phase in ("count", "exact"):
+            phase = self.phase
             try:
                 next(self._stage)
             except StopIteration as stop:
-                (self._counted if self.phase == "count" else self._choose)(*stop.value)
-            key = "count_s" if self.phase in ("count", "prepare") else "exact_s"
+                (self._counted if phase == "count" else self._choose)(*stop.value)
+            key = f"{phase}_s"
             self.timing[key] = self.timing.get(key, 0.0) + time.perf_counter() - t0
         elif self.phase == "report":
             self._build_report()

@@ -175,8 +175,8 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                    "occluders": list(mesh.occluders), "unit": unit_name(mm_per_unit),
                    "mesh_check": problem.check.to_dict(),
                    # an open mesh: each side of a face is its own target (docs/design.md)
-                   "sides_split": bool(getattr(problem, "sides_split", False)),
-                   "sides_dropped": int(getattr(problem, "sides_dropped", 0)),
+                   "sides_split": bool(problem.sides_split),
+                   "sides_dropped": int(problem.sides_dropped),
                    "modifiers": list(mesh.modifiers),
                    "modifier_evaluation": "viewport settings (what the 3D View shows)",
                    "size": size},
