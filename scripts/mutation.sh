@@ -4,12 +4,33 @@
 # rewrites the code it mutates in a "mutants" copy), mutmut runs there, and the per-module
 # scores are printed. The slow Monte Carlo tests are left out of the mutant runs (they check the
 # same functions as the closed-form ones, at 40 s a run).
+#
+# usage: scripts/mutation.sh [SCRATCH] (default a fresh temporary folder); the environment picks
+# what is mutated and what runs:
+#   GROUP    base (default: the first scored modules) or stages (the modules added since:
+#            feasibility, refine, bundle, adjust, measure, report, planner), the defaults of
+#   MODULES  core modules to mutate (names without .py, separated by spaces),
+#   TESTS    test files of tests/ to run against them and the helpers they import (names
+#            without .py),
+#   SELECT   the pytest -k expression the mutant runs use,
+#   JOBS     mutmut's --max-children (default 2), PYTHON the interpreter (default .venv).
+# e.g. MODULES=feasibility TESTS="test_feasibility test_feasibility_core" scripts/mutation.sh /tmp/m
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 py="${PYTHON:-$root/.venv/bin/python}"
 work="${1:-$(mktemp -d)}"
-modules="covariance fitness variation geometry camera"
-tests="test_covariance test_fitness_regions test_fitness_order test_geometry test_planner_inputs test_variation test_camera"
+case "${GROUP:-base}" in
+  base)
+    default_modules="covariance fitness variation geometry camera"
+    default_tests="test_covariance test_fitness_regions test_fitness_order test_geometry test_planner_inputs test_variation test_camera" ;;
+  stages)
+    default_modules="feasibility refine bundle adjust measure report planner"
+    default_tests="core_problem test_feasibility test_feasibility_core test_refine_core test_bundle test_bundle_core test_adjust test_adjust_core test_measure_core test_report_core test_planner_wiring_core" ;;
+  *) echo "GROUP is base or stages" >&2; exit 2 ;;
+esac
+modules="${MODULES:-$default_modules}"
+tests="${TESTS:-$default_tests}"
+select="${SELECT:-not monte_carlo and not builtin_object}"
 mkdir -p "$work/tests"
 rm -rf "$work/parisian_addon" "$work/mutants"
 cp -r "$root/parisian_addon" "$work/"
@@ -27,7 +48,7 @@ PY
   echo 'source_paths = ["parisian_addon/core/"]'
   echo 'also_copy = ["parisian_addon/__init__.py", "parisian_addon/blender/"]'
   printf 'only_mutate = ['; for m in $modules; do printf '"parisian_addon/core/%s.py", ' "$m"; done; echo ']'
-  echo 'pytest_add_cli_args_test_selection = ["tests/", "-k", "not monte_carlo and not builtin_object"]'
+  echo "pytest_add_cli_args_test_selection = [\"tests/\", \"-k\", \"$select\"]"
 } > "$work/pyproject.toml"
 cd "$work"
 "$py" -m mutmut run --max-children "${JOBS:-2}" > mutmut.log 2>&1 || true

@@ -1,0 +1,420 @@
+"""Fast tests of the feasibility step (core/feasibility.py) on hand-made visibility and on a small
+problem built without Blender: every figure against a recount in loops (a reference greedy, angles
+by arccos, the suggestion formulas by hand)."""
+import math
+import os
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from parisian_addon.core import feasibility as fe
+from parisian_addon.core import visibility as vis
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import core_problem  # noqa: E402
+
+
+def _angle(a, b):
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(np.dot(a, b))))))
+
+
+def _greedy_ref(V, limit, dirs, needed=None, spacing=2.5):
+    """The greedy network in plain loops: the direction (lowest index on ties) seeing most targets
+    seen fewer than twice, never within ``spacing`` degrees (to 1e-5) of a chosen one."""
+    D, T = V.shape
+    needed = T if needed is None else needed
+    counts = [0] * T
+    chosen = []
+    while len(chosen) < limit and sum(c >= 2 for c in counts) < needed:
+        best, best_gain = None, 0
+        for d in range(D):
+            if any(_angle(dirs[d], dirs[c]) < spacing + 1e-5 for c in chosen):
+                continue
+            gain = sum(1 for t in range(T) if V[d, t] and counts[t] < 2)
+            if gain > best_gain:
+                best, best_gain = d, gain
+        if best is None:
+            break
+        chosen.append(best)
+        for t in range(T):
+            counts[t] += int(V[best, t])
+    return chosen, sum(c >= 2 for c in counts)
+
+
+def _ring(n, el=0.0):
+    az = np.radians(np.arange(n) * 360.0 / n)
+    e = math.radians(el)
+    return np.stack([np.cos(e) * np.cos(az), np.cos(e) * np.sin(az), np.full(n, math.sin(e))], 1)
+
+
+def test_direction_vectors_are_the_grid_angles():
+    grid = vis.DirectionGrid(30.0, -30.0, 60.0)
+    u = fe.direction_vectors(grid)
+    az, el = grid.angles()
+    assert u.shape == (len(az), 3)
+    for i in range(len(az)):
+        a, e = math.radians(az[i]), math.radians(el[i])
+        assert u[i] == pytest.approx([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a),
+                                      math.sin(e)], abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("spacing", [0.0, 25.0, 70.0])
+def test_greedy_network_against_a_loop_greedy(seed, spacing):
+    rng = np.random.default_rng(seed)
+    dirs = _ring(24, 10.0)
+    V = rng.random((24, 30)) < 0.2
+    for limit, needed in ((4, None), (30, None), (30, 10), (2, 30)):
+        got = fe.greedy_network(V, limit, dirs, needed, spacing)
+        want = _greedy_ref(V, limit, dirs, needed, spacing)
+        assert (list(got[0]), got[1]) == want, (limit, needed)
+
+
+def test_greedy_network_stops_when_no_direction_adds_a_target():
+    V = np.zeros((4, 3), bool)
+    V[0, :2] = V[1, :2] = True          # targets 0 and 1 seen twice, target 2 never
+    chosen, twice = fe.greedy_network(V, 4, np.eye(4))
+    assert chosen == [0, 1] and twice == 2
+    # a target seen once still counts as a gain: the third direction is taken for it
+    V[2, 2] = True
+    assert fe.greedy_network(V, 4, np.eye(4)) == ([0, 1, 2], 2)
+    # the limit stops it, and so does the number of targets needed
+    assert fe.greedy_network(V, 1, np.eye(4)) == ([0], 0)
+    assert fe.greedy_network(V, 4, np.eye(4), needed=2) == ([0, 1], 2)
+    # two directions exactly the spacing apart: the second is not allowed
+    dirs = _ring(4)                       # 90 degrees apart
+    assert fe.greedy_network(V, 4, dirs, min_separation_deg=90.0) == ([0, 2], 0)
+    assert fe.greedy_network(V, 4, dirs, min_separation_deg=89.0) == ([0, 1, 2], 2)
+
+
+def test_padded_adds_the_farthest_directions_until_the_spacing_stops_it():
+    dirs = _ring(12)                      # 30 degrees apart
+    assert fe.padded([], dirs, 4, 10.0) == []
+    assert fe.padded([0, 1], dirs, 2, 10.0) == [0, 1]
+    # from direction 0: the opposite one (6), then the farthest from both (3 and 9: lowest first)
+    out = fe.padded([0], dirs, 4, 10.0)
+    assert out[:2] == [0, 6] and sorted(out[2:]) == [3, 9]
+    out = fe.padded([0], dirs, 12, 10.0)
+    assert sorted(out) == list(range(12))
+    # a spacing of 89 degrees leaves room for 4 directions only (the fifth would be 60 away)
+    out = fe.padded([0], dirs, 8, 89.0)
+    assert out[:2] == [0, 6] and sorted(out[2:]) == [3, 9]
+    assert fe.padded([0], dirs, 8, 90.0) == [0, 6]
+    # exactly the spacing apart is too close (the engines' rule)
+    assert fe.padded([0], dirs, 8, 180.0) == [0]
+    assert fe.padded([0], dirs, 8, 179.0) == [0, 6]
+
+
+def test_network_spacing_and_greedy_sequence_limit():
+    grid = vis.DirectionGrid(30.0, 0.0, 60.0)
+    assert fe.network_spacing(SimpleNamespace(min_camera_spacing_deg=2.5), grid) == 15.0
+    assert fe.network_spacing(SimpleNamespace(min_camera_spacing_deg=20.0), grid) == 20.0
+    D = len(grid.angles()[0])                                      # 36 directions
+    # every direction sees a target of its own and its successor's: many cameras needed
+    V = np.zeros((D, D), bool)
+    V[np.arange(D), np.arange(D)] = V[np.arange(D), (np.arange(D) + 1) % D] = True
+    s = SimpleNamespace(cameras=1, min_camera_spacing_deg=0.0)
+    seq = fe.greedy_sequence(V, s, grid)
+    dirs = fe.direction_vectors(grid)
+    want, _ = _greedy_ref(V, 6 * 1 + 12, dirs, None, 15.0)
+    assert seq == want and len(seq) == 18
+    s = SimpleNamespace(cameras=3, min_camera_spacing_deg=0.0)
+    want, twice = _greedy_ref(V, 30, dirs, None, 15.0)
+    assert fe.greedy_sequence(V, s, grid) == want
+
+
+def test_coverage_bound_first_step_and_cap():
+    V = np.ones((4, 10), bool)
+    # lambda = 1/4 everywhere: T / 2 + k * T / 4, capped at T
+    assert fe.coverage_bound(V, 3, iterations=1) == 10.0
+    assert fe.coverage_bound(V, 1, iterations=1) == pytest.approx(7.5)
+    assert fe.coverage_bound(np.zeros((3, 0), bool), 2) == 0.0
+    rng = np.random.default_rng(4)
+    V = rng.random((8, 20)) < 0.3
+    c = 0.25 * V.sum(axis=1)
+    k = 3
+    first = 0.5 * 20 + np.sort(c)[-k:].sum()
+    assert fe.coverage_bound(V, k, iterations=1) == pytest.approx(min(first, 20.0), rel=1e-6)
+    # more cameras than directions: every direction
+    assert fe.coverage_bound(V, 50, iterations=1) == pytest.approx(min(10 + c.sum(), 20.0))
+
+
+def test_coverage_bound_is_tight_on_disjoint_pairs():
+    # direction pairs (2i, 2i+1) see 5 targets of their own: k = 2 j cameras reconstruct 5 j
+    V = np.zeros((6, 15), bool)
+    for i in range(3):
+        V[2 * i:2 * i + 2, 5 * i:5 * i + 5] = True
+    for k, best in ((2, 5), (4, 10), (6, 15)):
+        b = fe.coverage_bound(V, k, lower=best)
+        assert best - 1e-6 <= b <= best + 0.6, (k, b)
+    b = fe.coverage_bound(V, 2)                   # without the greedy value as the target
+    assert 5 - 1e-6 <= b <= 7.6
+
+
+def _fake_problem(normal_z, n_vis, n_unocc, n_view, excluded=None, **settings):
+    s = dict(max_incidence=60.0, elevation_min=-30.0, elevation_max=30.0)
+    s.update(settings)
+    T = len(normal_z)
+    z = np.asarray(normal_z, float)
+    n = np.stack([np.sqrt(1 - z ** 2), np.zeros(T), z], axis=1)
+    visible = np.zeros((3, T), bool)
+    for t, k in enumerate(n_vis):
+        visible[:k, t] = True
+    db = SimpleNamespace(visible=visible, n_unoccluded=np.asarray(n_unocc),
+                         n_in_view=np.asarray(n_view))
+    excluded = np.asarray(n_vis) < 2 if excluded is None else np.asarray(excluded)
+    return SimpleNamespace(database=db, settings=SimpleNamespace(**s), X=np.zeros((T, 3)), n=n,
+                           excluded=excluded)
+
+
+def test_exclusion_reasons_branch_by_branch():
+    # elevation of the normal: -90 (z = -1), 0 (z = 0), 90 (z = 1)
+    p = _fake_problem(
+        normal_z=[0, 0, -1, 1, 0, 0, 0, 0],
+        n_vis=[3, 2, 0, 1, 1, 0, 0, 2],
+        n_unocc=[3, 2, 0, 0, 2, 0, 1, 2],
+        n_view=[3, 2, 0, 0, 0, 2, 1, 2],
+        excluded=[False, False, True, True, True, True, True, True],
+        elevation_min=-20.0, elevation_max=20.0)
+    got = list(fe.exclusion_reasons(p))
+    assert got == [None, None, "below_band", "above_band", "occluded", "grazing",
+                   "out_of_view", "narrow"]
+    # the band's edges: a normal exactly max_incidence below the band is not below it
+    p = _fake_problem([-1, -1], [0, 0], [0, 0], [0, 2], elevation_min=-30.0,
+                      max_incidence=60.0)
+    assert list(fe.exclusion_reasons(p)) == ["out_of_view", "grazing"]
+    p = _fake_problem([-1], [0], [0], [0], elevation_min=-29.0, max_incidence=60.0)
+    assert list(fe.exclusion_reasons(p)) == ["below_band"]
+    p = _fake_problem([1, 1], [1, 1], [1, 1], [1, 2], elevation_max=30.0, max_incidence=60.0)
+    assert list(fe.exclusion_reasons(p)) == ["out_of_view", "grazing"]
+    p = _fake_problem([1], [1], [1], [1], elevation_max=29.0, max_incidence=60.0)
+    assert list(fe.exclusion_reasons(p)) == ["above_band"]
+    # normals out of [-1, 1] by rounding are clipped (no NaN elevation)
+    p = _fake_problem([-1], [0], [0], [0], elevation_min=-29.0)
+    p.n[0, 2] = -1.0000000001
+    assert list(fe.exclusion_reasons(p)) == ["below_band"]
+
+
+def _regions_ref(problem):
+    """The per-region capture entries of ``analyse``, recounted with the loop greedy."""
+    s, db = problem.settings, problem.database
+    dirs = fe.direction_vectors(db.grid)
+    sep = max(0.5 * db.grid.step_deg, s.min_camera_spacing_deg)
+    valid = ~problem.excluded
+    twice = db.visible[problem.greedy_directions[:s.cameras]].sum(axis=0) >= 2
+    out = []
+    for r in range(s.regions):
+        m = valid & (problem.target_region == r)
+        n_t = int(np.sum(problem.target_region == r))
+        if not m.any():
+            out.append((n_t, False, False, None, False))
+            continue
+        need = max(1, math.ceil(s.capture_fraction * m.sum() - 1e-9))
+        V = db.visible[:, m]
+        _, sub = _greedy_ref(V, s.subnet_size, dirs, need, sep)
+        full, got = _greedy_ref(V, 4 * s.cameras + 8, dirs, need, sep)
+        together = int(twice[m].sum()) >= need
+        alone = int((V[full[:s.cameras]].sum(axis=0) >= 2).sum()) >= need
+        out.append((n_t, sub >= need, alone or together, len(full) if got >= need else None,
+                    together))
+    return out
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(cameras=3), dict(cameras=6, capture_fraction=0.6),
+                                dict(elevation_min=50.0, elevation_max=80.0, cameras=3),
+                                dict(min_camera_spacing_deg=35.0)])
+def test_analyse_against_a_recount(kw):
+    p = core_problem.small_problem(**kw)
+    f, s, db = p.feasibility, p.settings, p.database
+    valid = ~p.excluded
+    regions = f["regions"]
+    want = _regions_ref(p)
+    assert [(g["n_targets"], g["capturable_by_subnetwork"], g["capturable_by_network"],
+             g["greedy_cameras"], g["captured_by_greedy_network"]) for g in regions] == want
+    for r, g in enumerate(regions):
+        in_r = p.target_region == r
+        assert g["index"] == r
+        assert g["n_excluded"] == int(np.sum(in_r & p.excluded))
+        assert g["excluded_by_reason"] == {k: int(np.sum(in_r & (p.exclusion_reasons == k)))
+                                           for k in fe.REASONS
+                                           if np.sum(in_r & (p.exclusion_reasons == k))}
+    assert f["regions_captured_by_greedy_network"] == sum(w[4] for w in want)
+    # the greedy sequence and its first M cameras
+    dirs = fe.direction_vectors(db.grid)
+    sep = max(0.5 * db.grid.step_deg, s.min_camera_spacing_deg)
+    seq, got = _greedy_ref(db.visible[:, valid], 6 * s.cameras + 12, dirs, None, sep)
+    assert p.greedy_directions == seq
+    n_valid = int(valid.sum())
+    assert f["greedy_cameras_for_all_targets"] == (len(seq) if got >= n_valid else None)
+    gaz, gel = db.grid.angles()
+    assert f["greedy_network"] == {"azimuth_deg": list(gaz[seq[:s.cameras]]),
+                                   "elevation_deg": list(gel[seq[:s.cameras]])}
+    twice_m = int(((db.visible[seq[:s.cameras]].sum(axis=0) >= 2) & valid).sum())
+    b = f["coverage_bound"]
+    assert b["cameras"] == s.cameras and b["greedy_targets"] == twice_m
+    bound = fe.coverage_bound(db.visible[:, valid], s.cameras, lower=twice_m)
+    assert b["targets"] == math.floor(bound + 1e-6)
+    assert twice_m <= b["targets"] <= n_valid
+    assert b["share"] == pytest.approx(b["targets"] / n_valid)
+    assert f"no network of {s.cameras} cameras" in b["note"] and f"the {n_valid} " in b["note"]
+    total = {k: int(np.sum(p.exclusion_reasons == k)) for k in fe.REASONS}
+    assert f["excluded_by_reason"] == {k: v for k, v in total.items() if v}
+    # a leftover region needs exactly one region missed, holding exactly the targets missed
+    missed = valid & ~(db.visible[seq[:s.cameras]].sum(axis=0) >= 2)
+    missed_regions = [r for r, w in enumerate(want) if w[0] - regions[r]["n_excluded"] > 0
+                      and not w[4]]
+    leftover = missed_regions[0] if len(missed_regions) == 1 and missed.any() and np.array_equal(
+        valid & (p.target_region == missed_regions[0]), missed) else None
+    assert f["leftover_region"] == leftover
+    assert [g["leftover"] for g in regions] == [r == leftover for r in range(s.regions)]
+    assert f["note"].startswith("capture tests are greedy")
+    assert ("holds every target" in f["note"]) == (leftover is not None)
+    assert f["suggestions"] == fe.suggestions(
+        p, p.exclusion_reasons, regions, f["greedy_cameras_for_all_targets"],
+        bound / n_valid, None if f["greedy_cameras_for_all_targets"] else (len(seq),
+                                                                          n_valid - got))
+
+
+def test_analyse_names_the_leftover_region():
+    """A plan whose greedy network of M cameras misses the targets of one region only, all of
+    them: that region is the leftover one, and the note says so."""
+    kw = dict(cameras=3, min_targets=10, max_targets=500)     # a target per face
+    base = core_problem.small_problem(**kw)
+    valid = ~base.excluded
+    twice = base.database.visible[base.greedy_directions[:3]].sum(axis=0) >= 2
+    # regions: 0 = what the greedy network reconstructs, 1 = what it misses
+    mesh = core_problem.box_mesh()
+    region = np.zeros(len(mesh.polygons), np.int64)
+    missed_faces = base.target_faces[valid & ~twice]
+    region[missed_faces] = 1
+    mesh.face_region = region
+    p = core_problem.small_problem(mesh, regions=2, **kw)
+    assert np.array_equal(p.target_faces, base.target_faces)
+    f = p.feasibility
+    assert f["leftover_region"] == 1
+    assert [g["leftover"] for g in f["regions"]] == [False, True]
+    assert "region 1 holds every target that network leaves out" in f["note"]
+    lines = fe.warning_lines(f)
+    n1 = f["regions"][1]["n_targets"] - f["regions"][1]["n_excluded"]
+    assert lines[0] == (f"warning: region 1 holds the {n1} targets that the greedy network of "
+                        f"this many cameras leaves out (automatic tagging keeps them apart so "
+                        f"that the other regions can be captured together)")
+
+
+def _sugg_problem(**kw):
+    s = dict(max_incidence=60.0, elevation_min=0.0, elevation_max=70.0,
+             min_camera_spacing_deg=7.0, cameras=6, subnet_size=3, regions=4)
+    s.update(kw)
+    return SimpleNamespace(settings=SimpleNamespace(**s), n=None)
+
+
+def _normals(el_deg):
+    e = np.radians(el_deg)
+    return np.stack([np.cos(e), np.zeros_like(e), np.sin(e)], axis=1)
+
+
+def test_suggestions_of_each_reason():
+    p = _sugg_problem()
+    # normals at -50 and -30 degrees: floor((-50 + 60 - 15) / 10) * 10 = -10, below 0 - 10
+    p.n = _normals(np.array([-50.0, -30.0, 0.0, 80.0, 0.0, 0.0, 0.0]))
+    reasons = np.array(["below_band", "below_band", "grazing", "above_band", "narrow",
+                        "occluded", None], object)
+    out = fe.suggestions(p, reasons, [], None)
+    assert out == [
+        {"text": "lower the elevation limit to -10 degrees: 2 targets face below the band",
+         "setting": "elevation_min", "value": -10.0},
+        {"text": "raise the elevation limit to 80 degrees: 1 targets face above the band",
+         "setting": "elevation_max", "value": 80.0},
+        {"text": "raise the incidence limit to 70 degrees: 1 targets are seen only at grazing "
+                 "angles", "setting": "max_incidence", "value": 70.0},
+        {"text": "lower the minimum camera spacing to 3 degrees: 1 targets are seen only from "
+                 "directions closer together than 7 degrees",
+         "setting": "min_camera_spacing_deg", "value": 3},
+        {"text": "1 targets are occluded from every allowed direction but one: they cannot be "
+                 "reconstructed from this sphere (a smaller radius, another centre, or removing "
+                 "occluders may help)"}]
+
+
+def test_suggestion_limits():
+    # the lowered limit is at most the band's minimum less 10, and never below -90
+    p = _sugg_problem(elevation_min=-20.0, max_incidence=10.0)
+    p.n = _normals(np.array([10.0]))       # floor((10 + 10 - 15) / 10) * 10 = 0 -> -30
+    got = fe.suggestions(p, np.array(["below_band"], object), [], None)
+    assert got[0]["value"] == -30.0
+    p = _sugg_problem(elevation_min=-75.0, max_incidence=10.0)
+    p.n = _normals(np.array([-89.0]))      # -100 -> -90, and -85 below that
+    assert fe.suggestions(p, np.array(["below_band"], object), [], None)[0]["value"] == -90.0
+    p = _sugg_problem(elevation_min=-85.0, max_incidence=5.0)
+    p.n = _normals(np.array([-89.0]))      # max(-90, -100) = -90, min(-90, -95) = -95
+    assert fe.suggestions(p, np.array(["below_band"], object), [], None)[0]["value"] == -95.0
+    p = _sugg_problem(elevation_max=85.0)
+    assert fe.suggestions(p, np.array(["above_band"], object), [], None)[0]["value"] == 90.0
+    p = _sugg_problem(max_incidence=79.0)
+    assert fe.suggestions(p, np.array(["grazing"], object), [], None)[0]["value"] == 85.0
+    p = _sugg_problem(max_incidence=74.0)
+    assert fe.suggestions(p, np.array(["grazing"], object), [], None)[0]["value"] == 84.0
+    p = _sugg_problem(max_incidence=80.0)                  # no raise from 80 up
+    assert fe.suggestions(p, np.array(["grazing"], object), [], None) == []
+    p = _sugg_problem(min_camera_spacing_deg=2.5)
+    assert fe.suggestions(p, np.array(["narrow"], object), [], None)[0]["value"] == 1
+
+
+def _region(i, n, capturable_net, capturable_sub=True, greedy=None):
+    return {"index": i, "n_targets": n, "capturable_by_network": capturable_net,
+            "capturable_by_subnetwork": capturable_sub, "greedy_cameras": greedy}
+
+
+def test_suggestions_of_more_cameras_and_regions():
+    p = _sugg_problem(cameras=6, subnet_size=3, regions=4)
+    none = np.array([None, None], object)
+    # a region the network cannot capture, whose greedy network needs 7: 9 cameras (multiple of N)
+    regions = [_region(0, 5, False, False, 7), _region(1, 5, True), _region(2, 0, False, False, 9)]
+    out = fe.suggestions(p, none, regions, None, 0.8)
+    assert out == [{"text": "use more cameras: a greedy network of 9 reconstructs every region "
+                            "(6 now; no network of 6 reconstructs more than 80.0% of the targets)",
+                    "setting": "cameras", "value": 9}]
+    # the greedy network for all targets, larger than M, and a full bound: no limit in the text
+    out = fe.suggestions(p, none, [_region(0, 5, True)], 10, 1.0)
+    assert out == [{"text": "use more cameras: a greedy network of 12 reconstructs every region "
+                            "(6 now)", "setting": "cameras", "value": 12}]
+    # one of at most M cameras: nothing to say
+    assert fe.suggestions(p, none, [_region(0, 5, True)], 6, 0.5) == []
+    assert fe.suggestions(p, none, [_region(0, 5, False, False, 4)], None, 0.5) == []
+    # a greedy network that stalled after 8 cameras with 3 targets left
+    out = fe.suggestions(p, none, [_region(0, 5, True)], None, 0.9, stalled=(8, 3))
+    assert out == [{"text": "use more cameras: a greedy network of 9 reconstructs all but 3 of "
+                            "the targets (6 now; no network of 6 reconstructs more than 90.0% "
+                            "of the targets)", "setting": "cameras", "value": 9}]
+    out = fe.suggestions(p, none, [_region(0, 5, True)], None, 1.0, stalled=(7, 1))
+    assert out[0]["text"].endswith("all but 1 of the targets (6 now)")
+    assert fe.suggestions(p, none, [_region(0, 5, True)], None, 0.9, stalled=(6, 3)) == []
+    # regions the network captures but no subnetwork does
+    regions = [_region(0, 5, True, False), _region(1, 5, True, True), _region(2, 4, True, False),
+               _region(3, 0, True, False)]
+    out = fe.suggestions(p, none, regions, None)
+    assert out == [{"text": "regions 0, 2 need more than one subnetwork of 3: use more regions "
+                            "(R) or larger subnetworks (N)", "setting": "regions", "value": 6}]
+
+
+def test_warning_lines():
+    feas = {"regions": [
+        {"index": 0, "n_targets": 4, "n_excluded": 1, "capturable_by_network": True},
+        {"index": 1, "n_targets": 5, "n_excluded": 2, "capturable_by_network": False,
+         "excluded_by_reason": {"grazing": 2, "narrow": 1}},
+        {"index": 2, "n_targets": 0, "n_excluded": 0, "capturable_by_network": False,
+         "excluded_by_reason": {}},
+        {"index": 3, "n_targets": 3, "n_excluded": 0, "capturable_by_network": False,
+         "excluded_by_reason": {}},
+        {"index": 4, "n_targets": 7, "n_excluded": 2, "capturable_by_network": False,
+         "excluded_by_reason": {}, "leftover": True}],
+        "suggestions": [{"text": "do this"}, {"text": "and that"}]}
+    assert fe.warning_lines(feas) == [
+        f"warning: region 1 (5 targets) cannot be captured by this network: 2 "
+        f"{fe.REASONS['grazing']}; 1 {fe.REASONS['narrow']}",
+        "warning: region 3 (3 targets) cannot be captured by this network",
+        "warning: region 4 holds the 5 targets that the greedy network of this many cameras "
+        "leaves out (automatic tagging keeps them apart so that the other regions can be "
+        "captured together)",
+        "  fix: do this", "  fix: and that"]
