@@ -1,5 +1,6 @@
 """Drawing in the 3D viewports: the live preview of a running plan's best network as camera
-frustums, one colour per subnetwork (the colours of ``attributes.SUBNET_RGBA``).
+outlines (the same outlines, at the same size, as the planned cameras once built:
+``camera_draw.preview_segments``), one colour per subnetwork (``attributes.SUBNET_RGBA``).
 
 ``set_preview(lines)`` hands over what to draw: [(subnetwork, (2k, 3) segment end points)], or
 None to draw nothing; the draw handler is added on the first call in a GUI session and removed by
@@ -38,11 +39,12 @@ def _draw():
                                 batch_for_shader(shader, 'LINES', {"pos": p.tolist()}))
                                for s, p in _LINES])
     gpu.state.line_width_set(2.0)
-    gpu.state.depth_test_set('NONE')
+    gpu.state.depth_test_set('LESS_EQUAL')     # as the built cameras: the object hides some
     shader.bind()
     for rgba, batch in _BATCHES[1]:
         shader.uniform_float("color", rgba)
         batch.draw(shader)
+    gpu.state.depth_test_set('NONE')
     gpu.state.line_width_set(1.0)
 
 

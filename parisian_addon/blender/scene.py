@@ -10,7 +10,7 @@ from . import camera_draw
 from .attributes import (CAMERA_INDEX, COLOR_TAGS, PLAN_FOR, RESOLUTION, SUBNETWORK,
                          subnetwork_rgba)
 
-CAMERA_DISPLAY_FRACTION = 0.08   # planned cameras are drawn this fraction of the sphere radius
+CAMERA_DISPLAY_FRACTION = camera_draw.DISPLAY_FRACTION   # display size / sphere radius
 
 
 def result_collections(object_name):

@@ -37,10 +37,12 @@ def blob_geometry(n_lon=24, n_lat=14, seed=3):
     return v, faces
 
 
-def make_blob(context=None, name=NAME):
-    """Add the blob to the scene as a mesh object ``name`` (returned)."""
+def make_blob(context=None, name=NAME, scale=1.0):
+    """Add the blob to the scene as a mesh object ``name`` (returned); ``scale`` scales the
+    vertices (0.125: a real-sized 0.25 m object, as an OBJ import gives it)."""
     context = context or bpy.context
     v, faces = blob_geometry()
+    v = v * scale
     me = bpy.data.meshes.new(name)
     me.from_pydata([tuple(p) for p in v], [], faces)
     me.validate()

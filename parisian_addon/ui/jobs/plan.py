@@ -13,9 +13,8 @@ import time
 import bpy
 import numpy as np
 
-from ...blender import draw
+from ...blender import camera_draw, draw
 from ...blender import scene as bscene
-from ...core import camera as cam
 from ...core import planner
 from ...core import report as report_mod
 from .. import plot, results
@@ -272,14 +271,14 @@ class PlanRun(Job):
 
 
 def preview_lines(problem, network):
-    """[(subnetwork, (2k, 3) float32 segment end points)] of a network's camera frustums (a
-    quarter of the sphere radius deep) and a line from each camera to the centre."""
+    """[(subnetwork, (2k, 3) float32 segment end points)] of a network's camera outlines: the
+    outline each planned camera is drawn with once the plan is built (``blender.camera_draw``,
+    at the display size ``DISPLAY_FRACTION`` x the sphere radius), so the cameras keep their
+    size when the run ends."""
     intr = problem.intrinsics
-    K = intr.K()
-    Mw, _ = problem.sphere.cameras(network.azimuth_deg, network.elevation_deg, K)
-    seg = cam.frustum_segments(Mw, K, intr.width, intr.height, 0.25 * problem.sphere.radius)
-    centre = np.broadcast_to(np.asarray(problem.sphere.center, float), (len(Mw), 1, 3))
-    seg = np.concatenate([seg, Mw[:, None, :3, 3], centre], axis=1)
+    Mw, _ = problem.sphere.cameras(network.azimuth_deg, network.elevation_deg, intr.K())
+    seg = camera_draw.preview_segments(Mw, intr,
+                                       camera_draw.DISPLAY_FRACTION * problem.sphere.radius)
     lines = {}
     for i in range(len(Mw)):
         lines.setdefault(int(network.subnetwork[i]), []).append(seg[i])

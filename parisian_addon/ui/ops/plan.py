@@ -70,8 +70,9 @@ class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
         if (not self._framed and run is not None and run.pipeline.problem is not None
                 and uprops.get(context.scene).frame_after_plan):
             self._framed = True
-            sph = run.pipeline.problem.sphere
-            view.frame_views(context, sph.center, sph.radius)
+            sph, st = run.pipeline.problem.sphere, run.pipeline.problem.settings
+            view.frame_views(context, sph.center, sph.radius, view.sphere_points(
+                sph.center, sph.radius * 1.1, st.elevation_min, st.elevation_max))
         return super().modal(context, event)
 
     def _report_end(self, run):
@@ -81,7 +82,8 @@ class PARISIAN_OT_plan_cameras(JobOperator, bpy.types.Operator):
         if run.report is not None and uprops.get(scene).frame_after_plan:
             obj = scene.objects.get(run.object_name)
             if obj is not None:
-                view.frame_views(bpy.context, *view.plan_sphere(obj, run.report))
+                view.frame_views(bpy.context, *view.plan_sphere(obj, run.report),
+                                 view.plan_points(obj))
         if run.status == "FINISHED":
             oc = uoutcome.outcome(run.report)
             text = f"{run.object_name}: {summary_text(run.report)}"

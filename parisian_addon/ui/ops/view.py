@@ -19,7 +19,7 @@ from .. import results
 from .base import fail, poll_idle
 
 HIGHLIGHT_OTHER_RGB = (0.05, 0.05, 0.05)         # linear
-FRAME_MARGIN = 1.1                                # the framed sphere is this much larger
+FRAME_MARGIN = 1.05     # the framed points' extent is this much smaller than the view's
 
 
 class PARISIAN_OT_apply_fix(bpy.types.Operator):
@@ -108,12 +108,38 @@ class PARISIAN_OT_select_region(bpy.types.Operator):
 
 def view_distance(radius, lens_mm, width_px, height_px):
     """Distance from a perspective 3D view's pivot at which a sphere of ``radius`` fits the
-    view: the viewport's lens covers a 36 mm sensor across its larger side, so the narrower
-    half-angle is atan(18 / lens * min/max); the sphere fits when distance = radius / sin of
-    that angle."""
+    view when the view's projection is not known yet: Blender's viewport doubles the field of a
+    36 mm sensor (its zoom factor 2), so the narrower half-angle is atan(36 / lens * min/max);
+    the sphere fits when distance = radius / sin of that angle."""
     aspect = min(width_px, height_px) / max(width_px, height_px, 1)
-    half = math.atan(18.0 / lens_mm * aspect)
+    half = math.atan(36.0 / lens_mm * aspect)
     return radius / math.sin(half)
+
+
+def plan_points(obj, report=None):
+    """World-space points a framed view must show: the object's bounding box corners and, for
+    each planned camera, its origin and the corners of its drawn outline."""
+    from ...blender import camera_draw
+    pts = [obj.matrix_world @ Vector(c) for c in obj.bound_box]
+    scene = bpy.context.scene
+    for cam in bscene.result_cameras(obj.name):
+        pts.extend(Vector(p) for p in camera_draw.camera_segments(cam, scene)[::2])
+    return pts
+
+
+def sphere_points(centre, radius, elevation_min_deg=-90.0, elevation_max_deg=90.0, n=24):
+    """Points of the band of the viewing sphere the cameras can be on (the view during a run,
+    before the cameras are known)."""
+    lo, hi = math.radians(elevation_min_deg), math.radians(elevation_max_deg)
+    pts = []
+    for k in range(5):
+        el = lo + (hi - lo) * k / 4
+        for j in range(n):
+            az = 2 * math.pi * j / n
+            pts.append(Vector(centre) + radius * Vector((math.cos(el) * math.cos(az),
+                                                         math.cos(el) * math.sin(az),
+                                                         math.sin(el))))
+    return pts
 
 
 def plan_sphere(obj, report=None):
@@ -130,8 +156,60 @@ def plan_sphere(obj, report=None):
     return centre, radius
 
 
-def frame_views(context, centre, radius):
-    """Fit every 3D view of the window manager to a sphere; returns how many were framed."""
+def _view_tangents(space, region, r3d):
+    """(tan of the half field across the region's width, across its height) of a perspective
+    3D view: from its projection matrix when it is one, else from its lens."""
+    wm = r3d.window_matrix
+    if abs(wm[3][3]) < 1e-9 and abs(wm[3][2] + 1.0) < 1e-6 and wm[0][0] > 0 and wm[1][1] > 0:
+        return 1.0 / wm[0][0], 1.0 / wm[1][1]
+    big = 36.0 / space.lens        # Blender's viewport: a 72 mm field across the larger side
+    w, h = max(region.width, 1), max(region.height, 1)
+    return (big, big * h / w) if w >= h else (big * w / h, big)
+
+
+def _covered_right(area, region):
+    """Pixels of the region's right side covered by the sidebar (region overlap), else 0."""
+    if not bpy.context.preferences.system.use_region_overlap:
+        return 0
+    ui = next((r for r in area.regions if r.type == 'UI'), None)
+    if ui is None or ui.width <= 1 or not area.spaces.active.show_region_ui:
+        return 0
+    right = region.x + region.width
+    return max(0, min(ui.width, right - ui.x)) if ui.x < right and ui.x >= region.x else 0
+
+
+def fit_view(points, rotation, tan_x, tan_y, covered=0.0, margin=FRAME_MARGIN):
+    """(pivot, distance) of a perspective view with this rotation (view to world) that shows
+    every point inside the part of the view not covered by the sidebar (``covered``: the
+    covered fraction of the width, on the right), centred there."""
+    rot = rotation.to_matrix()
+    inv = rot.transposed()
+    q = [inv @ Vector(p) for p in points]
+    z_mid = 0.5 * (min(v.z for v in q) + max(v.z for v in q))
+    cx = 0.5 * (min(v.x for v in q) + max(v.x for v in q))
+    cy = 0.5 * (min(v.y for v in q) + max(v.y for v in q))
+    tx = tan_x * (1.0 - covered)
+    free_centre = -covered          # the free part's centre, in the view's x from -1 to 1
+    dist = 1e-6
+    for _ in range(6):
+        # the nearest distance at which every point fits around (cx, cy) ...
+        dist = max(1e-6, max(v.z - z_mid + margin * max(abs(v.x - cx) / tx,
+                                                         abs(v.y - cy) / tan_y) for v in q))
+        # ... then (cx, cy) moved to where the points' projected extent is centred
+        eye_z = z_mid + dist
+        px = [(v.x - cx) / ((eye_z - v.z) * tx) for v in q]
+        py = [(v.y - cy) / ((eye_z - v.z) * tan_y) for v in q]
+        cx += 0.5 * (min(px) + max(px)) * tx * dist
+        cy += 0.5 * (min(py) + max(py)) * tan_y * dist
+    # the free part's centre is left of the view's centre by the covered fraction
+    pivot = Vector((cx - free_centre * tan_x * dist, cy, z_mid))
+    return rot @ pivot, dist
+
+
+def frame_views(context, centre, radius, points=None):
+    """Fit every 3D view of the window manager to ``points`` (world space; None: the sphere
+    of ``radius`` around ``centre``), in the part of the view the sidebar leaves free; returns
+    how many were framed."""
     wm = getattr(context, "window_manager", None)
     n = 0
     for win in (wm.windows if wm else ()):
@@ -143,13 +221,18 @@ def frame_views(context, centre, radius):
             r3d = space.region_3d
             if region is None or r3d is None:
                 continue
-            r3d.view_location = Vector(centre)
-            r = FRAME_MARGIN * radius
-            if r3d.view_perspective == 'ORTHO':
-                r3d.view_distance = 2.0 * r   # Blender's ortho scale follows the distance
+            if r3d.view_perspective == 'ORTHO' or not points:
+                r3d.view_location = Vector(centre)
+                r = FRAME_MARGIN * radius
+                r3d.view_distance = (2.0 * r if r3d.view_perspective == 'ORTHO' else
+                                     view_distance(r, space.lens, region.width, region.height))
             else:
-                r3d.view_distance = view_distance(r, space.lens, region.width, region.height)
+                tx, ty = _view_tangents(space, region, r3d)
+                covered = _covered_right(area, region) / max(region.width, 1)
+                pivot, dist = fit_view(points, r3d.view_rotation, tx, ty, covered)
+                r3d.view_location, r3d.view_distance = pivot, dist
             space.clip_end = max(space.clip_end, 4.0 * r3d.view_distance)
+            space.clip_start = min(space.clip_start, 0.01 * r3d.view_distance)
             area.tag_redraw()
             n += 1
     return n
@@ -174,7 +257,7 @@ class PARISIAN_OT_frame_plan(bpy.types.Operator):
         obj, _ = results.resolve_target(context)
         _, entry = uprops.find_result(uprops.get(context.scene), obj.name, "PLAN")
         centre, radius = plan_sphere(obj, results.load_report(entry))
-        if not frame_views(context, centre, radius):
+        if not frame_views(context, centre, radius, plan_points(obj)):
             self.report({'INFO'}, "no 3D view to frame")
         return {'FINISHED'}
 
