@@ -1,0 +1,417 @@
+"""Fast tests of the plan report (core/report.py) on a small problem built without Blender: the
+observations against the geometry (projection, incidence by arccos), the covariances against a
+numerical propagation of the pixel noise, the summary against a recount, and the printed lines
+written out by hand."""
+import math
+import os
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from parisian_addon.core import bundle, planner, report
+from parisian_addon.core import covariance as cov
+from parisian_addon.core import measure
+from parisian_addon.core.engines import Network
+from parisian_addon.core.network_cameras import cameras_from_network
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import core_problem  # noqa: E402
+
+
+def test_unit_name():
+    assert [report.unit_name(v) for v in (1.0, 10.0, 1000.0, 25.4)] == ["mm", "cm", "m", "in"]
+    assert report.unit_name(1000.0 * (1 + 5e-10)) == "m"
+    assert report.unit_name(1000.0 * (1 + 2e-9)) == f"{1000.0 * (1 + 2e-9):g} mm"
+    assert report.unit_name(2.5) == "2.5 mm"
+
+
+def _sigma(x, s):
+    return s.sigma_scale * (s.noise_b * (math.exp(s.noise_a / (90 - x))
+                                         + math.exp(s.noise_a / (90 + x))) + s.noise_g)
+
+
+def _proj(P, X):
+    x = P @ np.append(X, 1.0)
+    return x[:2] / x[2]
+
+
+def _covariance(Ps, X, sig, model):
+    """Lambda_X of one target: ML (J^T W J)^-1 with a numerical J, linear: the numerical
+    derivative of the linear triangulation of the exact image points, applied to the noise."""
+    if model == cov.ML:
+        J = []
+        for p in Ps:
+            J.append(np.array([(_proj(p, X + 1e-6 * e) - _proj(p, X - 1e-6 * e)) / 2e-6
+                               for e in np.eye(3)]).T)
+        J = np.concatenate(J)
+        return np.linalg.inv(J.T @ np.diag(np.repeat(1 / np.asarray(sig) ** 2, 2)) @ J)
+    flat = np.array([_proj(p, X) for p in Ps]).ravel()
+    D = np.zeros((3, len(flat)))
+    for i in range(len(flat)):
+        e = np.zeros(len(flat))
+        e[i] = 1e-5
+        D[:, i] = (measure.triangulate_linear(Ps, (flat + e).reshape(-1, 2))
+                   - measure.triangulate_linear(Ps, (flat - e).reshape(-1, 2))) / 2e-5
+    return D @ np.diag(np.repeat(np.asarray(sig) ** 2, 2)) @ D.T
+
+
+def _plan_report(model=cov.LINEAR, mm=10.0, **kw):
+    p = core_problem.small_problem(covariance=model, **kw)
+    net = planner.greedy_start(p)[0]
+    cams = cameras_from_network(p, net)
+    rep = report.build_report(p, cams, history=[1.0, 2.0], timing={"visibility_s": 0.5},
+                              mm_per_unit=mm)
+    return p, cams, rep
+
+
+@pytest.mark.parametrize("model,kw", [(cov.LINEAR, {}), (cov.ML, {"sigma_max": 0.0006}),
+                                      (cov.LINEAR, {"elevation_min": 50.0, "cameras": 3,
+                                                    "elevation_max": 80.0})])
+def test_build_report_against_a_recount(model, kw):
+    p, cams, rep = _plan_report(model, **kw)
+    s = p.settings
+    assert rep["format"] == "parisian-camera-plan" and rep["version"] == 1
+    assert rep["settings"] == s.to_dict()
+    assert rep["history"] == [1.0, 2.0] and rep["timing"] == {"visibility_s": 0.5}
+    # cameras: their entries, and P projects through their centre
+    W, H = s.resolution
+    P = []
+    for c, e in zip(cams, rep["cameras"]):
+        assert e["name"] == c["name"] and e["subnetwork"] == c["subnetwork"]
+        assert e["azimuth_deg"] == c["azimuth_deg"] and e["elevation_deg"] == c["elevation_deg"]
+        assert e["location"] == list(c["matrix_world"][:3, 3])
+        assert e["matrix_world"] == np.asarray(c["matrix_world"]).tolist()
+        assert e["K"] == p.intrinsics.K().tolist() and (e["width"], e["height"]) == (W, H)
+        Pc = np.array(e["P"])
+        assert Pc @ np.append(e["location"], 1.0) == pytest.approx(np.zeros(3), abs=1e-9)
+        assert np.linalg.norm(Pc[2, :3]) == pytest.approx(1.0)
+        P.append(Pc)
+    P = np.array(P)
+    C = np.array([e["location"] for e in rep["cameras"]])
+    # targets: observations where the geometry allows one, incidence by arccos, sigma by hand
+    n_recon, sig_total, valid = 0, [], ~p.excluded
+    for t, e in enumerate(rep["targets"]):
+        X, n = p.X[t], p.n[t]
+        assert e["face"] == p.target_faces[t] and e["position"] == X.tolist()
+        assert e["normal"] == n.tolist() and e["region"] == p.target_region[t]
+        assert e["excluded"] == bool(p.excluded[t])
+        assert e["exclusion_reason"] == p.exclusion_reasons[t]
+        obs = e["observations"]
+        for o in obs:
+            j = o["camera"]
+            u, v = _proj(P[j], X)
+            assert 0 <= u <= W and 0 <= v <= H
+            ray = (C[j] - X) / np.linalg.norm(C[j] - X)
+            inc = math.degrees(math.acos(float(np.clip(n @ ray, -1, 1))))
+            assert o["incidence_deg"] == pytest.approx(inc, abs=1e-6)
+            assert inc < s.max_incidence
+            assert o["sigma_px"] == pytest.approx(_sigma(inc, s), rel=1e-9)
+        assert [o["camera"] for o in obs] == sorted({o["camera"] for o in obs})
+        if len(obs) >= 2 and not p.excluded[t]:
+            Lam = _covariance(P[[o["camera"] for o in obs]], X,
+                              [o["sigma_px"] for o in obs], model)
+            assert np.array(e["covariance"]) == pytest.approx(Lam, rel=2e-4, abs=1e-16)
+            assert e["sigma_total"] == pytest.approx(math.sqrt(np.trace(Lam)), rel=2e-4)
+            assert e["semi_axes"] == pytest.approx(
+                np.sqrt(np.linalg.eigvalsh(Lam))[::-1], rel=2e-4)
+            n_recon += 1
+            sig_total.append(e["sigma_total"])
+        else:
+            assert e["covariance"] is None and "sigma_total" not in e and "semi_axes" not in e
+    n_valid = int(valid.sum())
+    sm = rep["summary"]
+    assert sm["n_reconstructable"] == n_recon and sm["n_valid_targets"] == n_valid
+    assert sm["coverage"] == pytest.approx(n_recon / n_valid)
+    assert sm["all_reconstructed"] == (n_recon == n_valid)
+    worst = max(sig_total) if sig_total else None
+    assert sm["worst_sigma_total"] == (pytest.approx(worst) if worst else None)
+    assert sm["worst_sigma_total_mm"] == (pytest.approx(10 * worst) if worst else None)
+    assert sm["worst_sigma_reconstructed_mm"] == sm["worst_sigma_total_mm"]
+    rms = math.sqrt(np.mean(np.square(sig_total))) if sig_total else None
+    assert sm["rms_sigma_total"] == (pytest.approx(rms) if rms else None)
+    assert sm["rms_sigma_total_mm"] == (pytest.approx(10 * rms) if rms else None)
+    assert sm["mm_per_unit"] == 10.0
+    size = float(np.linalg.norm(p.mesh.vertices.max(0) - p.mesh.vertices.min(0)))
+    assert sm["relative_precision"] == (pytest.approx(size / worst) if worst else None)
+    assert sm["mean_rays_per_target"] == pytest.approx(
+        np.mean([len(e["observations"]) for e, ok in zip(rep["targets"], valid) if ok]))
+    assert sm["rays_cast_for_report"] > 0
+    f1 = [max(np.diag(e["covariance"])) for e in rep["targets"] if e["covariance"] is not None]
+    assert sm["worst_f1"] == (pytest.approx(max(f1), rel=2e-4) if f1 else None)
+    # regions, captured when every valid target of theirs is reconstructed
+    rec = {t for t, e in enumerate(rep["targets"]) if e["covariance"] is not None}
+    for r, g in enumerate(rep["regions"]):
+        mine = [t for t in range(len(p.X)) if p.target_region[t] == r and valid[t]]
+        got = [t for t in mine if t in rec]
+        assert g["index"] == r and g["n_targets"] == len(mine)
+        assert g["n_reconstructable"] == len(got)
+        assert g["captured"] == bool(mine and len(got) == len(mine))
+        if g["captured"]:
+            assert g["f1"] == pytest.approx(max(max(np.diag(rep["targets"][t]["covariance"]))
+                                                for t in got), rel=2e-4)
+        else:
+            assert g["f1"] is None
+    req = [g for g in rep["regions"] if g["n_targets"]]
+    assert sm["regions_required"] == len(req)
+    assert sm["regions_captured"] == sum(g["captured"] for g in rep["regions"])
+    assert sm["all_regions_captured"] == all(g["captured"] for g in req)
+    if all(g["captured"] for g in req):
+        assert rep["fitness"]["global"] == pytest.approx(
+            sum(g["n_reconstructable"] for g in req) / max(g["f1"] for g in req), rel=2e-4)
+    else:
+        assert rep["fitness"]["global"] == 1.0
+    if s.sigma_max > 0:
+        within = sum(1 for e in rep["targets"] if e["covariance"] is not None
+                     and 10 * e["sigma_total"] <= s.sigma_max)
+        assert 0 < within < n_recon
+        assert sm["sigma_max_mm"] == s.sigma_max and sm["n_within_spec"] == within
+        assert sm["coverage_at_spec"] == pytest.approx(within / n_valid)
+    else:
+        assert sm["sigma_max_mm"] is None and sm["n_within_spec"] is None
+        assert sm["coverage_at_spec"] is None
+    o = rep["object"]
+    # the box is open at the bottom: each side of a face its own target, some dropped
+    assert p.sides_split and p.sides_dropped > 0
+    assert o == {"name": "box", "center": list(p.sphere.center),
+                 "sphere_radius": p.sphere.radius, "n_faces": len(p.mesh.polygons),
+                 "n_targets": len(p.X), "n_excluded": int(p.excluded.sum()), "n_regions": 6,
+                 "regions_source": "attribute", "occluders": [], "unit": "cm",
+                 "mesh_check": p.check.to_dict(), "sides_split": True,
+                 "sides_dropped": p.sides_dropped,
+                 "modifiers": [], "modifier_evaluation": "viewport settings (what the 3D View "
+                 "shows)", "size": pytest.approx(size)}
+    assert rep["fitness"] == {"global": rep["fitness"]["global"],
+                              "criterion": "max_diagonal_covariance", "covariance_model": model,
+                              "search_covariance_model": model,
+                              "datum": "fixed cameras (each target triangulated with known "
+                                       "poses)"}
+    assert rep["visibility"] == {"grid_step_deg": s.grid_step,
+                                 "directions": p.database.visible.shape[0],
+                                 "rays": p.database.rays, "build_s": p.database.build_s}
+    assert rep["feasibility"] is p.feasibility
+    assert "precision" in sm
+
+
+def test_a_report_of_the_bundle_criterion():
+    p, cams, rep = _plan_report("bundle")
+    P = np.array([c["P"] for c in rep["cameras"]])
+    T, M = len(p.X), len(cams)
+    mask = np.zeros((T, M), bool)
+    sigma = np.zeros((T, M))
+    for t, e in enumerate(rep["targets"]):
+        for o in e["observations"]:
+            mask[t, o["camera"]] = True
+            sigma[t, o["camera"]] = o["sigma_px"]
+    Q, used = bundle.bundle_adjustment(P, p.X, mask, sigma, p.intrinsics.K(),
+                                       p.settings.self_calibration)
+    assert rep["fitness"]["datum"] == bundle.DATUM
+    assert rep["fitness"]["search_covariance_model"] == cov.ML
+    assert rep["fitness"]["cameras_left_out"] == [j for j in range(M) if not used[j]]
+    n = 0
+    for t, e in enumerate(rep["targets"]):
+        if np.isnan(Q[t, 0, 0]):
+            assert e["covariance"] is None
+        else:
+            assert np.array(e["covariance"]) == pytest.approx(Q[t])
+            n += 1
+    assert rep["summary"]["n_reconstructable"] == n > 0
+    f1 = np.nanmax(np.diagonal(Q, axis1=1, axis2=2), axis=1)
+    assert rep["summary"]["worst_f1"] == pytest.approx(np.nanmax(f1))
+
+
+def test_region_fitness_rule():
+    prob = SimpleNamespace(n_regions=3, excluded=np.array([0, 0, 0, 0, 1, 0, 0], bool),
+                           target_region=np.array([0, 0, 1, 1, 1, 2, 2]),
+                           settings=SimpleNamespace(capture_fraction=1.0))
+    f1 = np.array([2.0, 3.0, 1.0, 4.0, np.inf, 0.5, 0.25])
+    regions, glob = report.region_fitness(prob, f1)
+    assert regions == [
+        {"index": 0, "n_targets": 2, "captured": True, "n_reconstructable": 2, "f1": 3.0},
+        {"index": 1, "n_targets": 2, "captured": True, "n_reconstructable": 2, "f1": 4.0},
+        {"index": 2, "n_targets": 2, "captured": True, "n_reconstructable": 2, "f1": 0.5}]
+    assert glob == 6 / 4.0
+    f1[3] = np.inf                       # region 1 misses a target
+    regions, glob = report.region_fitness(prob, f1)
+    assert regions[1] == {"index": 1, "n_targets": 2, "captured": False,
+                          "n_reconstructable": 1, "f1": None}
+    assert glob == 1.0
+    prob.settings.capture_fraction = 0.5  # half of 2: one is enough
+    regions, glob = report.region_fitness(prob, f1)
+    assert regions[1]["captured"] and regions[1]["f1"] == 1.0 and glob == 5 / 3.0
+    prob.settings.capture_fraction = 0.51  # ceil(1.02) = 2
+    assert not report.region_fitness(prob, f1)[0][1]["captured"]
+    # an empty region is not required, and not captured
+    prob.target_region = np.array([0, 0, 1, 1, 1, 0, 0])
+    prob.settings.capture_fraction = 1.0
+    f1[3] = 4.0
+    regions, glob = report.region_fitness(prob, f1)
+    assert regions[2] == {"index": 2, "n_targets": 0, "captured": False, "n_reconstructable": 0,
+                          "f1": None}
+    assert glob == 6 / 4.0
+    assert report.region_fitness(SimpleNamespace(
+        n_regions=1, excluded=np.ones(2, bool), target_region=np.zeros(2, int),
+        settings=SimpleNamespace(capture_fraction=1.0)), np.ones(2))[1] == 1.0
+
+
+def _lines_report(p, rep, **changes):
+    rep = dict(rep)
+    rep["timing"] = {"visibility_s": 1.234, "optimise_s": 2.5, "total_s": 4.0}
+    rep.update(changes)
+    return rep
+
+
+def test_summary_lines_written_out():
+    p, cams, rep = _plan_report(sigma_max=0.0006)
+    rep = _lines_report(p, rep, notes=["first note"])
+    s, o = rep["summary"], rep["object"]
+    lines = report.summary_lines(rep)
+    mm = lambda v: f"{v:.4f} mm"
+    rel = s["relative_precision"]
+    want = [
+        f"within the spec sigma <= 0.0006 mm: {100 * s['coverage_at_spec']:.1f}% of the valid "
+        f"targets ({s['n_within_spec']} of {s['n_valid_targets']})",
+        f"object box: {o['n_faces']} faces, {o['n_targets']} targets ({o['n_excluded']} "
+        f"excluded: no two allowed views), 6 regions (attribute), sphere radius "
+        f"{o['sphere_radius']:.4g} cm",
+        f"method parisian: 9 cameras, global fitness {rep['fitness']['global']:.6g} (linear)",
+        f"coverage {100 * s['coverage']:.1f}% of targets reconstructable "
+        f"({s['n_reconstructable']} of {s['n_valid_targets']}), regions captured "
+        f"{s['regions_captured']}/{s['regions_required']}",
+        f"target sigma (sqrt trace) over the reconstructed targets: worst "
+        f"{mm(s['worst_sigma_total_mm'])}, RMS {mm(s['rms_sigma_total_mm'])}, relative "
+        f"precision 1:{rel:.0f}"]
+    assert lines[:5] == want
+    for r, line in zip(rep["regions"], lines[5:11]):
+        g = s["precision"]["regions"][r["index"]]
+        state = "captured" if r["captured"] else "NOT captured"
+        assert line == (f"  region {r['index']}: {r['n_targets']} targets, {state}, "
+                        f"{g['n_reconstructed']} reconstructed, sigma worst "
+                        f"{mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}")
+    assert "note: first note" in lines
+    assert lines[-1] == ("time: visibility 1.23 s, optimise 2.50 s, refine 0.00 s, "
+                         "total 4.00 s")
+    assert not any(l.startswith("warning: only") for l in lines)
+    # islands, automatic regions with an optimality bound, few targets, the bundle's cameras
+    rep2 = _lines_report(p, rep, object=dict(o, regions_source="automatic", n_targets=49))
+    rep2["settings"] = dict(rep["settings"], islands_in_use=3)
+    rep2["summary"] = dict(s, optimality={"proven_optimal": True, "reconstructed": 10,
+                                          "cameras": 9, "upper_bound": 10,
+                                          "bound_source": "milp"},
+                           relative_precision=None, worst_sigma_total_mm=None)
+    rep2["fitness"] = dict(rep["fitness"], cameras_left_out=[0, 2])
+    rep2["timing"]["refine_s"] = 0.25
+    lines = report.summary_lines(rep2)
+    assert lines[1].startswith("object box:") and "sphere radius" in lines[1]
+    assert lines[2].startswith("method parisian (3 islands): 9 cameras")
+    assert lines[3].endswith(f"{s['regions_captured']}/{s['regions_required']} (automatic "
+                             f"regions: ranked after coverage)")
+    assert lines[4].startswith("target sigma (sqrt trace) over the reconstructed targets: worst "
+                               "n/a, RMS") and lines[4].endswith("relative precision n/a")
+    assert (f"bundle adjustment: left out {rep['cameras'][0]['name']}, "
+            f"{rep['cameras'][2]['name']} (pose not determined by the rest of the network)"
+            in lines)
+    assert ("warning: only 49 targets: too few for the figures to mean much (raise "
+            "--min-targets)") in lines
+    assert ("optimality: 10 targets reconstructed; no network of 9 grid cameras reconstructs "
+            "more than 10 (solver bound): proven optimal") in lines
+    assert lines[-1] == ("time: visibility 1.23 s, optimise 2.50 s, refine 0.25 s, "
+                         "total 4.00 s")
+    rep3 = _lines_report(p, rep)
+    rep3["settings"] = dict(rep["settings"], islands_in_use=1)
+    rep3["object"] = dict(o, unit="", regions_source="automatic")
+    lines = report.summary_lines(rep3)
+    assert lines[2].startswith("method parisian: 9 cameras")
+    assert lines[1].endswith(f"sphere radius {o['sphere_radius']:.4g}")
+    assert not lines[3].endswith("ranked after coverage)")
+    assert report.summary_lines(dict(rep3, summary=dict(s, sigma_max_mm=None)))[0].startswith(
+        "object box")
+    mm_nan = dict(s, worst_sigma_total_mm=float("inf"))
+    assert any(l.startswith("target sigma (sqrt trace) over the reconstructed targets: worst "
+                            "n/a, RMS ") for l in report.summary_lines(dict(rep3, summary=mm_nan)))
+
+
+def test_summary_lines_include_the_feasibility_warnings():
+    p, cams, rep = _plan_report()
+    rep = _lines_report(p, rep)
+    from parisian_addon.core import feasibility
+    lines = report.summary_lines(rep)
+    warn = feasibility.warning_lines(rep["feasibility"])
+    assert warn and all(w in lines for w in warn)
+
+
+def _opt(**kw):
+    o = {"proven_optimal": False, "reconstructed": 50, "cameras": 9, "upper_bound": 55,
+         "bound_source": "lagrangian", "gap_targets": 5, "gap": 0.0833}
+    o.update(kw)
+    return o
+
+
+def test_optimality_lines():
+    rep = {"summary": {"optimality": _opt()}, "cameras": [0] * 9}
+    assert report.optimality_lines(rep) == [
+        "optimality: 50 targets reconstructed; no network of 9 grid cameras reconstructs more "
+        "than 55 (Lagrangian bound): gap 5 targets (8.3% of the valid targets)"]
+    rep["summary"]["optimality"] = _opt(painted_regions={"text": "all six"})
+    rep["summary"]["cameras_lower_bound"] = 7
+    assert report.optimality_lines(rep)[1:] == [
+        "painted regions: all six", "cameras: 9 planned, at least 7 needed for the same "
+                                    "targets (proven)"]
+    rep = {"summary": {"cameras_lower_bound": 0}, "cameras": [0] * 4}
+    assert report.optimality_lines(rep) == [
+        "cameras: 4 planned, at least 0 needed for the same targets (proven)"]
+    assert report.optimality_lines({"summary": {"optimality": None,
+                                                "cameras_lower_bound": None}}) == []
+
+
+def test_pareto_lines():
+    rows = [{"name": "refined", "kept": True, "reconstructed": 50, "p95_sigma_mm": 0.12345,
+             "worst_sigma_mm": 0.5, "within_spec": 40},
+            {"name": "greedy", "kept": False, "reconstructed": 45, "p95_sigma_mm": None,
+             "worst_sigma_mm": 0.25, "within_spec": 44}]
+    rep = {"pareto": rows, "summary": {"n_valid_targets": 60, "sigma_max_mm": 0.3}}
+    assert report.pareto_lines(rep) == [
+        "non-dominated networks of the run (coverage against p95 sigma; cameras in the "
+        "report's pareto):",
+        f"  {'network':<16} {'coverage':>9} {'p95 mm':>9} {'worst mm':>9} {'in spec':>8}",
+        f"  {'refined *':<16} {83.33333:8.1f}% {'0.1235':>9} {'0.5000':>9} {66.66667:7.1f}%",
+        f"  {'greedy':<16} {75.0:8.1f}% {'n/a':>9} {'0.2500':>9} {73.33333:7.1f}%"]
+    rep["summary"] = {"n_valid_targets": 0, "sigma_max_mm": None}
+    lines = report.pareto_lines(rep)
+    assert lines[1] == f"  {'network':<16} {'coverage':>9} {'p95 mm':>9} {'worst mm':>9}"
+    assert lines[3] == f"  {'greedy':<16} {4500.0:8.1f}% {'n/a':>9} {'0.2500':>9}"
+    assert report.pareto_lines({"pareto": rows[:1], "summary": {}}) == []
+    assert report.pareto_lines({"summary": {}}) == []
+
+
+def test_spec_lines_and_summary_text():
+    s = {"sigma_max_mm": 0.5, "coverage_at_spec": 0.25, "n_within_spec": 5,
+         "n_valid_targets": 20, "worst_sigma_total_mm": 0.123456, "coverage": 0.75,
+         "regions_captured": 2, "regions_required": 3}
+    rep = {"summary": s, "cameras": [0] * 6}
+    assert report.spec_lines(rep) == ["within the spec sigma <= 0.5 mm: 25.0% of the valid "
+                                      "targets (5 of 20)"]
+    assert report.summary_text(rep) == ("25.0% within 0.5 mm, 6 cameras, worst sigma 0.1235 mm, "
+                                        "coverage 75.0%, regions 2/3")
+    s.update(sigma_max_mm=None, worst_sigma_total_mm=None)
+    assert report.spec_lines(rep) == []
+    assert report.summary_text(rep) == "6 cameras, worst sigma n/a, coverage 75.0%, regions 2/3"
+    s["sigma_max_mm"] = 0.0
+    assert report.spec_lines(rep) == []
+
+
+def test_estimated_worst_sigma_on_grid_cameras():
+    """On grid directions the database's estimate is the exact report's figure (float32 terms)."""
+    p = core_problem.small_problem(cameras=12, min_targets=10, max_targets=500)
+    net = planner.greedy_start(p)[0]
+    cams = cameras_from_network(p, net)
+    rep = report.build_report(p, cams)
+    assert rep["summary"]["all_reconstructed"]
+    est = report.estimated_worst_sigma(p, net)
+    assert est == pytest.approx(rep["summary"]["worst_sigma_total"], rel=1e-3)
+    # a network that misses a target: inf; no target left: inf
+    few = Network(net.azimuth_deg[:2], net.elevation_deg[:2], net.subnetwork[:2], 0.0)
+    assert report.estimated_worst_sigma(p, few) == math.inf
+    q = SimpleNamespace(database=p.database, excluded=np.ones(len(p.X), bool))
+    assert report.estimated_worst_sigma(q, net) == math.inf
