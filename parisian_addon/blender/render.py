@@ -147,6 +147,7 @@ def _temp_cameras(scene, report):
     for c in report["cameras"]:
         data = bpy.data.cameras.new(f"parisian_tmp_{c['name']}")
         bscene.set_camera_data(data, settings)
+        bscene.set_camera_lens(data, c, report.get("summary", {}).get("mm_per_unit", 1000.0))
         ob = bpy.data.objects.new(f"parisian_tmp_{c['name']}", data)
         ob[RENDER_TEMP] = True
         ob.matrix_world = Matrix(c["matrix_world"])

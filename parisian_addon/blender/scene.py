@@ -49,6 +49,20 @@ def set_camera_data(cam_data, settings):
         cam_data.display_size = CAMERA_DISPLAY_FRACTION * radius
 
 
+def set_camera_lens(cam_data, camera, mm_per_unit=1000.0):
+    """Depth of field of a plan's camera entry (``focus_distance``, ``f_number``: lens optics on)
+    on Blender camera data; off for a pinhole plan. Blender makes the aperture lens / f-stop
+    reading the lens's millimetres as thousandths of a scene unit, so the f-stop given to it is
+    the plan's times mm_per_unit / 1000 (the same aperture in scene units)."""
+    f_number = camera.get("f_number")
+    cam_data.dof.use_dof = bool(f_number)
+    if f_number:
+        cam_data.dof.focus_object = None
+        cam_data.dof.focus_distance = float(camera["focus_distance"])
+        cam_data.dof.aperture_fstop = float(f_number) * float(mm_per_unit) / 1000.0
+        cam_data.dof.aperture_blades = 0          # a round aperture, as the blur model's
+
+
 def build_result(scene, object_name, report):
     """One parent collection for the object, a child per subnetwork holding its camera objects.
 
@@ -74,6 +88,7 @@ def build_result(scene, object_name, report):
             children[sub] = child
         data = bpy.data.cameras.new(c["name"])
         set_camera_data(data, settings)
+        set_camera_lens(data, c, report.get("summary", {}).get("mm_per_unit", 1000.0))
         ob = bpy.data.objects.new(c["name"], data)
         ob.matrix_world = Matrix(c["matrix_world"])
         ob[SUBNETWORK] = sub

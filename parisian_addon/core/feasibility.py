@@ -19,6 +19,9 @@ import math
 
 import numpy as np
 
+from . import optics as opt
+from .visibility import candidate_pairs
+
 from .engines import too_close
 
 BOUND_ITERATIONS = 150   # subgradient steps of ``coverage_bound``
@@ -30,6 +33,9 @@ REASONS = {
     "above_band": "facing above the allowed elevation band",
     "out_of_view": "outside the image from the allowed directions",
     "narrow": "seen only from directions closer together than the minimum camera spacing",
+    "blurred": "outside the depth of field of every shot that sees it (f-number, focus, blur "
+               "limit)",
+    "coarse": "seen only at a coarser image scale than the GSD limit",
 }
 
 
@@ -158,8 +164,13 @@ def exclusion_reasons(problem):
     normal_el = np.degrees(np.arcsin(np.clip(problem.n[:, 2], -1.0, 1.0)))
     slack = s.max_incidence
     out[problem.excluded & (n_vis >= 2)] = "narrow"
+    lens_counts = None    # (directions observing before the lens tests, ... of them fine enough)
+    if getattr(db, "n_pinhole", None) is not None:
+        lens_counts = db.n_pinhole, db.n_fine
     for t in np.nonzero(n_vis < 2)[0]:
-        if db.n_unoccluded[t] >= 2:
+        if lens_counts is not None and lens_counts[0][t] >= 2:   # the lens took them away
+            out[t] = "coarse" if lens_counts[1][t] < 2 else "blurred"
+        elif db.n_unoccluded[t] >= 2:
             out[t] = "occluded"
         elif normal_el[t] + slack < s.elevation_min:
             out[t] = "below_band"
@@ -286,6 +297,7 @@ def suggestions(problem, reasons, regions, greedy_all, bound_share=1.0, stalled=
                             f"{int(narrow.sum())} targets are seen only from directions closer "
                             f"together than {s.min_camera_spacing_deg:g} degrees",
                     "setting": "min_camera_spacing_deg", "value": want})
+    out += lens_suggestions(problem, reasons)
     if (reasons == "occluded").any():
         out.append({"text": f"{int((reasons == 'occluded').sum())} targets are occluded from "
                             f"every allowed direction but one: they cannot be reconstructed "
@@ -316,6 +328,62 @@ def suggestions(problem, reasons, regions, greedy_all, bound_share=1.0, stalled=
                             f"subnetwork of {s.subnet_size}: use more regions (R) or larger "
                             f"subnetworks (N)", "setting": "regions",
                     "value": s.regions + len(split)})
+    return out
+
+
+def lens_suggestions(problem, reasons):
+    """Fixes for targets the lens takes away (``optics``): for "blurred" ones the f-number, the
+    sphere radius and the blur limit at which every point within the object's bounding ball is
+    sharp in every shot looking at the centre (its depths lie in [R - b, R + b]; with auto
+    focus at the harmonic mean 1/s = (1/(R - b) + 1/(R + b)) / 2 each is within
+    (1/(R - b) - 1/(R + b)) / 2 = b / (R^2 - b^2) of 1/s, sharp when that is at most
+    coc_px / (f_px aperture)); for "coarse" ones the GSD limit their two finest allowed views
+    need."""
+    s, o = problem.settings, getattr(problem, "optics", None)
+    out = []
+    blurred = reasons == "blurred"
+    if blurred.any() and o is not None and o.has_depth_of_field:
+        R = problem.sphere.radius
+        V = problem.mesh.vertices
+        b = float(np.max(np.linalg.norm(V[np.isfinite(V).all(axis=1)]
+                                        - np.asarray(problem.sphere.center), axis=1)))
+        f_px = problem.intrinsics.K()[0, 0]
+        spread = b / (R * R - b * b)                    # half-width needed, in 1/depth
+        lens_units = o.lens_mm / o.mm_per_unit
+        f_number = math.ceil(10 * f_px * lens_units * spread / o.coc_px) / 10
+        radius = math.sqrt(b * f_px * o.aperture / o.coc_px + b * b)
+        coc = math.ceil(100 * f_px * o.aperture * spread) / 100
+        n = int(blurred.sum())
+        what = (f"{n} targets are outside the depth of field of every shot that sees them "
+                f"(f/{o.f_number:g}, blur limit {o.coc_px:g} px)")
+        if o.focus == "auto":
+            out.append({"text": f"stop down to f/{f_number:g}: {what}; at f/{f_number:g} the "
+                                f"whole object is sharp in every shot", "setting": "f_number",
+                        "value": f_number})
+            out.append({"text": f"move back to a sphere radius of {radius:.4g}: at that "
+                                f"distance f/{o.f_number:g} keeps the whole object sharp",
+                        "setting": "radius", "value": radius})
+            out.append({"text": f"accept a blur of {coc:g} px (blur limit): {what}",
+                        "setting": "coc_px", "value": coc})
+        else:
+            out.append({"text": f"focus each shot automatically: {what}", "setting": "focus",
+                        "value": "auto"})
+    coarse = reasons == "coarse"
+    if coarse.any() and o is not None and o.gsd_max_mm > 0:
+        az, el = problem.database.grid.angles()
+        _, P = problem.sphere.cameras(az, el, problem.intrinsics.K())
+        idx = np.nonzero(coarse)[0]
+        C = problem.sphere.positions(az, el)
+        seen, _ = candidate_pairs(P, C, problem.X[idx], problem.n[idx], problem.intrinsics.width,
+                                  problem.intrinsics.height, s.max_incidence, problem.two_sided)
+        gsd = np.where(seen, opt.pixel_footprint(P, problem.X[idx], problem.n[idx]), np.inf)
+        gsd = gsd * o.mm_per_unit
+        second = np.sort(gsd, axis=1)[:, 1]              # the two finest views of each
+        want = math.ceil(1e4 * float(second.max())) / 1e4
+        out.append({"text": f"raise the GSD limit to at least {want:g} mm (or use a longer lens "
+                            f"or a closer sphere): {int(coarse.sum())} targets are seen only at "
+                            f"a coarser image scale than {o.gsd_max_mm:g} mm per pixel",
+                    "setting": "gsd_max", "value": want})
     return out
 
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import camera as cam
 from . import covariance as cov
+from . import optics as opt
 from .tables import table
 
 # blocked(origins (n,3), unit directions (n,3), distances (n,), own_faces (n,) or None) -> bool (n,):
@@ -196,6 +197,9 @@ class VisibilityDatabase:
     n_in_view: np.ndarray = None      # (T,) directions that see it in the image at any incidence
     free_sides: np.ndarray = None     # (T, 2) the ``free_sides`` whose rays were not cast, or None
     enclosure: tuple = None           # ``observe``'s, or None
+    n_pinhole: np.ndarray = None      # (T,) directions observing it before the lens tests, or
+    #                                   None without an active lens (``optics.apply``)
+    n_fine: np.ndarray = None         # (T,) ... of them within the image-scale limit
 
     def columns(self, keep):
         """The database of the targets ``keep`` (indices) only, in that order."""
@@ -203,19 +207,22 @@ class VisibilityDatabase:
         return dataclasses.replace(
             self, visible=self.visible[:, keep], incidence_deg=self.incidence_deg[:, keep],
             terms=self.terms[:, keep], n_unoccluded=pick(self.n_unoccluded, 0),
-            n_in_view=pick(self.n_in_view, 0), free_sides=pick(self.free_sides, 0))
+            n_in_view=pick(self.n_in_view, 0), free_sides=pick(self.free_sides, 0),
+            n_pinhole=pick(self.n_pinhole, 0), n_fine=pick(self.n_fine, 0))
 
 
 def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: cam.Intrinsics, X,
                          n, max_incidence_deg, blocked: RayBlocked, offset, model=cov.LINEAR,
                          noise=None, sigma_scale=1.0, pairs_per_step=25000, target_faces=None,
-                         two_sided=False, free=None, enclosure=None):
+                         two_sided=False, free=None, enclosure=None, optics=None):
     """Build the database a few directions at a time (about ``pairs_per_step`` point-camera pairs,
     some tens of milliseconds): yields the fraction done, returns the ``VisibilityDatabase`` (so a
     UI timer can drive it; ``build_database`` runs it through). Also counts, per target, the
     directions that pass the geometric tests before occlusion (``n_unoccluded``) and those that
     see it in the image at any incidence (``n_in_view``), for the feasibility step. ``free``,
-    ``enclosure``: see ``observe``."""
+    ``enclosure``: see ``observe``; ``optics``: an active ``optics.Optics`` keeps only the sharp
+    and fine enough observations (the directions that observe a target before its tests are
+    counted in ``n_pinhole``, those passing the image-scale limit in ``n_fine``)."""
     import time
 
     t0 = time.perf_counter()
@@ -235,6 +242,9 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
     rays = 0
     n_unoccluded = np.zeros(T, np.int64)
     n_in_view = np.zeros(T, np.int64)
+    lens = optics is not None and optics.active
+    n_pinhole = np.zeros(T, np.int64) if lens else None
+    n_fine = np.zeros(T, np.int64) if lens else None
     chunk = max(1, pairs_per_step // max(T, 1))
     for s in range(0, D, chunk):
         sl = slice(s, min(D, s + chunk))
@@ -246,6 +256,11 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
         n_unoccluded += geometric.sum(axis=1)
         n_in_view += in_image.sum(axis=1)
         rays += nr
+        if lens:
+            kept = opt.apply(optics, P[sl], X, n, mask, K[0, 0])
+            n_pinhole += mask.sum(axis=1)
+            n_fine += (mask & kept.fine).sum(axis=1)
+            mask = kept.mask
         visible[sl] = mask.T
         incidence[sl] = inc.T
         G, w = cov.observation_terms(P[sl], X)
@@ -256,7 +271,7 @@ def build_database_steps(grid: DirectionGrid, sphere: cam.ViewingSphere, intr: c
         yield sl.stop / D
     return VisibilityDatabase(grid, visible, incidence, terms, scale, model, rays,
                               time.perf_counter() - t0, n_unoccluded, n_in_view, free,
-                              enclosure)
+                              enclosure, n_pinhole, n_fine)
 
 
 def run_steps(steps):
