@@ -61,7 +61,19 @@ def _cameras(text):
                                          f"{text!r}") from None
 
 
-_TYPES = {"resolution": parse_resolution, "center": _center, "cameras": _cameras}
+def _angles(text):
+    """"15,45" -> (15.0, 45.0): the turntable's ring elevations."""
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        v = ()
+    if not v:
+        raise argparse.ArgumentTypeError(f"ring elevations must look like 15,45, not {text!r}")
+    return v
+
+
+_TYPES = {"resolution": parse_resolution, "center": _center, "cameras": _cameras,
+          "ring_elevations": _angles}
 
 
 def _add_setting(group, f):
@@ -114,6 +126,11 @@ def build_parser():
                             "an 'images' folder next to it)")
     a("--summary-png", nargs="?", const="", default=None, metavar="FILE",
       help="write a PNG precision summary; without FILE: <out>_summary.png next to --out")
+    a("--shot-list", metavar="FILE.csv", help="write the shot list (one row per shot: ring, "
+      "stop, turntable angle, elevation, tripod distance, height, tilt, pose) as CSV and print "
+      "it; --cameras-from reads it back")
+    a("--shot-sheet", metavar="FILE.png", help="write a printable sheet of the shot list: a top "
+      "view with the stops, the table, the expected coverage and precision")
     a("--quiet", action="store_true", help="print only the headline figures")
     return p
 
@@ -129,7 +146,7 @@ def settings_from_args(args) -> PlanSettings:
 
 
 def _check_output_targets(args):
-    for path in (args.out, args.save_blend, args.export_nerf):
+    for path in (args.out, args.save_blend, args.export_nerf, args.shot_list, args.shot_sheet):
         if path:
             parent = os.path.dirname(os.path.abspath(path)) or "."
             if os.path.isdir(path):
@@ -142,6 +159,12 @@ def _check_output_targets(args):
 
 
 def _read_cameras(path):
+    if path.lower().endswith(".csv"):   # a shot list (core/shots.py): what was really shot
+        from .core import shots
+        try:
+            return shots.read_csv(path)
+        except shots.ShotListError as exc:
+            raise UsageError(str(exc)) from None
     from .core.export import read_json
     data = read_json(path, "cameras")
     cams = data.get("cameras") if isinstance(data, dict) else None
@@ -242,8 +265,12 @@ def run(argv):
     settings = settings_from_args(args)
     _check_output_targets(args)
     seed_cameras = _read_cameras(args.cameras_from) if args.cameras_from else None
-    if settings.method == "none" and not seed_cameras:
+    if settings.method == "none" and not seed_cameras and settings.rig == "sphere":
         raise UsageError("--method none needs --cameras-from FILE")
+    candidates = None
+    if settings.rig == "candidates":   # read before the plan: a bad file fails at once
+        from .core import rigs
+        candidates = rigs.read_candidates(settings.candidates)
     obj = _load_object(args)
     scene = bpy.context.scene
     occluders = bmesh.scene_occluders(scene, obj, settings.occluders)
@@ -251,7 +278,7 @@ def run(argv):
     settings, retagged = attributes.retag_if_stale(obj, settings)   # a .blend saved from the UI
     progress = _Progress() if sys.stderr.isatty() and not args.quiet else None
     _, report = planner.plan(mesh, settings, seed_cameras, progress,
-                             mm_per_unit=bmesh.mm_per_unit(scene))
+                             mm_per_unit=bmesh.mm_per_unit(scene), candidates=candidates)
     if retagged:
         report["notes"].append(retagged)
     if progress is not None:
@@ -309,6 +336,16 @@ def run(argv):
             if attributes.write_sigma_colors(obj, report) == "nearest" and not args.quiet:
                 print("note: modifiers change the face count: in the saved scene each face "
                       "shows the precision of its nearest target")
+        from .core import shots
+        if args.shot_list:
+            shots.write_csv(report["shots"], outputs.temp_for(args.shot_list),
+                            report["object"].get("unit", ""))
+        if args.shot_sheet:
+            try:
+                shots.write_sheet(report, outputs.temp_for(args.shot_sheet))
+            except summary_png.MatplotlibMissing as exc:
+                outputs.pending.pop()
+                print(f"note: shot sheet {args.shot_sheet} skipped: {exc}")
         if args.out:
             export.write_report(outputs.temp_for(args.out), report)
         if args.save_blend:
@@ -325,6 +362,9 @@ def run(argv):
             folder.discard()
         raise
     lines = summary_lines(report)
+    if args.shot_list or args.shot_sheet or settings.rig != "sphere":
+        from .core import shots
+        lines += shots.table_lines(report["shots"], report["object"].get("unit", ""))
     print(summary_text(report) if args.quiet else "\n".join(lines))
     return report
 

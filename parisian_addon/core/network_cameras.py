@@ -43,12 +43,16 @@ def cameras_from_entries(problem: Problem, entries):
                 raise PlanError(f"camera {i}: location must be 3 numbers away from the centre")
             Mw = cam.matrix_world(loc, *cam.look_at_rotation(loc, sphere.center))
         elif "azimuth_deg" in e and "elevation_deg" in e:
-            Mw, _ = sphere.cameras([float(e["azimuth_deg"])], [float(e["elevation_deg"])],
-                                   problem.intrinsics.K())
+            on = sphere if e.get("distance") is None else cam.ViewingSphere(   # a shot list's
+                sphere.center, float(e["distance"]), -90.0, 90.0)
+            Mw, _ = on.cameras([float(e["azimuth_deg"])], [float(e["elevation_deg"])],
+                               problem.intrinsics.K())
             Mw = Mw[0]
         else:
             raise PlanError(f"camera {i} needs azimuth_deg/elevation_deg, location or matrix_world")
         az, el, _ = cam.angles_from_location(Mw[:3, 3], sphere.center)
         out.append({"name": name, "subnetwork": sub, "azimuth_deg": az, "elevation_deg": el,
-                    "matrix_world": Mw})
+                    "matrix_world": Mw,
+                    # a shot list's rig fields (core/shots.py), kept for the report's shots
+                    **{k: e[k] for k in ("ring", "stop", "turntable_deg", "candidate") if k in e}})
     return out

@@ -24,6 +24,8 @@ from .bundle import BUNDLE, BundleEvaluator
 from . import engines
 from . import exact
 from . import exact_stage
+from . import rigs
+from . import shots as shot_list
 from .engines import Network
 from .fitness import NetworkEvaluator
 from .network_cameras import PlanError, cameras_from_entries, cameras_from_network
@@ -287,9 +289,10 @@ class PlanPipeline:
     Bad input raises ``PlanError`` (or ValueError) from the constructor or the first step."""
 
     def __init__(self, mesh: MeshData, settings: PlanSettings, seed_cameras=None,
-                 mm_per_unit=1000.0):
+                 mm_per_unit=1000.0, candidates=None):
         settings.validate()
-        if settings.method == "none" and not seed_cameras:
+        # a rig evaluates its routine (the turntable's rings, every candidate) with method none
+        if settings.method == "none" and not seed_cameras and settings.rig == "sphere":
             raise PlanError("method 'none' needs cameras to evaluate (--cameras-from)")
         self.settings = settings
         self.seed_cameras = seed_cameras
@@ -315,6 +318,9 @@ class PlanPipeline:
         self._stage = None           # the count's or the exact stage's generator
         self._solve = None           # the exact solve, running in HiGHS's thread meanwhile
         self._count_proof = None     # the count a "use more cameras" fix quotes, meanwhile
+        self.candidates = candidates  # the candidates rig's pose entries (None: the file)
+        self.rig_info = None         # the rig's report section (core/rigs.py), None: sphere
+        self.rig_fraction = 0.0
         self._steps = prepare_steps(mesh, settings)
 
     @property
@@ -344,6 +350,8 @@ class PlanPipeline:
             return 0.9 + 0.05 * self.refine_fraction
         if self.phase == "exact":
             return 0.95
+        if self.phase == "rig":
+            return 0.3 + 0.65 * self.rig_fraction
         return 0.3 if self.phase == "count" else 1.0
 
     def best_network(self) -> Network | None:
@@ -378,12 +386,27 @@ class PlanPipeline:
                 (self._counted if phase == "count" else self._choose)(*stop.value)
             key = f"{phase}_s"
             self.timing[key] = self.timing.get(key, 0.0) + time.perf_counter() - t0
+        elif self.phase == "rig":   # a rig's plan (core/rigs.py), timed as the optimiser
+            try:
+                self.rig_fraction = next(self._stage)
+            except StopIteration as stop:
+                self.cameras, self.rig_info = stop.value
+                self.phase = "report"
+            self.timing["optimise_s"] += time.perf_counter() - t0
         elif self.phase == "report":
             self._build_report()
         return not self.done
 
     def _start_optimise(self):
         s = self.settings
+        if rigs.uses_rig(s):    # the turntable, the candidates, a band of shells
+            entries = self.candidates
+            if s.rig == "candidates" and entries is None:
+                entries = rigs.read_candidates(s.candidates)
+            self._stage = rigs.plan_steps(self.problem, entries,
+                                          self.seed_cameras if s.method == "none" else None)
+            self.phase = "rig"
+            return
         if s.method == "none":
             self.cameras = cameras_from_entries(self.problem, self.seed_cameras)
             self.phase = "report"
@@ -542,6 +565,22 @@ class PlanPipeline:
         if self.count_result is not None:
             summary["cameras_auto"] = {"coverage_min": self.settings.coverage_min,
                                        **self.count_result.to_dict()}
+        if self.rig_info is not None:   # the rig's section and its bound (core/rigs.py)
+            report["rig"] = self.rig_info
+            bound = (self.rig_info.get("feasibility") or {}).get("coverage_bound")
+            if bound and self.settings.method != "none":
+                ub = min(bound["targets"], self.rig_info.get("upper_bound") or bound["targets"])
+                n_valid = summary["n_valid_targets"]
+                gap = max(0, ub - summary["n_reconstructable"])
+                summary["optimality"] = {
+                    "cameras": len(self.cameras), "upper_bound": int(ub),
+                    "bound_source": "milp" if ub == self.rig_info.get("upper_bound")
+                    else "lagrangian", "reconstructed": summary["n_reconstructable"],
+                    "gap_targets": int(gap), "gap": gap / n_valid if n_valid else 0.0,
+                    "proven_optimal": summary["n_reconstructable"] >= ub,
+                    "solver": self.rig_info.get("solver"),
+                    "note": f"the bound holds for {len(self.cameras)} of the rig's poses"}
+        report["shots"] = shot_list.shots(report, self.cameras, self.rig_info)
         self.report = report
         self.phase = "done"
         self._steps.close()
@@ -597,9 +636,11 @@ class PlanPipeline:
         return self.report
 
 
-def plan(mesh: MeshData, s: PlanSettings, seed_cameras=None, progress=None, mm_per_unit=1000.0):
+def plan(mesh: MeshData, s: PlanSettings, seed_cameras=None, progress=None, mm_per_unit=1000.0,
+         candidates=None):
     """Prepare, optimise and report in one call; returns (problem, report). ``progress``: called
-    with the pipeline after every step, returning False cancels."""
-    pipeline = PlanPipeline(mesh, s, seed_cameras, mm_per_unit)
+    with the pipeline after every step, returning False cancels; ``candidates``: the candidates
+    rig's pose entries (default: read from the ``candidates`` setting's file)."""
+    pipeline = PlanPipeline(mesh, s, seed_cameras, mm_per_unit, candidates)
     pipeline.run(progress)
     return pipeline.problem, pipeline.report

@@ -110,6 +110,8 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                      "matrix_world": np.asarray(c["matrix_world"]).tolist(),
                      "K": ev["K"].tolist(), "width": intr.width, "height": intr.height,
                      "P": ev["P"][i].tolist()})
+        if c.get("distance") is not None:   # a rig with more than one radius (core/rigs.py)
+            cams[-1]["distance"] = float(c["distance"])
     targets = []
     sig_total = []
     reasons = problem.exclusion_reasons
@@ -243,6 +245,9 @@ def summary_lines(report):
         lines.append(f"bundle adjustment: left out {names} (pose not determined by the rest of "
                      f"the network)")
     lines.extend(feas.warning_lines(report["feasibility"]))
+    if report.get("rig"):   # what the rig can never see, its bound (core/rigs.py)
+        from .rigs import feasibility_lines
+        lines.extend(feasibility_lines(report["rig"]))
     lines.extend(f"note: {n}" for n in report.get("notes", []))
     if o["n_targets"] < FEW_TARGETS:
         lines.append(f"warning: only {o['n_targets']} targets: too few for the figures to mean "

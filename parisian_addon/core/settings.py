@@ -63,6 +63,15 @@ CRITERION_ITEMS = (("graded", "Graded", "A network that covers more always ranks
                     "to the paper's eq. 5-6 when every region is captured"),
                    ("paper", "Paper", "Exactly 1 for a network that misses a region"))
 
+RIG_ITEMS = (
+    ("sphere", "Sphere", "Free cameras on the viewing sphere (the paper's; a band of shells with "
+     "a distance range)"),
+    ("turntable", "Turntable", "The object turns, the camera stands still: K rings of evenly "
+     "spaced turntable stops, every shot of a ring at one elevation"),
+    ("candidates", "Candidates", "The user's own poses (a dome, a robot's reachable poses): the "
+     "plan picks M of them, used as they are"),
+)
+
 # groups, in the order the command line's help lists them
 GROUPS = ("engine", "targets", "sphere", "camera", "precision")
 
@@ -303,6 +312,37 @@ class PlanSettings(EngineSettings):
         5.0, "Step of the azimuth x elevation grid of the visibility database (degrees). "
         "Default 5", group="sphere", unit="deg", min=0.0, max=90.0, exclusive_min=True,
         ui_min=0.5)
+    # ------------------------------------------------------------ the capture rig (core/rigs.py)
+    rig: str = setting(
+        "sphere", "The capture rig: sphere (free cameras on the viewing sphere, the paper's), "
+        "turntable (the object turns, the camera stands on a tripod at K heights: rings of "
+        "evenly spaced stops) or candidates (the user's own poses, --candidates: the plan picks "
+        "M of them). Default sphere", group="sphere", items=RIG_ITEMS)
+    rings: int = setting(
+        2, "Turntable: the number of rings K (camera heights); their elevations are chosen "
+        "within the elevation band unless --ring-elevations fixes them. Default 2",
+        group="sphere", min=1, soft_max=8)
+    ring_elevations: tuple | None = setting(
+        None, "Turntable: fixed ring elevations E1,E2,... (degrees; their number sets --rings). "
+        "Default: chosen by the plan", group="sphere", unit="deg")
+    stops: int = setting(
+        0, "Turntable: stops per ring (exactly evenly spaced; the shots are rings x stops). 0 "
+        "(default): --cameras shots shared among the rings by the plan", group="sphere", min=0,
+        soft_max=72)
+    candidates: str = setting(
+        "", "Candidates rig: the user's poses, a JSON file (a list of entries with name and "
+        "matrix_world, location or azimuth_deg/elevation_deg/distance; or a plan JSON); in "
+        "Blender the name of a collection of cameras and empties", group="sphere")
+    radius_min: float | None = setting(
+        None, "Sphere rig: the nearest camera distance of a band of shells (with --radius-max; "
+        "scene units). Default: one radius", group="sphere", unit="scene", min=0.0,
+        exclusive_min=True, soft_max=100.0, ui_min=1e-4)
+    radius_max: float | None = setting(
+        None, "Sphere rig: the farthest camera distance of the band (scene units)",
+        group="sphere", unit="scene", min=0.0, exclusive_min=True, soft_max=100.0, ui_min=1e-4)
+    shells: int = setting(
+        3, "Sphere rig with a distance band: the number of shells (radii evenly spaced from "
+        "--radius-min to --radius-max). Default 3", group="sphere", min=2, soft_max=8)
     # ------------------------------------------------------------ camera
     lens: float = setting(50.0, "Camera focal length, millimetres. Default 50", group="camera",
                           label="Focal length", unit="mm", min=0.0, exclusive_min=True,
@@ -381,10 +421,12 @@ class PlanSettings(EngineSettings):
             high = hi is not None and (value >= hi if meta.get("exclusive_max") else value > hi)
             if low or high:
                 raise ValueError(f"{describe(f.name)} must be {range_text(f)}, not {value:g}")
-        if self.subnet_size < 2 or self.cameras % self.subnet_size:
+        # subnetworks are the sphere's engines' (a rig's shots are rings or the user's poses)
+        if self.subnet_size < 2 or (self.cameras % self.subnet_size and self.rig == "sphere"):
             raise ValueError(f"the number of cameras M={self.cameras} must be a multiple of the "
                              f"subnetwork size N={self.subnet_size} (N >= 2)")
-        if self.method == "parisian" and self.population < self.cameras // self.subnet_size:
+        if self.method == "parisian" and self.rig == "sphere" and \
+                self.population < self.cameras // self.subnet_size:
             raise ValueError(f"the Parisian engine aggregates J = M / N = "
                              f"{self.cameras // self.subnet_size} subnetworks of its population: "
                              f"the population ({self.population}) must be at least that (or "
@@ -396,6 +438,8 @@ class PlanSettings(EngineSettings):
             raise ValueError("resolution must be at least 1x1 pixels")
         if self.center is not None and len(self.center) != 3:
             raise ValueError("the sphere centre must have 3 coordinates")
+        from .rigs import validate_rig
+        validate_rig(self)
 
     def intrinsics(self) -> Intrinsics:
         return Intrinsics(self.lens, self.sensor_width, self.sensor_height, self.sensor_fit,
