@@ -192,9 +192,9 @@ def test_exclusion_reasons_branch_by_branch():
     p = _fake_problem([1], [1], [1], [1], elevation_max=29.0, max_incidence=60.0)
     assert list(fe.exclusion_reasons(p)) == ["above_band"]
     # normals out of [-1, 1] by rounding are clipped (no NaN elevation)
-    p = _fake_problem([-1], [0], [0], [0], elevation_min=-29.0)
-    p.n[0, 2] = -1.0000000001
-    assert list(fe.exclusion_reasons(p)) == ["below_band"]
+    p = _fake_problem([-1, 1], [0, 0], [0, 0], [0, 0], elevation_min=-29.0, elevation_max=29.0)
+    p.n[0, 2], p.n[1, 2] = -1.0000000001, 1.0000000001
+    assert list(fe.exclusion_reasons(p)) == ["below_band", "above_band"]
 
 
 def _regions_ref(problem):
@@ -418,3 +418,224 @@ def test_warning_lines():
         "leaves out (automatic tagging keeps them apart so that the other regions can be "
         "captured together)",
         "  fix: do this", "  fix: and that"]
+
+
+def test_spread_enough_input_types_and_small_spacings():
+    dirs = np.array([[1.0, 0, 0], [1.0, 0, 0], [0, 1.0, 0],
+                     [math.cos(math.radians(0.3)), math.sin(math.radians(0.3)), 0]])
+    V = np.array([[1, 1, 0, 1], [1, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 1]])   # int 0/1
+    # target 0: two identical directions (the pole of a grid): seen twice, no spread needed at
+    # spacing 0; target 1: 90 degrees; target 2: one direction; target 3: 0.3 degrees apart
+    assert fe.spread_enough(V, dirs, 0.0).tolist() == [True, True, False, True]
+    assert fe.spread_enough(V.astype(bool), dirs, 0.0).tolist() == [True, True, False, True]
+    assert fe.spread_enough(V, dirs, 0.5).tolist() == [False, True, False, False]
+    assert fe.spread_enough(V, dirs, 0.2).tolist() == [False, True, False, True]
+
+
+def test_greedy_network_default_spacing_is_2_5_degrees():
+    a = np.radians([0.0, 3.0])
+    dirs = np.stack([np.cos(a), np.sin(a), np.zeros(2)], axis=1)
+    V = np.ones((2, 1), bool)
+    assert fe.greedy_network(V, 2, dirs) == ([0, 1], 1)
+    assert fe.greedy_network(V, 2, dirs, min_separation_deg=3.5) == ([0], 0)
+
+
+def _bound_ref(V, cameras, lower=0.0, iterations=fe.BOUND_ITERATIONS):
+    """The Lagrangian bound step by step in plain loops, from its description: lambda = 1/4,
+    value = sum_t max(0, 1 - 2 lambda_t) + the k largest c_d; Polyak steps theta (value - lower)
+    / |g|^2 (at least 1e-3 above lower) on the subgradient g_t = (times the k best directions see
+    t) - 2 [lambda_t < 1/2], lambda clipped to [0, 1/2]; theta halves after 10 steps without an
+    improvement of 1e-6; it stops when g = 0 or the best value is within 1e-3 of ``lower``."""
+    V = np.asarray(V, np.float32)
+    D, T = V.shape
+    k = min(cameras, D)
+    lam = [np.float32(0.25)] * T
+    best, theta, stall = math.inf, 1.0, 0
+    for _ in range(iterations):
+        c = [sum(float(V[d, t]) * float(lam[t]) for t in range(T)) for d in range(D)]
+        c32 = np.array(c, np.float32)
+        top = list(np.argpartition(-c32, k - 1)[:k])
+        value = sum(max(0.0, 1.0 - 2.0 * float(l)) for l in lam) + sum(float(c32[d]) for d in top)
+        if value < best - 1e-6:
+            best, stall = value, 0
+        else:
+            stall += 1
+            if stall >= 10:
+                theta, stall = theta / 2.0, 0
+        g = [sum(float(V[d, t]) for d in top) - (2.0 if lam[t] < 0.5 else 0.0) for t in range(T)]
+        norm = sum(x * x for x in g)
+        if norm == 0.0 or best - lower < 1e-3:
+            break
+        step = theta * max(value - lower, 1e-3) / norm
+        lam = [np.float32(min(0.5, max(0.0, float(l) - step * x))) for l, x in zip(lam, g)]
+    return min(best, float(T))
+
+
+@pytest.mark.parametrize("seed,k,lower", [(0, 3, 0.0), (1, 2, 4.0), (2, 4, 0.0), (3, 1, 0.0)])
+def test_coverage_bound_follows_its_subgradient_steps(seed, k, lower):
+    rng = np.random.default_rng(seed)
+    V = rng.random((7, 12)) < 0.35
+    for iterations in (1, 2, 5, 30):
+        assert fe.coverage_bound(V, k, lower, iterations) == pytest.approx(
+            _bound_ref(V, k, lower, iterations), rel=1e-4, abs=1e-4), iterations
+    assert fe.coverage_bound(V, k, lower) == pytest.approx(_bound_ref(V, k, lower), rel=1e-4,
+                                                          abs=1e-4)
+
+
+def test_coverage_bound_of_one_target():
+    V = np.array([[True], [True], [False]])
+    assert fe.coverage_bound(V, 2) == pytest.approx(1.0)
+    assert fe.coverage_bound(V, 1) == pytest.approx(0.5, abs=0.01)
+
+
+def _hand_problem(V, region, excluded, greedy, normals_z=None, **settings):
+    """A problem for ``analyse`` made by hand: visibility V (24 directions of a 30-degree grid
+    at elevations 0 and 30, T), regions, exclusions, the greedy sequence."""
+    s = dict(cameras=2, subnet_size=2, regions=int(max(region)) + 1, capture_fraction=1.0,
+             min_camera_spacing_deg=2.5, max_incidence=60.0, elevation_min=0.0,
+             elevation_max=30.0)
+    s.update(settings)
+    grid = vis.DirectionGrid(30.0, 0.0, 30.0)
+    V = np.asarray(V, bool)
+    T = V.shape[1]
+    z = np.zeros(T) if normals_z is None else np.asarray(normals_z, float)
+    excluded = np.asarray(excluded, bool)
+    reasons = np.full(T, None, object)
+    reasons[excluded] = "occluded"
+    return SimpleNamespace(settings=SimpleNamespace(**s),
+                           database=SimpleNamespace(grid=grid, visible=V),
+                           exclusion_reasons=reasons, excluded=excluded, greedy_directions=greedy,
+                           target_region=np.asarray(region),
+                           n=np.stack([np.sqrt(1 - z ** 2), np.zeros(T), z], axis=1),
+                           X=np.zeros((T, 3)))
+
+
+def test_analyse_the_camera_limits_of_the_region_networks():
+    """M = 2: a region's greedy network may have 4 M + 8 = 16 cameras. Region 0 needs 16
+    (8 targets, each seen by its own two directions), region 1 needs 17 (one more target seen
+    by one of those directions and a new one)."""
+    V = np.zeros((24, 17), bool)
+    for i in range(8):
+        V[2 * i:2 * i + 2, i] = True
+        V[2 * i:2 * i + 2, 8 + i] = True
+    V[[0, 16], 16] = True
+    region = [0] * 8 + [1] * 9
+    p = _hand_problem(V, region, np.zeros(17, bool), list(range(17)))
+    f = fe.analyse(p)
+    assert [g["greedy_cameras"] for g in f["regions"]] == [16, None]
+    assert [(w[3]) for w in _regions_ref(p)] == [16, None]
+    assert f["greedy_cameras_for_all_targets"] == 17
+    # a capture fraction: the greedy network stops at the share needed
+    p = _hand_problem(V, region, np.zeros(17, bool), list(range(17)), capture_fraction=0.25)
+    f = fe.analyse(p)
+    assert [g["greedy_cameras"] for g in f["regions"]] == [4, 6]     # 2 targets, 3 targets
+    assert [w[3] for w in _regions_ref(p)] == [4, 6]
+
+
+def test_analyse_a_leftover_region_of_one_target_and_a_region_all_excluded():
+    # region 0: targets 0-3 seen by directions 0 and 1 (30 degrees apart); region 1: target 4,
+    # seen by directions 5 and 9; region 2: targets 5 and 6, excluded (seen by nothing)
+    V = np.zeros((24, 7), bool)
+    V[[0, 1], :4] = True
+    V[[5, 9], 4] = True
+    region = [0, 0, 0, 0, 1, 2, 2]
+    excluded = [False] * 5 + [True, True]
+    p = _hand_problem(V, region, excluded, [0, 1, 5, 9], min_camera_spacing_deg=40.0)
+    f = fe.analyse(p)
+    r0, r1, r2 = f["regions"]
+    # directions 0 and 1 are closer than the spacing: no subnetwork, but the network captures it
+    assert (r0["capturable_by_subnetwork"], r0["capturable_by_network"],
+            r0["captured_by_greedy_network"]) == (False, True, True)
+    assert (r1["capturable_by_subnetwork"], r1["capturable_by_network"],
+            r1["captured_by_greedy_network"], r1["greedy_cameras"]) == (True, True, False, 2)
+    assert r2 == {"index": 2, "n_targets": 2, "n_excluded": 2,
+                  "excluded_by_reason": {"occluded": 2}, "capturable_by_subnetwork": False,
+                  "capturable_by_network": False, "greedy_cameras": None,
+                  "captured_by_greedy_network": False, "leftover": False}
+    assert f["leftover_region"] == 1 and r1["leftover"] and not r0["leftover"]
+    assert f["greedy_cameras_for_all_targets"] == 4
+    assert f["excluded_by_reason"] == {"occluded": 2}
+    assert f["note"] == (
+        "capture tests are greedy: 'capturable' is certain, a failure means no network was "
+        "found; greedy camera counts are upper bounds; captured_by_greedy_network: captured "
+        "together by the greedy network of M cameras (greedy_network, degrees, completed to M "
+        "by farthest points when it stops early, is a start of the refinement); region 1 holds "
+        "every target that network leaves out")
+    b = fe.coverage_bound(V[:, :5], 2, lower=4)
+    assert f["suggestions"] == [
+        {"text": "2 targets are occluded from every allowed direction but one: they cannot be "
+                 "reconstructed from this sphere (a smaller radius, another centre, or removing "
+                 "occluders may help)"},
+        {"text": f"use more cameras: a greedy network of 4 reconstructs every region (2 now; no "
+                 f"network of 2 reconstructs more than {100 * b / 5:.1f}% of the targets)",
+         "setting": "cameras", "value": 4},
+        {"text": "regions 0 need more than one subnetwork of 2: use more regions (R) or larger "
+                 "subnetworks (N)", "setting": "regions", "value": 4}]
+    assert f["coverage_bound"]["greedy_targets"] == 4
+    assert f["coverage_bound"]["note"] == (
+        "no network of 2 cameras reconstructs more of the 5 reconstructable targets (a "
+        "Lagrangian bound); the greedy network reconstructs greedy_targets")
+    # without the spacing: region 0 is captured by a subnetwork too
+    p = _hand_problem(V, region, excluded, [0, 1, 5, 9])
+    assert fe.analyse(p)["regions"][0]["capturable_by_subnetwork"]
+    f_none = fe.analyse(_hand_problem(V, [0, 0, 0, 0, 0, 1, 1], excluded, [0, 1, 5, 9]))
+    assert f_none["leftover_region"] is None and f_none["note"].endswith("refinement)")
+
+
+def test_analyse_of_a_greedy_network_that_stalls():
+    # targets 0-3 seen by direction pairs, target 4 by one direction only: the greedy sequence
+    # of 5 cameras leaves it, and no region is capturable (region 0 holds it)
+    V = np.zeros((24, 5), bool)
+    V[[0, 1], 0:2] = True
+    V[[2, 3], 2:4] = True
+    V[4, 4] = True
+    p = _hand_problem(V, [0] * 5, np.zeros(5, bool), [0, 1, 2, 3, 4])
+    f = fe.analyse(p)
+    assert f["greedy_cameras_for_all_targets"] is None
+    assert f["regions"][0]["greedy_cameras"] is None
+    b = fe.coverage_bound(V, 2, lower=2)
+    assert f["suggestions"] == [{
+        "text": f"use more cameras: a greedy network of 6 reconstructs all but 1 of the targets "
+                f"(2 now; no network of 2 reconstructs more than {100 * b / 5:.1f}% of the "
+                f"targets)", "setting": "cameras", "value": 6}]
+
+
+def test_analyse_with_every_target_excluded():
+    V = np.zeros((24, 3), bool)
+    V[0, 0] = True
+    p = _hand_problem(V, [0, 0, 0], np.ones(3, bool), [])
+    f = fe.analyse(p)
+    assert f["coverage_bound"]["share"] is None and f["coverage_bound"]["targets"] == 0
+    assert f["greedy_cameras_for_all_targets"] == 0 and f["leftover_region"] is None
+    assert f["suggestions"] == [{"text": "3 targets are occluded from every allowed direction "
+                                         "but one: they cannot be reconstructed from this sphere "
+                                         "(a smaller radius, another centre, or removing "
+                                         "occluders may help)"}]
+
+
+def test_suggestion_rounding_and_clipping():
+    p = _sugg_problem(elevation_min=30.0, max_incidence=25.0)
+    # (0 + 25 - 15) / 10 = 1 exactly: 10 degrees (min(10, 30 - 10))
+    p.n = _normals(np.array([0.0]))
+    assert fe.suggestions(p, np.array(["below_band"], object), [], None)[0]["value"] == 10.0
+    # normals off the unit sphere by rounding are clipped, both ways
+    p = _sugg_problem(elevation_min=30.0, max_incidence=25.0)
+    p.n = np.array([[0.0, 0.0, -1.0000001], [0.0, 0.0, 1.0000001]])
+    got = fe.suggestions(p, np.array(["below_band", "below_band"], object), [], None)
+    assert got[0]["value"] == max(-90.0, 10.0 * math.floor((-90 + 25 - 15) / 10))
+    # a region the network captures asks for nothing, whatever its greedy count
+    p = _sugg_problem(cameras=6, subnet_size=3)
+    none = np.array([None], object)
+    assert fe.suggestions(p, none, [_region(0, 5, True, True, 12)], None) == []
+    assert fe.suggestions(p, none, [_region(0, 0, False, False, 12)], None) == []
+
+
+def test_warning_lines_go_on_after_a_leftover_region():
+    feas = {"regions": [
+        {"index": 0, "n_targets": 3, "n_excluded": 1, "capturable_by_network": False,
+         "excluded_by_reason": {}, "leftover": True},
+        {"index": 1, "n_targets": 2, "n_excluded": 0, "capturable_by_network": False,
+         "excluded_by_reason": {}}], "suggestions": []}
+    lines = fe.warning_lines(feas)
+    assert len(lines) == 2 and lines[0].startswith("warning: region 0 holds the 2 targets")
+    assert lines[1] == "warning: region 1 (2 targets) cannot be captured by this network"
