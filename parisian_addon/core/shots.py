@@ -231,11 +231,11 @@ def write_sheet(report, path, dpi=100):
     fig.suptitle(f"{report['object']['name']}: {len(sl)} shots ({rig}); expected coverage "
                  f"{100 * s['coverage']:.1f}%{spec}; sigma worst {mm(s['worst_sigma_total_mm'])}, "
                  f"RMS {mm(s['rms_sigma_total_mm'])}", fontsize=10)
-    tab = fig.add_axes([0.5, 0.05, 0.48, 0.85])
+    tab = fig.add_axes([0.47, 0.05, 0.52, 0.85])
     tab.axis("off")
     lines = table_lines(sl, unit)[1:]
     rows = lines[:60]
     tab.text(0, 1, "\n".join(rows) + ("\n  ..." if len(lines) > 60 else ""), va="top",
-             family="monospace", fontsize=max(4.5, min(8, 400 / max(len(rows), 1) / 1.2)))
+             family="monospace", fontsize=max(4.5, min(7.5, 400 / max(len(rows), 1) / 1.2)))
     fig.savefig(path, format="png")
     return path

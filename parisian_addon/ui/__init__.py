@@ -7,10 +7,10 @@ import bpy
 
 from ..blender import camera_draw
 
-from . import ops, panel, plot, props
+from . import ops, panel, plot, props, rig_panel
 from .jobs import scheduler
 
-MODULES = (props, ops, panel)
+MODULES = (props, ops, panel, rig_panel)
 
 
 def register():

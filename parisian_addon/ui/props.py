@@ -24,7 +24,8 @@ from ..core.settings import PlanSettings
 EVAL_SOURCE_ITEMS = [("SELECTED", "Selected cameras", "The selected camera objects"),
                      ("COLLECTION", "Collection", "Every camera in a collection")]
 # fields with a switch, two properties or a unit of their own
-_SPECIAL = ("radius", "center", "resolution", "occluders", "sigma_max")
+_SPECIAL = ("radius", "center", "resolution", "occluders", "sigma_max", "ring_elevations",
+            "candidates", "radius_min", "radius_max")
 OCCLUDER_ITEMS = [("ALL", "All other meshes", "Every other mesh visible in the view layer blocks "
                    "views (fixtures, a turntable, other objects)"),
                   ("NONE", "None", "Only the target itself blocks views"),
@@ -144,6 +145,27 @@ def _setting_properties():
                 name=name, default=0.0, min=0.0, soft_max=0.01, subtype='DISTANCE',
                 unit='LENGTH', precision=5, description=text.replace(
                     "millimetres (whatever the scene unit)", "in the scene's unit"))
+        elif f.name == "ring_elevations":   # the turntable's fixed rings (core/rigs.py)
+            props["ring_elevations"] = StringProperty(
+                name="Ring elevations", default="", description="Turntable: fixed ring "
+                "elevations in degrees, separated by commas (15, 45); empty: the plan chooses "
+                "the rings' elevations within the elevation band")
+        elif f.name == "candidates":        # the candidates rig: a collection in Blender
+            props["candidates_collection"] = PointerProperty(
+                name="Candidates", type=bpy.types.Collection, description="Candidates rig: the "
+                "collection of cameras (used with their own orientation) and empties (looking "
+                "at the centre) the plan picks its cameras from")
+        elif f.name == "radius_min":
+            props["use_band"] = BoolProperty(
+                name="Distance band", default=False, description="Sphere rig: cameras on a "
+                "band of shells between the distances below instead of one radius")
+            props["radius_min"] = FloatProperty(name="Distance min", default=3.0,
+                                                subtype='DISTANCE', unit='LENGTH',
+                                                description=text, **_bounds(f))
+        elif f.name == "radius_max":
+            props["radius_max"] = FloatProperty(name="Distance max", default=4.0,
+                                                subtype='DISTANCE', unit='LENGTH',
+                                                description=text, **_bounds(f))
         elif f.name == "resolution":
             for axis, value in zip("xy", d):
                 props[f"resolution_{axis}"] = IntProperty(
@@ -260,8 +282,26 @@ def settings_dict(props) -> dict:
     d["occluders"] = {"ALL": "all", "NONE": "none"}.get(
         props.occluder_mode, coll.name if coll is not None else "none")
     d["sigma_max"] = _short(props.sigma_max * mm_per_unit(props.id_data))   # scene unit -> mm
+    d["ring_elevations"] = ring_elevations(props.ring_elevations)
+    coll = props.candidates_collection
+    d["candidates"] = coll.name if coll is not None and d["rig"] == "candidates" else ""
+    band = props.use_band and d["rig"] == "sphere"
+    d["radius_min"] = _short(props.radius_min) if band else None
+    d["radius_max"] = _short(props.radius_max) if band else None
     return d
 
+
+
+def ring_elevations(text):
+    """"15, 45" -> (15.0, 45.0); empty -> None (the plan chooses); ValueError for other text."""
+    words = [w for w in str(text).replace(";", ",").split(",") if w.strip()]
+    if not words:
+        return None
+    try:
+        return tuple(float(w) for w in words)
+    except ValueError:
+        raise ValueError(f"ring elevations must be degrees separated by commas, not "
+                         f"{text!r}") from None
 
 
 def plan_settings(props, **overrides) -> PlanSettings:
@@ -288,6 +328,14 @@ def apply_settings(props, d):
             props.center = d["center"]
     if d.get("resolution"):
         props.resolution_x, props.resolution_y = (int(v) for v in d["resolution"])
+    if "ring_elevations" in d:
+        props.ring_elevations = ", ".join(f"{v:g}" for v in d["ring_elevations"] or ())
+    if d.get("candidates"):
+        props.candidates_collection = bpy.data.collections.get(d["candidates"])
+    if "radius_min" in d:
+        props.use_band = d["radius_min"] is not None
+        if d["radius_min"] is not None:
+            props.radius_min, props.radius_max = d["radius_min"], d["radius_max"]
     if "sigma_max" in d:
         props.sigma_max = float(d["sigma_max"] or 0.0) / mm_per_unit(props.id_data)
     if d.get("occluders"):

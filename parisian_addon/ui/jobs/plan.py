@@ -41,7 +41,16 @@ class PlanRun(Job):
     def __init__(self, *, scene_name, object_name, settings, mesh, mm_per_unit=1000.0,
                  slice_s=SLICE_S, notes=()):
         super().__init__(scene_name, object_name)
-        self.pipeline = planner.PlanPipeline(mesh, settings, mm_per_unit=mm_per_unit)
+        candidates = None
+        if settings.rig == "candidates":   # the rig's poses: a collection (blender/shooting.py)
+            from ...blender.shooting import candidate_entries
+            coll = bpy.data.collections.get(settings.candidates)
+            if coll is None:
+                raise planner.PlanError("the candidates rig needs a collection of cameras or "
+                                        "empties (Capture Rig > Candidates)")
+            candidates = candidate_entries(coll)
+        self.pipeline = planner.PlanPipeline(mesh, settings, mm_per_unit=mm_per_unit,
+                                             candidates=candidates)
         self.settings = settings
         self.slice_s = slice_s
         self.message = "building the visibility database"
@@ -127,6 +136,8 @@ class PlanRun(Job):
             self.message = "refining the network"
         elif pipe.phase == "exact":
             self.message = "exact stage (HiGHS): proving the bound"
+        elif pipe.phase == "rig":
+            self.message = f"the {self.settings.rig} rig's plan {100 * pipe.rig_fraction:.0f}%"
         if pipe.done:
             self._finish()
 
