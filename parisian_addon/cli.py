@@ -61,6 +61,21 @@ def _cameras(text):
                                          f"{text!r}") from None
 
 
+def _focus(text):
+    """--focus: "auto", "centre" (or "center") or a distance (scene units, above 0)."""
+    word = text.strip().lower()
+    if word in ("auto", "centre", "center"):
+        return "centre" if word == "center" else word
+    try:
+        value = float(word)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"focus must be auto, centre or a distance above 0, "
+                                         f"not {text!r}")
+    return value
+
+
 def _angles(text):
     """"15,45" -> (15.0, 45.0): the turntable's ring elevations."""
     try:
@@ -108,6 +123,11 @@ def build_parser():
     for f in settings.schema():
         if f.metadata["cli"]:
             _add_setting(groups[f.metadata["group"]], f)
+    groups["camera"].add_argument(
+        "--focus", type=_focus, default="auto", metavar="auto|centre|DISTANCE",
+        help="where each shot focuses, with --f-number: auto (where it keeps the most of its "
+             "targets sharp; default), centre (the plane through the viewing sphere's centre) or "
+             "a distance along the optical axis [scene units]")
     out = p.add_argument_group("outputs")
     a = out.add_argument
     a("--out", help="write the plan report JSON here")
@@ -138,6 +158,11 @@ def build_parser():
 def settings_from_args(args) -> PlanSettings:
     """The validated settings of parsed arguments."""
     values = {f.name: getattr(args, f.name) for f in settings.schema() if f.metadata["cli"]}
+    focus = getattr(args, "focus", "auto")
+    if isinstance(focus, float):
+        values["focus"], values["focus_distance"] = "distance", focus
+    else:
+        values["focus"] = focus
     if values["cameras"] == "auto":   # M is chosen by the plan: three subnetworks until then
         values["cameras"], values["cameras_auto"] = 3 * values["subnet_size"], True
     s = PlanSettings(**values)

@@ -30,7 +30,13 @@ def build_parser():
     a("--mesh", help="mesh file of the plan's object (.obj .ply .stl .glb/.gltf .blend)")
     a("--object", help="the object's name in --mesh (default: the plan's object, or the only mesh)")
     a("--target-px", type=float, default=10.0, help="target diameter in pixels (default 10)")
-    a("--engine", default="BLENDER_WORKBENCH", choices=("BLENDER_WORKBENCH", "CYCLES"))
+    a("--engine", default=None, choices=("BLENDER_WORKBENCH", "CYCLES"),
+      help="render engine (default Workbench; Cycles for a plan with depth of field: "
+           "Workbench's depth of field is a screen-space approximation)")
+    a("--optics-from", metavar="PLAN.json",
+      help="render with the depth of field of this plan of the same cameras (each camera's "
+           "focus distance and f-number), e.g. to check a pinhole evaluation of them on the "
+           "images a real lens gives")
     a("--samples", type=int, default=16, help="Cycles samples (default 16)")
     a("--resolution", type=parse_resolution, default=None,
       help="WxH of the renders, the plan's aspect ratio (default: the plan's resolution)")
@@ -121,6 +127,29 @@ def _plan_from_json(args):
     return obj, report
 
 
+def _take_optics(report, path):
+    """Give the cameras of ``report`` the depth of field of the same cameras in the plan at
+    ``path`` (their ``f_number`` and ``focus_distance``; the renders use them, the prediction
+    stays the report's)."""
+    import numpy as np
+
+    from parisian_addon.core import export
+
+    if not os.path.isfile(path):
+        raise UsageError(f"plan file not found: {path}")
+    other = export.load_plan(path)["cameras"]
+    cams = report["cameras"]
+    same = len(other) == len(cams) and all(
+        np.allclose(a["matrix_world"], b["matrix_world"], atol=1e-6) for a, b in zip(cams, other))
+    if not same:
+        raise UsageError(f"--optics-from {path}: its cameras are not the plan's")
+    if not any(c.get("f_number") for c in other):
+        raise UsageError(f"--optics-from {path}: that plan has no depth of field (--f-number)")
+    for c, o in zip(cams, other):
+        c["f_number"], c["focus_distance"] = o["f_number"], o["focus_distance"]
+    report.setdefault("notes", []).append(f"rendered with the depth of field of {path}")
+
+
 def verdict_lines(result):
     o, t, e = result["observations"], result["triangulation"], result["normalised_error"]
     fit = result["noise"]["fit"]
@@ -188,6 +217,11 @@ def run(argv):
         obj, report = _plan_from_blend(args.plan, args.max_targets)
     else:
         obj, report = _plan_from_json(args)
+    if args.optics_from:
+        _take_optics(report, args.optics_from)
+    if args.engine is None:
+        args.engine = "CYCLES" if any(c.get("f_number") for c in report["cameras"]) \
+            else "BLENDER_WORKBENCH"
     os.makedirs(args.out, exist_ok=True)
     show = (lambda f, s: None) if args.quiet else (lambda f, s: print(f"[{f * 100:5.1f}%] {s}"))
     result = targets.validate_plan(

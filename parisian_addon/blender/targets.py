@@ -192,6 +192,11 @@ def _check_input(scene, object_name, report, engine, target_px, pose_rotation_de
         raise ValueError(f"unknown validation engine {engine!r} (one of {', '.join(ENGINES)})")
     if target_px <= 0:
         raise ValueError("the target size must be positive (pixels)")
+    lens = [c["f_number"] for c in report.get("cameras", []) if c.get("f_number")]
+    if lens and engine != "CYCLES":
+        raise ValueError(f"the plan's cameras have a depth of field (f/{lens[0]:g}): validate it "
+                         f"with Cycles (Workbench's depth of field is a screen-space "
+                         f"approximation)")
     if not (0 <= pose_rotation_deg < 90 and 0 <= pose_centre_share < 1):
         raise ValueError("the approximate poses' errors must be below 90 degrees and below their "
                          f"distance to the targets (got {pose_rotation_deg:g} degrees, "

@@ -30,6 +30,7 @@ from .engines import Network
 from .fitness import NetworkEvaluator
 from .network_cameras import PlanError, cameras_from_entries, cameras_from_network
 from .report import build_report
+from .optics import Optics
 from .settings import PlanSettings
 from .tagging import (automatic_regions_steps, both_sides, choose_targets, painted_regions,
                       sides_kept)
@@ -86,6 +87,7 @@ class Problem:
     greedy_directions: list = field(default_factory=list)  # feasibility.greedy_sequence
     free_sides: np.ndarray = None  # (T, 2) ``visibility.free_sides``: rays not cast, or None
     enclosure: tuple = None        # ``visibility.observe``'s (centre, radius) of a closed object
+    optics: Optics = None          # the lens of every shot (``optics.apply``)
     leftover_region: int | None = None  # the region holding every target the feasibility
     #                              step's greedy network leaves out, the only one it misses
     #                              (feasibility.analyse; automatic tagging makes it the last)
@@ -111,8 +113,9 @@ class Problem:
 _DATABASE_CACHE: dict = {}
 
 
-def _database_key(X, n, sphere, intr, s: PlanSettings, geometry_key=None):
-    h = hashlib.sha1(repr(geometry_key).encode())
+def _database_key(X, n, sphere, intr, s: PlanSettings, geometry_key=None, optics=None):
+    h = hashlib.sha1(repr((geometry_key, optics if optics is not None and optics.active
+                           else None)).encode())
     for a in (X, n):
         h.update(np.ascontiguousarray(a, np.float64).tobytes())
     h.update(repr((sphere, intr, s.max_incidence, s.grid_step, s.covariance, s.noise(),
@@ -120,12 +123,13 @@ def _database_key(X, n, sphere, intr, s: PlanSettings, geometry_key=None):
     return h.hexdigest()
 
 
-def prepare(mesh: MeshData, s: PlanSettings) -> Problem:
-    """Targets, regions, sphere and the (cached) visibility database for a mesh."""
-    return vis.run_steps(prepare_steps(mesh, s))
+def prepare(mesh: MeshData, s: PlanSettings, mm_per_unit=1000.0) -> Problem:
+    """Targets, regions, sphere and the (cached) visibility database for a mesh in a scene of
+    ``mm_per_unit`` millimetres per unit (the lens needs it)."""
+    return vis.run_steps(prepare_steps(mesh, s, mm_per_unit=mm_per_unit))
 
 
-def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
+def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True, mm_per_unit=1000.0):
     """``prepare`` as a generator: yields the fraction of the database built (then 1.0 between
     the later stages, so that a UI timer gets its slices), returns the ``Problem``. Bad input
     raises ``PlanError`` before the first yield. ``evaluator=False``: the regions and the
@@ -165,7 +169,8 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
         target_faces, X, n, point = both_sides(target_faces, X, n,
                                                sphere.positions(*grid.angles()), s.max_incidence)
     two_sided = check.two_sided and not split
-    key = _database_key(X, n, sphere, intr, s, (mesh.geometry_key, two_sided))
+    optics = s.optics(mm_per_unit, center)
+    key = _database_key(X, n, sphere, intr, s, (mesh.geometry_key, two_sided), optics)
     db = _DATABASE_CACHE.get(key)
     if db is None:
         # rays leaving a target on a plane that supports all the blocking geometry are not cast;
@@ -183,7 +188,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
                                                  mesh.blocked, offset, model, s.noise(),
                                                  s.sigma_scale, target_faces=target_faces,
                                                  two_sided=two_sided, free=free,
-                                                 enclosure=enclosure)
+                                                 enclosure=enclosure, optics=optics)
         _DATABASE_CACHE.clear()  # keep only the latest: the tables can be large
         _DATABASE_CACHE[key] = db
     yield 1.0   # the regions and the evaluator below take a slice of their own (UI timers)
@@ -218,7 +223,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True):
                       intr, db, network_evaluator, offset, source, check,
                       sides_split=split, sides_dropped=sides_dropped,
                       greedy_directions=greedy, free_sides=db.free_sides,
-                      enclosure=db.enclosure)
+                      enclosure=db.enclosure, optics=optics)
     yield 1.0
     if s.covariance == BUNDLE and evaluator:
         problem.surrogate = network_evaluator   # ML terms: the database keeps them for it
@@ -321,7 +326,7 @@ class PlanPipeline:
         self.candidates = candidates  # the candidates rig's pose entries (None: the file)
         self.rig_info = None         # the rig's report section (core/rigs.py), None: sphere
         self.rig_fraction = 0.0
-        self._steps = prepare_steps(mesh, settings)
+        self._steps = prepare_steps(mesh, settings, mm_per_unit=self.mm_per_unit)
 
     @property
     def done(self):
@@ -472,7 +477,7 @@ class PlanPipeline:
                                                  int((~self.problem.excluded).sum())))
         self.settings = dataclasses.replace(
             s, cameras=cameras, population=max(s.population, cameras // s.subnet_size))
-        self._steps = prepare_steps(self.mesh, self.settings)
+        self._steps = prepare_steps(self.mesh, self.settings, mm_per_unit=self.mm_per_unit)
         self.phase = "prepare"
 
     def _start_exact(self):

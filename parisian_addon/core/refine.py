@@ -32,6 +32,7 @@ import numpy as np
 
 from . import camera as cam
 from . import covariance as cov
+from . import optics as opt
 from . import visibility as vis
 from .engines import Network, spacing_violations, too_close
 from .settings import REFINE_KICKS
@@ -100,6 +101,8 @@ class _Exact:
                                     candidates=(in_view, inc), free=free,
                                     enclosure=p.enclosure)
         self.rays += nr
+        if p.optics is not None and p.optics.active:   # of ``targets`` only: a bound's focus
+            mask = opt.apply(p.optics, P, X, n, mask, self.K[0, 0]).mask
         sigma = cov.sigma_incidence(np.where(mask, inc, 0.0), scale=s.sigma_scale, **s.noise())
         G, w = cov.observation_terms(P, X)
         t = cov.model_terms(G, w, sigma, self.model)[:, 0]

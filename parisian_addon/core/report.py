@@ -16,6 +16,7 @@ from . import bundle
 from . import camera as cam
 from . import covariance as cov
 from . import feasibility as feas
+from . import optics as opt
 from . import visibility as vis
 from .precision import add_precision_summary, precision_lines
 
@@ -47,10 +48,14 @@ def evaluate_cameras(problem, cameras):
                                         s.max_incidence, problem.mesh.blocked, problem.offset,
                                         problem.target_faces, problem.two_sided,
                                         free=problem.free_sides, enclosure=problem.enclosure)
+    lens = None
+    if problem.optics is not None and problem.optics.active:
+        lens = opt.apply(problem.optics, P, problem.X, problem.n, mask, K[0, 0])
+        mask = lens.mask
     sigma = cov.sigma_incidence(np.where(mask, incidence, 0.0), scale=s.sigma_scale, **s.noise())
     counts = mask.sum(axis=1)
     out = {"P": P, "K": K, "mask": mask, "incidence": incidence, "sigma": sigma,
-           "counts": counts, "rays": rays}
+           "counts": counts, "rays": rays, "lens": lens}
     if s.covariance == bundle.BUNDLE:
         # the whole network at once: target covariances in the inner-constraint datum
         Q, used = bundle.bundle_adjustment(P, problem.X, mask, sigma, K, s.self_calibration)
@@ -102,6 +107,7 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
     s = problem.settings
     ev = evaluate_cameras(problem, cameras)
     intr = problem.intrinsics
+    lens = ev["lens"]
     cams = []
     for i, c in enumerate(cameras):
         cams.append({"name": c["name"], "subnetwork": int(c["subnetwork"]),
@@ -112,6 +118,9 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                      "P": ev["P"][i].tolist()})
         if c.get("distance") is not None:   # a rig with more than one radius (core/rigs.py)
             cams[-1]["distance"] = float(c["distance"])
+        if lens is not None and problem.optics.has_depth_of_field:   # the shot's lens
+            cams[-1].update(f_number=float(problem.optics.f_number),
+                            focus_distance=float(lens.focus[i]))
     targets = []
     sig_total = []
     reasons = problem.exclusion_reasons
@@ -128,7 +137,11 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                  "region": int(problem.target_region[t]), "excluded": bool(problem.excluded[t]),
                  "exclusion_reason": reasons[t],
                  "observations": [{"camera": int(j), "incidence_deg": float(ev["incidence"][t, j]),
-                                   "sigma_px": float(ev["sigma"][t, j])} for j in obs_idx],
+                                   "sigma_px": float(ev["sigma"][t, j]),
+                                   **({} if lens is None else
+                                      {"blur_px": float(lens.blur_px[t, j]),
+                                       "gsd_mm": float(lens.gsd_mm[t, j])})}
+                                  for j in obs_idx],
                  "covariance": None if covm is None else covm.tolist()}
         if covm is not None:
             entry["sigma_total"] = float(sigma_total[t])
@@ -200,11 +213,34 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
         "history": list(history),
         "timing": dict(timing or {}),
     }
+    if lens is not None:
+        report["lens"] = lens_section(problem, lens, ev["K"][0, 0])
     if "cameras_left_out" in ev:
         # bundle: cameras whose pose the others do not determine (docs/design.md, "Who takes part")
         report["fitness"]["cameras_left_out"] = ev["cameras_left_out"]
     add_precision_summary(report)
     return report
+
+
+def lens_section(problem, lens, f_px):
+    """The report's ``lens``: the settings in their units, the hyperfocal distance and what the
+    lens took away at these cameras (observations the pinhole would have had)."""
+    o = problem.optics
+    pinhole = lens.observed
+    return {"f_number": o.f_number or None, "coc_px": o.coc_px if o.has_depth_of_field else None,
+            "focus": o.focus if o.has_depth_of_field else None,
+            "focus_distance": o.focus_distance if o.focus == "distance" else None,
+            "gsd_max_mm": o.gsd_max_mm or None,
+            "aperture_mm": o.lens_mm / o.f_number if o.has_depth_of_field else None,
+            "hyperfocal": float(opt.hyperfocal(f_px, o.aperture, o.coc_px))
+            if o.has_depth_of_field else None,
+            "observations_pinhole": int(pinhole.sum()),
+            "observations_kept": int(lens.mask.sum()),
+            "dropped_blurred": int((pinhole & ~lens.sharp).sum()),
+            "dropped_coarse": int((pinhole & lens.sharp & ~lens.fine).sum()),
+            "note": "an observation counts when its target is within the shot's depth of field "
+                    "(blur_px <= coc_px) and its pixel footprint is at most gsd_max_mm; "
+                    "focus_distance of each camera along its optical axis, scene units"}
 
 
 def summary_lines(report):
@@ -239,6 +275,7 @@ def summary_lines(report):
                      f"{g['n_reconstructed']} reconstructed, sigma worst "
                      f"{mm(g['worst_sigma_mm'])} RMS {mm(g['rms_sigma_mm'])}")
     lines.extend(precision_lines(report))
+    lines.extend(lens_lines(report))
     left_out = f.get("cameras_left_out")
     if left_out:
         names = ", ".join(report["cameras"][j]["name"] for j in left_out)
@@ -258,6 +295,25 @@ def summary_lines(report):
     lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
                  f"refine {t.get('refine_s', 0.0):.2f} s, total {t['total_s']:.2f} s")
     return lines
+
+
+def lens_lines(report):
+    """What the lens kept: the f-number and focus, and the observations it took away."""
+    g = report.get("lens")
+    if not g:
+        return []
+    parts = []
+    if g["f_number"]:
+        focus = (f"focus {g['focus']}" if g["focus"] != "distance"
+                 else f"focus at {g['focus_distance']:g}")
+        parts.append(f"f/{g['f_number']:g}, {focus}, blur limit {g['coc_px']:g} px "
+                     f"(hyperfocal {g['hyperfocal']:.4g}): {g['dropped_blurred']} observations "
+                     f"out of focus")
+    if g["gsd_max_mm"]:
+        parts.append(f"GSD limit {g['gsd_max_mm']:g} mm: {g['dropped_coarse']} observations "
+                     f"too coarse")
+    return [f"lens: {'; '.join(parts)}; {g['observations_kept']} of "
+            f"{g['observations_pinhole']} pinhole observations kept"]
 
 
 def spec_lines(report):

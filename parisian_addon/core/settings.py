@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field, fields
 from . import covariance as cov
 from . import variation
 from .camera import Intrinsics
+from .optics import Optics
 
 METHOD_ITEMS = (
     ("parisian", "Parisian", "Parisian evolution: a population of N-camera subnetworks, J = M / N "
@@ -71,6 +72,11 @@ RIG_ITEMS = (
     ("candidates", "Candidates", "The user's own poses (a dome, a robot's reachable poses): the "
      "plan picks M of them, used as they are"),
 )
+
+FOCUS_ITEMS = (("auto", "Auto", "Each shot focuses where it keeps the most of its targets sharp"),
+               ("centre", "Centre", "Each shot focuses on the plane through the viewing "
+                "sphere's centre"),
+               ("distance", "Distance", "Every shot focuses at the focus distance"))
 
 # groups, in the order the command line's help lists them
 GROUPS = ("engine", "targets", "sphere", "camera", "precision")
@@ -361,6 +367,29 @@ class PlanSettings(EngineSettings):
                              "meaning). Default 0", group="camera", label="Shift X")
     shift_y: float = setting(0.0, "Lens shift, in units of the larger image side (Blender's "
                              "meaning). Default 0", group="camera", label="Shift Y")
+    # ------------------------------------------------------------ the lens (core/optics.py)
+    f_number: float = setting(
+        0.0, "Aperture f-number of every shot: an observation counts only when its target is "
+        "within the shot's depth of field (blur at most --coc-px). 0 (default): a pinhole, "
+        "everything sharp (the paper's model)", group="camera", label="F-stop", min=0.0,
+        soft_max=32.0, digits=1)
+    coc_px: float = setting(
+        2.0, "Acceptable blur circle (diameter, pixels) of the depth of field. Default 2",
+        group="camera", label="Blur limit", unit="px", min=0.0, exclusive_min=True,
+        soft_max=10.0, ui_min=0.1, digits=2)
+    focus: str = setting(
+        "auto", "Where each shot focuses: auto (where it keeps the most of its targets sharp), "
+        "centre (the plane through the viewing sphere's centre) or distance (Focus distance). "
+        "Command line: --focus auto|centre|DISTANCE (scene units)", group="camera",
+        items=FOCUS_ITEMS, cli=False)
+    focus_distance: float = setting(
+        0.0, "With focus distance: the focus distance of every shot, along its optical axis "
+        "(scene units)", group="camera", unit="scene", min=0.0, soft_max=100.0, cli=False)
+    gsd_max: float = setting(
+        0.0, "Largest footprint of one pixel on the surface, incidence included (ground "
+        "sampling distance, millimetres whatever the scene unit): coarser observations do not "
+        "count. 0 (default): no limit", group="camera", label="GSD limit", unit="mm", min=0.0,
+        soft_max=10.0, digits=4, cli="--gsd-max")
     # ------------------------------------------------------------ precision model
     covariance: str = setting(cov.LINEAR, "Reconstruction covariance model of the criterion. "
                               "Paper: linear", group="precision", items=COVARIANCE_ITEMS)
@@ -438,6 +467,9 @@ class PlanSettings(EngineSettings):
             raise ValueError("resolution must be at least 1x1 pixels")
         if self.center is not None and len(self.center) != 3:
             raise ValueError("the sphere centre must have 3 coordinates")
+        if self.focus == "distance" and not self.focus_distance > 0:
+            raise ValueError("focus distance must be above 0 scene units (or focus auto or "
+                             "centre)")
         from .rigs import validate_rig
         validate_rig(self)
 
@@ -448,6 +480,12 @@ class PlanSettings(EngineSettings):
 
     def noise(self):
         return {"a": self.noise_a, "b": self.noise_b, "g": self.noise_g}
+
+    def optics(self, mm_per_unit, centre):
+        """The lens of every shot (``optics.Optics``) in a scene of ``mm_per_unit`` millimetres
+        per unit, for a viewing sphere centred at ``centre``."""
+        return Optics(self.f_number, self.coc_px, self.focus, self.focus_distance, self.gsd_max,
+                      self.lens, float(mm_per_unit), tuple(float(v) for v in centre))
 
     def to_dict(self):
         d = asdict(self)

@@ -11,6 +11,7 @@ from dataclasses import replace
 import bpy
 
 from ...blender import attributes as battr
+from ...blender import mesh as bmesh
 from ...core import planner
 from ...core import regions as creg
 from .. import results
@@ -31,7 +32,9 @@ class TagRegionsJob(StepsJob):
     def __init__(self, *, scene_name, object_name, settings, mesh, slice_s=SLICE_S):
         settings = replace(settings, retag_regions=True)
         super().__init__(scene_name, object_name,
-                         planner.prepare_steps(mesh, settings, evaluator=False))
+                         planner.prepare_steps(mesh, settings, evaluator=False,
+                                               mm_per_unit=bmesh.mm_per_unit(
+                                                   bpy.data.scenes[scene_name])))
         self.settings = settings
         # of the object's own mesh: it must not change meanwhile
         self.n_faces = len(bpy.data.objects[object_name].data.polygons)
