@@ -157,3 +157,23 @@ def test_gsd_limit_drops_coarse_observations():
     out = opt.apply(optics, P, X, N, np.ones((2, 1), bool), K[0, 0])
     assert out.mask[:, 0].tolist() == [True, False]      # 1 / cos 70 = 2.9 > 1.5
     assert out.gsd_mm[:, 0] == pytest.approx([face_on, face_on / math.cos(t)], rel=1e-9)
+
+
+def test_command_line_focus_and_bad_lens_input():
+    from parisian_addon import cli
+
+    def settings(*argv):
+        return cli.settings_from_args(cli.build_parser().parse_args(list(argv)))
+
+    s = settings("--f-number", "8", "--focus", "0.45", "--gsd-max", "0.2", "--coc-px", "1.5")
+    assert (s.f_number, s.focus, s.focus_distance, s.gsd_max, s.coc_px) == (8.0, "distance",
+                                                                            0.45, 0.2, 1.5)
+    assert settings("--focus", "center").focus == "centre"
+    assert settings().f_number == 0 and settings().focus == "auto"
+    for bad in (["--focus", "near"], ["--focus", "0"], ["--focus", "-1"]):
+        with pytest.raises(cli.UsageError, match="focus must be auto, centre or a distance"):
+            settings(*bad)
+    with pytest.raises(ValueError, match="f number must be at least 0"):
+        settings("--f-number", "-2")
+    with pytest.raises(ValueError, match="coc px must be above 0"):
+        settings("--coc-px", "0")

@@ -184,6 +184,16 @@ class PARISIAN_PT_sphere(_Panel, bpy.types.Panel):
         sub = col.column(align=True)
         sub.prop(props, "shift_x", text="Shift X")
         sub.prop(props, "shift_y", text="Y")
+        col = layout.column(heading="Lens")      # depth of field and image scale (core/optics)
+        col.prop(props, "f_number")
+        sub = col.column()
+        sub.active = props.f_number > 0           # 0: a pinhole, everything sharp
+        sub.prop(props, "coc_px")
+        sub.prop(props, "focus")
+        row = sub.row()
+        row.active = props.focus == "distance"
+        row.prop(props, "focus_distance")
+        col.prop(props, "gsd_max")
 
 
 def _radius_in_use(context, props):

@@ -188,6 +188,8 @@ def _setting_properties():
             kw = _bounds(f)
             if m["unit"] == "mm":
                 kw.update(subtype='DISTANCE_CAMERA', unit='CAMERA')
+            elif m["unit"] == "scene":           # a length in the scene's unit
+                kw.update(subtype='DISTANCE', unit='LENGTH')
             elif m["min"] == 0.0 and m["max"] == 1.0:
                 kw["subtype"] = 'FACTOR'
             if m["digits"]:
