@@ -389,14 +389,20 @@ def test_spec_lines_and_summary_text():
     s = {"sigma_max_mm": 0.5, "coverage_at_spec": 0.25, "n_within_spec": 5,
          "n_valid_targets": 20, "worst_sigma_total_mm": 0.123456, "coverage": 0.75,
          "regions_captured": 2, "regions_required": 3}
-    rep = {"summary": s, "cameras": [0] * 6}
+    s["n_reconstructable"] = 15
+    rep = {"summary": s, "cameras": [0] * 6, "object": {"n_targets": 24, "n_excluded": 4}}
     assert report.spec_lines(rep) == ["within the spec sigma <= 0.5 mm: 25.0% of the valid "
                                       "targets (5 of 20)"]
-    assert report.summary_text(rep) == ("25.0% within 0.5 mm, 6 cameras, worst sigma 0.1235 mm, "
-                                        "coverage 75.0%, regions 2/3")
+    # the headline of every place (issue 26): the share of all the object's targets, then why
+    # the rest are not
+    head = ("Reconstructed 62.5% of the object's targets (15 of 24); not reconstructed: 4 "
+            "excluded before the search; 5 missed by this network")
+    assert report.summary_text(rep) == (f"25.0% within \u03c3 \u2264 0.500 mm. {head}. 6 cameras, "
+                                        f"worst \u03c3 0.123 mm, regions captured 2/3")
     s.update(sigma_max_mm=None, worst_sigma_total_mm=None)
     assert report.spec_lines(rep) == []
-    assert report.summary_text(rep) == "6 cameras, worst sigma n/a, coverage 75.0%, regions 2/3"
+    assert report.summary_text(rep) == (f"{head}. 6 cameras, worst \u03c3 n/a, regions captured "
+                                        f"2/3")
     s["sigma_max_mm"] = 0.0
     assert report.spec_lines(rep) == []
 

@@ -16,6 +16,7 @@ from . import bundle
 from . import camera as cam
 from . import covariance as cov
 from . import feasibility as feas
+from . import headline
 from . import optics as opt
 from . import visibility as vis
 from .precision import add_precision_summary, precision_lines
@@ -219,6 +220,8 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
         # bundle: cameras whose pose the others do not determine (docs/design.md, "Who takes part")
         report["fitness"]["cameras_left_out"] = ev["cameras_left_out"]
     add_precision_summary(report)
+    # the one headline (issue 26): the share of all the object's targets, then why not
+    report["summary"].update(headline.summary_fields(report))
     return report
 
 
@@ -254,8 +257,9 @@ def summary_lines(report):
         f"({o['n_excluded']} excluded: no two allowed views), {o['n_regions']} regions "
         f"({o['regions_source']}), sphere radius {o['sphere_radius']:.4g} {o.get('unit', '')}"
         .rstrip(),
-        f"method {report['settings']['method']}"
-        f"{f' ({islands} islands)' if islands and islands > 1 else ''}: "
+        (f"rig {report['rig']['rig']} ({report['rig']['selection']})" if report.get("rig")
+         else f"method {report['settings']['method']}")   # a rig's plan (core/rigs.py)
+        + f"{f' ({islands} islands)' if islands and islands > 1 else ''}: "
         f"{len(report['cameras'])} cameras, "
         f"global fitness {f['global']:.6g} ({f['covariance_model']})",
         f"coverage {s['coverage'] * 100:.1f}% of targets reconstructable "
@@ -291,6 +295,8 @@ def summary_lines(report):
                      f"much (raise --min-targets)")
     lines.extend(optimality_lines(report))
     lines.extend(pareto_lines(report))
+    if s.get("headline"):
+        lines.append(f"result: {s['headline']}")
     t = report["timing"]
     lines.append(f"time: visibility {t['visibility_s']:.2f} s, optimise {t['optimise_s']:.2f} s, "
                  f"refine {t.get('refine_s', 0.0):.2f} s, total {t['total_s']:.2f} s")
@@ -336,7 +342,8 @@ def optimality_lines(report):
         how = ("proven optimal" if o["proven_optimal"] else
                f"gap {o['gap_targets']} targets ({100 * o['gap']:.1f}% of the valid targets)")
         lines.append(f"optimality: {o['reconstructed']} targets reconstructed; no network of "
-                     f"{o['cameras']} grid cameras reconstructs more than {o['upper_bound']} "
+                     f"{o['cameras']} {'of the rig' + chr(39) + 's poses' if report.get('rig') else 'grid cameras'}"
+                     f" reconstructs more than {o['upper_bound']} "
                      f"({'solver' if o['bound_source'] == 'milp' else 'Lagrangian'} bound): {how}")
     if o and o.get("painted_regions"):
         lines.append(f"painted regions: {o['painted_regions']['text']}")
@@ -368,14 +375,9 @@ def pareto_lines(report):
 
 def summary_text(report):
     """One line of headline figures (the status bar, ``--quiet``): the share within the spec
-    first when there is one."""
-    s = report["summary"]
-    worst = s["worst_sigma_total_mm"]
-    w = f"{worst:.4g} mm" if worst is not None else "n/a"
-    spec = (f"{100 * s['coverage_at_spec']:.1f}% within {s['sigma_max_mm']:g} mm, "
-            if s.get("sigma_max_mm") else "")
-    return (f"{spec}{len(report['cameras'])} cameras, worst sigma {w}, coverage "
-            f"{100 * s['coverage']:.1f}%, regions {s['regions_captured']}/{s['regions_required']}")
+    first when there is one, then the share of all the object's targets reconstructed and why
+    the rest are not (``core.headline.status_text``, the words the sidebar uses)."""
+    return headline.status_text(report)
 
 
 def estimated_worst_sigma(problem, network):
