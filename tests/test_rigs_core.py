@@ -41,15 +41,22 @@ def run(s, seed_cameras=None, candidates=None):
     return pipe.problem, pipe.report
 
 
-def exact_key(problem, matrices):
-    """(targets reconstructed, global fitness) from fresh ray casts at the cameras."""
+def exact_key(problem, matrices, spec=None):
+    """(targets reconstructed, global fitness) from fresh ray casts at the cameras; with a spec
+    (scene units), the targets within it first."""
     ev = evaluate_cameras(problem, [{"matrix_world": m} for m in matrices])
     f1 = np.where(problem.excluded, np.inf, ev["f1"])
-    return int(np.isfinite(f1).sum()), region_fitness(problem, f1)[1]
+    key = (int(np.isfinite(f1).sum()), region_fitness(problem, f1)[1])
+    if spec is None:
+        return key
+    sigma = np.sqrt(np.trace(np.nan_to_num(ev["covariances"], nan=np.inf), axis1=1, axis2=2))
+    return (int((np.isfinite(f1) & (sigma <= spec)).sum()),) + key
 
 
-def test_turntable_rings_share_elevation_even_stops_and_beat_every_ring_pair():
-    problem, report = run(settings(rig="turntable", rings=2, stops=6))
+@pytest.mark.parametrize("spec_mm", [None, 0.05])
+def test_turntable_rings_share_elevation_even_stops_and_beat_every_ring_pair(spec_mm):
+    problem, report = run(settings(rig="turntable", rings=2, stops=6, sigma_max=spec_mm or 0.0))
+    spec = None if spec_mm is None else spec_mm / 1000.0
     cams = report["cameras"]
     assert len(cams) == 12 and len(report["shots"]) == 12
     rings = {}
@@ -76,12 +83,14 @@ def test_turntable_rings_share_elevation_even_stops_and_beat_every_ring_pair():
     for (e1, a1), (e2, a2) in itertools.combinations(options, 2):
         if e1 == e2:
             continue
-        spec = [(e1, 6, a1), (e2, 6, a2)]
-        key = exact_key(problem, [c["matrix_world"] for c in rigs.turntable_cameras(problem, spec)])
+        key = exact_key(problem, [c["matrix_world"] for c in rigs.turntable_cameras(
+            problem, [(e1, 6, a1), (e2, 6, a2)])], spec)
         best = key if best is None or key > best else best
-    plan = exact_key(problem, [np.asarray(c["matrix_world"]) for c in cams])
-    assert plan[0] == best[0]
-    assert plan[1] >= best[1] * (1 - 1e-5)
+    plan = exact_key(problem, [np.asarray(c["matrix_world"]) for c in cams], spec)
+    assert plan[:-1] == best[:-1]
+    assert plan[-1] >= best[-1] * (1 - 1e-5)
+    if spec is not None:    # the spec decides: fewer within it would be a different plan
+        assert 0 < plan[0] < plan[1]
 
 
 def test_turntable_chooses_stops_within_cameras_and_routine_is_evaluated_as_given():

@@ -409,7 +409,8 @@ class PlanPipeline:
             if s.rig == "candidates" and entries is None:
                 entries = rigs.read_candidates(s.candidates)
             self._stage = rigs.plan_steps(self.problem, entries,
-                                          self.seed_cameras if s.method == "none" else None)
+                                          self.seed_cameras if s.method == "none" else None,
+                                          self.mm_per_unit)
             self.phase = "rig"
             return
         if s.method == "none":

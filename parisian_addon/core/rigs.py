@@ -249,27 +249,45 @@ def pose_table_steps(problem, matrix_world, pairs_per_step=25000):
     return PoseTable(Mw, visible, terms, scale, model, n_geo, n_view, rays)
 
 
-def evaluator(problem, table):
+def evaluator(problem, table, spec=None):
     """The criterion on a pose table: a ``NetworkEvaluator`` over the problem's valid targets
-    (a network is a list of pose indices)."""
+    (a network is a list of pose indices); ``spec``: the precision spec in scene units (sigma
+    total), or None."""
     keep = ~problem.excluded
-    return NetworkEvaluator(table.terms, table.visible, problem.target_region[keep],
-                            problem.settings.regions, table.model, table.term_scale,
-                            problem.settings.capture_fraction, columns=np.nonzero(keep)[0])
+    ev = NetworkEvaluator(table.terms, table.visible, problem.target_region[keep],
+                          problem.settings.regions, table.model, table.term_scale,
+                          problem.settings.capture_fraction, columns=np.nonzero(keep)[0])
+    ev.spec = spec
+    return ev
 
 
 def keys_from_sums(ev, acc, cnt):
-    """(reconstructed (B,), graded global fitness (B,)) of networks from their summed terms."""
+    """(targets within the spec (B,), reconstructed (B,), graded global fitness (B,)) of
+    networks from their summed terms: the order of the exact stage's ``choice_key`` (targets
+    within the spec, then coverage, then the criterion; without a spec the first two are the
+    same count)."""
     f1 = ev.f1_from_sums(acc, cnt)
     e = ev.evaluate_f1(f1, cnt, penalise_incomplete=True, graded=True)
-    return np.isfinite(f1).sum(axis=1), np.asarray(e.fitness, float)
+    recon = np.isfinite(f1).sum(axis=1)
+    within = recon
+    if ev.spec:
+        diag = cov.covariance_diagonal(acc, cnt, ev.model, axis=1)
+        with np.errstate(invalid="ignore", over="ignore"):
+            sig2 = np.asarray(diag, float).sum(axis=-1) / ev.term_scale
+        within = (np.isfinite(f1) & (sig2 <= ev.spec ** 2)).sum(axis=1)
+    return within, recon, np.asarray(e.fitness, float)
 
 
-def best_of(recon, fit):
-    """Index of the best network: the most reconstructed, then the highest fitness (first of
-    equals)."""
-    order = np.lexsort((-np.arange(len(recon)), fit, recon))
+def best_of(within, recon, fit):
+    """Index of the best network by ``keys_from_sums`` (first of equals)."""
+    order = np.lexsort((-np.arange(len(recon)), fit, recon, within))
     return int(order[-1])
+
+
+def spec_units(problem, mm_per_unit):
+    """The precision spec in scene units, or None."""
+    s = problem.settings
+    return s.sigma_max / float(mm_per_unit) if s.sigma_max > 0 else None
 
 
 def directions_of(centres, center):
@@ -280,10 +298,14 @@ def directions_of(centres, center):
 
 # ---------------------------------------------------------------- picking M poses
 
-def swap_search(ev, chosen, allowed_pair, sweeps=2, chunk=256):
+SWAP_NEAREST = 400      # a swap tries the poses nearest the one it replaces, at most this many
+
+
+def swap_search(ev, chosen, allowed_pair, sweeps=2, chunk=256, directions=None):
     """Local search on a subset: replace one pose by another (keeping ``allowed_pair``, a
     (D, D) bool of poses that may stand together) while the (reconstructed, fitness) key rises;
-    returns (chosen, key)."""
+    with ``directions`` (D, 3) and more than ``SWAP_NEAREST`` poses, only the nearest that many
+    to the replaced one are tried. Returns (chosen, key)."""
     chosen = list(chosen)
     D = ev.terms.shape[0]
     acc, cnt = ev.sums(np.asarray([chosen]))
@@ -294,6 +316,11 @@ def swap_search(ev, chosen, allowed_pair, sweeps=2, chunk=256):
             rest = chosen[:i] + chosen[i + 1:]
             ok = np.ones(D, bool) if not rest else allowed_pair[rest].all(axis=0)
             ok[chosen] = False
+            if directions is not None and D > SWAP_NEAREST:
+                near = np.argsort(-(directions @ directions[chosen[i]]))[:SWAP_NEAREST]
+                mask = np.zeros(D, bool)
+                mask[near] = True
+                ok &= mask
             cand = np.nonzero(ok)[0]
             if not len(cand):
                 continue
@@ -306,10 +333,10 @@ def swap_search(ev, chosen, allowed_pair, sweeps=2, chunk=256):
                 if rest:
                     acc += r_acc
                     cnt += r_cnt
-                recon, fit = keys_from_sums(ev, acc, cnt)
-                j = best_of(recon, fit)
-                if (recon[j], fit[j]) > best[0]:
-                    best = ((int(recon[j]), float(fit[j])), int(c[j]))
+                within, recon, fit = keys_from_sums(ev, acc, cnt)
+                j = best_of(within, recon, fit)
+                if (within[j], recon[j], fit[j]) > best[0]:
+                    best = ((int(within[j]), int(recon[j]), float(fit[j])), int(c[j]))
             if best[1] is not None:
                 chosen[i] = best[1]
                 key = best[0]
@@ -319,7 +346,7 @@ def swap_search(ev, chosen, allowed_pair, sweeps=2, chunk=256):
     return sorted(chosen), key
 
 
-def subset_steps(problem, table, cameras, use_exact=True):
+def subset_steps(problem, table, cameras, use_exact=True, spec=None):
     """Pick ``cameras`` poses of a pose table (docs/design.md, section Rigs): the greedy network
     of the feasibility step on the table (padded), the exact stage's program (max coverage over
     the poses, warm-started from it) when highspy is there, each improved by ``swap_search``;
@@ -340,19 +367,25 @@ def subset_steps(problem, table, cameras, use_exact=True):
     if len(greedy) < cameras:
         raise PlanError(f"no {cameras} of the rig's {D} poses keep the minimum spacing of "
                         f"{spacing:g} degrees: lower --min-spacing or use fewer cameras")
-    ev = evaluator(problem, table)
+    ev = evaluator(problem, table, spec)
     yield 0.5
-    options = [("greedy", *swap_search(ev, greedy, allowed_pair))]
+    options = [("greedy", *swap_search(ev, greedy, allowed_pair, directions=dirs))]
     solve = None
+    # no spaced subset reconstructs a target fewer than two spaced poses see: when the greedy
+    # network has them all, that count is the bound and there is nothing to solve
+    reach = int(feas.spread_enough(V, dirs, spacing).sum())
+    if options[0][2][1] >= reach and not spec:
+        use_exact = False
     if use_exact and s.exact and exact.available():
         solve = yield from exact.max_coverage_steps(V, cameras, dirs, spacing,
                                                     s.exact_time_limit_s, start=greedy)
         if solve.feasible and len(solve.directions) == cameras:
-            options.append(("milp", *swap_search(ev, solve.directions, allowed_pair)))
+            options.append(("milp", *swap_search(ev, solve.directions, allowed_pair,
+                                                 directions=dirs)))
     name, chosen, key = max(options, key=lambda o: o[2])
-    info = {"selection": name, "poses": D, "reconstructed_on_table": int(key[0]),
-            "solver": None if solve is None else solve.to_dict(),
-            "upper_bound": None if solve is None or not solve.feasible else int(solve.bound)}
+    bound = reach if solve is None or not solve.feasible else min(reach, int(solve.bound))
+    info = {"selection": name, "poses": D, "reconstructed_on_table": int(key[1]),
+            "solver": None if solve is None else solve.to_dict(), "upper_bound": bound}
     return chosen, info
 
 
@@ -420,7 +453,7 @@ def ring_poses(problem, elevations, azimuths_by_ring, radius=None):
     return sphere.cameras(az, el, problem.intrinsics.K())[0]
 
 
-def ring_table_steps(problem, stops, elevations):
+def ring_table_steps(problem, stops, elevations, spec=None):
     """A ``RingTable`` (its pose table built a few poses at a time)."""
     s = problem.settings
     npz = n_phase(stops, s.grid_step)
@@ -429,7 +462,7 @@ def ring_table_steps(problem, stops, elevations):
     Mw = ring_poses(problem, elevations, [az] * len(elevations))
     table = yield from pose_table_steps(problem, Mw)
     rt = RingTable(stops, npz, np.asarray(elevations, float), table)
-    rt.ev = evaluator(problem, table)
+    rt.ev = evaluator(problem, table, spec)
     opts = [rt.indices(e, p) for e in range(len(elevations)) for p in range(npz)]
     rt.option_acc, rt.option_cnt = rt.ev.sums(np.asarray(opts))
     return rt
@@ -481,10 +514,10 @@ def _search_rings(problem, split, tables, fixed):
         acc, cnt = _ring_key(problem, current, tables, skip=i)
         a = t.option_acc if acc is None else t.option_acc + acc
         c = t.option_cnt if cnt is None else t.option_cnt + cnt
-        recon, fit = keys_from_sums(ev, a, c)
-        recon = np.where(allowed, recon, -1)
-        j = best_of(recon, fit)
-        return j, (int(recon[j]), float(fit[j]))
+        within, recon, fit = keys_from_sums(ev, a, c)
+        within, recon = np.where(allowed, within, -1), np.where(allowed, recon, -1)
+        j = best_of(within, recon, fit)
+        return j, (int(within[j]), int(recon[j]), float(fit[j]))
 
     for i in range(len(split)):
         rings.append((split[i], 0))
@@ -501,7 +534,7 @@ def _search_rings(problem, split, tables, fixed):
     return rings, key
 
 
-def turntable_steps(problem):
+def turntable_steps(problem, spec=None):
     """The turntable plan: returns (rings, key, tables) where rings are (stops, option) with
     option indexing a ``RingTable`` of that stop count. A generator (yields fractions)."""
     s = problem.settings
@@ -512,7 +545,7 @@ def turntable_steps(problem):
     stop_counts = sorted({S for sp in splits for S in sp})
     tables = {}
     for i, S in enumerate(stop_counts):
-        steps = ring_table_steps(problem, S, els)
+        steps = ring_table_steps(problem, S, els, spec)
         while True:
             try:
                 f = next(steps)
@@ -611,7 +644,9 @@ def feasibility_lines(rig):
         lines.append(f"  no {b['cameras']} of its poses reconstruct more than {b['targets']} "
                      f"targets ({100 * b['share']:.1f}%, Lagrangian bound)")
     if rig.get("upper_bound") is not None:
-        lines.append(f"  solver bound on the subset: {rig['upper_bound']} targets")
+        how = "the solver's bound" if rig.get("solver") else "seen by two spaced poses"
+        lines.append(f"  at most {rig['upper_bound']} targets for any {rig.get('cameras', 'M')} "
+                     f"of its poses ({how})")
     return lines
 
 
@@ -639,15 +674,16 @@ def _with_distance(problem, cameras, distance=True):
     return cameras
 
 
-def plan_steps(problem, candidates=None, evaluate=None):
+def plan_steps(problem, candidates=None, evaluate=None, mm_per_unit=1000.0):
     """The plan of a rig (``uses_rig``): a generator yielding fractions and returning
     (camera dicts, rig section of the report). ``candidates``: pose entries of the candidates
     rig; ``evaluate``: camera entries to evaluate (method none), else the rig's routine (the
-    turntable's rings at their elevations, start 0; every candidate)."""
+    turntable's rings at their elevations, start 0; every candidate); ``mm_per_unit``: the
+    scene's unit, for the precision spec."""
     s = problem.settings
     c0 = np.asarray(problem.sphere.center, float)
     if s.rig == "turntable":
-        return (yield from _turntable_plan(problem, evaluate))
+        return (yield from _turntable_plan(problem, evaluate, spec_units(problem, mm_per_unit)))
     if s.rig == "candidates":
         names, Mw = candidate_poses(problem, candidates)
         what = f"the {len(names)} candidate poses"
@@ -683,9 +719,11 @@ def plan_steps(problem, candidates=None, evaluate=None):
     count = None
     if s.cameras_auto:
         M, count = yield from _drive(count_steps(problem, table), 0.4, 0.6)
-    chosen, info = yield from _drive(subset_steps(problem, table, M), 0.6, 1.0)
+    chosen, info = yield from _drive(subset_steps(problem, table, M,
+                                                          spec=spec_units(problem, mm_per_unit)),
+                                             0.6, 1.0)
     cameras = _with_distance(problem, make(chosen))
-    info.update({"rig": s.rig if s.rig != "sphere" else "sphere band",
+    info.update({"rig": s.rig if s.rig != "sphere" else "sphere band", "cameras": M,
                  "description": desc.format(m=M),
                  "feasibility": rig_feasibility(problem, table, M, what)})
     if count is not None:
@@ -693,7 +731,7 @@ def plan_steps(problem, candidates=None, evaluate=None):
     return cameras, info
 
 
-def _turntable_plan(problem, evaluate):
+def _turntable_plan(problem, evaluate, spec=None):
     s = problem.settings
     if evaluate is not None:
         from .network_cameras import cameras_from_entries
@@ -709,8 +747,8 @@ def _turntable_plan(problem, evaluate):
         return cameras, {"rig": "turntable", "selection": "none", "rings": _rings_out(
             problem, spec), "description": _ring_text(spec) + " (evaluated)"}
     if s.cameras_auto:
-        return (yield from _turntable_auto(problem))
-    rings, key, tables = yield from turntable_steps(problem)
+        return (yield from _turntable_auto(problem, spec))
+    rings, key, tables = yield from turntable_steps(problem, spec)
     spec = ring_spec_of(rings, tables)
     cameras = _with_distance(problem, turntable_cameras(problem, spec), False)
     allposes = np.concatenate([t.table.matrix_world for t in tables.values()])
@@ -722,7 +760,7 @@ def _turntable_plan(problem, evaluate):
     return cameras, info
 
 
-def _turntable_auto(problem):
+def _turntable_auto(problem, spec=None):
     """--cameras auto on a turntable: the fewest stops per ring (even) whose plan reconstructs
     ``coverage_min`` of what the densest turntable tried reconstructs (not proven)."""
     import dataclasses
@@ -734,17 +772,17 @@ def _turntable_auto(problem):
     def run(S):
         sub = dataclasses.replace(problem, settings=dataclasses.replace(
             s, stops=S, cameras_auto=False))
-        rings, key, tables = yield from turntable_steps(sub)
+        rings, key, tables = yield from turntable_steps(sub, spec)
         results[S] = (rings, key, tables)
         return key
 
     top = yield from _drive(run(trials[-1]), 0.0, 0.3)
-    goal = math.ceil(s.coverage_min * top[0] - 1e-9)
+    goal = math.ceil(s.coverage_min * top[1] - 1e-9)
     lo, hi = 0, len(trials) - 1          # bisection over the trials (coverage rises with S)
     while lo < hi:
         mid = (lo + hi) // 2
         key = yield from _drive(run(trials[mid]), 0.3, 0.9)
-        if key[0] >= goal:
+        if key[1] >= goal:
             hi = mid
         else:
             lo = mid + 1
@@ -756,7 +794,7 @@ def _turntable_auto(problem):
                      "rings": _rings_out(problem, spec), "description": _ring_text(spec),
                      "cameras_auto": {"coverage_min": s.coverage_min, "goal_targets": int(goal),
                                       "densest_tried": {"stops": trials[-1],
-                                                        "reconstructed": int(top[0])},
+                                                        "reconstructed": int(top[1])},
                                       "stops": S, "proven": False},
                      "feasibility": rig_feasibility(problem, _merged_table(results[S][2]),
                                                     len(cameras), "the rings' possible stops")}
