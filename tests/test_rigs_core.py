@@ -189,3 +189,35 @@ def test_bad_rig_input_is_refused():
     problem = planner.prepare(box_mesh(), settings())
     assert list(rigs.inside_object(problem, [[0.4, 0.0, 0.2], [0.0, 0.0, 0.4],
                                              [0.0, 0.0, -0.2]])) == [True, False, False]
+
+
+@pytest.mark.skipif(not exact.available(), reason="needs highspy")
+def test_candidates_cameras_auto_is_the_fewest_by_brute_force():
+    entries = candidate_entries()
+    problem, report = run(settings(rig="candidates", candidates="given", cameras_auto=True,
+                                   exact=True, min_camera_spacing_deg=0.0),
+                          candidates=entries)
+    _, Mw = rigs.candidate_poses(problem, entries)
+    # fresh ray casts at all eight, then every subset: targets seen twice
+    seen = evaluate_cameras(problem, [{"matrix_world": m} for m in Mw])["mask"][~problem.excluded]
+    keys = {k: max(int((seen[:, list(sub)].sum(axis=1) >= 2).sum())
+                   for sub in itertools.combinations(range(len(Mw)), k))
+            for k in range(2, len(Mw) + 1)}
+    most = max(keys.values())
+    fewest = min(k for k, v in keys.items() if v == most)
+    assert len(report["cameras"]) == fewest
+    assert report["summary"]["n_reconstructable"] == most
+    assert report["rig"]["cameras_auto"]["optimal"]
+
+
+def test_turntable_feasibility_names_what_low_rings_never_see():
+    problem, report = run(settings(rig="turntable", ring_elevations=(0.0, 5.0), stops=4))
+    f = report["rig"]["feasibility"]
+    valid = ~problem.excluded
+    normal_el = np.degrees(np.arcsin(problem.n[valid][:, 2]))
+    # facing up more than the incidence limit above the highest ring: no stop sees them
+    above = int((normal_el > 5.0 + problem.settings.max_incidence).sum())
+    assert above > 0 and f["reasons"].get("facing above the highest pose") == above
+    assert f["n_never_seen_twice"] >= above
+    assert report["summary"]["n_reconstructable"] <= f["n_valid_targets"] - f["n_never_seen_twice"]
+    assert f["coverage_bound"]["targets"] >= report["summary"]["n_reconstructable"]
