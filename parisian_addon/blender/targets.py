@@ -347,6 +347,19 @@ def _add_extra_detections(result, extra):
     result["extra_detections"] = extras
 
 
+def facing_observers(report, X, n):
+    """Target normals (T, 3) turned towards the cameras that observe them: on an inconsistently
+    wound mesh a face's normal may point into the object (the plan observes both sides), and a
+    disc lifted along it would sink under the surface."""
+    C = np.array([c["matrix_world"] for c in report["cameras"]], float)[:, :3, 3]
+    out = n.copy()
+    for i, t in enumerate(report["targets"]):
+        cams = [o["camera"] for o in t.get("observations", [])]
+        if cams and np.sum((C[cams] - X[i]) @ n[i]) < 0:
+            out[i] = -n[i]
+    return out
+
+
 def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
                    engine="BLENDER_WORKBENCH", resolution=None, samples=16, noise=0.0, blur=0.0,
                    focal_scale=1.0, target_offset_mm=0.0, offset_targets=1, seed=0, aa="16",
@@ -379,6 +392,7 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
     X = np.array([t["position"] for t in targets], float)
     n = np.array([t["normal"] for t in targets], float)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n = facing_observers(report, X, n)
     md = bmesh.mesh_data(obj)
     nominal, radii, lifts = disc_sizes(md, report, P_true, X, n, target_px)
     ref = X + lifts[:, None] * n
