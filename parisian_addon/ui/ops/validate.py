@@ -38,7 +38,10 @@ class PARISIAN_OT_validate_plan(JobOperator, PlanFileOperator, bpy.types.Operato
             return None
         name, report, out = got
         try:
-            steps = targets.validate_steps(scene, name, report, out, target_px=self.target_px)
+            # a plan with depth of field renders in Cycles (Workbench's is an approximation)
+            lens = any(c.get("f_number") for c in report["cameras"])
+            steps = targets.validate_steps(scene, name, report, out, target_px=self.target_px,
+                                           engine="CYCLES" if lens else "BLENDER_WORKBENCH")
         except ValueError as exc:
             self.report({'ERROR'}, str(exc))
             return None
