@@ -95,3 +95,26 @@ def test_the_database_keeps_only_sharp_pairs(scan_mesh):
     blur = f_px * (0.05 / 8.0) * np.abs(depth - radius) / (depth * radius)
     assert not np.any(db.visible & (blur > 2.0 + 1e-9))
     assert db.n_pinhole.sum() > db.visible.sum()
+
+
+def test_plan_cameras_get_the_plan_depth_of_field(lens_plan):
+    """Blender's cameras focus where the plan says, with its f-number as Blender reads it (the
+    aperture lens / f-stop with the lens's mm as thousandths of a scene unit: a point source
+    rendered in Cycles at f/2.8 measured the same blur in a metre scene and, with the f-stop
+    scaled by mm_per_unit / 1000, in a millimetre scene: docs/design.md, "Lenses")."""
+    from parisian_addon.blender import scene as bscene
+
+    bscene.build_result(bpy.context.scene, "scan", lens_plan)
+    obs = bscene.result_cameras("scan")
+    assert len(obs) == len(lens_plan["cameras"])
+    for ob, c in zip(obs, lens_plan["cameras"]):
+        dof = ob.data.dof
+        assert dof.use_dof and dof.aperture_blades == 0 and dof.focus_object is None
+        assert dof.focus_distance == pytest.approx(c["focus_distance"], rel=1e-6)
+        assert dof.aperture_fstop == pytest.approx(8.0)
+    data = bpy.data.cameras.new("mm camera")
+    bscene.set_camera_lens(data, {"f_number": 8.0, "focus_distance": 450.0}, mm_per_unit=1.0)
+    assert (data.dof.aperture_fstop, data.dof.focus_distance) == pytest.approx((0.008, 450.0))
+    bscene.set_camera_lens(data, {}, mm_per_unit=1.0)        # a pinhole plan: no depth of field
+    assert not data.dof.use_dof
+    bscene.clear_result("scan")
