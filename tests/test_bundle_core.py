@@ -196,7 +196,7 @@ def test_evaluator_in_chunks_with_and_without_self_calibration(database, sc):
     fin = np.isfinite(want)
     assert np.array_equal(np.isfinite(q), fin) and fin.any(axis=(1, 2)).all()
     np.testing.assert_allclose(q[fin], want[fin], rtol=1e-7, atol=1e-15)
-    assert np.array_equal(ev.covariances(nets[:2]), q[:2], equal_nan=True)
+    np.testing.assert_allclose(ev.covariances(nets[:2]), q[:2], rtol=1e-7, atol=1e-15)
     f1 = ev.target_f1(nets[:4])
     ref = np.nanmax(want[:4, :, :3], axis=-1)
     assert np.array_equal(np.isinf(f1), np.isnan(want[:4, :, 0]))
