@@ -51,6 +51,7 @@ class PARISIAN_PT_shooting(_Panel, bpy.types.Panel):
         col = self.layout.column(align=True)
         col.operator("parisian.shooting_camera", icon='CAMERA_DATA')
         col.operator("parisian.remove_shooting", icon='LOOP_BACK')
+        self.layout.operator("parisian.write_shot_list", icon='TEXT')
 
 
 CLASSES = (PARISIAN_PT_rig, PARISIAN_PT_shooting)

@@ -2,17 +2,19 @@
 sidebar's Capture Rig fields, the shooting camera made and removed by its operators."""
 import bpy
 import numpy as np
+import pytest
 from mathutils import Vector
 
 from parisian_addon.blender import scene as bscene
 from parisian_addon.blender import shooting
+from parisian_addon.core import shots
 
 from ui_helpers import OBJ, default_object, fast, matrices, poll_message, report_of, result
 
 FAST = dict(grid_step=np.radians(30.0), max_targets=60, min_targets=60, exact=False)
 
 
-def test_turntable_plan_and_shooting_camera_from_the_sidebar():
+def test_turntable_plan_and_shooting_camera_from_the_sidebar(tmp_path):
     obj = default_object()
     before = np.array(obj.matrix_world)
     p = fast(**FAST)
@@ -22,6 +24,12 @@ def test_turntable_plan_and_shooting_camera_from_the_sidebar():
     assert rep["rig"]["rig"] == "turntable" and len(rep["shots"]) == 8
     assert sorted({round(s["elevation_deg"], 6) for s in rep["shots"]}) == [10.0, 40.0]
     assert result(OBJ).n_cameras == 8 and len(bscene.result_cameras(OBJ)) == 8
+    path = tmp_path / "shots.csv"
+    assert bpy.ops.parisian.write_shot_list(filepath=str(path)) == {'FINISHED'}
+    back = shots.read_csv(path)
+    assert [e["name"] for e in back] == [s["name"] for s in rep["shots"]]
+    assert [e["turntable_deg"] for e in back] == pytest.approx(
+        [s["turntable_deg"] for s in rep["shots"]], abs=1e-9)
     assert "no shooting camera" in poll_message(bpy.ops.parisian.remove_shooting)
     assert bpy.ops.parisian.shooting_camera() == {'FINISHED'}
     scene = bpy.context.scene
