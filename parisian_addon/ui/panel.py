@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-import textwrap
+import re
 
 import bpy
 
@@ -26,13 +26,78 @@ class _Panel:
         return context.scene is not None and hasattr(context.scene, "parisian_planner")
 
 
-def wrapped_label(layout, context, text, icon='NONE', alert=False):
-    """A label broken over several lines to fit the region's width."""
-    width = max(int((context.region.width if context.region else 300) / 7.0) - 4, 20)
+DRAWN_LINES = []     # the lines wrapped_label drew at the last redraw (the GUI test reads them)
+_CHAR_PX = 7.0       # a character's width where no font can be measured (at UI scale 1)
+
+
+def _ui_scale(context):
+    prefs = getattr(context, "preferences", None)
+    scale = prefs.system.ui_scale if prefs is not None else 1.0
+    return scale if scale and scale > 0 else 1.0
+
+
+def text_width_fn(context):
+    """A function giving a text's width in pixels as the sidebar draws it (Blender's UI font
+    at the widget style's size times the UI scale), or a character count estimate where
+    the font cannot be measured."""
+    scale = _ui_scale(context)
+    try:
+        import blf
+        prefs = context.preferences
+        blf.size(0, prefs.ui_styles[0].widget.points * scale)
+        if blf.dimensions(0, "abc")[0] > 0:
+            return lambda t: blf.dimensions(0, t)[0]
+    except (ImportError, AttributeError, IndexError, TypeError):
+        pass
+    return lambda t: len(t) * _CHAR_PX * scale
+
+
+def wrap_text(text, width_px, measure):
+    """``text`` broken at word boundaries into lines no wider than ``width_px`` (``measure``:
+    a text's width); a single word wider than the line is broken where it must be."""
+    lines = []
+    for para in str(text).split("\n"):
+        line = ""
+        for word in para.split():
+            trial = f"{line} {word}" if line else word
+            if measure(trial) <= width_px or not line and measure(word) <= width_px:
+                line = trial
+                continue
+            if line:
+                lines.append(line)
+            while measure(word) > width_px and len(word) > 1:   # a very long word
+                k = len(word) - 1
+                while k > 1 and measure(word[:k]) > width_px:
+                    k -= 1
+                lines.append(word[:k])
+                word = word[k:]
+            line = word
+        lines.append(line)
+    return lines or [""]
+
+
+def label_width(context, boxes=0, icon=True, reserve=0):
+    """The pixels a label's text has in the sidebar: the region's width less the category
+    tabs and the panel's margins (66 px at UI scale 1, measured on Blender 4.3's screen: a line
+    Blender would cut with "..." is read back off the screenshot), ``boxes`` nested boxes, the
+    icon and ``reserve`` (buttons beside it)."""
+    scale = _ui_scale(context)
+    width = context.region.width if getattr(context, "region", None) else 300
+    return max(width - (66 + 12 * boxes + (22 if icon else 0) + reserve) * scale, 60 * scale)
+
+
+def wrapped_label(layout, context, text, icon='NONE', alert=False, boxes=0, reserve=0):
+    """A label broken at word boundaries over as many lines as the sidebar's width needs
+    (never cut with "..."): the first line with the icon, the others indented like it."""
+    has_icon = icon != 'NONE'
+    width = label_width(context, boxes, icon=has_icon, reserve=reserve)
     col = layout.column(align=True)
     col.alert = alert
-    for i, line in enumerate(textwrap.wrap(text, width) or [""]):
-        col.label(text=line, icon=icon if i == 0 else 'BLANK1')
+    lines = wrap_text(text, width, text_width_fn(context))
+    for i, line in enumerate(lines):
+        col.label(text=line, icon=icon if i == 0 or not has_icon else 'BLANK1')
+    DRAWN_LINES.extend(lines)
+    return col
 
 
 LEGEND_STEPS = 10      # swatches of the precision colour bar
@@ -58,20 +123,24 @@ def legend_rgb(lo_mm, hi_mm, n=LEGEND_STEPS):
     return precision.srgb_to_linear(srgb)
 
 
-def draw_precision_legend(layout, obj):
-    """The precision colour bar of the object's sigma range (mm), or nothing without one."""
+def draw_precision_legend(layout, context, obj):
+    """The precision colour bar of the object's sigma range (one unit for both ends), or
+    nothing without one."""
     rng = obj.get(battr.SIGMA_RANGE) if obj is not None else None
     if rng is None or len(rng) != 2:
         return
     lo, hi = float(rng[0]), float(rng[1])
     col = layout.column(align=True)
-    col.label(text="Precision colours (σ, log):")
+    wrapped_label(col, context, "Precision colours (\u03c3, log scale): purple is the most "
+                  "precise, yellow the least", boxes=1)
     row = col.row(align=True)
     for rgb in legend_rgb(lo, hi):
         row.label(text="", icon_value=plot.swatch_icon(rgb))
+    lo_t, hi_t = uoutcome.length_texts([lo if lo >= 0 else None, hi if hi >= 0 else None])
     row = col.row()
-    row.label(text=f"{_mm(lo)} (best)")
-    row.label(text=f"{_mm(hi)} (worst)")
+    row.label(text=f"{lo_t} (best)")
+    row.label(text=f"{hi_t} (worst)")
+    DRAWN_LINES.extend([f"{lo_t} (best)", f"{hi_t} (worst)"])
     from ..core import precision
     row = col.row(align=True)
     row.label(text="not seen twice", icon_value=plot.swatch_icon(
@@ -82,18 +151,18 @@ def draw_region_legend(layout, context, oc):
     """One line per region: its colour, targets, captured or not (with the reason and a
     button that shows its faces)."""
     col = layout.column(align=True)
-    col.label(text="Regions:")
     for r in oc["regions"]:
         row = col.row(align=True)
         row.alert = bool(r["n_targets"]) and not r["captured"]
         state = "ok" if r["captured"] else ("no targets" if not r["n_targets"] else "MISSED")
-        row.label(text=f"{r['index']}: {r['n_targets']} targets, {state}",
-                  icon_value=plot.swatch_icon(battr.region_color(r["index"])))
+        text = f"Region {r['index']}: {r['n_targets']} targets, {state}"
+        row.label(text=text, icon_value=plot.swatch_icon(battr.region_color(r["index"])))
+        DRAWN_LINES.append(text)
         row.operator("parisian.select_region", text="", icon='RESTRICT_SELECT_OFF').region = r["index"]
         if r["reason"]:
-            wrapped_label(col, context, r["reason"], alert=True)
+            wrapped_label(col, context, r["reason"], alert=True, boxes=1)
         if r["excluded"]:
-            wrapped_label(col, context, f"excluded: {r['excluded']}")
+            wrapped_label(col, context, f"excluded: {r['excluded']}", boxes=1)
 
 
 # ---------------------------------------------------------------- panels
@@ -104,6 +173,7 @@ class PARISIAN_PT_targets(_Panel, bpy.types.Panel):
     bl_order = 0
 
     def draw(self, context):
+        DRAWN_LINES.clear()        # the first panel of the tab: a new redraw of the sidebar
         layout = self.layout
         props = uprops.get(context.scene)
         layout.use_property_split = True
@@ -325,15 +395,18 @@ class PARISIAN_PT_run(_Panel, bpy.types.Panel):
                          text=(f"Generation {run.generation}/{run.total_generations}"
                                if run.pipeline.phase == "optimise" else run.message))
             box = col.box().column(align=True)
-            box.label(text=f"{run.object_name}: {run.settings.method}, "
-                      f"M = {run.settings.cameras}", icon='OUTLINER_OB_CAMERA')
-            box.label(text=f"Best fitness: {run.best_fitness:.3g}"
-                      if run.best_fitness is not None else "Best fitness: -")
+            wrapped_label(box, context, f"{run.object_name}: {run.settings.method}, "
+                          f"{run.settings.cameras} cameras", icon='OUTLINER_OB_CAMERA', boxes=1)
+            miss = run._best_misses
+            if miss is not None:
+                wrapped_label(box, context, "Best so far misses a region" if miss else
+                              "Best so far captures every region", alert=miss, boxes=1)
             w = run.worst_sigma_mm
-            box.label(text=("Worst σ (estimate): -" if w is None else
-                            f"Worst σ ≈ {_mm(w)}" if math.isfinite(w) else
-                            "Worst σ: n/a, a target unseen"))
-            plot.draw_plot(col, plot.live_key(run), plot.live_history(run), live=True)
+            wrapped_label(box, context, "Worst \u03c3 (estimate): -" if w is None else
+                          f"Worst \u03c3 \u2248 {_mm(w)} (estimate)" if math.isfinite(w) else
+                          "Worst \u03c3: n/a, a target unseen", boxes=1)
+            plot.draw_plot(col, plot.live_key(run), plot.live_history(run), live=True,
+                           context=context)
             return
         # highlighted only when it can run (a disabled highlighted button looks clickable)
         row.operator("parisian.plan_cameras", icon='OUTLINER_OB_CAMERA',
@@ -366,38 +439,58 @@ def _draw_last(layout, context, last):
         wrapped_label(layout, context, note, icon='INFO')
 
 
+def _headline_lines(oc, entry):
+    return uoutcome.headline(oc, entry.worst_sigma_mm if entry.worst_sigma_mm >= 0 else None,
+                             entry.rms_sigma_mm if entry.rms_sigma_mm >= 0 else None,
+                             entry.coverage, entry.regions_captured, entry.n_regions)
+
+
 def _draw_summary(layout, context, entry):
-    """Headline numbers, then the fitness; for a missed region the failing regions, reasons and
-    fixes."""
+    """The outcome, then the headline (the share of all the object's targets reconstructed and
+    why the rest are not, sigma, regions); for a region that cannot be captured from this rig,
+    why."""
     oc = entry.outcome()
     col = layout.column(align=True)
     if oc is None:       # a file from before outcomes were stored
-        col.label(text=f"Worst σ {_mm(entry.worst_sigma_mm)}, RMS {_mm(entry.rms_sigma_mm)}")
-        col.label(text=f"Regions captured {entry.regions_captured}/{entry.n_regions}")
-        return
-    for i, line in enumerate(uoutcome.headline(oc, entry.worst_sigma_mm
-                                               if entry.worst_sigma_mm >= 0 else None,
-                                               entry.rms_sigma_mm if entry.rms_sigma_mm >= 0
-                                               else None, entry.coverage,
-                                               entry.regions_captured, entry.n_regions)):
-        row = col.row()
-        row.alert = line.startswith("Regions captured") and not entry.all_captured
-        row.label(text=line)
-    sub = col.row()
-    sub.active = False      # secondary
-    sub.label(text=uoutcome.fitness_text(entry.global_fitness, entry.all_captured, oc["unit"]))
+        worst, rms = uoutcome.length_texts([entry.worst_sigma_mm, entry.rms_sigma_mm])
+        wrapped_label(col, context, f"Worst \u03c3 {worst}, RMS {rms}", boxes=1)
+        wrapped_label(col, context, f"Regions captured {entry.regions_captured}/{entry.n_regions}",
+                      boxes=1)
+        return None
+    if oc["state"] == "ok":
+        wrapped_label(col, context, "Every region captured", icon='CHECKMARK', boxes=1)
+    else:
+        missed = sum(1 for r in oc["regions"] if r["n_targets"] and not r["captured"])
+        wrapped_label(col, context, "Nothing is reconstructed" if oc["state"] == "none" else
+                      f"{missed} of {entry.n_regions} regions not captured", icon='ERROR',
+                      alert=True, boxes=1)
+    for line in _headline_lines(oc, entry):
+        alert = line.startswith("Regions captured") and not entry.all_captured
+        wrapped_label(col, context, line, alert=alert, boxes=1)
+    for line in oc.get("cannot") or ():
+        wrapped_label(col, context, line, icon='CANCEL', alert=True, boxes=1)
     if oc["few_targets"]:
         wrapped_label(col, context, f"only {oc['n_targets']} targets: too few for these "
-                      f"figures to mean much (raise Min targets)", icon='ERROR', alert=True)
-    if oc["state"] != "ok":
-        box = layout.box()
-        wrapped_label(box, context, "Not every region is captured" if oc["state"] == "missed"
-                      else "Nothing is reconstructed", icon='ERROR', alert=True)
-        _draw_fixes(box, context, oc)
+                      f"figures to mean much (raise Min targets)", icon='ERROR', alert=True,
+                      boxes=1)
     return oc
 
 
-def _draw_optimality(layout, oc, object_name):
+def _draw_details(layout, context, entry, oc, object_name):
+    """What ranks networks but is not a measure a person reads: the optimiser's fitness, the
+    share of the valid targets (the report's ``coverage``), then the proven bound and the
+    run's trade-off."""
+    col = layout.column(align=True)
+    wrapped_label(col, context, uoutcome.fitness_text(entry.global_fitness, entry.all_captured,
+                                                      oc["unit"] if oc else ""), boxes=1)
+    if oc is not None:
+        wrapped_label(col, context, f"Of the valid targets (not excluded): "
+                      f"{uoutcome.hl.percent(entry.coverage)} reconstructed "
+                      f"({oc['n_reconstructable']} of {oc['n_valid']})", boxes=1)
+        _draw_optimality(layout, context, oc, object_name)
+
+
+def _draw_optimality(layout, context, oc, object_name):
     """The plan's proven bound and the least camera count, then the non-dominated networks of
     the run (coverage against p95 sigma), each with a button that makes it the plan
     (``parisian.apply_pareto``)."""
@@ -407,44 +500,94 @@ def _draw_optimality(layout, oc, object_name):
         return
     box = layout.box().column(align=True)
     for line in lines:
-        box.label(text=line, icon='INFO')
+        wrapped_label(box, context, line, icon='INFO', boxes=2)
     if len(rows) < 2:
         return
-    box.label(text="Trade-off: coverage against p95 σ", icon='SORTSIZE')
+    wrapped_label(box, context, "Trade-off: reconstructed share against p95 \u03c3",
+                  icon='SORTSIZE', boxes=2)
     for i, r in enumerate(rows):
-        row = box.row(align=True)
-        row.label(text=f"{r['name']}: {100 * r['coverage']:.1f}%, "
-                       f"p95 {uoutcome.length_text(r['p95_sigma_mm'])}",
-                  icon='RADIOBUT_ON' if r["kept"] else 'RADIOBUT_OFF')
+        split = box.split(factor=0.8, align=True)
+        text = (f"{r['name']}: {uoutcome.hl.percent(r['coverage'])}, "
+                f"p95 {uoutcome.length_text(r['p95_sigma_mm'])}")
+        wrapped_label(split, context, text, icon='RADIOBUT_ON' if r["kept"] else 'RADIOBUT_OFF',
+                      boxes=2, reserve=60)
         if not r["kept"]:
-            op = row.operator("parisian.apply_pareto", text="Use")
+            op = split.operator("parisian.apply_pareto", text="Use")
             op.object_name, op.index = object_name, i
 
 
+def _fix_button(layout, context, fix, primary):
+    op = layout.operator("parisian.apply_fix", text=_fix_label(uprops.get(context.scene), fix),
+                         icon='CHECKMARK', depress=primary)
+    op.setting, op.value = fix["setting"], float(fix["value"])
+
+
 def _draw_fixes(layout, context, oc):
-    """The suggested fixes, a button for each that is one setting."""
-    if not oc["fixes"]:
+    """The primary fix (the one the feasibility analysis says gains most) with a highlighted
+    button; the others folded below it, best first."""
+    fixes = oc.get("fixes") or []
+    props = uprops.get(context.scene)
+    primary = next((f for f in fixes if f.get("primary")), None)
+    others = [f for f in fixes if f is not primary]
+    if primary is not None:
+        wrapped_label(layout, context, primary["text"], icon='LIGHT', boxes=1)
+        _fix_button(layout, context, primary, True)
+    if not others:
         return
-    layout.label(text="Suggested fixes:")
-    for fix in oc["fixes"]:
-        col = layout.column(align=True)
-        wrapped_label(col, context, fix["text"], icon='LIGHT')
+    header, body = layout.panel_prop(props, "show_other_fixes")
+    header.label(text=f"Other fixes ({len(others)})" if primary is not None else
+                 f"Suggestions ({len(others)})")
+    if body is None:
+        return
+    for fix in others:
+        col = body.column(align=True)
+        wrapped_label(col, context, fix["text"], icon='LIGHT', boxes=2)
         if fix.get("setting"):
-            # highlighted: the thing to do next
-            op = col.operator("parisian.apply_fix", text=_fix_label(uprops.get(context.scene), fix),
-                              icon='CHECKMARK', depress=True)
-            op.setting, op.value = fix["setting"], float(fix["value"])
+            _fix_button(col, context, fix, False)
 
 
 def _fix_label(props, fix):
-    """The fix button's text: "Set elevation min = -40\u00b0" (degrees for angle settings)."""
+    """The fix button's text: "Set elevation min = -40\u00b0" (the setting's name as the panel
+    shows it; degrees for angle settings)."""
     name, value = fix["setting"], fix["value"]
     rna = props.bl_rna.properties.get(name)
     unit = "\u00b0" if rna is not None and rna.subtype == 'ANGLE' else ""
-    return f"Set {name.replace('_', ' ')} = {value:g}{unit}"
+    shown = (re.sub(r"\s*\(.*\)$", "", rna.name) if rna is not None else name.replace("_", " "))
+    shown = shown[:1].lower() + shown[1:]
+    return f"Set {shown} = {value:g}{unit}"
+
+
+def _draw_subnetworks(layout, obj):
+    for parent in bscene.result_collections(obj.name):
+        children = sorted(parent.children, key=lambda c: c.get(battr.SUBNETWORK, 0))
+        for child in children:
+            sub = child.get(battr.SUBNETWORK, -1)
+            cams = sorted((o for o in child.objects if o.type == 'CAMERA'),
+                          key=lambda o: o.get("parisian_index", 0))
+            cbox = layout.box().column(align=True)
+            row = cbox.row()
+            icon = (f"COLLECTION_{child.color_tag}" if child.color_tag != 'NONE'
+                    else 'OUTLINER_COLLECTION')
+            row.label(text=f"Subnetwork {sub}: {len(cams)} cameras", icon=icon)
+            op = row.operator("parisian.select_cameras", text="", icon='RESTRICT_SELECT_OFF')
+            op.object_name, op.subnetwork = obj.name, int(sub)
+            flow = cbox.grid_flow(columns=3, align=True)
+            for cam in cams:
+                flow.label(text=cam.name)
+
+
+def _section(layout, props, name, label):
+    """A collapsible section in Blender's sub-panel style (``layout.panel_prop``): its body,
+    or None when closed."""
+    header, body = layout.panel_prop(props, name)
+    header.label(text=label)
+    return body
 
 
 class PARISIAN_PT_results(_Panel, bpy.types.Panel):
+    """The outcome and the headline first, the buttons that act on the plan, then collapsible
+    sections: Fixes (open), Regions, Precision, Subnetworks, Plot, Details."""
+
     bl_idname = "PARISIAN_PT_results"
     bl_label = "Results"
     bl_order = 4
@@ -459,50 +602,55 @@ class PARISIAN_PT_results(_Panel, bpy.types.Panel):
         _, plan = uprops.find_result(props, obj.name, "PLAN")
         _, evaluation = uprops.find_result(props, obj.name, "EVALUATION")
         if plan is None and evaluation is None:
-            layout.label(text=f"No plan for {obj.name} yet")
+            wrapped_label(layout, context, f"No plan for {obj.name} yet")
             return
+        oc = None
         if plan is not None:
             box = layout.box()
-            box.label(text=f"Plan: {plan.method}, {plan.n_cameras} cameras",
-                      icon='OUTLINER_OB_CAMERA')
+            wrapped_label(box, context, f"Plan: {plan.method}, {plan.n_cameras} cameras",
+                          icon='OUTLINER_OB_CAMERA', boxes=1)
             if plan.cancelled:
-                box.label(text=f"cancelled at generation {plan.generations_run}/"
-                          f"{plan.generations_total}", icon='CANCEL')
+                wrapped_label(box, context, f"cancelled at generation {plan.generations_run}/"
+                              f"{plan.generations_total}", icon='CANCEL', boxes=1)
             oc = _draw_summary(box, context, plan)
-            plot.draw_plot(box, f"plan:{obj.name}", plan.history())
-            if oc is not None:
-                draw_region_legend(box, context, oc)
-            for parent in bscene.result_collections(obj.name):
-                children = sorted(parent.children,
-                                  key=lambda c: c.get(battr.SUBNETWORK, 0))
-                for child in children:
-                    sub = child.get(battr.SUBNETWORK, -1)
-                    cams = sorted((o for o in child.objects if o.type == 'CAMERA'),
-                                  key=lambda o: o.get("parisian_index", 0))
-                    cbox = box.box().column(align=True)
-                    row = cbox.row()
-                    icon = f"COLLECTION_{child.color_tag}" if child.color_tag != 'NONE' else 'OUTLINER_COLLECTION'
-                    row.label(text=f"Subnetwork {sub}: {len(cams)} cameras", icon=icon)
-                    op = row.operator("parisian.select_cameras", text="", icon='RESTRICT_SELECT_OFF')
-                    op.object_name, op.subnetwork = obj.name, int(sub)
-                    flow = cbox.grid_flow(columns=3, align=True)
-                    for cam in cams:
-                        flow.label(text=cam.name)
         if evaluation is not None:
             box = layout.box()
-            box.label(text=f"Evaluation: {evaluation.n_cameras} of your cameras", icon='VIEWZOOM')
+            wrapped_label(box, context, f"Evaluation: {evaluation.n_cameras} of your cameras",
+                          icon='VIEWZOOM', boxes=1)
             _draw_summary(box, context, evaluation)
-        draw_precision_legend(layout, obj)
+        # the buttons that act on the plan, where they are seen without scrolling
         row = layout.row(align=True)
         row.operator("parisian.show_colors", text="Regions", icon='COLOR').mode = 'REGIONS'
         row.operator("parisian.show_colors", text="Precision", icon='MOD_VERTEX_WEIGHT').mode = 'PRECISION'
         row = layout.row(align=True)
         row.operator("parisian.frame_plan", icon='ZOOM_ALL')
         row.prop(props, "frame_after_plan", text="Auto")
-        layout.operator("parisian.clear_plan", icon='TRASH')
-        oc = plan.outcome() if plan is not None else None
-        if oc is not None:      # at the end: the figures above keep their places
-            _draw_optimality(layout, oc, obj.name)
+        row.operator("parisian.clear_plan", text="", icon='TRASH')
+        entry = plan if plan is not None else evaluation
+        oc = oc if oc is not None else entry.outcome()
+        if oc is not None and oc["state"] != "ok" and oc.get("fixes"):
+            body = _section(layout, props, "show_fixes", "Fixes")
+            if body is not None:
+                _draw_fixes(body, context, oc)
+        if oc is not None:
+            body = _section(layout, props, "show_region_list", "Regions")
+            if body is not None:
+                draw_region_legend(body, context, oc)
+        if obj.get(battr.SIGMA_RANGE) is not None:
+            body = _section(layout, props, "show_precision", "Precision")
+            if body is not None:
+                draw_precision_legend(body, context, obj)
+        if plan is not None and bscene.result_collections(obj.name):
+            body = _section(layout, props, "show_subnetworks", "Subnetworks")
+            if body is not None:
+                _draw_subnetworks(body, obj)
+        if plan is not None and plan.history():
+            body = _section(layout, props, "show_plot", "Plot")
+            if body is not None:
+                plot.draw_plot(body, f"plan:{obj.name}", plan.history(), context=context)
+        body = _section(layout, props, "show_details", "Details")
+        if body is not None:
+            _draw_details(body, context, entry, oc, obj.name)
 
 
 class PARISIAN_PT_export(_Panel, bpy.types.Panel):

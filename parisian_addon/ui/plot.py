@@ -3,9 +3,12 @@ on a log scale, rasterised in numpy into a preview icon (``bpy.utils.previews``)
 when the history changed; and the swatches (one-colour icons) of the legends: the precision colour
 bar and the region colours (docs/design.md, section "Outcomes in the sidebar").
 
-An aggregate global fitness of exactly 1 means the network missed a region (``core.fitness``):
-those generations are not part of the log curve (it would jump between 1 and 1e9) but red marks
-on the bottom axis."""
+A history row is [best local, aggregate global] or [best local, aggregate global, misses]:
+``misses`` (1/0, from the plan job) says whether the best network so far misses a region; where
+it is not given, an aggregate of exactly 1 (the paper's criterion) says so.  Those generations
+are not part of the aggregate's log curve (the graded criterion scores an incomplete network
+far below every complete one, the paper's at 1) but red marks along the bottom axis, the
+generations' span shaded, so that a plot whose line rises while the plan fails says why."""
 from __future__ import annotations
 
 import time
@@ -42,9 +45,22 @@ def free_previews():
     _PLOT_KEYS.clear()
 
 
+def history_array(history):
+    """(n, 3) float array of history rows: best local, aggregate global, misses (0/1)."""
+    rows = []
+    for h in history or ():
+        h = list(h)
+        if len(h) < 2:
+            continue
+        miss = float(h[2]) if len(h) > 2 else float(h[1] == 1.0)
+        rows.append([float(h[0]), float(h[1]), miss])
+    return np.array(rows, float).reshape(-1, 3)
+
+
 def plot_pixels(history, size=PLOT_SIZE):
     """RGBA float pixels (h, w, 4), bottom row first, of best local and aggregate global fitness
-    per generation on a log scale."""
+    per generation on a log scale; the generations whose best network misses a region marked
+    in red below the axis and shaded."""
     w, h = size
     img = np.empty((h, w, 4), np.float32)
     img[:] = (0.11, 0.11, 0.11, 1.0)
@@ -53,14 +69,18 @@ def plot_pixels(history, size=PLOT_SIZE):
     img[pad - 1:h - pad + 1, pad - 1, :3] = 0.5        # y axis
     for frac in (0.25, 0.5, 0.75):                      # faint grid
         img[pad + int(frac * (h - 2 * pad)), pad:w - pad, :3] = 0.2
-    data = np.asarray(history, float).reshape(-1, 2) if len(history) else np.zeros((0, 2))
+    data = history_array(history)
     if len(data) == 0:
         return img
     logs, failed = _log_values(data)
     n = len(data)
     xs = pad + (np.arange(n) / max(n - 1, 1)) * (w - 2 * pad - 1)
+    step = max(1, int(np.ceil((w - 2 * pad) / max(n, 1))))
     for x in xs[failed]:                               # generations whose network missed a region
-        img[0:pad - 1, int(round(x)):int(round(x)) + 2, :3] = FAILED_RGB
+        x0 = int(round(x))
+        img[0:pad - 1, x0:x0 + max(step, 2), :3] = FAILED_RGB
+        img[pad:h - pad, x0:x0 + step, :3] = 0.5 * img[pad:h - pad, x0:x0 + step, :3] \
+            + 0.5 * np.array((0.28, 0.10, 0.10))
     finite = logs[np.isfinite(logs)]
     if finite.size == 0:
         return img
@@ -83,11 +103,15 @@ def plot_pixels(history, size=PLOT_SIZE):
 
 
 def _log_values(data):
-    """log10 of the (n, 2) history with non-positive values and failed aggregates (exactly 1)
-    as NaN; and the mask of failed generations."""
-    failed = data[:, 1] == 1.0
+    """log10 of the history's two fitness columns with non-positive values and the aggregates
+    of failed generations as NaN; and the mask of failed generations (``history_array``
+    rows)."""
+    data = np.asarray(data, float)
+    if data.shape[1] < 3:
+        data = history_array(data)
+    failed = data[:, 2] > 0.5
     with np.errstate(divide="ignore", invalid="ignore"):
-        logs = np.where(data > 0, np.log10(data), np.nan)
+        logs = np.where(data[:, :2] > 0, np.log10(data[:, :2]), np.nan)
     logs[failed, 1] = np.nan
     return logs, failed
 
@@ -95,7 +119,7 @@ def _log_values(data):
 def plot_range(history):
     """(lo, hi, n_failed): the range of the plotted fitness values (None, None when nothing is
     plotted) and how many generations missed a region."""
-    data = np.asarray(history, float).reshape(-1, 2) if len(history) else np.zeros((0, 2))
+    data = history_array(history)
     logs, failed = _log_values(data)
     finite = logs[np.isfinite(logs)]
     if finite.size == 0:
@@ -139,7 +163,10 @@ def live_key(run):
 
 
 def live_history(run):
-    return [[h["best_local"], h["aggregate_global"]] for h in run.history]
+    misses = getattr(run, "best_misses", [])
+    return [[h["best_local"], h["aggregate_global"]]
+            + ([int(misses[i])] if i < len(misses) and misses[i] is not None else [])
+            for i, h in enumerate(run.history)]
 
 
 def update_live_plot(run):
@@ -150,7 +177,22 @@ def update_live_plot(run):
         plot_icon(live_key(run), hist, LIVE_PLOT_EVERY_S)
 
 
-def draw_plot(layout, key, history, live=False):
+def plot_caption(history):
+    """What the plot shows, in the user's terms (the lines under it)."""
+    lo, hi, n_failed = plot_range(history)
+    n = len(history_array(history))
+    lines = [f"The search's progress over {n} generations (higher is better, log scale):",
+             "orange: the best subnetwork's score; blue: the whole network's score"]
+    if n_failed:
+        lines.append(f"red: {n_failed} of {n} generations whose best network misses a region"
+                     + (" (every one: no network found captures them all)" if n_failed == n
+                        else ""))
+    if lo is None:
+        lines.append("nothing to plot yet")
+    return lines
+
+
+def draw_plot(layout, key, history, live=False, context=None):
     if not history:
         return
     col = layout.column(align=True)
@@ -158,13 +200,15 @@ def draw_plot(layout, key, history, live=False):
     # when it is missing
     icon = plot_icon(key, history, float("inf") if live else 0.0)
     col.template_icon(icon_value=icon, scale=PLOT_SCALE)
-    lo, hi, n_failed = plot_range(history)
-    col.label(text=f"x: generation 1..{len(history)}")
-    col.label(text=(f"y: fitness (log) {lo:.3g} .. {hi:.3g}" if lo is not None
-                    else "y: fitness (log): nothing to plot"))
-    col.label(text="orange: best local, blue: aggregate")
-    if n_failed:
-        col.label(text=f"red: {n_failed} missed a region", icon='ERROR')
+    from .panel import wrapped_label
+    n_failed = plot_range(history)[2]
+    for i, line in enumerate(plot_caption(history)):
+        if context is not None:
+            wrapped_label(col, context, line, icon='ERROR' if line.startswith("red:") else 'NONE',
+                          alert=line.startswith("red:"), boxes=1)
+        else:
+            col.label(text=line)
+    return n_failed
 
 
 # ---------------------------------------------------------------- legends

@@ -21,6 +21,9 @@ from ..blender.mesh import mm_per_unit
 from ..core import settings
 from ..core.settings import PlanSettings
 
+# the open sections of the Results panel (not settings: Paper Defaults leaves them)
+SECTION_PROPS = ("show_fixes", "show_other_fixes", "show_region_list", "show_precision",
+                 "show_subnetworks", "show_plot", "show_details")
 EVAL_SOURCE_ITEMS = [("SELECTED", "Selected cameras", "The selected camera objects"),
                      ("COLLECTION", "Collection", "Every camera in a collection")]
 # fields with a switch, two properties or a unit of their own
@@ -250,7 +253,7 @@ class ParisianPlannerSettings(bpy.types.PropertyGroup):
     frame_after_plan: BoolProperty(
         name="Frame after plan", default=True,
         description="After a plan (and when its preview starts), fit the 3D views to the "
-        "object and the viewing sphere")
+        "object and the planned cameras")
     colmap_dir: StringProperty(name="COLMAP folder", subtype='DIR_PATH', default="//colmap/",
                                description="Folder for the COLMAP text model (cameras.txt, "
                                "images.txt, points3D.txt)")
@@ -260,6 +263,23 @@ class ParisianPlannerSettings(bpy.types.PropertyGroup):
 
     # ------------------------------------------------------------- results
     results: CollectionProperty(type=ParisianResult)
+    # which sections of the Results panel are open (``layout.panel_prop``)
+    show_fixes: BoolProperty(name="Fixes", default=True,
+                             description="The suggested fix that gains most (others folded)")
+    show_other_fixes: BoolProperty(name="Other fixes", default=False,
+                                   description="The other suggested fixes, best first")
+    show_region_list: BoolProperty(name="Regions", default=False,
+                                   description="Each region: its colour, targets, captured or "
+                                   "not and why")
+    show_precision: BoolProperty(name="Precision", default=False,
+                                 description="The precision colours' legend")
+    show_subnetworks: BoolProperty(name="Subnetworks", default=False,
+                                   description="The cameras of each subnetwork")
+    show_plot: BoolProperty(name="Plot", default=False,
+                            description="The search's progress per generation")
+    show_details: BoolProperty(name="Details", default=False,
+                               description="The optimiser's fitness, the share of the valid "
+                               "targets, the proven bound and the run's trade-off")
 
 
 ParisianPlannerSettings.__annotations__.update(_setting_properties())

@@ -132,7 +132,21 @@ def _write_text(name, content, previous=None):
     return txt.name
 
 
-def store_result(scene, object_name, report, kind, *, cancelled=False, generations_total=0):
+def regions_are_tagged(obj):
+    """Whether the object's region attribute is the one automatic tagging wrote (Tag Regions or
+    a plan), not painted over since: a plan with another R tags it again."""
+    stamp = obj.get(battr.REGIONS_TAGGED) if obj is not None else None
+    regions = battr.read_regions(obj.data) if stamp is not None else None
+    if regions is None:
+        return False
+    try:
+        return json.loads(stamp).get("checksum") == battr._checksum(regions)
+    except (TypeError, ValueError, AttributeError):
+        return False
+
+
+def store_result(scene, object_name, report, kind, *, cancelled=False, generations_total=0,
+                 regions_automatic=None):
     """Write (or replace) the results entry and the report text for an object; returns it."""
     props = uprops.get(scene)
     _, entry = uprops.find_result(props, object_name, kind)
@@ -158,9 +172,11 @@ def store_result(scene, object_name, report, kind, *, cancelled=False, generatio
     entry.generations_total = int(generations_total)
     entry.cancelled = bool(cancelled)
     entry.total_s = float(report.get("timing", {}).get("total_s", 0.0) or 0.0)
-    entry.outcome_json = json.dumps(uoutcome.outcome(report))
+    entry.outcome_json = json.dumps(uoutcome.outcome(report, regions_automatic))
     entry.history_json = json.dumps([[_finite_or(h["best_local"], 0.0),
                                       _finite_or(h["aggregate_global"], 0.0)]
+                                     + ([int(bool(h["best_misses_region"]))]
+                                        if "best_misses_region" in h else [])
                                      for h in report["history"]])
     return entry
 
@@ -211,7 +227,9 @@ def finish_plan(scene, obj, problem, report, *, generations_total=0, context=Non
     if battr.write_sigma_colors(obj, report, report["summary"]["mm_per_unit"]) == "nearest":
         notes.append("modifiers change the face count: each face shows the precision of its nearest target")
     store_result(scene, obj.name, report, "PLAN", cancelled=report.get("cancelled", False),
-                 generations_total=generations_total)
+                 generations_total=generations_total,
+                 regions_automatic=problem.regions_source == "automatic"
+                 or regions_are_tagged(obj))
     if context is not None:
         try:
             show_in_viewports(context, uprops.get(scene))

@@ -12,8 +12,13 @@ setting; the re-plan no longer excludes the underside; the planned cameras are d
 subnetwork's colour inside the framed view; selecting a planned camera keeps its plan in the
 Results; the precision legend's swatches are on the screen in the colours of the mesh's scale and
 its range is the report's; Render Images with even lighting (the scene's light off, restored);
-COLMAP and NeRF exports; the remaining failure's "use more cameras" fix clicked and re-planned.
-The captured count ("Regions captured k/R") and the legend's range ("46.4 µm (best)", ...) are
+COLMAP and NeRF exports; the offered fixes applied in turn (at most three) until every region is
+captured or the panel says why one cannot be from this rig.  The object is real-sized (0.25 m):
+the camera outlines drawn are measured on the screen against the object (and the old drawing,
+at display size 1, fails that check), the framing against the free part of the view, and every
+line of text the sidebar wraps is read back off the screen whole (lines wrapped for a wider
+sidebar, which Blender cuts, are not).
+The captured count ("Regions captured k/R") and the legend's range ("5.87 µm (best)", "15.4 µm (worst)": one unit) are
 read off the screenshots' pixels with Blender's own font (tests/gui/screen_text.py) and compared
 with the report; controls show the reading follows the pixels (the panel made to show another
 count, the legend drawn 10x larger: read as such, rejected).  Screenshots ``scan_*.png`` and
@@ -175,6 +180,200 @@ def find_on_screen(reader, steps=5, tries=8):
         scrolled += steps
 
 
+def span(points):
+    """The largest distance between two of the points (an outline's size, whatever its
+    orientation)."""
+    p = np.asarray(points, float)
+    return float(np.linalg.norm(p[:, None] - p[None], axis=2).max())
+
+
+def components(mask):
+    """The 8-connected components of a boolean image: [(n_pixels, width, height, (cx, cy))],
+    largest first (a flood fill over the set pixels)."""
+    ys, xs = np.nonzero(mask)
+    todo = set(zip(ys.tolist(), xs.tolist()))
+    out = []
+    while todo:
+        stack = [todo.pop()]
+        pix = []
+        while stack:
+            y, x = stack.pop()
+            pix.append((y, x))
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    q = (y + dy, x + dx)
+                    if q in todo:
+                        todo.remove(q)
+                        stack.append(q)
+        a = np.array(pix)
+        h, w = np.ptp(a[:, 0]) + 1, np.ptp(a[:, 1]) + 1
+        out.append((len(pix), int(w), int(h), (float(a[:, 1].mean()), float(a[:, 0].mean()))))
+    return sorted(out, reverse=True)
+
+
+def free_view(view_mod):
+    """(WINDOW region, its width not covered by the sidebar)."""
+    area = view3d()
+    wr = region(area, 'WINDOW')
+    return wr, wr.width - view_mod._covered_right(area, wr)
+
+
+def projected_extent(wr, r3d, points):
+    """(width, height) in pixels of world points projected into the view (None: behind it)."""
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+    p = [location_3d_to_region_2d(wr, r3d, Vector(q)) for q in points]
+    if any(v is None for v in p):
+        return None
+    xs, ys = [v.x for v in p], [v.y for v in p]
+    return max(xs) - min(xs), max(ys) - min(ys), min(xs), max(xs), min(ys), max(ys)
+
+
+def outline_pixels(plan_collection):
+    """What the planned cameras add to the viewport (a generator: yield from it): the pixels
+    that change when the plan's collection is hidden, in the part of the view the sidebar
+    leaves free; ``(mask, screenshot with the cameras)``."""
+    view = addon_module("ui.ops.view")
+    wr, free_w = free_view(view)
+    wr.tag_redraw()
+    yield 0.8
+    shown = grab()
+    plan_collection.hide_viewport = True
+    wr.tag_redraw()
+    yield 0.8
+    hidden = grab()
+    plan_collection.hide_viewport = False
+    wr.tag_redraw()
+    yield 0.8
+    a, _ = crop(shown, wr, wr.width - free_w)
+    b, _ = crop(hidden, wr, wr.width - free_w)
+    return np.abs(a - b).max(axis=2) > 40, shown
+
+
+def measure_outlines(cams, obj, plan_collection, camera_draw):
+    """The drawn outlines against the object, in screen pixels (a generator): the changed
+    pixels' components (one per camera where outlines do not overlap on the screen), the
+    outline each camera should have (its drawn segments projected) and the object's extent
+    (its vertices projected)."""
+    r3d = view3d().spaces.active.region_3d
+    r3d.update()
+    mask, shot = yield from outline_pixels(plan_collection)
+    wr = region(view3d(), 'WINDOW')
+    comps = [c for c in components(mask) if c[0] >= 15]
+    scene = bpy.context.scene
+    expected = [projected_extent(wr, r3d, camera_draw.camera_segments(c, scene)) for c in cams]
+    expected = [max(e[0], e[1]) for e in expected if e is not None]
+    ob_ext = projected_extent(wr, r3d, [obj.matrix_world @ v.co for v in obj.data.vertices])
+    return {"components": len(comps),
+            "drawn_px": [max(c[1], c[2]) for c in comps],
+            "drawn_median_px": float(np.median([max(c[1], c[2]) for c in comps])) if comps else 0.0,
+            "drawn_max_px": max((max(c[1], c[2]) for c in comps), default=0),
+            "expected_median_px": float(np.median(expected)) if expected else 0.0,
+            "object_px": max(ob_ext[0], ob_ext[1]) if ob_ext else 0.0,
+            "changed_pixels": int(mask.sum())}, shot
+
+
+def outlines_ok(m):
+    """The outlines are readable: each smaller than the object on the screen (median under 3/4
+    of it, none larger than it) and as large as the camera's display size makes it."""
+    return (m["components"] >= 3 and m["object_px"] > 50
+            and m["drawn_median_px"] < 0.75 * m["object_px"]
+            and m["drawn_max_px"] < m["object_px"]
+            and abs(m["drawn_median_px"] - m["expected_median_px"]) < 0.4 * m["expected_median_px"])
+
+
+_TEMPLATES = {}
+
+
+def text_template(render, text):
+    """The glyph coverage of ``text`` as Blender's font draws it, cropped to its ink."""
+    text_templates(render, [text])
+    return _TEMPLATES[text]
+
+
+def text_templates(render, texts):
+    """Render the templates of ``texts`` not rendered yet, in one off-screen buffer."""
+    todo = [t for t in dict.fromkeys(texts) if t not in _TEMPLATES]
+    if not todo:
+        return
+    for text, img in zip(todo, render(todo, (40, 1000), (4, 28))):
+        rows = np.nonzero((img > screen_text.GLYPH).any(axis=1))[0]
+        cols = np.nonzero((img > screen_text.GLYPH).any(axis=0))[0]
+        _TEMPLATES[text] = (img[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
+                            if len(rows) else None)
+
+
+def scroll_top():
+    """The sidebar scrolled back to its top (a generator)."""
+    ui = region(view3d(), 'UI')
+    x, y = ui.x + ui.width // 2, ui.y + ui.height // 2
+    w = win()
+    w.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
+    for _ in range(60):
+        w.event_simulate('WHEELUPMOUSE', 'PRESS', x=x, y=y)
+    yield 0.6
+
+
+def match_lines(img, render, lines, best):
+    """Update ``best`` (text: best NCC so far) with how well each line of ``lines`` matches the
+    sidebar on this screenshot, aligned with the right end of an ink run of a text line at least
+    as wide as the line (the label's icon may come before it): a line drawn whole matches at
+    about 0.99; one Blender cut with "..." ends otherwise and does not."""
+    sub = crop(img, region(view3d(), 'UI'), 6)[0]     # (the scrollbar's strip left out)
+    cands = []
+    for band in screen_text.text_lines(sub):
+        sig, _ = screen_text.strip_of(sub, band)
+        if sig.max() <= 0:
+            continue
+        cands += [(sig, c0, c1) for c0, c1 in screen_text.clusters(sig, 12)]
+    text_templates(render, [t.strip() for t in lines if t.strip()])
+    for text in lines:
+        if best.get(text, -1.0) >= 0.97 or not text.strip():
+            continue
+        tmpl = text_template(render, text.strip())
+        best.setdefault(text, -1.0)
+        if tmpl is None:
+            continue
+        th, tw = tmpl.shape
+        for sig, c0, c1 in cands:
+            if c1 - c0 < tw - 2 or th > sig.shape[0]:
+                continue
+            win = sig[:, max(0, c1 - tw - 2):min(sig.shape[1], c1 + 2)]
+            if win.shape[1] >= tw:
+                best[text] = max(best[text], float(screen_text._ncc_map(win, tmpl).max()))
+    return best
+
+
+def find_anywhere(img, render, texts):
+    """{text: best NCC anywhere in the sidebar's text lines} (buttons too: no alignment)."""
+    sub = crop(img, region(view3d(), 'UI'), 6)[0]
+    strips = [screen_text.strip_of(sub, band)[0] for band in screen_text.text_lines(sub)]
+    out = {}
+    for text in texts:
+        tmpl = text_template(render, text)
+        out[text] = max((float(screen_text._ncc_map(sig, tmpl).max()) for sig in strips
+                         if tmpl.shape[0] <= sig.shape[0] and tmpl.shape[1] <= sig.shape[1]),
+                        default=-1.0)
+    return out
+
+
+def read_back_sidebar(render, panel_mod, pages=10, shot=None):
+    """Every line the sidebar's panels wrapped at their last redraw, looked for on the screen
+    from the top of the sidebar down (a generator): ``(lines, {line: best NCC})``."""
+    yield from scroll_top()
+    yield from redraw_sidebar()
+    lines = list(dict.fromkeys(panel_mod.DRAWN_LINES))
+    best = {}
+    for page in range(pages):
+        match_lines(grab(), render, lines, best)
+        if shot and page < 3:
+            screenshot(f"{shot}_{page}.png")
+        if all(v >= 0.97 for v in best.values()):
+            break
+        yield from scroll_sidebar(10)
+    yield from scroll_top()
+    return lines, best
+
+
 def report_of(props):
     entry = next(r for r in props.results if r.object_name == OBJECT and r.kind == "PLAN")
     return entry, json.loads(bpy.data.texts[entry.text_name].as_string())
@@ -263,6 +462,11 @@ def script():
         check("during the run the view is fitted to the viewing sphere (the preview in view)",
               r3d.view_distance > 2 * distance_before and p is not None and 0 <= p.y <= wr.height,
               f"distance {distance_before:.3g} -> {r3d.view_distance:.3g}, sphere top at {p}")
+        yield 0.3
+        screenshot("scan_2a_running.png")
+    lines = addon_module("blender.draw")._LINES or []
+    preview_size = (float(np.median([span(c) for _, pts in lines
+                                     for c in pts.reshape(-1, 16, 3)])) if lines else None)
     yield from wait_until(lambda: run is None or not run.running, 120.0)
     yield 1.0
     entry, rep = report_of(props)
@@ -310,6 +514,91 @@ def script():
     check("camera display size scaled to the sphere",
           all(abs(c.data.display_size - 0.08 * rep["object"]["sphere_radius"]) < 1e-4 for c in cams),
           f"{cams[0].data.display_size:.3g} for radius {rep['object']['sphere_radius']:.3g}")
+    # --- what is drawn: each camera's outline on the screen against the object's extent
+    camera_draw = addon_module("blender.camera_draw")
+    view_mod = addon_module("ui.ops.view")
+    plan_coll = next(c for c in bpy.data.collections if c.get("parisian_plan_for") == OBJECT)
+    m, shot = yield from measure_outlines(cams, obj, plan_coll, camera_draw)
+    screenshot("scan_2b_outlines.png")
+    timing["outlines"] = {"drawn": m}
+    check("the drawn camera outlines are small beside the 0.25 m object and as large as their "
+          "display size (measured on the screen)", outlines_ok(m),
+          f"{m['components']} outlines, median {m['drawn_median_px']:.0f} px (expected "
+          f"{m['expected_median_px']:.0f}), largest {m['drawn_max_px']} px; object "
+          f"{m['object_px']:.0f} px")
+    # control: the drawing before issue 26 (view_frame's corners as they come, display size 1)
+    # is measured as such and fails the check
+    real_scale = camera_draw.display_scale
+    camera_draw.display_scale = lambda ob: 1.0
+    old_m, _ = yield from measure_outlines(cams, obj, plan_coll, camera_draw)
+    screenshot("scan_control_outlines_unscaled.png")
+    camera_draw.display_scale = real_scale
+    timing["outlines"]["control_unscaled"] = old_m
+    check("control: outlines drawn at display size 1 (the old drawing) are measured larger than "
+          "the object and fail the check", not outlines_ok(old_m)
+          and old_m["drawn_max_px"] > old_m["object_px"],
+          f"largest {old_m['drawn_max_px']} px, {old_m['components']} components; object "
+          f"{old_m['object_px']:.0f} px")
+    built_size = float(np.median([span(camera_draw.camera_segments(c, scene)) for c in cams]))
+    check("the outlines keep their size when the run ends (the preview's = the built cameras')",
+          preview_size is not None and abs(preview_size - built_size) < 0.01 * built_size,
+          f"preview {preview_size} vs built {built_size:.4g} (scene units, median per camera)")
+    # --- framing: the plan fills the part of the view the sidebar leaves free
+    wr, free_w = free_view(view_mod)
+    r3d.update()
+    ext = projected_extent(wr, r3d, view_mod.plan_points(obj))
+    fill = max(ext[0] / free_w, ext[1] / wr.height) if ext else 0.0
+    timing["framing"] = {"fill": fill, "free_px": [free_w, wr.height],
+                         "plan_px": list(ext[:2]) if ext else None}
+    check("after the plan the plan fills the free part of the view (framed)",
+          ext is not None and fill > 0.8 and ext[2] >= -2 and ext[3] <= free_w + 2
+          and ext[4] >= -2 and ext[5] <= wr.height + 2,
+          f"plan {ext and [round(v) for v in ext]} px in {free_w}x{wr.height}: fill {fill:.2f}")
+
+    # --- the Results panel: the headline, then the buttons, seen together without scrolling
+    panel_mod = addon_module("ui.panel")
+    # the panel's first line and its buttons on one screen: seen without scrolling the panel
+    head = f"Plan: {props.method}, {len(cams)} cameras"
+    together, scrolled, seen = False, 0, {}
+    while not together and scrolled <= 40:
+        seen = find_anywhere(grab(), render, [head, "Frame Plan"])
+        together = min(seen.values()) >= 0.95
+        if not together:
+            yield from scroll_sidebar(4)
+            scrolled += 4
+    screenshot("scan_2c_results.png")
+    check("the Results panel's first line, its headline and its buttons fit on one screen",
+          together, f"{seen}, scrolled {scrolled}")
+    yield from scroll_sidebar(scrolled + 10, down=False)
+    # --- every line of text the sidebar wraps, read back off the screen: drawn whole
+    sections = ("show_region_list", "show_plot", "show_details", "show_other_fixes",
+                "show_precision", "show_subnetworks")
+    for name in sections:
+        setattr(props, name, True)
+    lines, best = yield from read_back_sidebar(render, panel_mod, shot="scan_2d_sections_open")
+    bad = {t: round(v, 3) for t, v in best.items() if v < 0.97}
+    ui = region(view3d(), 'UI')
+    timing["text"] = {"lines": len(lines), "sidebar_width_px": ui.width,
+                      "worst_match": min(best.values(), default=None), "not_found": bad}
+    check("every line the sidebar wraps is on the screen whole (wrapped at words to the "
+          "sidebar's width, never cut)", lines and not bad,
+          f"{len(lines)} lines at {ui.width} px, worst match "
+          f"{min(best.values(), default=0):.3f}; not found: {list(bad.items())[:4]}")
+    # control: wrapped to three times the width, the lines are cut by Blender ("...") and the
+    # read-back does not find them whole
+    real_width = panel_mod.label_width
+    panel_mod.label_width = lambda *a, **k: 3 * real_width(*a, **k)
+    lines_c, best_c = yield from read_back_sidebar(render, panel_mod, pages=1,
+                                                   shot="scan_control_text_too_wide")
+    panel_mod.label_width = real_width
+    # the first page shows the Tag Regions note and the Run panel's outcome: long lines
+    top = [t for t in lines_c if t.startswith(("tagged '", "finished "))]
+    cut = [t for t in top if best_c.get(t, -1.0) < 0.97]
+    check("control: lines wrapped for a 3x wider sidebar are cut on the screen and not found "
+          "whole", top and cut == top, f"{len(cut)} of {len(top)} not found: {cut[:2]}")
+    for name in sections:
+        setattr(props, name, False)
+    yield from redraw_sidebar()
 
     # --- the one-click fix (the highlighted button below Plan Cameras)
     fix = next((f for f in oc["fixes"] if f.get("setting") == "elevation_min"), None)
@@ -375,6 +664,7 @@ def script():
     # --- the precision legend: swatches on screen, range = the report's
     with ui_context():
         bpy.ops.parisian.show_colors('INVOKE_DEFAULT', mode='PRECISION')
+    props.show_precision = True          # the Precision section opened
     yield from scroll_sidebar(40)
     img = grab()
     screenshot("scan_4_legend.png")
@@ -459,38 +749,38 @@ def script():
     yield 0.5
     screenshot("scan_6_rendered.png")
 
-    # --- the remaining failure's "more cameras" fix, clicked: what it gives is reported
-    more = next((f for f in oc2["fixes"] if f.get("setting") == "cameras"), None)
-    if oc2["state"] == "ok":     # the fix (and the regions tagged again for it) captured all
-        timing["captured"]["more_cameras"] = "not needed: every region captured after the fix"
-        return
-    if more is None:
-        timing["captured"]["more_cameras"] = ("not suggested after the first fix: "
-                                              f"{[f['text'] for f in oc2['fixes']]}")
-        return
-    with_setting = [f for f in oc2["fixes"] if f.get("setting")]
-    yield from scroll_sidebar(60, down=False)
-    found, scrolled = fix_buttons(grab()), 0
-    while len(found) < len(with_setting) and scrolled < 30:
-        yield from scroll_sidebar(5)
-        scrolled += 5
-        found = fix_buttons(grab())
-    if not check("the 'more cameras' fix button found on the screen",
-                 len(found) == len(with_setting), f"{found} for {len(with_setting)} fixes"):
-        return
-    yield from click(*found[with_setting.index(more)][:2])
-    yield 0.5
-    check("one click applied the 'more cameras' fix", props.cameras == more["value"],
-          f"{more['text']}: cameras = {props.cameras}")
-    yield from scroll_sidebar(scrolled + 10, down=False)
-    entry, rep = yield from replan(scheduler, props)
-    want = (rep["summary"]["regions_captured"], rep["object"]["n_regions"])
+    # --- the offered fixes in turn (the primary one, highlighted): at most three in all reach
+    # every region captured or "cannot be captured from this rig: <reason>"
+    steps = [first_fix["text"]]
+    while oc2["state"] != "ok" and not oc2.get("cannot") and len(steps) < 3:
+        primary = next((f for f in oc2["fixes"] if f.get("primary")), None)
+        if not check(f"step {len(steps) + 1}: a primary fix is offered", primary is not None,
+                     oc2["fixes"]):
+            break
+        yield from scroll_sidebar(60, down=False)
+        found, scrolled = fix_buttons(grab()), 0
+        while not found and scrolled < 40:
+            yield from scroll_sidebar(5)
+            scrolled += 5
+            found = fix_buttons(grab())
+        if not check("the primary fix's button found on the screen", found, found):
+            break
+        yield from click(*found[0][:2])
+        yield 0.5
+        yield from scroll_sidebar(scrolled + 10, down=False)
+        steps.append(primary["text"])
+        entry, rep = yield from replan(scheduler, props)
+        oc2 = entry.outcome()
+    timing["captured"]["fix_steps"] = steps
+    check("the offered fixes, applied in turn, end in every region captured or a clear "
+          "'cannot be captured from this rig' within three steps",
+          oc2["state"] == "ok" or bool(oc2.get("cannot")),
+          f"{len(steps)} steps {steps}: {oc2['state']} {oc2.get('cannot')}")
     shown, detail, _, scrolled = yield from find_on_screen(count_on_screen)
-    check(f"with {props.cameras} cameras the screenshot shows the report's captured count "
-          f"(read off the pixels)", shown == want, f"{detail}; report {want[0]}/{want[1]}")
-    timing["captured"]["more_cameras"] = (f"{want[0]}/{want[1]} with "
-                                          f"{rep['settings']['cameras']} cameras ({more['text']})")
-    screenshot("scan_7_more_cameras.png")
+    want = (rep["summary"]["regions_captured"], rep["object"]["n_regions"])
+    check("at the end the screenshot shows the report's captured count (read off the pixels)",
+          shown == want, f"{detail}; report {want[0]}/{want[1]}")
+    screenshot("scan_7_after_fixes.png")
 
 
 REC.run(script())

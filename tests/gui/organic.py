@@ -9,6 +9,7 @@ import numpy as np
 
 NAME = "Scan"
 FLOOR_Z = -0.45          # the underside: z clipped at this height (metres), a flat disc
+REAL_SCALE = 0.125       # make_blob(scale=REAL_SCALE): about 0.25 m across, a real scan's size
 
 
 def blob_geometry(n_lon=24, n_lat=14, seed=3):

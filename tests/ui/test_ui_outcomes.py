@@ -13,6 +13,7 @@ import pytest
 
 from parisian_addon.blender import attributes as battr
 from parisian_addon.blender import scene as bscene
+from parisian_addon.core import feasibility as feas
 from parisian_addon.ui import outcome, panel, plot, results
 from parisian_addon.ui.ops import view
 
@@ -66,8 +67,28 @@ def test_failing_plan_says_why_and_the_fix_is_one_click():
     lines = outcome.headline(oc, entry.worst_sigma_mm, entry.rms_sigma_mm, entry.coverage,
                              entry.regions_captured, entry.n_regions)
     assert not any("inf" in s for s in lines)
-    assert lines[2] == f"Regions captured {entry.regions_captured}/{entry.n_regions}"
-    assert "failed" in outcome.fitness_text(entry.global_fitness, False, "m")
+    assert f"Regions captured {entry.regions_captured}/{entry.n_regions}" in lines
+    # the headline: the share of all the object's targets, then why the rest are not
+    # (counted here from the report's targets)
+    n_all = len(rep["targets"])
+    n_recon = sum(1 for t in rep["targets"] if not t["excluded"] and t["covariance"] is not None)
+    by = {}
+    for t in rep["targets"]:
+        if t["excluded"]:
+            by[t["exclusion_reason"]] = by.get(t["exclusion_reason"], 0) + 1
+    n_ex = sum(by.values())
+    assert lines[0].startswith("Reconstructed ") and lines[0].endswith(
+        f"of the object's targets ({n_recon} of {n_all})")
+    assert abs(float(lines[0].split()[1].rstrip("%")) - 100 * n_recon / n_all) < 0.1
+    assert lines[1] == (f"Not reconstructed: {n_ex} excluded before the search ("
+                        + ", ".join(f"{v} {feas.REASONS[k]}" for k, v in
+                                    sorted(by.items(), key=lambda kv: -kv[1])) + ")")
+    assert lines[2] == f"{n_all - n_ex - n_recon} missed by this network"
+    s = rep["summary"]
+    assert (s["n_targets"], s["n_excluded"], s["n_missed"]) == (n_all, n_ex, n_all - n_ex - n_recon)
+    assert s["coverage_all"] == pytest.approx(n_recon / n_all)
+    assert s["coverage"] == pytest.approx(n_recon / (n_all - n_ex))     # over the valid ones
+    assert "misses a region" in outcome.fitness_text(entry.global_fitness, False, "m")
     fix = next(f for f in oc["fixes"] if f.get("setting") == "elevation_min")
     assert bpy.ops.parisian.apply_fix(setting="elevation_min", value=fix["value"]) == {'FINISHED'}
     assert props().elevation_min == pytest.approx(fix["value"] * math.pi / 180, abs=1e-6)

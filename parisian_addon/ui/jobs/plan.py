@@ -68,6 +68,8 @@ class PlanRun(Job):
         self.step_times = []
         self._last_preview = 0.0
         self._preview_due = False
+        self.best_misses = []            # per generation: the best network so far misses a region
+        self._best_misses = None
 
     # ------------------------------------------------------------ progress for the panel
     @property
@@ -130,6 +132,8 @@ class PlanRun(Job):
         elif phase == "optimise":
             self.step_times.append(time.perf_counter() - t0)
             self._update_best()
+            self.best_misses.extend([self._best_misses] * (len(pipe.history)
+                                                            - len(self.best_misses)))
         if pipe.phase == "count":
             self.message = "the fewest cameras (exact solver)"
         elif pipe.phase == "refine":
@@ -150,10 +154,26 @@ class PlanRun(Job):
         if key == self._best_key:
             return
         self._best_key = key
+        self._best_misses = self._misses_region()
         self.best_fitness = float(best.fitness)
         self.worst_sigma_mm = (report_mod.estimated_worst_sigma(self.pipeline.problem, best)
                                * self.pipeline.mm_per_unit)
         self._preview_due = True
+
+    def _misses_region(self):
+        """Whether the engine's best network so far misses a region (at its grid directions, as
+        the search scored it), or None where the engine does not say."""
+        eng = self.pipeline.engine
+        genes = getattr(getattr(eng, "record", None), "best_genes", None)
+        if genes is None or not hasattr(eng, "directions"):
+            return None
+        try:
+            ev = eng.evaluator
+            acc, cnt = ev.sums(eng.directions(np.atleast_2d(genes)))
+            done = ev.evaluate_sums(acc, cnt, penalise_incomplete=True).complete
+        except (AttributeError, ValueError, IndexError, TypeError):
+            return None
+        return None if done is None else not bool(done[0])
 
     def tick(self, budget=None):
         """Work for about ``budget`` seconds (``slice_s``); False once the run has ended."""
@@ -228,6 +248,9 @@ class PlanRun(Job):
         report = self.pipeline.report
         report["timing"]["ui"] = {k: v for k, v in self.stats().items()
                                   if k not in ("wall_s", "optimise_wall_s")}
+        for h, missed in zip(report["history"], self.best_misses):
+            if missed is not None:      # for the plot: the generations whose best misses a region
+                h["best_misses_region"] = bool(missed)
         scene = bpy.data.scenes.get(self.scene_name)
         obj = scene.objects.get(self.object_name) if scene else None
         if obj is None:

@@ -11,7 +11,7 @@ from ...blender import attributes as battr
 from ...blender import mesh as bmesh
 from ...blender import scene as bscene
 from ...core import planner
-from ...core.report import summary_text
+from ...core.headline import status_text as summary_text
 from ...core.settings import PlanSettings, schema
 from .. import props as uprops
 from .. import results
@@ -265,7 +265,7 @@ class PARISIAN_OT_reset_settings(bpy.types.Operator):
                 "nerf_path", "rna_type", "name", "render_samples", "render_engine",
                 "render_percentage", "render_denoise", "render_even_light", "frame_after_plan"}
         for name in props.bl_rna.properties.keys():
-            if name not in keep:
+            if name not in keep and name not in uprops.SECTION_PROPS:   # the panel's sections
                 props.property_unset(name)
         self.report({'INFO'}, "settings reset to the defaults")
         return {'FINISHED'}

@@ -106,8 +106,9 @@ class PARISIAN_OT_show_colors(bpy.types.Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     mode: EnumProperty(items=[("REGIONS", "Regions", "Face colour per region"),
-                              ("PRECISION", "Precision", "Face colour by target sigma, blue (best) "
-                               "to red (worst); grey: not a target, magenta: not reconstructable")],
+                              ("PRECISION", "Precision", "Face colour by target \u03c3 on a log scale, "
+                               "purple (most precise) through green to yellow (least), as the "
+                               "legend shows; grey: not a target, magenta: not seen twice")],
                        name="Show")
 
     @classmethod
