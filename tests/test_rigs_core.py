@@ -221,3 +221,24 @@ def test_turntable_feasibility_names_what_low_rings_never_see():
     assert f["n_never_seen_twice"] >= above
     assert report["summary"]["n_reconstructable"] <= f["n_valid_targets"] - f["n_never_seen_twice"]
     assert f["coverage_bound"]["targets"] >= report["summary"]["n_reconstructable"]
+
+
+def test_turntable_cameras_auto_takes_the_fewest_stops_that_reach_the_goal():
+    problem, report = run(settings(rig="turntable", rings=2, cameras_auto=True))
+    auto = report["rig"]["cameras_auto"]
+    S = auto["stops"]
+    assert len(report["cameras"]) == 2 * S and not auto["proven"]
+    assert report["summary"]["n_reconstructable"] >= auto["goal_targets"]
+
+    def reconstructed(stops):   # the turntable plan at that many stops, evaluated afresh
+        import dataclasses
+        sub = dataclasses.replace(problem, settings=dataclasses.replace(
+            problem.settings, stops=stops, cameras_auto=False))
+        rings, _, tables = visibility.run_steps(rigs.turntable_steps(sub))
+        cams = rigs.turntable_cameras(problem, rigs.ring_spec_of(rings, tables))
+        return exact_key(problem, [c["matrix_world"] for c in cams])[0]
+
+    trials = (3, 4, 6, 8, 9, 12, 16, 18, 24, 36)
+    smaller = [t for t in trials if t < S]
+    if smaller:
+        assert reconstructed(smaller[-1]) < auto["goal_targets"]
