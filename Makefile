@@ -33,10 +33,13 @@ demo: $(STAMP)
 validate: $(STAMP)
 	$(PY) $(BLENDER_EXT) validate .
 
-# Mutation testing of the numpy core (minutes; not run by CI). Scores: docs/mutation.md.
+# Mutation testing of the numpy core (an hour or more on 2 cores; not run by CI). Scores:
+# docs/mutation.md. Both groups of modules; one of them: make mutation GROUPS=stages; one module:
+# MODULES=refine TESTS="core_problem test_refine_core" GROUP=stages scripts/mutation.sh DIR
+GROUPS ?= base stages
 mutation: $(STAMP)
 	$(PY) -m pip install -q mutmut==3.8.1
-	scripts/mutation.sh results/mutation
+	for g in $(GROUPS); do GROUP=$$g scripts/mutation.sh results/mutation-$$g || exit 1; done
 
 zip: $(STAMP)
 	mkdir -p $(DIST)

@@ -13,7 +13,8 @@
 #   TESTS    test files of tests/ to run against them and the helpers they import (names
 #            without .py),
 #   SELECT   the pytest -k expression the mutant runs use,
-#   JOBS     mutmut's --max-children (default 2), PYTHON the interpreter (default .venv).
+#   JOBS     mutmut's --max-children (default 2), PYTHON the interpreter (default .venv);
+#   SCORE_ONLY=1 scores the run already in SCRATCH again (no copy, no mutmut run).
 # e.g. MODULES=feasibility TESTS="test_feasibility test_feasibility_core" scripts/mutation.sh /tmp/m
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -31,6 +32,7 @@ esac
 modules="${MODULES:-$default_modules}"
 tests="${TESTS:-$default_tests}"
 select="${SELECT:-not monte_carlo and not builtin_object}"
+if [ -z "${SCORE_ONLY:-}" ]; then
 mkdir -p "$work/tests"
 rm -rf "$work/parisian_addon" "$work/mutants"
 cp -r "$root/parisian_addon" "$work/"
@@ -52,11 +54,14 @@ PY
 } > "$work/pyproject.toml"
 cd "$work"
 "$py" -m mutmut run --max-children "${JOBS:-2}" > mutmut.log 2>&1 || true
+fi
+cd "$work"
 "$py" -m mutmut results --all true > results.txt 2>/dev/null || true
 "$py" - "$py" "$modules" <<'PY'
 """Per-module scores; a survivor whose only change is a warning filter (np.errstate) or the
-dtype of an array that already has it (np.asarray/np.array/np.zeros dtype dropped or None) is
-counted as equivalent, one that only changes a message string separately."""
+dtype of an array that already has it (np.asarray/np.array/np.zeros/np.full dtype float, bool,
+object or np.* dropped or None) is counted as equivalent, one that only changes a message string
+separately; then the open survivors, one line each (survivors.txt)."""
 import collections, re, subprocess, sys
 py, modules = sys.argv[1], sys.argv[2].split()
 counts = collections.Counter()
@@ -67,22 +72,39 @@ for line in open("results.txt"):
         counts[m.group(2), m.group(3).strip()] += 1
         if m.group(3).strip() == "survived":
             survivors.append((m.group(2), m.group(1)))
-DTYPE = re.compile(r"(dtype=(float|np\.\w+)|, (float|np\.\w+)\))")
-def kind(name):
-    diff = subprocess.run([py, "-m", "mutmut", "show", name], capture_output=True, text=True).stdout
-    old = [l[1:] for l in diff.splitlines() if l.startswith("-") and not l.startswith("---")]
-    new = [l[1:] for l in diff.splitlines() if l.startswith("+") and not l.startswith("+++")]
+DTYPE = re.compile(r"(dtype=(float|bool|object|np\.\w+)|, (float|bool|object|np\.\w+)\))")
+DROP = r"dtype=\w+(\.\w+)?|, (float|bool|object|np\.\w+)\)|, None\)|, \)"
+try:    # mutmut's own diff in this process (one interpreter, not one per survivor)
+    from mutmut.__main__ import find_mutant, get_diff_for_mutant
+except ImportError:
+    find_mutant = None
+def diff_of(name):
+    if find_mutant is not None:
+        try:
+            return get_diff_for_mutant(name, path=find_mutant(name).path)
+        except Exception:
+            pass
+    return subprocess.run([py, "-m", "mutmut", "show", name], capture_output=True, text=True).stdout
+def kind(old, new):
     text = " ".join(old)
     if "errstate" in text:
         return "equivalent"
-    if DTYPE.search(text) and all(re.sub(r"dtype=\w+(\.\w+)?|, (float|np\.\w+)\)|, None\)|, \)", "", o)
-                                  == re.sub(r"dtype=\w+(\.\w+)?|, (float|np\.\w+)\)|, None\)|, \)", "", n)
+    if DTYPE.search(text) and all(re.sub(DROP, "", o) == re.sub(DROP, "", n)
                                   for o, n in zip(old, new)):
         return "equivalent"
     if "XX" in " ".join(new):
         return "message"
     return "open"
-kinds = collections.Counter((mod, kind(name)) for mod, name in survivors)
+kinds = collections.Counter()
+with open("survivors.txt", "w") as out:
+    for mod, name in survivors:
+        diff = diff_of(name)
+        old = [l[1:] for l in diff.splitlines() if l.startswith("-") and not l.startswith("---")]
+        new = [l[1:] for l in diff.splitlines() if l.startswith("+") and not l.startswith("+++")]
+        k = kind(old, new)
+        kinds[mod, k] += 1
+        out.write(f"{k:10s} {name}: {' / '.join(o.strip() for o in old)} -> "
+                  f"{' / '.join(n.strip() for n in new)}\n")
 print(f"{'module':12s} killed survived  (equivalent, message only)  killed share  of non-equivalent")
 for mod in modules:
     k, s = counts[mod, "killed"], counts[mod, "survived"]
@@ -95,4 +117,4 @@ E = sum(kinds[m, "equivalent"] for m in modules)
 print(f"all: {K} killed, {S} survived ({E} equivalent): {K / max(K + S - E, 1):.3f} of the "
       f"non-equivalent mutants killed")
 PY
-echo "survivors: cd $work && $py -m mutmut results; $py -m mutmut show NAME"
+echo "survivors (kind, name: old -> new): $work/survivors.txt; cd $work && $py -m mutmut show NAME"
