@@ -423,6 +423,7 @@ def validate_steps(scene, object_name, report, out_dir, target_px=10.0,
         samples=samples, resolution=resolution, noise=noise, blur=blur)
     t3 = time.perf_counter()
     measure.flag_partial(measurements)
+    measure.flag_merged(measurements)
     result = measure.analyse(report, P_known, measurements, ref, mm)
     t4 = time.perf_counter()
     if bundle:

@@ -199,6 +199,23 @@ def flag_partial(measurements, share=0.85):
     return int(np.sum(ratio < lim))
 
 
+def flag_merged(measurements, share=1.5):
+    """Mark as "merged" the "ok" measurements whose blob area over its expected area is above
+    ``share`` times the median of that ratio: the disc's blob ran into a neighbour's (targets
+    closer in that image than the validation's disc size), so its centroid lies between the two
+    (measured: 1.2 px off on the scan at a 62 degree view). Like "crowded", a limit of the
+    validation's discs, not of the plan. Returns the number flagged."""
+    ok = [m for m in measurements if m["status"] == "ok" and m.get("area_expected")]
+    if not ok:
+        return 0
+    ratio = np.array([m["area"] / m["area_expected"] for m in ok])
+    lim = share * float(np.median(ratio))
+    for m, q in zip(ok, ratio):
+        if q > lim:
+            m["status"] = "merged"
+    return int(np.sum(ratio > lim))
+
+
 def bright_blobs(image, threshold, min_area=3):
     """Centroids (n, 2) and areas (n,) of the 8-connected blobs above ``threshold`` in a whole
     image (pixel centres at +0.5), keeping blobs of at least ``min_area`` pixels."""
@@ -551,8 +568,8 @@ def decide(result):
     """The pass/fail rules (docs/validation.md): every check has a value, its range and a verdict.
 
     - detected: share of the plan's observations measured >= MIN_DETECTED, not counting the
-      "crowded" ones (targets too close to another for a disc of the chosen size: a limit of the
-      validation, not of the plan);
+      "crowded" and "merged" ones (targets too close to another for a disc of the chosen size: a
+      limit of the validation, not of the plan);
     - mean_e: mean of e within MEAN_E_RANGE (chi-square(3) mean 3);
     - rms_ratio: measured RMS 3D error / predicted RMS within 1/1.5 .. 1.5;
     - max_e: the largest e below the chi-square(3) quantile 1 - 0.001 / n (a single target off:
@@ -565,7 +582,8 @@ def decide(result):
     """
     o, st = result["observations"], result["normalised_error"]
     checks = {
-        "detected": {"value": o["measured"] / max(o["planned"] - o["by_status"].get("crowded", 0), 1),
+        "detected": {"value": o["measured"] / max(o["planned"] - o["by_status"].get("crowded", 0)
+                                                  - o["by_status"].get("merged", 0), 1),
                      "range": [MIN_DETECTED, 1.0]},
         "mean_e": {"value": st["mean"], "range": list(MEAN_E_RANGE)},
         "rms_ratio": {"value": result["triangulation"]["rms_ratio"], "range": list(RMS_RATIO_RANGE)},
