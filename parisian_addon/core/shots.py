@@ -24,7 +24,8 @@ from . import camera as cam
 
 COLUMNS = ("shot", "name", "rig", "ring", "stop", "turntable_deg", "elevation_deg",
            "azimuth_deg", "distance", "tripod_distance", "height", "height_above_base",
-           "tilt_deg", "candidate", "x", "y", "z", "rx_deg", "ry_deg", "rz_deg")
+           "tilt_deg", "candidate", "x", "y", "z", "rx_deg", "ry_deg", "rz_deg",
+           "f_number", "focus_distance")
 
 
 def euler_xyz(R):
@@ -79,7 +80,9 @@ def shots(report, cameras, rig_info=None):
                "tilt_deg": float(-math.degrees(math.asin(np.clip(forward[2], -1, 1)))),
                "candidate": src.get("candidate"),
                "x": float(loc[0]), "y": float(loc[1]), "z": float(loc[2]),
-               "rx_deg": rx, "ry_deg": ry, "rz_deg": rz}
+               "rx_deg": rx, "ry_deg": ry, "rz_deg": rz,
+               # the lens (core/optics.py): where to focus, along the axis
+               "f_number": c.get("f_number"), "focus_distance": c.get("focus_distance")}
         out.append(row)
     return out
 
@@ -171,6 +174,10 @@ def table_lines(shot_list, unit=""):
         rows = [[str(s["shot"]), s["candidate"] or s["name"], f(s["azimuth_deg"]),
                  f(s["elevation_deg"]), f(s["distance"], 3), f(s["tripod_distance"], 3),
                  f(s["height"], 3), f(s["tilt_deg"])] for s in shot_list]
+    if any(s.get("focus_distance") is not None for s in shot_list):   # a lens: where to focus
+        head.append(f"focus{u}")
+        for r, s in zip(rows, shot_list):
+            r.append(f(s.get("focus_distance"), 3))
     widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(head)]
     fmt = lambda cells: "  " + "  ".join(c.rjust(w) if j != 1 else c.ljust(w)
                                          for j, (c, w) in enumerate(zip(cells, widths)))
