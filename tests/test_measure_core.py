@@ -617,3 +617,110 @@ def test_analyse_defaults_and_refusals():
     one = list({m["target"]: m for m in ms}.values())          # one measurement per target
     with pytest.raises(ValueError, match="no target was measured in two images or more"):
         me.analyse({}, P, one, X)
+
+
+def test_measure_target_window_edges_and_contrast_limits():
+    img = np.zeros((40, 50))
+    img[10:13, 47:50] = 1.0                          # a blob against the right border
+    img[37:40, 10:13] = 1.0                          # one against the bottom border
+    # u = 51.5, half-window 3: columns 48..49 only (2 < 3): nothing measured
+    assert me.measure_target(img, (51.5, 11.5), 3)["status"] == "no_blob"
+    assert me.measure_target(img, (50.5, 11.5), 3)["status"] != "no_blob"   # 3 columns
+    assert me.measure_target(img, (11.5, 41.5), 3)["status"] == "no_blob"
+    assert me.measure_target(img, (11.5, 40.5), 3)["status"] != "no_blob"
+    # a raised background: the contrast is the peak over the background, not their sum
+    img = np.full((40, 50), 0.5)
+    img[10:13, 12:15] = 0.55
+    assert me.measure_target(img, (13.0, 11.0), 6)["status"] == "no_blob"
+    # exactly the minimum contrast is enough
+    img = np.zeros((40, 50))
+    img[10:13, 12:15] = 0.1
+    assert me.measure_target(img, (13.0, 11.0), 6, min_contrast=0.1)["status"] == "ok"
+    # a pixel exactly at the threshold (half the contrast) is not a blob
+    img = np.zeros((40, 50))
+    img[10:13, 12:15] = 1.0
+    img[11, 18] = 0.5
+    res = me.measure_target(img, (13.0, 11.0), 8)
+    assert res["n_blobs"] == 1 and res["status"] == "ok"
+
+
+def test_measure_target_picks_the_nearest_blob():
+    img = np.zeros((40, 50))
+    img[10:12, 16:18] = 1.0                          # small, centroid (17, 11)
+    img[8:14, 26:32] = 1.0                           # large, centroid (29, 11)
+    assert me.measure_target(img, (25.0, 11.0), 12)["uv"] == [29.0, 11.0]
+    assert me.measure_target(img, (21.0, 11.0), 12)["uv"] == [17.0, 11.0]
+    # by the distance in both image axes: above-left against straight left
+    img = np.zeros((40, 50))
+    img[4:6, 19:21] = 1.0                            # centroid (20, 5): 6 px above
+    img[10:12, 16:18] = 1.0                          # centroid (17, 11): 3 px left
+    assert me.measure_target(img, (20.0, 11.0), 10)["uv"] == [17.0, 11.0]
+    # equally far: the first found (raster order) is kept
+    img = np.zeros((40, 50))
+    img[10:12, 16:18] = 1.0                          # centroid (17, 11)
+    img[10:12, 24:26] = 1.0                          # centroid (25, 11)
+    assert me.measure_target(img, (21.0, 11.0), 10)["uv"] == [17.0, 11.0]
+
+
+def test_measure_target_keeps_the_rim_of_its_own_blob_only():
+    # two blobs one empty column apart: the rim grown around the chosen one stops short of the
+    # other (dilated by one pixel), and keeps its own pixels
+    img = np.zeros((40, 50))
+    img[10:13, 10:13] = 1.0                          # label 1
+    img[10:13, 14:17] = 1.0                          # label 2, the one measured
+    res = me.measure_target(img, (15.5, 11.5), 8)
+    assert res["n_blobs"] == 2 and res["uv"] == [15.5, 11.5] and res["area"] == 9.0
+
+
+@pytest.mark.parametrize("uv,edge", [((14.0, 11.5), "left"), ((12.0, 11.5), "right"),
+                                     ((13.5, 12.0), "top"), ((13.5, 10.0), "bottom")])
+def test_measure_target_truncated_at_each_window_edge(uv, edge):
+    """The 3x3 blob at columns 12-14, rows 10-12, grown by two pixels, reaches one edge of the
+    window of half-size 4 around ``uv`` and no other."""
+    img = _square_image()
+    assert me.measure_target(img, uv, 4)["status"] == "truncated", edge
+    assert me.measure_target(img, (13.5, 11.5), 5)["status"] == "ok"
+
+
+def test_measure_target_far_in_each_axis():
+    img = _square_image()                            # centroid (13.5, 11.5)
+    assert me.measure_target(img, (13.5, 14.5), 8, max_offset=2.0)["status"] == "far"
+    assert me.measure_target(img, (11.0, 11.5), 8, max_offset=2.5)["status"] == "ok"
+
+
+def test_more_limits_of_the_helpers():
+    # flag_partial: ratios to each disc's own expected area; exactly the limit is kept
+    ms = [{"status": "ok", "area": a, "area_expected": e}
+          for a, e in ((4.0, 4.0), (1.0, 1.0), (9.0, 9.0), (0.5, 1.0), (2.0, 2.0))]
+    assert me.flag_partial(ms, share=0.5) == 0
+    assert [m["status"] for m in ms] == ["ok"] * 5
+    assert me.flag_partial(ms, share=0.6) == 1 and ms[3]["status"] == "partial"
+    # bright blobs: 3 pixels is the default minimum; a pixel at the threshold is not above it
+    img = np.zeros((20, 20))
+    img[2, 2:5] = 1.0                                # 3 pixels
+    img[10, 10] = 0.5
+    c, a = me.bright_blobs(img, 0.5)
+    assert a.tolist() == [3.0] and c.tolist() == [[3.5, 2.5]]
+    c, a = me.bright_blobs(img, 0.5, min_area=0)
+    assert a.tolist() == [3.0] and c.shape == (1, 2)
+    c, a = me.bright_blobs(img, 0.4, min_area=0)
+    assert a.tolist() == [3.0, 1.0] and c.tolist() == [[3.5, 2.5], [10.5, 10.5]]
+    # edge distance of a small polygon away from the origin
+    V = np.array([[5.0, 5.0, 0], [5.4, 5.0, 0], [5.4, 5.2, 0], [5.0, 5.2, 0]])
+    assert me.edge_distance(V, [0, 1, 2, 3], np.array([5.3, 5.15, 0.0])) == pytest.approx(0.05)
+    assert me.edge_distance(V, [0, 1, 2, 3], np.array([5.1, 5.08, 0.0])) == pytest.approx(0.08)
+    assert me.nearest_distance(V).dtype == np.float64
+    # disc radii: the default 10 px; a target without observations has none
+    P = np.array([K0 @ np.hstack([np.eye(3), [[0.0], [0.0], [4.0]]])])
+    rep = {"targets": [{"position": [0.0, 0.0, 0.0], "observations": [{"camera": 0}]},
+                       {"position": [0.0, 0.0, 1.0]}]}
+    r = me.disc_radii(rep, P)
+    assert r[0] == pytest.approx(5.0 * 4.0 / F) and np.isnan(r[1])
+    # a blur below one pixel still blurs; scaled projections take the focal scale
+    img = np.zeros((9, 9))
+    img[4, 4] = 1.0
+    assert me.degrade(img, blur=0.8)[4, 4] < 1.0
+    rep = _report()
+    P1 = me.scaled_projections(rep, None, 1.1)
+    u, _ = me.project(P1, np.array([[0.3, 0.2, 1.0]]))
+    assert u[0, 0] == pytest.approx([CX + 1.1 * F * 0.3 / 4.0, CY - 1.1 * F * 0.2 / 4.0])

@@ -421,3 +421,26 @@ def test_estimated_worst_sigma_on_grid_cameras():
     assert report.estimated_worst_sigma(p, few) == math.inf
     q = SimpleNamespace(database=p.database, excluded=np.ones(len(p.X), bool))
     assert report.estimated_worst_sigma(q, net) == math.inf
+
+
+def test_summary_lines_limits():
+    p, cams, rep = _plan_report()
+    rep = _lines_report(p, rep)
+    o = {k: v for k, v in rep["object"].items() if k != "unit"}
+    rep2 = dict(rep, object=dict(o, n_targets=50))
+    rep2["settings"] = dict(rep["settings"], islands_in_use=2)
+    lines = report.summary_lines(rep2)
+    obj = [l for l in lines if l.startswith("object box:")][0]
+    assert obj.endswith(f"sphere radius {o['sphere_radius']:.4g}")       # no unit known
+    assert any(l.startswith("method parisian (2 islands): 9 cameras") for l in lines)
+    assert not any(l.startswith("warning: only") for l in lines)          # 50 is enough
+
+
+def test_estimated_worst_sigma_of_the_ml_model():
+    p = core_problem.small_problem(cameras=12, min_targets=10, max_targets=500,
+                                   covariance=cov.ML)
+    net = planner.greedy_start(p)[0]
+    rep = report.build_report(p, cameras_from_network(p, net))
+    assert rep["summary"]["all_reconstructed"]
+    assert report.estimated_worst_sigma(p, net) == pytest.approx(
+        rep["summary"]["worst_sigma_total"], rel=1e-3)
