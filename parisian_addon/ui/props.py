@@ -55,9 +55,9 @@ class ParisianResult(bpy.types.PropertyGroup):
     global_fitness: FloatProperty(name="Global fitness", description="f_global of the network "
                                   "(#targets / worst f1, 1/scene units^2; exactly 1 when a region "
                                   "is missed)")
-    worst_sigma_mm: FloatProperty(name="Worst sigma", description="Worst target precision, "
+    worst_sigma_mm: FloatProperty(name="Worst \u03c3", description="Worst target precision, "
                                   "sqrt(trace of the covariance), millimetres")
-    rms_sigma_mm: FloatProperty(name="RMS sigma", description="RMS of the target precisions, "
+    rms_sigma_mm: FloatProperty(name="RMS \u03c3", description="RMS of the target precisions, "
                                 "millimetres")
     coverage: FloatProperty(name="Coverage", subtype='FACTOR', min=0.0, max=1.0,
                             description="Fraction of the valid targets that are reconstructable")

@@ -263,7 +263,13 @@ def measure_outlines(cams, obj, plan_collection, camera_draw):
     expected = [projected_extent(wr, r3d, camera_draw.camera_segments(c, scene)) for c in cams]
     expected = [max(e[0], e[1]) for e in expected if e is not None]
     ob_ext = projected_extent(wr, r3d, [obj.matrix_world @ v.co for v in obj.data.vertices])
-    return {"components": len(comps),
+    over = 0.0
+    if ob_ext:       # the share of the object's box on the screen the outlines cover
+        x0, x1 = int(max(ob_ext[2], 0)), int(min(ob_ext[3], mask.shape[1]))
+        r0, r1 = int(max(wr.height - ob_ext[5], 0)), int(min(wr.height - ob_ext[4], mask.shape[0]))
+        box = mask[r0:r1, x0:x1]
+        over = float(box.mean()) if box.size else 0.0
+    return {"components": len(comps), "object_box_covered": over,
             "drawn_px": [max(c[1], c[2]) for c in comps],
             "drawn_median_px": float(np.median([max(c[1], c[2]) for c in comps])) if comps else 0.0,
             "drawn_max_px": max((max(c[1], c[2]) for c in comps), default=0),
@@ -282,6 +288,9 @@ def outlines_ok(m):
 
 
 _TEMPLATES = {}
+# a line drawn whole matches its template at 0.97-0.999 on these screenshots; lines Blender cut
+# with "..." matched at 0.29-0.35 (before the wrap width was measured)
+MATCH = 0.95
 
 
 def text_template(render, text):
@@ -317,7 +326,7 @@ def match_lines(img, render, lines, best):
     """Update ``best`` (text: best NCC so far) with how well each line of ``lines`` matches the
     sidebar on this screenshot, aligned with the right end of an ink run of a text line at least
     as wide as the line (the label's icon may come before it): a line drawn whole matches at
-    about 0.99; one Blender cut with "..." ends otherwise and does not."""
+    0.97 or more; one Blender cut with "..." ends otherwise and does not."""
     sub = crop(img, region(view3d(), 'UI'), 6)[0]     # (the scrollbar's strip left out)
     cands = []
     for band in screen_text.text_lines(sub):
@@ -327,7 +336,7 @@ def match_lines(img, render, lines, best):
         cands += [(sig, c0, c1) for c0, c1 in screen_text.clusters(sig, 12)]
     text_templates(render, [t.strip() for t in lines if t.strip()])
     for text in lines:
-        if best.get(text, -1.0) >= 0.97 or not text.strip():
+        if best.get(text, -1.0) >= MATCH or not text.strip():
             continue
         tmpl = text_template(render, text.strip())
         best.setdefault(text, -1.0)
@@ -363,11 +372,17 @@ def read_back_sidebar(render, panel_mod, pages=10, shot=None):
     yield from redraw_sidebar()
     lines = list(dict.fromkeys(panel_mod.DRAWN_LINES))
     best = {}
+    ui = region(view3d(), 'UI')
+    red = [int(round(255 * v)) for v in addon_module("ui.plot").FAILED_RGB]
+    best_red = 0
     for page in range(pages):
-        match_lines(grab(), render, lines, best)
+        img = grab()
+        match_lines(img, render, lines, best)
+        best_red = max(best_red, colour_pixels(img, ui, red, 10))    # the plot's failure marks
+        timing.setdefault("plot_red_px", {})[shot] = best_red
         if shot and page < 3:
             screenshot(f"{shot}_{page}.png")
-        if all(v >= 0.97 for v in best.values()):
+        if all(v >= MATCH for v in best.values()):
             break
         yield from scroll_sidebar(10)
     yield from scroll_top()
@@ -576,10 +591,18 @@ def script():
     for name in sections:
         setattr(props, name, True)
     lines, best = yield from read_back_sidebar(render, panel_mod, shot="scan_2d_sections_open")
-    bad = {t: round(v, 3) for t, v in best.items() if v < 0.97}
+    bad = {t: round(v, 3) for t, v in best.items() if v < MATCH}
     ui = region(view3d(), 'UI')
     timing["text"] = {"lines": len(lines), "sidebar_width_px": ui.width,
-                      "worst_match": min(best.values(), default=None), "not_found": bad}
+                      "worst_match": min(best.values(), default=None), "not_found": bad,
+                      "worst_lines": sorted(best.items(), key=lambda kv: kv[1])[:3]}
+    hist = entry.history()
+    n_miss = sum(1 for h in hist if len(h) > 2 and h[2])
+    red_px = timing["plot_red_px"]["scan_2d_sections_open"]
+    check("the plot marks the generations whose best network misses a region (red on the "
+          "screen) and says so", n_miss > 0 and red_px >= 100
+          and any(t.startswith("red: ") for t in lines),
+          f"{n_miss} of {len(hist)} generations miss a region; {red_px} red pixels")
     check("every line the sidebar wraps is on the screen whole (wrapped at words to the "
           "sidebar's width, never cut)", lines and not bad,
           f"{len(lines)} lines at {ui.width} px, worst match "
@@ -593,7 +616,7 @@ def script():
     panel_mod.label_width = real_width
     # the first page shows the Tag Regions note and the Run panel's outcome: long lines
     top = [t for t in lines_c if t.startswith(("tagged '", "finished "))]
-    cut = [t for t in top if best_c.get(t, -1.0) < 0.97]
+    cut = [t for t in top if best_c.get(t, -1.0) < MATCH]
     check("control: lines wrapped for a 3x wider sidebar are cut on the screen and not found "
           "whole", top and cut == top, f"{len(cut)} of {len(top)} not found: {cut[:2]}")
     for name in sections:
@@ -781,6 +804,24 @@ def script():
     check("at the end the screenshot shows the report's captured count (read off the pixels)",
           shown == want, f"{detail}; report {want[0]}/{want[1]}")
     screenshot("scan_7_after_fixes.png")
+
+    # --- 60 cameras around the 0.25 m object: the outlines stay small and the object visible
+    props.cameras, props.population, props.generations, props.exact = 60, 20, 5, False
+    entry60, rep60 = yield from replan(scheduler, props)
+    cams60 = [o for o in scene.objects if o.type == 'CAMERA'
+              and o.get("parisian_subnetwork") is not None]
+    plan_coll = next(c for c in bpy.data.collections if c.get("parisian_plan_for") == OBJECT)
+    m60, _ = yield from measure_outlines(cams60, obj, plan_coll, camera_draw)
+    screenshot("scan_8_60_cameras.png")
+    timing["outlines"]["cameras_60"] = m60
+    check("with 60 cameras the outlines stay small beside the object and cover little of it",
+          len(cams60) == 60 and m60["components"] >= 20 and m60["object_px"] > 50
+          and m60["drawn_median_px"] < 0.75 * m60["object_px"]
+          and abs(m60["drawn_median_px"] - m60["expected_median_px"])
+          < 0.4 * m60["expected_median_px"] and m60["object_box_covered"] < 0.15,
+          f"{m60['components']} outlines, median {m60['drawn_median_px']:.0f} px (expected "
+          f"{m60['expected_median_px']:.0f}); object {m60['object_px']:.0f} px, its box "
+          f"{100 * m60['object_box_covered']:.1f}% covered")
 
 
 REC.run(script())
