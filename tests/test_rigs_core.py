@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from parisian_addon.core import default_object, exact, planner, rigs, shots, visibility
+from parisian_addon.core import default_object, exact, planner, rigs, shots, turntable, visibility
 from parisian_addon.core.network_cameras import PlanError, cameras_from_entries
 from parisian_addon.core.report import evaluate_cameras, region_fitness
 from parisian_addon.core.settings import PlanSettings
@@ -77,13 +77,13 @@ def test_turntable_rings_share_elevation_even_stops_and_beat_every_ring_pair(spe
             assert math.isclose(c["azimuth_deg"], s["turntable_deg"], abs_tol=1e-9)
     assert els[0] != els[1]
     # every pair of rings (distinct elevations, each start the plan could take) by ray casts
-    npz = rigs.n_phase(6, 30.0)
+    npz = turntable.n_phase(6, 30.0)
     options = [(e, p * 60.0 / npz) for e in band for p in range(npz)]
     best = None
     for (e1, a1), (e2, a2) in itertools.combinations(options, 2):
         if e1 == e2:
             continue
-        key = exact_key(problem, [c["matrix_world"] for c in rigs.turntable_cameras(
+        key = exact_key(problem, [c["matrix_world"] for c in turntable.turntable_cameras(
             problem, [(e1, 6, a1), (e2, 6, a2)])], spec)
         best = key if best is None or key > best else best
     plan = exact_key(problem, [np.asarray(c["matrix_world"]) for c in cams], spec)
@@ -234,8 +234,8 @@ def test_turntable_cameras_auto_takes_the_fewest_stops_that_reach_the_goal():
         import dataclasses
         sub = dataclasses.replace(problem, settings=dataclasses.replace(
             problem.settings, stops=stops, cameras_auto=False))
-        rings, _, tables = visibility.run_steps(rigs.turntable_steps(sub))
-        cams = rigs.turntable_cameras(problem, rigs.ring_spec_of(rings, tables))
+        rings, _, tables = visibility.run_steps(turntable.turntable_steps(sub))
+        cams = turntable.turntable_cameras(problem, turntable.ring_spec_of(rings, tables))
         return exact_key(problem, [c["matrix_world"] for c in cams])[0]
 
     trials = (3, 4, 6, 8, 9, 12, 16, 18, 24, 36)

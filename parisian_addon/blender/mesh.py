@@ -11,7 +11,8 @@ import numpy as np
 from mathutils.bvhtree import BVHTree
 
 from ..core import default_object
-from ..core.planner import MeshData, PlanError
+from ..core.network_cameras import PlanError
+from ..core.problem import MeshData
 from . import attributes
 
 

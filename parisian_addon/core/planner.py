@@ -1,16 +1,16 @@
 """The planning pipeline without Blender: prepare -> optimise -> report (docs/design.md,
 "Pipeline").
 
-The Blender layer turns a mesh object into a ``MeshData`` (world-space faces and a ray caster);
-``PlanPipeline`` does the rest one slice of work per ``step()``, so the command line (a loop), the
-UI (a timer), Evaluate and the tests share one code path and one report builder.
+The Blender layer turns a mesh object into a ``MeshData`` (world-space faces and a ray caster;
+core/problem.py), ``prepare`` makes it a ``Problem``; ``PlanPipeline`` does the rest one slice
+of work per ``step()``, so the command line (a loop), the UI (a timer), Evaluate and the tests
+share one code path and one report builder.
 """
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,89 +26,15 @@ from . import exact
 from . import exact_stage
 from . import rigs
 from . import shots as shot_list
+from . import turntable
 from .engines import Network
 from .fitness import NetworkEvaluator
 from .network_cameras import PlanError, cameras_from_entries, cameras_from_network
 from .report import build_report
-from .optics import Optics
+from .problem import MeshData, Problem
 from .settings import PlanSettings
 from .tagging import (automatic_regions_steps, both_sides, choose_targets, painted_regions,
                       sides_kept)
-
-@dataclass
-class MeshData:
-    """World-space faces of the object: polygons as vertex index lists, per-face centroid, unit
-    normal and area; ``face_region`` the stored region attribute or None; ``blocked`` a ray caster
-    (see ``visibility.RayBlocked``) over the object and the ``occluders`` (their names);
-    ``geometry_key`` a digest of that geometry, or None; ``modifiers`` the modifiers applied
-    (with their viewport settings); ``blocker_vertices`` the vertices of everything ``blocked``
-    tests against (the object's and the occluders'), or None when they are not known: then every
-    ray is cast (``visibility.free_sides`` needs them all)."""
-
-    name: str
-    vertices: np.ndarray
-    polygons: list
-    centroids: np.ndarray
-    normals: np.ndarray
-    areas: np.ndarray
-    face_region: np.ndarray | None
-    blocked: object = field(repr=False, default=None)
-    occluders: list = field(default_factory=list)
-    modifiers: list = field(default_factory=list)
-    geometry_key: str | None = None
-    blocker_vertices: np.ndarray | None = field(repr=False, default=None)
-
-
-@dataclass
-class Problem:
-    """A mesh prepared for planning: targets, regions, viewing sphere and visibility database."""
-
-    mesh: MeshData
-    settings: PlanSettings
-    face_region: np.ndarray      # (F,) region of every face, 0..R-1
-    target_faces: np.ndarray     # (T,) face index of each target
-    X: np.ndarray                # (T, 3)
-    n: np.ndarray                # (T, 3)
-    target_region: np.ndarray    # (T,)
-    excluded: np.ndarray         # (T,) bool: no two allowed positions, the minimum camera
-    #                              spacing apart, observe it (feasibility.spread_enough)
-    sphere: cam.ViewingSphere
-    intrinsics: cam.Intrinsics
-    database: vis.VisibilityDatabase
-    evaluator: NetworkEvaluator
-    offset: float
-    regions_source: str          # "attribute" or "automatic"
-    check: geometry.MeshCheck    # unusable faces, orientation (two-sided visibility)
-    sides_split: bool = False    # an open mesh: each side of a face is its own target
-    sides_dropped: int = 0       # second sides faced by some camera that no network can see
-    feasibility: dict = None     # ``feasibility.analyse``
-    exclusion_reasons: np.ndarray = None  # (T,) ``feasibility.exclusion_reasons``
-    surrogate: NetworkEvaluator = None    # bundle criterion: the fixed-pose ML evaluator
-    greedy_directions: list = field(default_factory=list)  # feasibility.greedy_sequence
-    free_sides: np.ndarray = None  # (T, 2) ``visibility.free_sides``: rays not cast, or None
-    enclosure: tuple = None        # ``visibility.observe``'s (centre, radius) of a closed object
-    optics: Optics = None          # the lens of every shot (``optics.apply``)
-    leftover_region: int | None = None  # the region holding every target the feasibility
-    #                              step's greedy network leaves out, the only one it misses
-    #                              (feasibility.analyse; automatic tagging makes it the last)
-
-    @property
-    def searches_surrogate(self):
-        """The bundle criterion searched on the fixed-pose ML ``surrogate`` (``search_problem``)."""
-        s = self.settings
-        return s.covariance == BUNDLE and s.bundle_search == "surrogate" and \
-            self.surrogate is not None
-
-    @property
-    def two_sided(self):
-        """Back sides count as observations: an inconsistently wound closed mesh (an open one
-        has each side as its own target, ``sides_split``)."""
-        return self.check.two_sided and not self.sides_split
-
-    @property
-    def n_regions(self):
-        return self.settings.regions
-
 
 _DATABASE_CACHE: dict = {}
 
@@ -408,9 +334,10 @@ class PlanPipeline:
             entries = self.candidates
             if s.rig == "candidates" and entries is None:
                 entries = rigs.read_candidates(s.candidates)
-            self._stage = rigs.plan_steps(self.problem, entries,
-                                          self.seed_cameras if s.method == "none" else None,
-                                          self.mm_per_unit)
+            evaluate = self.seed_cameras if s.method == "none" else None
+            self._stage = (turntable.plan_steps(self.problem, evaluate, self.mm_per_unit)
+                           if s.rig == "turntable" else
+                           rigs.plan_steps(self.problem, entries, evaluate, self.mm_per_unit))
             self.phase = "rig"
             return
         if s.method == "none":

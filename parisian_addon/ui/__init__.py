@@ -1,16 +1,16 @@
 """The Blender UI of the planner: properties, operators, panels and the timer-driven run.
 
 Registration comes from the per-module class lists (``props.CLASSES``, ``ops.CLASSES``,
-``panel.CLASSES``).  Only this package (and ``parisian_addon.blender``) imports ``bpy``.
+``panel.CLASSES``, ``results_panel.CLASSES``, ``rig_panel.CLASSES``).  Only this package (and ``parisian_addon.blender``) imports ``bpy``.
 """
 import bpy
 
 from ..blender import camera_draw
 
-from . import ops, panel, plot, props, rig_panel
+from . import ops, panel, plot, props, results_panel, rig_panel
 from .jobs import scheduler
 
-MODULES = (props, ops, panel, rig_panel)
+MODULES = (props, ops, panel, results_panel, rig_panel)
 
 
 def register():

@@ -14,7 +14,7 @@ import pytest
 from parisian_addon.blender import attributes as battr
 from parisian_addon.blender import scene as bscene
 from parisian_addon.core import feasibility as feas
-from parisian_addon.ui import outcome, panel, plot, results
+from parisian_addon.ui import outcome, panel, plot, results, results_panel
 from parisian_addon.ui.ops import view
 
 from ui_helpers import props, report_of, result, select_only
@@ -257,6 +257,6 @@ def test_few_targets_are_flagged_and_the_radius_in_use_is_shown():
 
 def test_fix_labels_give_degrees_for_angle_settings():
     p = props()
-    assert panel._fix_label(p, {"setting": "elevation_min", "value": -30.0}) == \
+    assert results_panel._fix_label(p, {"setting": "elevation_min", "value": -30.0}) == \
         "Set elevation min = -30\u00b0"
-    assert panel._fix_label(p, {"setting": "cameras", "value": 12}) == "Set cameras = 12"
+    assert results_panel._fix_label(p, {"setting": "cameras", "value": 12}) == "Set cameras = 12"

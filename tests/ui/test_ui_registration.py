@@ -15,9 +15,10 @@ from ui_helpers import OBJ, default_object, fast, props, report_of, result
 # ---------------------------------------------------------------- registration and settings
 
 def test_register_unregister_is_clean():
-    from parisian_addon.ui import ops, panel, props as uprops
+    from parisian_addon.ui import ops, panel, props as uprops, results_panel, rig_panel
     from parisian_addon.ui.jobs import scheduler
-    classes = uprops.CLASSES + ops.CLASSES + panel.CLASSES
+    classes = (uprops.CLASSES + ops.CLASSES + panel.CLASSES + results_panel.CLASSES
+               + rig_panel.CLASSES)
     assert all(c.is_registered for c in classes)
     assert hasattr(bpy.types.Scene, "parisian_planner")
     assert scheduler._on_load_pre in bpy.app.handlers.load_pre
