@@ -14,7 +14,11 @@
 #            without .py),
 #   SELECT   the pytest -k expression the mutant runs use,
 #   JOBS     mutmut's --max-children (default 2), PYTHON the interpreter (default .venv);
-#   SCORE_ONLY=1 scores the run already in SCRATCH again (no copy, no mutmut run).
+#   SCORE_ONLY=1 scores the run already in SCRATCH again (no copy, no mutmut run);
+#   RETEST=1 copies the test files of TESTS into the run already in SCRATCH (mutmut does not
+#            copy a test file over one it copied before) and runs only its survivors and the
+#            mutants no test reached again (mutmut finds the new tests, collects which
+#            functions they cover, keeps every other verdict), then scores.
 # e.g. MODULES=feasibility TESTS="test_feasibility test_feasibility_core" scripts/mutation.sh /tmp/m
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -32,7 +36,15 @@ esac
 modules="${MODULES:-$default_modules}"
 tests="${TESTS:-$default_tests}"
 select="${SELECT:-not monte_carlo and not builtin_object}"
-if [ -z "${SCORE_ONLY:-}" ]; then
+if [ -n "${RETEST:-}" ]; then
+for t in $tests; do cp "$root/tests/$t.py" "$work/tests/"; cp "$root/tests/$t.py" "$work/mutants/tests/"; done
+cd "$work"
+"$py" -m mutmut results --all true > results.txt 2>/dev/null || true
+names=$(sed -n 's/^ *\(parisian_addon\.core\.[^:]*\): \(survived\|no tests\)$/\1/p' results.txt)
+if [ -n "$names" ]; then
+  "$py" -m mutmut run --max-children "${JOBS:-2}" $names > mutmut-retest.log 2>&1 || true
+fi
+elif [ -z "${SCORE_ONLY:-}" ]; then
 mkdir -p "$work/tests"
 rm -rf "$work/parisian_addon" "$work/mutants"
 cp -r "$root/parisian_addon" "$work/"
@@ -70,8 +82,8 @@ for line in open("results.txt"):
     m = re.match(r"\s*(parisian_addon\.core\.(\w+)\.\S+): (.+)", line)
     if m:
         counts[m.group(2), m.group(3).strip()] += 1
-        if m.group(3).strip() == "survived":
-            survivors.append((m.group(2), m.group(1)))
+        if m.group(3).strip() in ("survived", "no tests"):
+            survivors.append((m.group(2), m.group(1), m.group(3).strip()))
 DTYPE = re.compile(r"(dtype=(float|bool|object|np\.\w+)|, (float|bool|object|np\.\w+)\))")
 DROP = r"dtype=\w+(\.\w+)?|, (float|bool|object|np\.\w+)\)|, None\)|, \)"
 try:    # mutmut's own diff in this process (one interpreter, not one per survivor)
@@ -85,9 +97,46 @@ def diff_of(name):
         except Exception:
             pass
     return subprocess.run([py, "-m", "mutmut", "show", name], capture_output=True, text=True).stdout
-def kind(old, new):
+# survivors found equivalent by inspection (docs/mutation.md says why): the function, the text
+# the mutant replaces and its replacement; one counts when its only change is that replacement
+INSPECTED = [
+    # np.dtype(None) is float64
+    ("", ".astype(np.float64)", ".astype(None)"),
+    # float() reads "inf" in any case
+    ("", 'float("inf")', 'float("INF")'),
+    # report: a covariance is NaN as a whole or not at all (covariance_matrices, bundle), so any
+    # entry tells
+    ("x_evaluate_cameras", "Q[:, 0, 0]", "Q[:, 1, 0]"),
+    ("x_evaluate_cameras", "Q[:, 0, 0]", "Q[:, 0, 1]"),
+    ("x_build_report", "Q[:, 0, 0]", "Q[:, 1, 0]"),
+    ("x_build_report", "Q[:, 0, 0]", "Q[:, 0, 1]"),
+    # report: sigma is read only where mask is set (terms masked, the bundle given the mask)
+    ("x_evaluate_cameras", "incidence, 0.0)", "incidence, 1.0)"),
+    ("x_evaluate_cameras", "incidence, 0.0)", "incidence, None)"),
+    # report: sigma_total is read only where known; f1_exact only where valid
+    ("x_build_report", "Q, 0.0), axis1", "Q, 1.0), axis1"),
+    ("x_build_report", "np.where(problem.excluded, np.inf", "np.where(None, np.inf"),
+    # report: diag is 2-D
+    ("x_estimated_worst_sigma", "axis=-1", "axis=+1"),
+    # report: no float lies exactly 1e-9 * mm from mm = 1, 10, 1000 or 25.4 (the difference of
+    # two floats near mm has fewer significant bits than 1e-9 * mm)
+    ("x_unit_name", "<= 1e-9 * mm", "< 1e-9 * mm"),
+]
+def inspected(name, old, new):
+    func = name.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[-1]
+    for f, a, b in INSPECTED:
+        if f and func != f:
+            continue
+        if len(old) == len(new) and old and all(
+                o == n or (a in o and o.replace(a, b, 1) == n) for o, n in zip(old, new)) \
+                and any(o != n for o, n in zip(old, new)):
+            return True
+    return False
+def kind(old, new, name=""):
     text = " ".join(old)
     if "errstate" in text:
+        return "equivalent"
+    if inspected(name, old, new):
         return "equivalent"
     if DTYPE.search(text) and all(re.sub(DROP, "", o) == re.sub(DROP, "", n)
                                   for o, n in zip(old, new)):
@@ -97,19 +146,24 @@ def kind(old, new):
     return "open"
 kinds = collections.Counter()
 with open("survivors.txt", "w") as out:
-    for mod, name in survivors:
+    for mod, name, status in survivors:
         diff = diff_of(name)
         old = [l[1:] for l in diff.splitlines() if l.startswith("-") and not l.startswith("---")]
         new = [l[1:] for l in diff.splitlines() if l.startswith("+") and not l.startswith("+++")]
-        k = kind(old, new)
+        k = kind(old, new, name) if status == "survived" else "no tests"
         kinds[mod, k] += 1
         out.write(f"{k:10s} {name}: {' / '.join(o.strip() for o in old)} -> "
                   f"{' / '.join(n.strip() for n in new)}\n")
-print(f"{'module':12s} killed survived  (equivalent, message only)  killed share  of non-equivalent")
+# a mutant no test reaches ("no tests") is counted as a survivor (kind "no tests" beside it)
+print(f"{'module':12s} killed survived  (equivalent, message only, no tests)  killed share  "
+      f"of non-equivalent")
 for mod in modules:
+    counts[mod, "survived"] += counts[mod, "no tests"]
+    counts[mod, "killed"] += counts[mod, "timeout"]       # a mutant that hangs is caught
     k, s = counts[mod, "killed"], counts[mod, "survived"]
     e, msg = kinds[mod, "equivalent"], kinds[mod, "message"]
-    print(f"{mod:12s} {k:6d} {s:8d}  ({e:3d}, {msg:3d})  {k / max(k + s, 1):12.2f}  "
+    print(f"{mod:12s} {k:6d} {s:8d}  ({e:3d}, {msg:3d}, {counts[mod, 'no tests']:3d})  "
+          f"{k / max(k + s, 1):12.2f}  "
           f"{k / max(k + s - e, 1):.2f}")
 K = sum(counts[m, "killed"] for m in modules)
 S = sum(counts[m, "survived"] for m in modules)

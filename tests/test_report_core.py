@@ -68,7 +68,9 @@ def _plan_report(model=cov.LINEAR, mm=10.0, **kw):
 
 @pytest.mark.parametrize("model,kw", [(cov.LINEAR, {}), (cov.ML, {"sigma_max": 0.0006}),
                                       (cov.LINEAR, {"elevation_min": 50.0, "cameras": 3,
-                                                    "elevation_max": 80.0})])
+                                                    "elevation_max": 80.0}),
+                                      (cov.ML, {"sigma_scale": 2.5, "noise_a": 9.0,
+                                                "noise_b": 0.2, "noise_g": 0.05})])
 def test_build_report_against_a_recount(model, kw):
     p, cams, rep = _plan_report(model, **kw)
     s = p.settings
@@ -194,8 +196,9 @@ def test_build_report_against_a_recount(model, kw):
     assert "precision" in sm
 
 
-def test_a_report_of_the_bundle_criterion():
-    p, cams, rep = _plan_report("bundle")
+@pytest.mark.parametrize("self_calibration", [False, True])
+def test_a_report_of_the_bundle_criterion(self_calibration):
+    p, cams, rep = _plan_report("bundle", self_calibration=self_calibration)
     P = np.array([c["P"] for c in rep["cameras"]])
     T, M = len(p.X), len(cams)
     mask = np.zeros((T, M), bool)
@@ -204,8 +207,7 @@ def test_a_report_of_the_bundle_criterion():
         for o in e["observations"]:
             mask[t, o["camera"]] = True
             sigma[t, o["camera"]] = o["sigma_px"]
-    Q, used = bundle.bundle_adjustment(P, p.X, mask, sigma, p.intrinsics.K(),
-                                       p.settings.self_calibration)
+    Q, used = bundle.bundle_adjustment(P, p.X, mask, sigma, p.intrinsics.K(), self_calibration)
     assert rep["fitness"]["datum"] == bundle.DATUM
     assert rep["fitness"]["search_covariance_model"] == cov.ML
     assert rep["fitness"]["cameras_left_out"] == [j for j in range(M) if not used[j]]
@@ -219,6 +221,12 @@ def test_a_report_of_the_bundle_criterion():
     assert rep["summary"]["n_reconstructable"] == n > 0
     f1 = np.nanmax(np.diagonal(Q, axis1=1, axis2=2), axis=1)
     assert rep["summary"]["worst_f1"] == pytest.approx(np.nanmax(f1))
+    # each captured region's f1 is the largest of its own targets'
+    for g in rep["regions"]:
+        mine = (p.target_region == g["index"]) & ~p.excluded
+        if g["captured"]:
+            assert g["f1"] == pytest.approx(np.max(f1[mine]))
+    assert len({g["f1"] for g in rep["regions"] if g["captured"]}) > 1
 
 
 def test_region_fitness_rule():
@@ -250,6 +258,13 @@ def test_region_fitness_rule():
     assert regions[2] == {"index": 2, "n_targets": 0, "captured": False, "n_reconstructable": 0,
                           "f1": None}
     assert glob == 6 / 4.0
+    # a region of one target is required like any other
+    prob.target_region = np.array([0, 0, 1, 1, 1, 2, 0])
+    f1[5] = np.inf
+    regions, glob = report.region_fitness(prob, f1)
+    assert regions[2] == {"index": 2, "n_targets": 1, "captured": False, "n_reconstructable": 0,
+                          "f1": None}
+    assert glob == 1.0
     assert report.region_fitness(SimpleNamespace(
         n_regions=1, excluded=np.ones(2, bool), target_region=np.zeros(2, int),
         settings=SimpleNamespace(capture_fraction=1.0)), np.ones(2))[1] == 1.0
@@ -444,3 +459,198 @@ def test_estimated_worst_sigma_of_the_ml_model():
     assert rep["summary"]["all_reconstructed"]
     assert report.estimated_worst_sigma(p, net) == pytest.approx(
         rep["summary"]["worst_sigma_total"], rel=1e-3)
+
+
+def _footprint_mm(P, X, n, mm_per_unit):
+    """One pixel's footprint on the target's plane (mm): the inverse of the smallest singular
+    value of the numerical Jacobian from the plane to the image."""
+    w = P[2] @ np.append(X, 1.0)
+    if w <= 0:
+        return math.inf
+    basis = np.linalg.svd(n[None, :])[2][1:]          # two unit vectors orthogonal to n
+    h = 1e-6
+    J = np.array([(_proj(P, X + h * b) - _proj(P, X - h * b)) / (2 * h) for b in basis]).T
+    return mm_per_unit / np.linalg.svd(J, compute_uv=False).min()
+
+
+@pytest.mark.parametrize("focus,gsd", [("distance", 2.5), ("distance", 0.0), ("centre", 0.0),
+                                       ("auto", 2.5)])
+def test_a_report_with_a_lens_against_the_thin_lens(focus, gsd):
+    """Each observation's blur (thin lens, depth along the optical axis) and pixel footprint
+    recomputed; the observations kept are the pinhole ones that are sharp and fine enough, and
+    the lens section counts them."""
+    q = core_problem.small_problem()
+    cams = cameras_from_network(q, planner.greedy_start(q)[0])
+    pin = report.build_report(q, cams)
+    f_number, coc = 2.8, 2.0
+    p = core_problem.small_problem(f_number=f_number, focus=focus, focus_distance=3.0,
+                                   gsd_max=gsd)
+    assert np.array_equal(p.X, q.X)
+    rep = report.build_report(p, cams)
+    f_px = p.intrinsics.K()[0, 0]
+    A = 50.0 / f_number / 1000.0                        # aperture, scene units (m)
+    P = np.array([c["P"] for c in rep["cameras"]])
+    centre = np.asarray(p.sphere.center, float)
+    focus_at = [c["focus_distance"] for c in rep["cameras"]]
+    for j, c in enumerate(rep["cameras"]):
+        assert c["f_number"] == f_number
+        if focus == "distance":
+            assert focus_at[j] == 3.0
+        elif focus == "centre":
+            assert focus_at[j] == pytest.approx(P[j][2] @ np.append(centre, 1.0))
+        assert set(c) - set(pin["cameras"][j]) == {"f_number", "focus_distance"}
+    n_pin = blurred = coarse = kept = 0
+    for t, (e, e0) in enumerate(zip(rep["targets"], pin["targets"])):
+        got = {o["camera"]: o for o in e["observations"]}
+        for o0 in e0["observations"]:
+            j = o0["camera"]
+            d = P[j][2] @ np.append(p.X[t], 1.0)
+            s = focus_at[j]
+            blur = f_px * A * abs(d - s) / (d * s)
+            g = _footprint_mm(P[j], p.X[t], p.n[t], 1000.0)
+            sharp, fine = blur <= coc * (1 + 1e-9), gsd == 0 or g <= gsd
+            n_pin += 1
+            blurred += not sharp
+            coarse += sharp and not fine
+            if sharp and fine:
+                kept += 1
+                o = got.pop(j)
+                assert o["blur_px"] == pytest.approx(blur, rel=1e-9)
+                assert o["gsd_mm"] == pytest.approx(g, rel=1e-5)
+                assert o["sigma_px"] == o0["sigma_px"]
+                assert o["incidence_deg"] == o0["incidence_deg"]
+        assert got == {}                                 # nothing the pinhole did not see
+    assert 0 < kept < n_pin and blurred > 0
+    assert (coarse > 0) == (gsd > 0)
+    L = rep["lens"]
+    assert L == {"f_number": f_number, "coc_px": coc, "focus": focus,
+                 "focus_distance": 3.0 if focus == "distance" else None,
+                 "gsd_max_mm": gsd or None, "aperture_mm": pytest.approx(50.0 / f_number),
+                 "hyperfocal": pytest.approx(f_px * A / coc),
+                 "observations_pinhole": n_pin, "observations_kept": kept,
+                 "dropped_blurred": blurred, "dropped_coarse": coarse, "note": L["note"]}
+    assert "blur_px <= coc_px" in L["note"] and "gsd_max_mm" in L["note"]
+    assert rep["summary"]["n_reconstructable"] < pin["summary"]["n_reconstructable"]
+
+
+def test_a_report_with_a_pixel_footprint_limit_only():
+    q = core_problem.small_problem()
+    cams = cameras_from_network(q, planner.greedy_start(q)[0])
+    pin = report.build_report(q, cams)
+    p = core_problem.small_problem(gsd_max=2.5)
+    rep = report.build_report(p, cams)
+    P = np.array([c["P"] for c in rep["cameras"]])
+    n_pin = kept = 0
+    for t, (e, e0) in enumerate(zip(rep["targets"], pin["targets"])):
+        got = {o["camera"]: o for o in e["observations"]}
+        for o0 in e0["observations"]:
+            n_pin += 1
+            g = _footprint_mm(P[o0["camera"]], p.X[t], p.n[t], 1000.0)
+            if g <= 2.5:
+                kept += 1
+                o = got.pop(o0["camera"])
+                assert o["blur_px"] == 0.0 and o["gsd_mm"] == pytest.approx(g, rel=1e-5)
+        assert got == {}
+    assert all(set(c) == set(c0) for c, c0 in zip(rep["cameras"], pin["cameras"]))
+    assert rep["lens"] == {"f_number": None, "coc_px": None, "focus": None,
+                           "focus_distance": None, "gsd_max_mm": 2.5, "aperture_mm": None,
+                           "hyperfocal": None, "observations_pinhole": n_pin,
+                           "observations_kept": kept, "dropped_blurred": 0,
+                           "dropped_coarse": n_pin - kept, "note": rep["lens"]["note"]}
+    assert 0 < kept < n_pin
+    assert "lens" not in pin
+
+
+def test_lens_lines_written_out():
+    g = {"f_number": 2.8, "focus": "auto", "focus_distance": None, "coc_px": 1.5,
+         "hyperfocal": 12.34567, "dropped_blurred": 7, "gsd_max_mm": None, "dropped_coarse": 0,
+         "observations_kept": 30, "observations_pinhole": 37}
+    assert report.lens_lines({"lens": g}) == [
+        "lens: f/2.8, focus auto, blur limit 1.5 px (hyperfocal 12.35): 7 observations out of "
+        "focus; 30 of 37 pinhole observations kept"]
+    g.update(focus="distance", focus_distance=0.75, gsd_max_mm=0.2, dropped_coarse=4)
+    assert report.lens_lines({"lens": g}) == [
+        "lens: f/2.8, focus at 0.75, blur limit 1.5 px (hyperfocal 12.35): 7 observations out "
+        "of focus; GSD limit 0.2 mm: 4 observations too coarse; 30 of 37 pinhole observations "
+        "kept"]
+    g.update(f_number=None)
+    assert report.lens_lines({"lens": g}) == [
+        "lens: GSD limit 0.2 mm: 4 observations too coarse; 30 of 37 pinhole observations kept"]
+    assert report.lens_lines({"lens": None}) == [] and report.lens_lines({}) == []
+    # the summary carries the line
+    p, cams, rep = _plan_report()
+    rep = _lines_report(p, rep, lens=dict(g, f_number=4))
+    lines = report.summary_lines(rep)
+    assert [l for l in lines if l.startswith("lens:")] == [
+        "lens: f/4, focus at 0.75, blur limit 1.5 px (hyperfocal 12.35): 7 observations out of "
+        "focus; GSD limit 0.2 mm: 4 observations too coarse; 30 of 37 pinhole observations "
+        "kept"]
+
+
+def test_summary_lines_of_a_rig_plan():
+    """A rig's plan: the method line names the rig and its selection, the rig's own lines
+    (``rigs.feasibility_lines``) follow, and the optimality line counts the rig's poses."""
+    p, cams, rep = _plan_report()
+    rig = {"rig": "turntable", "selection": "coordinate descent", "description": "2 rings",
+           "upper_bound": 40, "cameras": 9, "solver": True}
+    rep = _lines_report(p, rep, rig=rig)
+    rep["summary"] = dict(rep["summary"], headline="all of it", optimality=_opt())
+    lines = report.summary_lines(rep)
+    assert lines[1].startswith("rig turntable (coordinate descent): 9 cameras, global fitness")
+    i = lines.index("rig turntable: 2 rings")
+    assert lines[i + 1] == "  at most 40 targets for any 9 of its poses (the solver's bound)"
+    assert ("optimality: 50 targets reconstructed; no network of 9 of the rig's poses "
+            "reconstructs more than 55 (Lagrangian bound): gap 5 targets (8.3% of the valid "
+            "targets)") in lines
+    assert lines[-2] == "result: all of it"
+    rep["summary"]["headline"] = ""
+    assert not any(l.startswith("result:") for l in report.summary_lines(rep))
+    rep.pop("rig")
+    assert not any(l.startswith("rig ") for l in report.summary_lines(rep))
+
+
+def test_report_limits_recounted():
+    """Excluded targets, no valid target, no reconstructed target, a target exactly at the spec
+    and a rig's camera distances, each against a recount of the report's own entries."""
+    import dataclasses
+    p = core_problem.small_problem()
+    cams = cameras_from_network(p, planner.greedy_start(p)[0])
+    rep = report.build_report(p, cams)
+    rec = [t for t, e in enumerate(rep["targets"]) if e["covariance"] is not None]
+    assert len(rec) > 2
+    # one valid target, reconstructed: coverage 1 of 1; the others excluded and not counted
+    excl = np.ones(len(p.X), bool)
+    excl[rec[1]] = False
+    q = dataclasses.replace(p, excluded=excl)
+    r = report.build_report(q, cams)
+    assert [e["excluded"] for e in r["targets"]] == list(excl)
+    assert [t for t, e in enumerate(r["targets"]) if e["covariance"] is not None] == [rec[1]]
+    sm = r["summary"]
+    assert sm["n_valid_targets"] == 1 and sm["n_reconstructable"] == 1
+    assert sm["coverage"] == 1.0 and sm["all_reconstructed"]
+    assert sm["mean_rays_per_target"] == len(r["targets"][rec[1]]["observations"])
+    # no valid target at all
+    r = report.build_report(dataclasses.replace(p, excluded=np.ones(len(p.X), bool)), cams)
+    sm = r["summary"]
+    assert sm["n_valid_targets"] == 0 and sm["coverage"] == 0.0
+    assert sm["mean_rays_per_target"] == 0.0 and not sm["all_reconstructed"]
+    # one camera: nothing reconstructed, no figure
+    sm = report.build_report(p, cams[:1])["summary"]
+    assert sm["n_reconstructable"] == 0 and sm["coverage"] == 0.0
+    assert all(sm[k] is None for k in ("worst_sigma_total", "rms_sigma_total", "worst_f1",
+                                       "worst_sigma_total_mm", "rms_sigma_total_mm",
+                                       "relative_precision"))
+    # a spec equal to one target's sigma counts it (sigma <= spec), in mm
+    sig = sorted(10.0 * rep["targets"][t]["sigma_total"] for t in rec)
+    spec = sig[len(sig) // 2]
+    r = report.build_report(dataclasses.replace(p, settings=dataclasses.replace(
+        p.settings, sigma_max=spec)), cams, mm_per_unit=10.0)
+    assert r["summary"]["n_within_spec"] == sum(1 for v in sig if v <= spec)
+    assert r["summary"]["coverage_at_spec"] == pytest.approx(
+        sum(1 for v in sig if v <= spec) / len(p.X))
+    # a rig's cameras at their own distances keep them; grid cameras have none
+    far = [dict(c, distance=2.0 + j) for j, c in enumerate(cams)]
+    r = report.build_report(p, far)
+    assert [c["distance"] for c in r["cameras"]] == [2.0 + j for j in range(len(cams))]
+    assert not any("distance" in c for c in rep["cameras"])
+
