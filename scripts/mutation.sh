@@ -121,6 +121,18 @@ INSPECTED = [
     # report: no float lies exactly 1e-9 * mm from mm = 1, 10, 1000 or 25.4 (the difference of
     # two floats near mm has fewer significant bits than 1e-9 * mm)
     ("x_unit_name", "<= 1e-9 * mm", "< 1e-9 * mm"),
+    # adjust.similarity: D is +-1 (x / D = x * D); b enters only b^T a with a centred, so
+    # B + mb adds mb (sum a)^T = 0 (round-off)
+    ("x_similarity", "(U * D)", "(U / D)"),
+    ("x_similarity", "(sv * D)", "(sv / D)"),
+    ("x_similarity", "B - mb", "B + mb"),
+    # adjust.rotation_angle_deg: d is a norm, never below 0
+    ("x_rotation_angle_deg", "d / (2.0 * math.sqrt(2.0)), 0.0,", "d / (2.0 * math.sqrt(2.0)), None,"),
+    # adjust.covariance_spread: E spans the null space of S, and S^-'s part along E reaches Sigma
+    # only through P Y E = -P G = 0, whatever its sign; G's rotation columns with the other sign
+    # span the same motions (P, and Z Phi Z^T, unchanged)
+    ("x_covariance_spread", "inv(S + np.trace(S)", "inv(S - np.trace(S)"),
+    ("x_covariance_spread", "-bundle._skew(x), x[", "+bundle._skew(x), x["),
 ]
 def inspected(name, old, new):
     func = name.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[-1]
@@ -137,6 +149,10 @@ def kind(old, new, name=""):
     if "errstate" in text:
         return "equivalent"
     if inspected(name, old, new):
+        return "equivalent"
+    # np.einsum's subscripts in capitals: the same labels
+    if old and all("einsum(" in o for o, n in zip(old, new) if o != n) and \
+            [o.lower() for o in old] == [n.lower() for n in new] and old != new:
         return "equivalent"
     if DTYPE.search(text) and all(re.sub(DROP, "", o) == re.sub(DROP, "", n)
                                   for o, n in zip(old, new)):

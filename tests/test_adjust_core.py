@@ -195,6 +195,15 @@ def test_rotation_helpers():
     assert adjust.rotation_angle_deg(np.eye(3), np.eye(3)) == 0.0
     flip = adjust.rotation(np.array([0.0, 0.0, math.pi]))
     assert adjust.rotation_angle_deg(flip, np.eye(3)) == pytest.approx(180.0)
+    # half turns about many axes, A = (2 n n^T - I) B: 180 degrees, also where |A - B|_F rounds
+    # above 2 sqrt(2)
+    rng = np.random.default_rng(0)
+    n = rng.normal(size=(2000, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    B = adjust.rotation(rng.normal(size=(2000, 3)))
+    A = (2 * n[:, :, None] * n[:, None, :] - np.eye(3)) @ B
+    assert np.any(np.linalg.norm(A - B, axis=(1, 2)) / (2 * math.sqrt(2)) > 1)
+    assert adjust.rotation_angle_deg(A, B) == pytest.approx(np.full(2000, 180.0))
     # a projection of its own: P = K [R | -R C], unit third row
     C = np.array([[1.0, 2.0, 3.0]])
     P = adjust.projections(INTR.K(), Rw[None], C)
@@ -362,6 +371,10 @@ def test_analyse_bundle_against_the_steps_done_by_hand():
     lo, hi = min(2.0, 3 - 3.5 * sd), max(4.5, 3 + 3.5 * sd)
     assert ch["mean_e"]["range"] == [pytest.approx(lo), pytest.approx(hi)]
     assert ch["rms_ratio"]["range"] == [pytest.approx(1 / 1.5), 1.5]
+    assert ch["rms_ratio"]["value"] == pytest.approx(rms / pred)
+    assert ch["mean_e"]["value"] == pytest.approx(e.mean(), rel=1e-6)
+    assert ch["max_e"]["value"] == pytest.approx(e.max(), rel=1e-6)
+    assert ch["variance_factor"]["value"] == pytest.approx(ba["variance_factor"])
     assert ch["max_e"]["range"] == [0.0, pytest.approx(measure.max_e_limit(st))]
     assert ch["joint_e"] == {"value": pytest.approx(chi2 / dof, rel=1e-6),
                              "range": [pytest.approx(2 / 3), 1.5],
@@ -394,6 +407,11 @@ def test_analyse_bundle_flags_a_poor_fit_and_refuses_without_measurements():
     R0, C0 = adjust.perturb_poses(R, C, X.mean(axis=0), 0.5, 0.01, np.random.default_rng(0))
     cerr = np.linalg.norm(C0 - C, axis=1) * 1000
     assert out["start"]["centre_error_mm"]["max"] == pytest.approx(cerr.max())
+    # the centres' errors have the sizes asked for whatever the seed; the start's targets, from
+    # the drawn directions, tell seed 0
+    X0 = adjust.triangulate(adjust.projections(K, R0, C0), t, c, uv, len(X))
+    assert out["start"]["target_rms_error_mm"] == pytest.approx(
+        1000 * math.sqrt(np.mean(np.sum((X0 - X) ** 2, axis=1))))
     # too few iterations: not converged, said so
     few = adjust.analyse_bundle(K, R, C, _measurements(t, c, uv, inc), X, fit, max_iterations=1)
     assert few["status"] == "not converged" and not few["converged"]
