@@ -133,6 +133,12 @@ INSPECTED = [
     # span the same motions (P, and Z Phi Z^T, unchanged)
     ("x_covariance_spread", "inv(S + np.trace(S)", "inv(S - np.trace(S)"),
     ("x_covariance_spread", "-bundle._skew(x), x[", "+bundle._skew(x), x["),
+    # numpy 1.26 reads any negative size in reshape as -1
+    ("", ".reshape(-1, 2)", ".reshape(-2, 2)"),
+    ("", "reshape(3 * T, -1)", "reshape(3 * T, -2)"),
+    # adjust._inverse3: s is (T, 6), the adjugate's entries (T,): axis 1 is the last axis
+    ("x__inverse3", "np.moveaxis(s, -1, 0)", "np.moveaxis(s, +1, 0)"),
+    ("x__inverse3", "np.stack(adj, axis=-1)", "np.stack(adj, axis=+1)"),
 ]
 def inspected(name, old, new):
     func = name.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[-1]

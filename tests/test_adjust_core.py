@@ -83,6 +83,19 @@ def test_every_refusal_with_its_message():
     keep = ((c != 3) | (t < 2)) & ((c != 2) | (t < 1))
     _refused("^bundle adjustment: 2 cameras see fewer than 3 targets$", K, R, C, X, t[keep],
              c[keep], uv[keep], s[keep])
+    # exactly 3 targets are enough: camera 2 at 3, camera 3 at 2 is the one camera refused
+    mine = np.nonzero(c == 2)[0]
+    keep = ((c != 3) | (t < 2)) & ((c != 2) | np.isin(np.arange(len(t)), mine[:3]))
+    assert np.bincount(c[keep]).tolist()[2:] == [3, 2]
+    _refused("^bundle adjustment: 1 cameras see fewer than 3 targets$", K, R, C, X, t[keep],
+             c[keep], uv[keep], s[keep])
+    # the last camera or the last target not observed at all
+    keep = c != 3
+    _refused("^bundle adjustment: 1 cameras see fewer than 3 targets$", K, R, C, X, t[keep],
+             c[keep], uv[keep], s[keep])
+    keep = t != 11
+    _refused("^bundle adjustment: 1 targets are observed fewer than twice$", K, R, C, X, t[keep],
+             c[keep], uv[keep], s[keep])
     _refused("^bundle adjustment: 2 targets are observed fewer than twice$", K, R, C, X,
              t[2:][(t[2:] > 1) | (c[2:] < 1)], c[2:][(t[2:] > 1) | (c[2:] < 1)],
              uv[2:][(t[2:] > 1) | (c[2:] < 1)], s[2:][(t[2:] > 1) | (c[2:] < 1)])
@@ -98,6 +111,10 @@ def test_redundancy_and_behind_the_camera():
                  K, R, C, X[:T], t[m], c[m], pixels(R, C, X, t[m], c[m]), s[m])
     res = adjust.bundle_adjust(K, R, C, X, t, c, pixels(R, C, X, t, c), s)
     assert res["dof"] == 1
+    # no iteration allowed: none done, said so
+    res = adjust.bundle_adjust(K, R, C, X, t, c, pixels(R, C, X, t, c), s, max_iterations=0)
+    assert res["iterations"] == 0 and not res["converged"]
+    assert res["message"].startswith("not converged in 0 iterations")
     # a start with two targets behind camera 0 (mirrored through its centre)
     X0 = X.copy()
     X0[[1, 4]] = 2 * C[0] - X[[1, 4]]
@@ -226,6 +243,66 @@ def test_perturb_poses_has_the_sizes_asked_for():
     assert np.array_equal(again[0], R0) and np.array_equal(again[1], C0)
 
 
+def test_a_network_close_to_its_targets():
+    """Targets spread wider than the cameras' distance to them (depths below the targets' rms
+    spread, the unit the adjustment works in): adjusted like any other."""
+    rng, R, C, X, t, c, s = network(5, 20, seed=12, share=1.0)
+    X = X * 3.0                                        # a 4.8-unit cube, cameras at 4.5
+    K = INTR.K()
+    z = np.einsum("nij,nj->ni", R[c], X[t] - C[c])[:, 2]
+    spread = math.sqrt(np.mean(np.sum((X - X.mean(axis=0)) ** 2, axis=1)))
+    assert z.min() > 0 and z.min() < spread
+    uv = pixels(R, C, X, t, c) + rng.normal(0, 0.5, (len(t), 2))
+    R0, C0 = adjust.perturb_poses(R, C, X.mean(axis=0), 0.3, 0.005, rng)
+    X0 = adjust.triangulate(adjust.projections(K, R0, C0), t, c, uv, len(X))
+    res = adjust.bundle_adjust(K, R0, C0, X0, t, c, uv, np.full(len(t), 0.5))
+    assert res["converged"] and res["message"] == ""
+    assert res["cost"][-1] < res["cost"][0]
+    # the last step changed the cost by round-off only
+    assert res["chi2"] == pytest.approx(res["cost"][-1])
+
+
+def test_null_directions_of_hand_made_systems():
+    """Null directions counted on the Jacobi-scaled system: a diagonal system has none but its
+    zero, however small its other entries; rotated, an eigenvalue of 1e-10 against 2 is null."""
+    assert adjust._null_directions(np.diag([1.0, 1e-11, 0.0])) == 1
+    assert adjust._null_directions(np.diag([1e6, 1e-6, 1e-20, 0.0, 0.0])) == 2
+    q = np.array([[1.0, 1.0], [1.0, -1.0]]) / math.sqrt(2)
+    S = q @ np.diag([2.0, 1.5e-10]) @ q.T                # diagonal ~1: scaled eigenvalues ~2, 1.5e-10
+    assert adjust._null_directions(S) == 1
+    assert adjust._null_directions(q @ np.diag([2.0, 3e-10]) @ q.T) == 0
+
+
+def test_damped_step_against_the_dense_system():
+    """The step solves [[V + lam diag V, W], [W^T, U + lam diag U + a E E^T]] [dX, dc] = [gX, gc]
+    with a = trace(S) / |E|^2, S the dense Schur complement."""
+    rng = np.random.default_rng(13)
+    T, M = 4, 2
+    A = rng.normal(size=(T, 3, 3))
+    V = A @ np.swapaxes(A, 1, 2) + np.eye(3)
+    B = rng.normal(size=(M, 6, 6))
+    U = B @ np.swapaxes(B, 1, 2) + 5 * np.eye(6)
+    W = rng.normal(size=(T, 3, 6 * M)) * 0.3
+    gX, gc = rng.normal(size=(T, 3)), rng.normal(size=6 * M)
+    E = rng.normal(size=(6 * M, 2)) * 0.1                # |E|^2 below 1
+    assert np.sum(E * E) < 1
+    for lam in (0.0, 0.5):
+        Vd = np.zeros((3 * T, 3 * T))
+        Ud = np.zeros((6 * M, 6 * M))
+        for k in range(T):
+            Vd[3 * k:3 * k + 3, 3 * k:3 * k + 3] = V[k] + lam * np.diag(np.diag(V[k]))
+        for j in range(M):
+            Ud[6 * j:6 * j + 6, 6 * j:6 * j + 6] = U[j] + lam * np.diag(np.diag(U[j]))
+        Wd = W.reshape(3 * T, 6 * M)
+        S = Ud - Wd.T @ np.linalg.inv(Vd) @ Wd
+        a = np.trace(S) / np.sum(E * E)
+        big = np.block([[Vd, Wd], [Wd.T, Ud + a * E @ E.T]])
+        want = np.linalg.solve(big, np.concatenate([gX.ravel(), gc]))
+        dX, dc = adjust._step(V, U, W, gX, gc, E, lam)
+        assert dX.ravel() == pytest.approx(want[:3 * T], rel=1e-8, abs=1e-12)
+        assert dc == pytest.approx(want[3 * T:], rel=1e-8, abs=1e-12)
+
+
 def test_triangulate_against_the_linear_least_squares():
     rng, R, C, X, t, c, s = network(4, 8, seed=7)
     P = adjust.projections(INTR.K(), R, C)
@@ -239,6 +316,10 @@ def test_triangulate_against_the_linear_least_squares():
             continue
         want = measure.triangulate_linear(P[c[m][rows]], uv[m][rows])
         assert out[k] == pytest.approx(want, rel=1e-8, abs=1e-10)
+    # the last target not observed at all: NaN, the others as before
+    m2 = m & (t != 7)
+    out2 = adjust.triangulate(P, t[m2], c[m2], uv[m2], 8)
+    assert np.isnan(out2[7]).all() and np.array_equal(out2[:7], out[:7], equal_nan=True)
 
 
 def test_similarity_with_a_reflection_in_the_data():
