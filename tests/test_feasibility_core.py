@@ -197,6 +197,22 @@ def test_exclusion_reasons_branch_by_branch():
     assert list(fe.exclusion_reasons(p)) == ["below_band", "above_band"]
 
 
+def test_exclusion_reasons_of_the_lens():
+    """Seen from two directions before the lens tests but not after: coarse when fewer than two
+    of them pass the image-scale limit, else blurred; seen from fewer than two without the lens,
+    the other reasons."""
+    p = _fake_problem(normal_z=[0, 0, 0, 0, 0, 0], n_vis=[0, 1, 0, 1, 0, 3],
+                      n_unocc=[0, 0, 0, 2, 0, 3], n_view=[0, 0, 0, 0, 2, 3])
+    p.database.n_pinhole = np.array([2, 2, 3, 1, 1, 3])
+    p.database.n_fine = np.array([2, 1, 0, 1, 0, 3])
+    assert list(fe.exclusion_reasons(p)) == ["blurred", "coarse", "coarse", "occluded",
+                                             "grazing", None]
+    p.database.n_pinhole = None                         # a database without the lens
+    assert list(fe.exclusion_reasons(p)) == ["out_of_view", "out_of_view", "out_of_view",
+                                             "occluded", "grazing", None]
+    assert {"blurred", "coarse"} <= set(fe.REASONS)
+
+
 def _regions_ref(problem):
     """The per-region capture entries of ``analyse``, recounted with the loop greedy."""
     s, db = problem.settings, problem.database
@@ -639,3 +655,100 @@ def test_warning_lines_go_on_after_a_leftover_region():
     lines = fe.warning_lines(feas)
     assert len(lines) == 2 and lines[0].startswith("warning: region 0 holds the 2 targets")
     assert lines[1] == "warning: region 1 (2 targets) cannot be captured by this network"
+
+
+def _blur(f_px, aperture, depth, focus):
+    """Thin-lens blur (pixels) of a point at ``depth`` in a shot focused at ``focus``."""
+    return f_px * aperture * abs(depth - focus) / (depth * focus)
+
+
+def _sharp_everywhere(f_px, aperture, coc, R, b):
+    """Whether every depth in [R - b, R + b] is sharp in a shot focused at their harmonic mean."""
+    s = 2.0 / (1.0 / (R - b) + 1.0 / (R + b))
+    return max(_blur(f_px, aperture, R - b, s), _blur(f_px, aperture, R + b, s)) <= coc * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("focus", ["auto", "centre"])
+def test_lens_suggestions_for_blurred_targets(focus):
+    """The suggested f-number, sphere radius and blur limit each make the whole bounding ball
+    sharp (checked with the thin lens at the harmonic-mean focus), and are the tightest such
+    values at their rounding; with a fixed focus, auto focus is suggested."""
+    from parisian_addon.core import camera as cam
+    from parisian_addon.core.optics import Optics
+    intr = cam.Intrinsics()
+    f_px = intr.K()[0, 0]
+    o = Optics(f_number=2.0, coc_px=2.0, focus=focus, mm_per_unit=1000.0, lens_mm=intr.lens_mm)
+    V = np.array([[0.3, 0.0, 0.0], [-0.1, 0.2, 0.1], [0.0, 0.0, -0.25], [np.nan, 0.0, 0.0]])
+    R = 1.5
+    p = SimpleNamespace(settings=SimpleNamespace(), optics=o, intrinsics=intr,
+                        sphere=SimpleNamespace(radius=R, center=(0.0, 0.0, 0.0)),
+                        mesh=SimpleNamespace(vertices=V))
+    reasons = np.array([None, "blurred", "blurred", "narrow"], object)
+    out = fe.lens_suggestions(p, reasons)
+    b = 0.3                                              # the farthest finite vertex
+    what = "2 targets are outside the depth of field of every shot that sees them (f/2, blur " \
+           "limit 2 px)"
+    if focus != "auto":
+        assert out == [{"text": f"focus each shot automatically: {what}", "setting": "focus",
+                        "value": "auto"}]
+        return
+    assert [g["setting"] for g in out] == ["f_number", "radius", "coc_px"]
+    N, radius, coc = (g["value"] for g in out)
+    ap = lambda n: intr.lens_mm / n / 1000.0
+    assert not _sharp_everywhere(f_px, ap(2.0), 2.0, R, b)
+    assert _sharp_everywhere(f_px, ap(N), 2.0, R, b)
+    assert not _sharp_everywhere(f_px, ap(N - 0.1), 2.0, R, b)
+    assert _sharp_everywhere(f_px, ap(2.0), 2.0, radius, b)
+    assert not _sharp_everywhere(f_px, ap(2.0), 2.0, radius * 0.999, b)
+    assert _sharp_everywhere(f_px, ap(2.0), coc, R, b)
+    assert not _sharp_everywhere(f_px, ap(2.0), coc - 0.01, R, b)
+    assert out[0]["text"] == (f"stop down to f/{N:g}: {what}; at f/{N:g} the whole object is "
+                              f"sharp in every shot")
+    assert out[1]["text"] == (f"move back to a sphere radius of {radius:.4g}: at that distance "
+                              f"f/2 keeps the whole object sharp")
+    assert out[2]["text"] == f"accept a blur of {coc:g} px (blur limit): {what}"
+    # no lens, a pinhole, or nothing blurred: nothing to suggest
+    assert fe.lens_suggestions(SimpleNamespace(**{**vars(p), "optics": None}), reasons) == []
+    assert fe.lens_suggestions(SimpleNamespace(**{**vars(p), "optics": Optics()}), reasons) == []
+    assert fe.lens_suggestions(p, np.array([None, "narrow"], object)) == []
+
+
+def test_lens_suggestion_for_coarse_targets():
+    """The GSD limit suggested for targets the image-scale limit excludes: for each, the second
+    finest pixel footprint over the grid directions that see it within the incidence limit (a
+    numerical Jacobian from its plane to the image), the largest of these, rounded up to 1e-4."""
+    p = core_problem.small_problem(gsd_max=1.5)
+    coarse = np.nonzero(p.exclusion_reasons == "coarse")[0]
+    assert len(coarse) > 0
+    got = [g for g in p.feasibility["suggestions"] if g.get("setting") == "gsd_max"]
+    az, el = p.database.grid.angles()
+    _, P = p.sphere.cameras(az, el, p.intrinsics.K())
+    C = p.sphere.positions(az, el)
+    W, H = p.intrinsics.width, p.intrinsics.height
+    worst = 0.0
+    for t in coarse:
+        X, n = p.X[t], p.n[t]
+        basis = np.linalg.svd(n[None, :])[2][1:]
+        fine = []
+        for j in range(len(P)):
+            x = P[j] @ np.append(X, 1.0)
+            ray = (C[j] - X) / np.linalg.norm(C[j] - X)
+            cos = n @ ray
+            if p.two_sided:
+                cos = abs(cos)
+            if x[2] <= 0 or not (0 <= x[0] / x[2] <= W and 0 <= x[1] / x[2] <= H):
+                continue
+            if math.degrees(math.acos(min(1.0, cos))) >= p.settings.max_incidence:
+                continue
+            proj = lambda Y: (P[j] @ np.append(Y, 1.0))[:2] / (P[j] @ np.append(Y, 1.0))[2]
+            J = np.array([(proj(X + 1e-6 * b) - proj(X - 1e-6 * b)) / 2e-6 for b in basis]).T
+            fine.append(1000.0 / np.linalg.svd(J, compute_uv=False).min())
+        worst = max(worst, sorted(fine)[1])
+    want = math.ceil(1e4 * worst) / 1e4
+    assert got == [{"text": f"raise the GSD limit to at least {want:g} mm (or use a longer lens "
+                            f"or a closer sphere): {len(coarse)} targets are seen only at a "
+                            f"coarser image scale than 1.5 mm per pixel",
+                    "setting": "gsd_max", "value": pytest.approx(want, abs=1.01e-4)}]
+    # below it, some of these targets have fewer than two views fine enough: still excluded
+    q = core_problem.small_problem(gsd_max=want - 2e-4)
+    assert q.excluded[coarse].any()
