@@ -139,7 +139,17 @@ def test_build_report_against_a_recount(model, kw):
     assert sm["relative_precision"] == (pytest.approx(size / worst) if worst else None)
     assert sm["mean_rays_per_target"] == pytest.approx(
         np.mean([len(e["observations"]) for e, ok in zip(rep["targets"], valid) if ok]))
-    assert sm["rays_cast_for_report"] > 0
+    # a ray is cast for every pair in the image within the incidence limit (this mesh gives no
+    # free sides to skip)
+    candidates = 0
+    for t in range(len(p.X)):
+        for j in range(len(P)):
+            x = P[j] @ np.append(p.X[t], 1.0)
+            ray = (C[j] - p.X[t]) / np.linalg.norm(C[j] - p.X[t])
+            inc = math.degrees(math.acos(float(np.clip(p.n[t] @ ray, -1, 1))))
+            candidates += bool(x[2] > 0 and 0 <= x[0] / x[2] <= W and 0 <= x[1] / x[2] <= H
+                               and inc < s.max_incidence)
+    assert sm["rays_cast_for_report"] == candidates > 0
     f1 = [max(np.diag(e["covariance"])) for e in rep["targets"] if e["covariance"] is not None]
     assert sm["worst_f1"] == (pytest.approx(max(f1), rel=2e-4) if f1 else None)
     # regions, captured when every valid target of theirs is reconstructed
