@@ -139,6 +139,25 @@ INSPECTED = [
     # adjust._inverse3: s is (T, 6), the adjugate's entries (T,): axis 1 is the last axis
     ("x__inverse3", "np.moveaxis(s, -1, 0)", "np.moveaxis(s, +1, 0)"),
     ("x__inverse3", "np.stack(adj, axis=-1)", "np.stack(adj, axis=+1)"),
+    # feasibility.spread_enough: the loop's condition only picks the targets that need the pair
+    # check; for the others it gives what ``far`` says (a target seen from fewer than two
+    # directions has no pair; one seen from exactly two has its pair in ``far``)
+    ("x_spread_enough", "~far & (V.sum(axis=0) >= 2)", "~far | (V.sum(axis=0) >= 2)"),
+    ("x_spread_enough", "~far & (V.sum(axis=0) >= 2)", "~far & (V.sum(axis=None) >= 2)"),
+    ("x_spread_enough", "~far & (V.sum(axis=0) >= 2)", "~far & (V.sum(axis=0) > 2)"),
+    ("x_spread_enough", "~far & (V.sum(axis=0) >= 2)", "~far & (V.sum(axis=0) >= 3)"),
+    # feasibility: greedy_network's needed defaults to every target; in analyse the subnetwork's
+    # count is only compared with need, which the greedy steps reach in both or in neither
+    ("x_greedy_sequence", "np.shape(visible)[1], network_spacing", "None, network_spacing"),
+    ("x_analyse", "greedy_network(vis, s.subnet_size, dirs, need, sep)",
+     "greedy_network(vis, s.subnet_size, dirs, None, sep)"),
+    # feasibility.analyse: with no valid target the bound share is only compared with 1
+    # (``suggestions``: bound_share < 1); a stalled pair given beside a greedy count of at most M
+    # cameras is never read (the branch needs more than M), above M the first branch is taken
+    ("x_analyse", "bound / n_valid if n_valid else 1.0", "bound / n_valid if n_valid else 2.0"),
+    ("x_analyse", "stalled=None if greedy_all else", "stalled=None if (greedy_all) and False else"),
+    # feasibility.suggestions: every region in need has a greedy camera count of at least 1
+    ("x_suggestions", "[greedy_all or 0]", "[greedy_all or 1]"),
 ]
 def inspected(name, old, new):
     func = name.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[-1]

@@ -397,6 +397,8 @@ def test_suggestions_of_more_cameras_and_regions():
                             "(6 now)", "setting": "cameras", "value": 12}]
     # one of at most M cameras: nothing to say
     assert fe.suggestions(p, none, [_region(0, 5, True)], 6, 0.5) == []
+    # ... also where M is not a multiple of N (7 would round up to 9)
+    assert fe.suggestions(_sugg_problem(cameras=7), none, [_region(0, 5, True)], 7, 0.5) == []
     assert fe.suggestions(p, none, [_region(0, 5, False, False, 4)], None, 0.5) == []
     # a greedy network that stalled after 8 cameras with 3 targets left
     out = fe.suggestions(p, none, [_region(0, 5, True)], None, 0.9, stalled=(8, 3))
