@@ -237,6 +237,15 @@ def test_a_report_of_the_bundle_criterion(self_calibration):
         if g["captured"]:
             assert g["f1"] == pytest.approx(np.max(f1[mine]))
     assert len({g["f1"] for g in rep["regions"] if g["captured"]}) > 1
+    # a camera turned away from the object sees no target: its pose is not determined, it is
+    # left out (and the others keep their covariances)
+    away = dict(cams[0], name="away",
+                matrix_world=np.asarray(cams[0]["matrix_world"]) @ np.diag([-1.0, 1.0, -1.0, 1.0]))
+    rep2 = report.build_report(p, cams + [away])
+    assert all(e["camera"] != M for t in rep2["targets"] for e in t["observations"])
+    assert rep2["fitness"]["cameras_left_out"] == [j for j in range(M) if not used[j]] + [M]
+    assert [t["covariance"] is None for t in rep2["targets"]] == \
+        [t["covariance"] is None for t in rep["targets"]]
 
 
 def test_region_fitness_rule():
