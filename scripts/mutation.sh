@@ -15,6 +15,8 @@
 #   SELECT   the pytest -k expression the mutant runs use,
 #   JOBS     mutmut's --max-children (default 2), PYTHON the interpreter (default .venv);
 #   SCORE_ONLY=1 scores the run already in SCRATCH again (no copy, no mutmut run);
+#   RESUME=1 copies the test files of TESTS into a run in SCRATCH that was stopped and tests the
+#            mutants it had not reached (with RETEST=1 too: then the survivors again);
 #   RETEST=1 copies the test files of TESTS into the run already in SCRATCH (mutmut does not
 #            copy a test file over one it copied before) and runs only its survivors and the
 #            mutants no test reached again (mutmut finds the new tests, collects which
@@ -36,12 +38,15 @@ esac
 modules="${MODULES:-$default_modules}"
 tests="${TESTS:-$default_tests}"
 select="${SELECT:-not monte_carlo and not builtin_object}"
-if [ -n "${RETEST:-}" ]; then
+if [ -n "${RETEST:-}${RESUME:-}" ]; then
 for t in $tests; do cp "$root/tests/$t.py" "$work/tests/"; cp "$root/tests/$t.py" "$work/mutants/tests/"; done
 cd "$work"
+if [ -n "${RESUME:-}" ]; then   # a run that was stopped: the mutants it had not tested yet
+  "$py" -m mutmut run --max-children "${JOBS:-2}" >> mutmut.log 2>&1 || true
+fi
 "$py" -m mutmut results --all true > results.txt 2>/dev/null || true
 names=$(sed -n 's/^ *\(parisian_addon\.core\.[^:]*\): \(survived\|no tests\)$/\1/p' results.txt)
-if [ -n "$names" ]; then
+if [ -n "${RETEST:-}" ] && [ -n "$names" ]; then
   "$py" -m mutmut run --max-children "${JOBS:-2}" $names > mutmut-retest.log 2>&1 || true
 fi
 elif [ -z "${SCORE_ONLY:-}" ]; then
@@ -158,6 +163,7 @@ INSPECTED = [
     ("x_analyse", "stalled=None if greedy_all else", "stalled=None if (greedy_all) and False else"),
     # feasibility.suggestions: every region in need has a greedy camera count of at least 1
     ("x_suggestions", "[greedy_all or 0]", "[greedy_all or 1]"),
+    ("x_suggestions", "bound_share=1.0, stalled", "bound_share=2.0, stalled"),
 ]
 def inspected(name, old, new):
     func = name.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[-1]

@@ -448,6 +448,9 @@ def test_estimated_worst_sigma_on_grid_cameras():
     cams = cameras_from_network(p, net)
     rep = report.build_report(p, cams)
     assert rep["summary"]["all_reconstructed"]
+    # the default scene unit: metres
+    assert rep["summary"]["mm_per_unit"] == 1000.0 and rep["object"]["unit"] == "m"
+    assert rep["summary"]["worst_sigma_total_mm"] == 1000.0 * rep["summary"]["worst_sigma_total"]
     est = report.estimated_worst_sigma(p, net)
     assert est == pytest.approx(rep["summary"]["worst_sigma_total"], rel=1e-3)
     # a network that misses a target: inf; no target left: inf
