@@ -95,13 +95,39 @@ try:    # mutmut's own diff in this process (one interpreter, not one per surviv
     from mutmut.__main__ import find_mutant, get_diff_for_mutant
 except ImportError:
     find_mutant = None
+def own_diff(name):
+    """The mutant's function against the original in mutants/ (where mutmut's diff comes back
+    empty: a mutant on a function's first line)."""
+    import difflib
+    mod, func = name.split("__mutmut_")[0].rsplit(".", 1)
+    src = open("mutants/" + mod.replace(".", "/") + ".py").read()
+    def body(f):
+        i = src.find(f"\ndef {f}(")
+        if i < 0:
+            return []
+        j = src.find("\ndef ", i + 1)
+        return src[i + 1:j if j > 0 else None].splitlines()[1:]   # without the def line's name
+    a, b = body(func + "__mutmut_orig"), body(name.rsplit(".", 1)[1])
+    head = lambda f: src[src.find(f"\ndef {f}("):].split("\n", 2)[1].split("(", 1)[1]
+    a, b = [head(func + "__mutmut_orig")] + a, [head(name.rsplit(".", 1)[1])] + b
+    return "\n".join(difflib.unified_diff(a, b, lineterm="", n=0))
 def diff_of(name):
+    out = ""
     if find_mutant is not None:
         try:
-            return get_diff_for_mutant(name, path=find_mutant(name).path)
+            out = get_diff_for_mutant(name, path=find_mutant(name).path)
         except Exception:
             pass
-    return subprocess.run([py, "-m", "mutmut", "show", name], capture_output=True, text=True).stdout
+    if not out:
+        out = subprocess.run([py, "-m", "mutmut", "show", name], capture_output=True,
+                             text=True).stdout
+    if not any(l.startswith(("-", "+")) and not l.startswith(("---", "+++"))
+               for l in out.splitlines()):
+        try:
+            out = own_diff(name)
+        except Exception:
+            pass
+    return out
 # survivors found equivalent by inspection (docs/mutation.md says why): the function, the text
 # the mutant replaces and its replacement; one counts when its only change is that replacement
 INSPECTED = [
