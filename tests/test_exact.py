@@ -238,8 +238,10 @@ def test_pareto_holds_the_kept_network_and_no_network_another_candidate_beats(co
     rows = report["pareto"]
     assert [r["name"] for r in rows if r["kept"]] == [report["summary"]["optimality"][
         "networks_compared"]["kept"]]
-    # recount each row from its own cameras with --method none, and check that no other row
-    # beats it on both coverage and p95 sigma
+    # recount each row from its own cameras with --method none; no other row beats a row on
+    # both coverage and p95 sigma, and none beats the kept one on coverage and on the share
+    # within every spec (its k-th best sigma no worse for every k: docs/design.md)
+    sigmas = {}
     for r in rows:
         again = planner.plan(mesh, PlanSettings(**{**s.to_dict(), "resolution":
                                                    tuple(s.resolution), "method": "none"}),
@@ -248,8 +250,16 @@ def test_pareto_holds_the_kept_network_and_no_network_another_candidate_beats(co
         sig = sorted(t["sigma_total"] * again["summary"]["mm_per_unit"] for t in again["targets"]
                      if t["covariance"] is not None and not t["excluded"])
         assert np.percentile(sig, 95) == pytest.approx(r["p95_sigma_mm"], rel=1e-9)
+        sigmas[r["name"]] = np.array(sig)
+    for r in rows:
         for o in rows:
-            if o is not r:
+            if o is r:
+                continue
+            a, b = sigmas[o["name"]], sigmas[r["name"]]
+            if r["kept"]:
+                assert not (len(a) >= len(b) and np.all(a[:len(b)] <= b) and
+                            (len(a) > len(b) or np.any(a[:len(b)] < b)))
+            else:
                 assert not (o["reconstructed"] >= r["reconstructed"] and
                             o["p95_sigma_mm"] <= r["p95_sigma_mm"] and
                             (o["reconstructed"] > r["reconstructed"] or
@@ -351,3 +361,36 @@ def test_an_empty_region_is_never_captured_by_the_regions_solve():
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     r = exact.max_regions(V, np.array([0, 0, 1, 1]), [2, 2, 0], 2, dirs, 0.0, 10.0)
     assert r.optimal and r.value == 1 and r.bound == 1      # region 2 has no target
+
+
+def test_cameras_auto_never_plans_an_empty_count_when_the_solve_finds_nothing(monkeypatch):
+    """A count solve stopped by its time limit before any network (a loaded machine: it once
+    planned 3 cameras for the scan) falls back to the shortest start of the spaced greedy
+    sequence that reaches the goal, unproven; with no such start, no count at all."""
+    from types import SimpleNamespace
+    rng = np.random.default_rng(2)
+    V = rng.random((12, 30)) < 0.4
+    V[:, 0] = False
+    V[0, 0] = True                      # target 0 is seen once at most: all 30 are out of reach
+    dirs = rng.normal(size=(12, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    sequence = [int(d) for d in rng.permutation(12)]
+    problem = SimpleNamespace(greedy_directions=sequence,
+                              settings=PlanSettings(subnet_size=3, exact_time_limit_s=10))
+    monkeypatch.setattr(exact_stage, "grid_problem", lambda p: (V, dirs, 0.0))
+
+    def nothing_found(*args, **kwargs):   # what exact.min_cameras_steps returns then
+        return exact.ExactResult([], 0, 2, False, "Time limit reached", 10.0)
+        yield
+    monkeypatch.setattr(exact, "min_cameras_steps", nothing_found)
+    share = 0.8
+    result, cameras = exact.run_steps(exact_stage.count_cameras_steps(problem, share))
+    need = math.ceil(share * V.shape[1] - 1e-9)
+    twice = [int((V[sequence[:k]].sum(axis=0) >= 2).sum()) for k in range(1, 13)]
+    k = next(i + 1 for i, t in enumerate(twice) if t >= need)      # recounted here
+    assert result.value == k and sorted(result.directions) == sorted(sequence[:k])
+    assert not result.optimal and "greedy" in result.status
+    assert cameras == max(3, math.ceil(k / 3) * 3)
+    # a goal the whole sequence does not reach: no count (the plan then says so)
+    result, cameras = exact.run_steps(exact_stage.count_cameras_steps(problem, 1.0, False))
+    assert cameras is None and not result.feasible

@@ -106,3 +106,46 @@ def test_coverage_always_ranks_first_on_the_builtin_object(problem):
     # complete networks keep eq. 6 exactly
     paper = ev.evaluate(nets, penalise_incomplete=True)
     np.testing.assert_array_equal(g.fitness[complete], paper.fitness[complete])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_coverage_first_orders_by_targets_reconstructed_then_precision(seed):
+    """Automatic regions (``coverage_first``): on random instances, every pair of networks is
+    ordered as the lexicographic key (targets reconstructed, then targets / worst f1 over them)
+    recounted here with the closed-form f1 of each target, regions aside; a network that
+    reconstructs every target keeps eq. 6 and ranks above all others."""
+    rng = np.random.default_rng(seed)
+    T, D, R = 12, 9, 3
+    vis = rng.random((D, T)) < 0.45
+    vis[:3] = True                      # the network (0, 1, 2) reconstructs every target
+    terms = np.zeros((D, T, 6), np.float32)
+    terms[..., :3] = rng.uniform(0.5, 3.0, (D, T, 3)) * vis[..., None]
+    ev = NetworkEvaluator(terms, vis, rng.integers(0, R, T), R, cov.ML, 1.0)
+    ev.coverage_first = True
+    nets = np.array([rng.choice(D, 3, replace=False) for _ in range(60)] + [np.arange(3)])
+    fit = ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness
+
+    def key(net):
+        summed = terms[net].astype(np.float64).sum(axis=0)
+        count = vis[net].sum(axis=0)
+        f1 = np.where(count >= 2, 1.0 / summed[:, :3].min(axis=1), np.inf)  # diagonal ML terms
+        ok = np.isfinite(f1)
+        return ok.sum(), (ok.sum() / f1[ok].max()) if ok.any() else 0.0
+
+    keys = [key(n) for n in nets]
+    for i in range(len(nets)):
+        for j in range(len(nets)):
+            ki, kj = keys[i], keys[j]
+            if ki[0] != kj[0] or abs(ki[1] - kj[1]) > 1e-5 * max(ki[1], kj[1]):
+                assert (fit[i] > fit[j]) == (ki > kj), (ki, kj, fit[i], fit[j])
+    full = [i for i, k in enumerate(keys) if k[0] == T]
+    assert full
+    for i in full:   # eq. 6 itself (float32 terms)
+        assert fit[i] == pytest.approx(keys[i][1], rel=1e-5)
+        assert fit[i] > GUARD * ev.reference
+    # regions first (painted regions) orders some pair the other way: the rule is not idle
+    ev.coverage_first = False
+    regions_first = ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness
+    flipped = (np.sign(np.subtract.outer(fit, fit))
+               != np.sign(np.subtract.outer(regions_first, regions_first)))
+    assert flipped.any()

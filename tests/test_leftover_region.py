@@ -1,6 +1,6 @@
 """Automatic tagging keeps the targets that the greedy M-camera network leaves out in a region of
 their own (tagging.automatic_regions_steps), so that the other regions can be captured together;
-the plan then captures them (the greedy network is a start of the refinement)."""
+the search ranks automatic regions after coverage and reconstructs more than that network."""
 import os
 import sys
 
@@ -58,12 +58,16 @@ def test_the_targets_the_greedy_network_misses_form_the_last_region(scan_problem
     assert engines.spacing_violations(units[None], p.settings.min_camera_spacing_deg)[0] == 0
 
 
-def test_a_plan_on_the_scan_captures_every_region_the_greedy_network_captures():
-    # the engine and the refinement (regions first); the exact stage then ranks coverage first
+def test_without_the_exact_stage_the_search_reconstructs_more_than_the_greedy_network():
+    # automatic regions rank after coverage in the engine and the refinement too (docs/design.md,
+    # "Coverage first for automatic regions"): the plan reconstructs at least what its greedy
+    # start does, recounted from the database at the greedy network's directions
     problem, rep = planner.plan(_scan(), PlanSettings(seed=4, generations=30, exact=False))
-    R = problem.settings.regions
-    assert rep["feasibility"]["leftover_region"] == R - 1
-    assert [r["captured"] for r in rep["regions"]][:R - 1] == [True] * (R - 1)
+    assert rep["feasibility"]["leftover_region"] == problem.settings.regions - 1
+    g = rep["feasibility"]["greedy_network"]
+    dirs = problem.database.grid.nearest(np.array(g["azimuth_deg"]), np.array(g["elevation_deg"]))
+    greedy = int((problem.database.visible[dirs][:, ~problem.excluded].sum(axis=0) >= 2).sum())
+    assert rep["summary"]["n_reconstructable"] > greedy
     az = np.radians([c["azimuth_deg"] for c in rep["cameras"]])
     el = np.radians([c["elevation_deg"] for c in rep["cameras"]])
     u = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)

@@ -8,6 +8,7 @@ the report does (fresh ray casts) and ``choice_key`` ranks networks by what the 
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -104,10 +105,32 @@ def count_cameras_steps(problem, share=None, most_reachable=True):
                                                         s.exact_time_limit_s, most.directions)
             result.reachable = most.value
             result.reachable_proven = most.optimal
+    if result.feasible and not result.directions:
+        # stopped by the time limit before any network (a loaded machine): the shortest start
+        # of the greedy sequence that reaches the goal, unproven, never an empty count
+        prefix = _greedy_prefix(V, start, result.reachable)
+        if prefix is None:
+            return dataclasses.replace(result, feasible=False), None
+        result = dataclasses.replace(result, directions=sorted(prefix), value=len(prefix),
+                                     optimal=False, status=f"{result.status}: no network "
+                                     f"found, the greedy network's count")
     if not result.feasible:
         return result, None
     n = s.subnet_size
     return result, max(n, int(math.ceil(result.value / n)) * n)
+
+
+def _greedy_prefix(visible, sequence, need):
+    """The shortest start of the spaced greedy ``sequence`` (direction indices, or None) whose
+    directions see ``need`` targets of ``visible`` (D, T) twice, or None."""
+    if sequence is None:
+        return None
+    counts = np.zeros(visible.shape[1], np.int64)
+    for k, d in enumerate(sequence, 1):
+        counts += visible[d]
+        if int((counts >= 2).sum()) >= need:
+            return list(sequence[:k])
+    return None
 
 
 def _goal_text(result, n_valid, coverage_min):

@@ -16,7 +16,11 @@ is the same expression for a whole network, and exactly 1 when it misses a regio
 incomplete network) by a positive value below every network that captures more, ordered first by
 the number of captured regions, then by target credit (1 per target seen once, 2 per
 reconstructable target), then by precision; the values of eq. 5-6 themselves are unchanged
-(docs/design.md, section Engines, "A criterion that never goes flat").
+(docs/design.md, section Engines, "A criterion that never goes flat"). With ``coverage_first``
+(automatic regions: the optimiser's division of the surface, not the user's requirement) a
+global network that does not reconstruct every target ranks by the targets it reconstructs,
+then by precision (its targets / worst f1), regions aside; one that reconstructs all keeps
+eq. 6 (docs/design.md, "Coverage first for automatic regions").
 """
 from __future__ import annotations
 
@@ -61,6 +65,7 @@ class RegionRule:
         self.needed = np.ceil(capture_fraction * self.region_sizes - 1e-9).astype(np.int64)
         self.needed = np.maximum(self.needed, 1)
         self.pairs_evaluated = 0
+        self.coverage_first = False   # rank incomplete global networks by coverage (see above)
         self.set_reference(1.0)
 
     def set_reference(self, reference):
@@ -87,7 +92,14 @@ class RegionRule:
         with np.errstate(divide="ignore", invalid="ignore"):
             fitness = np.where(n_visible > 0, n_visible / worst, 0.0)
         complete = captured[:, self.required].all(axis=1)
-        if graded:
+        if graded and penalise_incomplete and self.coverage_first:
+            n_ok_all = np.count_nonzero(ok, axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x = np.where(n_ok_all > 0, n_ok_all / np.where(ok, f1, 0.0).max(axis=1), 0.0)
+            x = x / self.reference
+            rank = (n_ok_all + x / (1.0 + x)) / (self.n_targets + 1.0)
+            fitness = np.where(n_ok_all < self.n_targets, self.floor * rank, fitness)
+        elif graded:
             n_cap = captured.sum(axis=1)
             credit = np.count_nonzero(np.atleast_2d(seen), axis=1) + np.count_nonzero(ok, axis=1)
             x = fitness / self.reference

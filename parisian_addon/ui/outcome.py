@@ -148,7 +148,8 @@ def outcome(report, regions_automatic=None):
     """The outcome of a plan or evaluation report as plain values:
 
     ``state``: "ok" (every region captured), "missed" (some region not captured), "none"
-    (nothing reconstructed); ``regions``: per region {index, n_targets, captured, reason};
+    (nothing reconstructed); ``regions_automatic``: the regions are the optimiser's (ranked
+    after coverage: the outcome is told in targets missed, ``missed_targets``); ``regions``: per region {index, n_targets, captured, reason};
     ``fixes``: the feasibility suggestions ({text, setting?, value?}); ``unit``,
     ``sphere_radius`` (scene units), ``relative_precision`` (None: n/a), ``n_targets``,
     ``few_targets``; ``headline``: ``core.headline.counts``; ``cannot``: the missed regions no
@@ -174,7 +175,10 @@ def outcome(report, regions_automatic=None):
     else:
         state = "missed"
     fixes = ranked_fixes(report, regions, regions_automatic) if state != "ok" else []
+    automatic = (o.get("regions_source") == "automatic" if regions_automatic is None
+                 else bool(regions_automatic))
     return {"state": state, "regions": regions, "fixes": fixes,
+            "regions_automatic": automatic,
             "cannot": cannot_capture(report, regions, fixes) if state == "missed" else [],
             "headline": hl.counts(report),
             "coverage_valid": float(s.get("coverage", 0.0)),
@@ -255,4 +259,16 @@ def status_line(oc, message):
     missed = sum(1 for r in oc["regions"] if r["n_targets"] and not r["captured"])
     if oc["state"] == "none":
         return f"{message}; nothing is reconstructed: see Results"
+    lost = missed_targets(oc)
+    if lost:            # automatic regions rank after coverage: say what the network misses
+        return f"{message}; {lost} target{'s' if lost != 1 else ''} missed: see Results"
     return f"{message}; {missed} region{'s' if missed != 1 else ''} not captured: see Results"
+
+
+def missed_targets(oc):
+    """With automatic regions (the optimiser's division of the surface, ranked after coverage),
+    the valid targets this network does not reconstruct; 0 with painted regions (requirements:
+    the outcome is told in regions)."""
+    if not oc.get("regions_automatic"):
+        return 0
+    return int(headline_counts(oc)["n_missed"])

@@ -37,11 +37,15 @@ def _draw_summary(layout, context, entry):
         wrapped_label(col, context, "Every region captured", icon='CHECKMARK', boxes=1)
     else:
         missed = sum(1 for r in oc["regions"] if r["n_targets"] and not r["captured"])
+        lost = uoutcome.missed_targets(oc)
         wrapped_label(col, context, "Nothing is reconstructed" if oc["state"] == "none" else
-                      f"{missed} of {entry.n_regions} regions not captured", icon='ERROR',
+                      f"{lost} target{'s' if lost != 1 else ''} missed by this network" if lost
+                      else f"{missed} of {entry.n_regions} regions not captured", icon='ERROR',
                       alert=True, boxes=1)
     for line in _headline_lines(oc, entry):
-        alert = line.startswith("Regions captured") and not entry.all_captured
+        # automatic regions are the optimiser's division of the surface: not a failure
+        alert = (line.startswith("Regions captured") and not entry.all_captured
+                 and not oc.get("regions_automatic"))
         wrapped_label(col, context, line, alert=alert, boxes=1)
     for line in oc.get("cannot") or ():
         wrapped_label(col, context, line, icon='CANCEL', alert=True, boxes=1)

@@ -488,7 +488,9 @@ def script():
     oc = entry.outcome()
     last = scheduler.last("plan")
     check("the failing plan ends with a warning, not a success",
-          oc["state"] == "missed" and "not captured" in outcome.status_line(oc, last.message),
+          oc["state"] == "missed" and outcome.status_line(oc, last.message).endswith(
+              f"{outcome.missed_targets(oc)} targets missed: see Results")
+          and outcome.missed_targets(oc) > 1,
           outcome.status_line(oc, last.message))
     missed = [r for r in oc["regions"] if r["n_targets"] and not r["captured"]]
     check("every missed region has a reason",
@@ -548,6 +550,8 @@ def script():
     old_m, _ = yield from measure_outlines(cams, obj, plan_coll, camera_draw)
     screenshot("scan_control_outlines_unscaled.png")
     camera_draw.display_scale = real_scale
+    region(view3d(), 'WINDOW').tag_redraw()     # the later screenshots show the real drawing
+    yield 0.8
     timing["outlines"]["control_unscaled"] = old_m
     check("control: outlines drawn at display size 1 (the old drawing) are measured larger than "
           "the object and fail the check", not outlines_ok(old_m)

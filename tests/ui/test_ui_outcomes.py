@@ -51,7 +51,15 @@ def test_failing_plan_says_why_and_the_fix_is_one_click():
     entry = result(ob.name)
     oc = entry.outcome()
     assert oc["state"] == "missed" and not entry.all_captured
-    assert "not captured" in outcome.status_line(oc, "finished")
+    # automatic regions rank after coverage: the status says how many targets the network
+    # misses (recounted from the report: valid targets without a covariance)
+    rep = report_of(ob.name)
+    assert rep["object"]["regions_source"] == "automatic" and oc["regions_automatic"]
+    lost = sum(1 for t in rep["targets"] if not t["excluded"] and t["covariance"] is None)
+    assert lost > 0 and f"; {lost} target{'s' if lost != 1 else ''} missed: see Results" in \
+        outcome.status_line(oc, "finished")
+    painted = dict(oc, regions_automatic=False)    # painted regions are told in regions
+    assert "not captured" in outcome.status_line(painted, "finished")
     assert all(r["reason"] for r in oc["regions"] if not r["captured"])
     # the underside's targets are excluded as facing below the band: every target on an
     # underside face (found from the vertices) has that reason
