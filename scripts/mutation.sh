@@ -190,6 +190,13 @@ INSPECTED = [
     # feasibility.suggestions: every region in need has a greedy camera count of at least 1
     ("x_suggestions", "[greedy_all or 0]", "[greedy_all or 1]"),
     ("x_suggestions", "bound_share=1.0, stalled", "bound_share=2.0, stalled"),
+    # feasibility.greedy_network: the gains are counts of targets, exact in float32 and float64,
+    # and any negative value keeps a direction that is not allowed from being chosen
+    ("x_greedy_network", "vis.astype(np.float32)", "vis.astype(None)"),
+    ("x_greedy_network", "(counts < 2).astype(np.float32)", "(counts < 2).astype(None)"),
+    ("x_greedy_network", "gain[~allowed] = -1.0", "gain[~allowed] = -2.0"),
+    # feasibility.lens_suggestions: gsd is 2-D, np.sort's default axis is its last
+    ("x_lens_suggestions", "np.sort(gsd, axis=1)", "np.sort(gsd, )"),
 ]
 def inspected(name, old, new):
     func = name.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[-1]

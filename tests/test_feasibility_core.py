@@ -681,13 +681,13 @@ def test_lens_suggestions_for_blurred_targets(focus):
     f_px = intr.K()[0, 0]
     o = Optics(f_number=2.0, coc_px=2.0, focus=focus, mm_per_unit=1000.0, lens_mm=intr.lens_mm)
     V = np.array([[0.3, 0.0, 0.0], [-0.1, 0.2, 0.1], [0.0, 0.0, -0.25], [np.nan, 0.0, 0.0]])
-    R = 1.5
+    R, centre = 1.5, np.array([0.05, 0.0, 0.0])
     p = SimpleNamespace(settings=SimpleNamespace(), optics=o, intrinsics=intr,
-                        sphere=SimpleNamespace(radius=R, center=(0.0, 0.0, 0.0)),
+                        sphere=SimpleNamespace(radius=R, center=tuple(centre)),
                         mesh=SimpleNamespace(vertices=V))
     reasons = np.array([None, "blurred", "blurred", "narrow"], object)
     out = fe.lens_suggestions(p, reasons)
-    b = 0.3                                              # the farthest finite vertex
+    b = math.sqrt(0.15 ** 2 + 0.2 ** 2 + 0.1 ** 2)     # the finite vertex farthest from the centre
     what = "2 targets are outside the depth of field of every shot that sees them (f/2, blur " \
            "limit 2 px)"
     if focus != "auto":
@@ -715,11 +715,12 @@ def test_lens_suggestions_for_blurred_targets(focus):
     assert fe.lens_suggestions(p, np.array([None, "narrow"], object)) == []
 
 
-def test_lens_suggestion_for_coarse_targets():
+@pytest.mark.parametrize("limit", [1.5, 0.9])
+def test_lens_suggestion_for_coarse_targets(limit):
     """The GSD limit suggested for targets the image-scale limit excludes: for each, the second
     finest pixel footprint over the grid directions that see it within the incidence limit (a
     numerical Jacobian from its plane to the image), the largest of these, rounded up to 1e-4."""
-    p = core_problem.small_problem(gsd_max=1.5)
+    p = core_problem.small_problem(gsd_max=limit)
     coarse = np.nonzero(p.exclusion_reasons == "coarse")[0]
     assert len(coarse) > 0
     got = [g for g in p.feasibility["suggestions"] if g.get("setting") == "gsd_max"]
@@ -749,7 +750,7 @@ def test_lens_suggestion_for_coarse_targets():
     want = math.ceil(1e4 * worst) / 1e4
     assert got == [{"text": f"raise the GSD limit to at least {want:g} mm (or use a longer lens "
                             f"or a closer sphere): {len(coarse)} targets are seen only at a "
-                            f"coarser image scale than 1.5 mm per pixel",
+                            f"coarser image scale than {limit:g} mm per pixel",
                     "setting": "gsd_max", "value": pytest.approx(want, abs=1.01e-4)}]
     # below it, some of these targets have fewer than two views fine enough: still excluded
     q = core_problem.small_problem(gsd_max=want - 2e-4)
