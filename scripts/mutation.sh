@@ -203,8 +203,14 @@ def inspected(name, old, new):
     for f, a, b in INSPECTED:
         if f and func != f:
             continue
-        if len(old) == len(new) and old and all(
-                o == n or (a in o and o.replace(a, b, 1) == n) for o, n in zip(old, new)) \
+        def one(o, n):   # n is o with one occurrence of a replaced by b
+            i = o.find(a)
+            while i >= 0:
+                if o[:i] + b + o[i + len(a):] == n:
+                    return True
+                i = o.find(a, i + 1)
+            return False
+        if len(old) == len(new) and old and all(o == n or one(o, n) for o, n in zip(old, new)) \
                 and any(o != n for o, n in zip(old, new)):
             return True
     return False
@@ -215,8 +221,11 @@ def kind(old, new, name=""):
     if inspected(name, old, new):
         return "equivalent"
     # np.einsum's subscripts in capitals: the same labels
-    if old and all("einsum(" in o for o, n in zip(old, new) if o != n) and \
-            [o.lower() for o in old] == [n.lower() for n in new] and old != new:
+    subs = re.compile(r'"[a-z,.]*->[a-z]*"')
+    if old and len(old) == len(new) and old != new and all(
+            o == n or (o.lower() == n.lower() and subs.search(o)
+                       and subs.sub("", o) == re.sub(r'"[A-Z,.]*->[A-Z]*"', "", n))
+            for o, n in zip(old, new)):
         return "equivalent"
     if DTYPE.search(text) and all(re.sub(DROP, "", o) == re.sub(DROP, "", n)
                                   for o, n in zip(old, new)):
