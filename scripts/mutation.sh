@@ -197,6 +197,29 @@ INSPECTED = [
     ("x_greedy_network", "gain[~allowed] = -1.0", "gain[~allowed] = -2.0"),
     # feasibility.lens_suggestions: gsd is 2-D, np.sort's default axis is its last
     ("x_lens_suggestions", "np.sort(gsd, axis=1)", "np.sort(gsd, )"),
+    # int to float64: astype(None) is astype(float)
+    ("", ".astype(float)", ".astype(None)"),
+    # measure: np.convolve reads its mode in any case; label_components' neighbour offsets with
+    # the column step negated are the same undirected edges, and ok[ok] is all True before &=;
+    # measure_target always has a blob (the peak pixel is above the threshold), so the first
+    # label replaces any start, and label n + 1 is empty (a NaN distance, never nearer);
+    # bright_blobs' labels 1..n all occur, so bincount has n bins without minlength;
+    # edge_distance's edges rolled the other way are the same edges; nearest_distance's chunk
+    # only splits the work
+    ("x_degrade", 'np.convolve(v, k, "valid")', 'np.convolve(v, k, "VALID")'),
+    ("x_label_components", "cols + dc", "cols - dc"),
+    ("x_label_components", "ok[ok] &= mask", "ok[ok] = mask"),
+    ("x_measure_target", "best, best_d = 0, np.inf", "best, best_d = 1, np.inf"),
+    ("x_measure_target", "range(1, n + 1)", "range(1, n + 2)"),
+    ("x_bright_blobs", "np.bincount(lab, minlength=n)", "np.bincount(lab, minlength=None)"),
+    ("x_bright_blobs", "np.bincount(lab, minlength=n)", "np.bincount(lab, )"),
+    ("x_bright_blobs", "np.bincount(lab, jj + 0.5, n)", "np.bincount(lab, jj + 0.5, None)"),
+    ("x_bright_blobs", "np.bincount(lab, jj + 0.5, n)", "np.bincount(lab, jj + 0.5, )"),
+    ("x_bright_blobs", "np.bincount(lab, ii + 0.5, n)", "np.bincount(lab, ii + 0.5, None)"),
+    ("x_bright_blobs", "np.bincount(lab, ii + 0.5, n)", "np.bincount(lab, ii + 0.5, )"),
+    ("x_edge_distance", "np.roll(V, -1, axis=0)", "np.roll(V, +1, axis=0)"),
+    ("x_nearest_distance", "range(0, len(X), chunk)", "range(0, len(X), )"),
+    ("x_nearest_distance", "X, chunk=512)", "X, chunk=513)"),
 ]
 def inspected(name, old, new):
     func = name.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[-1]

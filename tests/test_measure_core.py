@@ -724,3 +724,41 @@ def test_more_limits_of_the_helpers():
     P1 = me.scaled_projections(rep, None, 1.1)
     u, _ = me.project(P1, np.array([[0.3, 0.2, 1.0]]))
     assert u[0, 0] == pytest.approx([CX + 1.1 * F * 0.3 / 4.0, CY - 1.1 * F * 0.2 / 4.0])
+
+
+def test_flag_merged():
+    """'merged': an ok measurement whose area over its expected area is above share times the
+    median of that ratio (exactly at the limit is kept); others untouched."""
+    ms = [{"status": "ok", "area": a, "area_expected": 10.0}
+          for a in (10.0, 11.0, 12.0, 20.0, 9.5)]
+    ms.append({"status": "ok", "area": 100.0})                     # no expected area: kept
+    ms.append({"status": "far", "area": 100.0, "area_expected": 10.0})
+    # the median of the ratios (1.0, 1.1, 1.2, 2.0, 0.95) is 1.1: above 1.5 * 1.1 = 1.65 is 2.0
+    assert me.flag_merged(ms) == 1
+    assert [m["status"] for m in ms] == ["ok", "ok", "ok", "merged", "ok", "ok", "far"]
+    ms = [{"status": "ok", "area": a, "area_expected": e}
+          for a, e in ((4.0, 4.0), (2.0, 1.0), (9.0, 9.0), (1.0, 1.0), (6.0, 2.0))]
+    # ratios 1, 2, 1, 1, 3, median 1: share 2 keeps 2 (at the limit), flags 3
+    assert me.flag_merged(ms, share=2.0) == 1
+    assert [m["status"] for m in ms] == ["ok", "ok", "ok", "ok", "merged"]
+    ms[4]["status"] = "ok"
+    assert me.flag_merged(ms, share=1.9) == 2
+    assert [m["status"] for m in ms] == ["ok", "merged", "ok", "ok", "merged"]
+    assert me.flag_merged([{"status": "far", "area": 1.0, "area_expected": 1.0}]) == 0
+    assert me.flag_merged([{"status": "ok", "area": 1.0, "area_expected": 0.0}]) == 0
+    assert me.flag_merged([]) == 0
+
+
+@pytest.mark.parametrize("corner", [(3, 9), (9, 3), (15, 9), (9, 15)])
+def test_measure_target_two_pixels_short_of_the_window_edge(corner):
+    """A 3x3 blob three pixels in from a window edge: grown by two pixels it reaches the
+    second row (column) of the window, not the edge itself: measured, not truncated. One
+    pixel nearer, it is truncated."""
+    img = _square_image(size=(21, 21), blocks=((corner, 3),))
+    res = me.measure_target(img, (10.5, 10.5), 10)          # the window is the whole image
+    assert res["status"] == "ok" and res["n_blobs"] == 1
+    r, c = corner
+    assert res["uv"] == pytest.approx([c + 1.5, r + 1.5])
+    nearer = (r - (r == 3) + (r == 15), c - (c == 3) + (c == 15))
+    res = me.measure_target(_square_image(size=(21, 21), blocks=((nearer, 3),)), (10.5, 10.5), 10)
+    assert res["status"] == "truncated"
