@@ -613,6 +613,13 @@ def test_analyse_defaults_and_refusals():
     assert me.analyse({"fitness": {}}, P, ms, X, model=cov.ML)["covariance_model"] == cov.ML
     with pytest.raises(ValueError, match="no target was measured in any image"):
         me.analyse({}, P, [dict(m, status="far") for m in ms], X)
+    # the first target measured once: left out, every later one kept
+    first = [i for i, m in enumerate(ms) if m["target"] == 0]
+    few = [m for i, m in enumerate(ms) if i not in first[1:]]
+    twice = sorted({m["target"] for m in few
+                    if sum(1 for q in few if q["target"] == m["target"]) >= 2})
+    assert 0 not in twice and len(twice) > 1
+    assert [p["target"] for p in me.analyse({}, P, few, X)["targets"]] == twice
     P, X, ms = _scene(2, n_targets=200)
     one = list({m["target"]: m for m in ms}.values())          # one measurement per target
     with pytest.raises(ValueError, match="no target was measured in two images or more"):
