@@ -769,3 +769,46 @@ def test_measure_target_two_pixels_short_of_the_window_edge(corner):
     nearer = (r - (r == 3) + (r == 15), c - (c == 3) + (c == 15))
     res = me.measure_target(_square_image(size=(21, 21), blocks=((nearer, 3),)), (10.5, 10.5), 10)
     assert res["status"] == "truncated"
+
+
+def test_fit_noise_model_interval_at_the_grid_edges_and_its_figures_on_noisy_bins():
+    """Four bins (the fewest with a free a) whose chi-square profile is within 1 of its minimum
+    on exactly the second to the second-last grid value: a free, interval [50, 70]. On bins off
+    the model the figures follow their definitions: chi2 the weighted residual sum of the
+    returned model, r2 = 1 - SS_res / SS_tot."""
+    xs = np.array([10.0, 30.0, 50.0, 70.0])
+    fit = me.fit_noise_model(_bins(xs, 60.0, 2e-3, 0.01),
+                             a_grid=np.array([30.0, 50.0, 60.0, 70.0, 90.0]))
+    assert fit["a_free"] and fit["a"] == 60.0 and fit["a_interval"] == [50.0, 70.0]
+    assert fit["dof"] == 1
+    xs = np.arange(2.5, 80, 5.0)
+    bins = _bins(xs, 60.0, 2e-3, 0.01)
+    for i, b in enumerate(bins):
+        b["sigma"] *= 1.0 + 0.03 * (-1) ** i * (1 + i % 3)
+    fit = me.fit_noise_model(bins)
+    s = np.array([b["sigma"] for b in bins])
+    se = np.array([b["se"] for b in bins])
+    a, bb, g = fit["a"], fit["b"], fit["g"]
+    model = bb * (np.exp(a / (90 - xs)) + np.exp(a / (90 + xs))) + g
+    assert fit["chi2"] == pytest.approx(float(np.sum(((s - model) / se) ** 2)), rel=1e-9)
+    assert fit["r2"] == pytest.approx(1 - np.sum((s - model) ** 2) / np.sum((s - s.mean()) ** 2))
+    assert 0.5 < fit["r2"] < 1.0
+    dof = len(xs) - (3 if fit["a_free"] else 2)
+    assert fit["dof"] == dof and fit["reduced_chi2"] == pytest.approx(fit["chi2"] / dof)
+    assert fit["reduced_chi2"] > 1                       # the interval widened by it
+    # the interval: where the profile's chi2 is within max(1, its reduced minimum) of it
+    grid = np.linspace(1.0, 300.0, 300)
+    prof = []
+    for av in grid:
+        B = np.stack([np.exp(av / (90 - xs)) + np.exp(av / (90 + xs)), np.ones_like(xs)], 1)
+        best = np.inf
+        for cols in ([0, 1], [0], [1]):                 # b, g >= 0: the full fit or one of them
+            coef, *_ = np.linalg.lstsq(B[:, cols] / se[:, None], s / se, rcond=None)
+            if np.all(coef >= 0):
+                best = min(best, float(np.sum(((s - B[:, cols] @ coef) / se) ** 2)))
+        prof.append(best)
+    prof = np.array(prof)
+    k = int(np.argmin(prof))
+    inside = np.nonzero(prof <= prof[k] + max(1.0, prof[k] / (len(xs) - 3)))[0]
+    assert fit["a_best"] == grid[k]
+    assert fit["a_interval"] == [grid[inside[0]], grid[inside[-1]]]
