@@ -220,6 +220,13 @@ INSPECTED = [
     ("x_edge_distance", "np.roll(V, -1, axis=0)", "np.roll(V, +1, axis=0)"),
     ("x_nearest_distance", "range(0, len(X), chunk)", "range(0, len(X), )"),
     ("x_nearest_distance", "X, chunk=512)", "X, chunk=513)"),
+    # measure: slices 2:4 of an axis of length 3 (homogeneous points, projection rows) are 2:3;
+    # np.argsort reads its kind in any case
+    ("x_project", "x[..., 2:3]", "x[..., 2:4]"),
+    ("x_triangulate_ml", "xh[:, 2:3]", "xh[:, 2:4]"),
+    ("x_triangulate_ml", "P[:, 2:3, :3]", "P[:, 2:4, :3]"),
+    ("", ".reshape(-1, 3)", ".reshape(-2, 3)"),
+    ("x_analyse", 'kind="stable"', 'kind="STABLE"'),
 ]
 def inspected(name, old, new):
     func = name.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[-1]
