@@ -429,7 +429,10 @@ def _draw_last(layout, context, last):
     message, alert = last.message, last.status in ("FAILED", "ABORTED")
     report = getattr(last, "report", None)
     if last.kind == "plan" and report is not None:
-        oc = uoutcome.outcome(report)
+        # the stored outcome knows whether the regions on the mesh were tagged automatically
+        _, entry = uprops.find_result(uprops.get(context.scene), getattr(last, "object_name", ""),
+                                      "PLAN")
+        oc = (entry.outcome() if entry is not None else None) or uoutcome.outcome(report)
         if oc["state"] != "ok":      # a plan that misses regions is not a success
             message, icon, alert = uoutcome.status_line(oc, message), 'ERROR', True
     wrapped_label(layout, context, message, icon=icon, alert=alert)

@@ -284,6 +284,9 @@ def script():
     for name in sections:
         setattr(props, name, True)
     lines, best = yield from read_back_sidebar(render, panel_mod, shot="scan_2d_sections_open")
+    want = outcome.status_line(oc, last.message)
+    check("the Run panel's outcome line says what the Results panel says (the regions were "
+          "tagged automatically: targets missed)", want in " ".join(lines), want)
     bad = {t: round(v, 3) for t, v in best.items() if v < MATCH}
     ui = region(view3d(), 'UI')
     timing["text"] = {"lines": len(lines), "sidebar_width_px": ui.width,
