@@ -5,7 +5,9 @@ caster: ``planner.prepare`` runs on it in well under a second at a coarse grid.
 """
 import numpy as np
 
-from parisian_addon.core import default_object, planner, visibility
+from parisian_addon.core import covariance as cov
+from parisian_addon.core import default_object, planner, report, visibility
+from parisian_addon.core.network_cameras import cameras_from_network
 from parisian_addon.core.settings import PlanSettings
 
 
@@ -35,3 +37,14 @@ def small_settings(**kw):
 
 def small_problem(mesh=None, **kw):
     return planner.prepare(mesh or box_mesh(), small_settings(**kw))
+
+
+def plan_report(model=cov.LINEAR, mm=10.0, **kw):
+    """(problem, cameras, report) of the greedy network of ``small_problem`` in a scene of
+    ``mm`` millimetres per unit."""
+    p = small_problem(covariance=model, **kw)
+    net = planner.greedy_start(p)[0]
+    cams = cameras_from_network(p, net)
+    rep = report.build_report(p, cams, history=[1.0, 2.0], timing={"visibility_s": 0.5},
+                              mm_per_unit=mm)
+    return p, cams, rep
