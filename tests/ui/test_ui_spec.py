@@ -15,7 +15,7 @@ from ui_helpers import OBJ, default_object, fast, props, report_of, result
 @pytest.mark.parametrize("scale", [1.0, 0.001, 0.01])
 def test_the_spec_is_a_length_in_the_scene_unit_and_the_headline_leads_with_it(scale):
     default_object()
-    fast(cameras=6, grid_step=math.radians(15.0))
+    fast(cameras=6, grid_step=math.radians(15.0), exact_time_limit_s=10.0)
     assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
     plain = report_of(OBJ)
     # the median sigma, in scene units: the spec that splits the targets at any unit scale
@@ -47,7 +47,7 @@ def test_the_spec_is_a_length_in_the_scene_unit_and_the_headline_leads_with_it(s
 
 def test_auto_cameras_plans_the_proven_count():
     default_object()
-    fast(cameras_auto=True, cameras=9, grid_step=math.radians(15.0))
+    fast(cameras_auto=True, cameras=9, grid_step=math.radians(15.0), exact_time_limit_s=10.0)
     assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
     rep, r = report_of(OBJ), result(OBJ)
     least = rep["summary"]["cameras_lower_bound"]
@@ -58,7 +58,7 @@ def test_auto_cameras_plans_the_proven_count():
 
 def test_use_this_network_makes_a_trade_off_network_the_plan():
     default_object()
-    fast(cameras=6, grid_step=math.radians(15.0))
+    fast(cameras=6, grid_step=math.radians(15.0), exact_time_limit_s=10.0)
     assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
     rows = report_of(OBJ)["pareto"]
     assert len(rows) >= 2

@@ -15,8 +15,11 @@ def props():
 
 
 def fast(**kw):
+    """A quick plan's settings; the exact solve gets 2 s (the UI tests of the exact stage give
+    their own limit)."""
     p = props()
     p.population, p.generations = 10, 5
+    kw.setdefault("exact_time_limit_s", 2.0)
     for k, v in kw.items():
         setattr(p, k, v)
     return p
