@@ -93,7 +93,7 @@ class RegionRule:
             fitness = np.where(n_visible > 0, n_visible / worst, 0.0)
         complete = captured[:, self.required].all(axis=1)
         if graded and penalise_incomplete and self.coverage_first:
-            n_ok_all = np.count_nonzero(ok, axis=1)
+            n_ok_all = n_ok.sum(axis=1)      # every target is in a required region
             with np.errstate(divide="ignore", invalid="ignore"):
                 x = np.where(n_ok_all > 0, n_ok_all / np.where(ok, f1, 0.0).max(axis=1), 0.0)
             x = x / self.reference

@@ -183,20 +183,26 @@ def measure_target(image, uv, half_window, min_contrast=0.1, max_offset=np.inf):
     return res
 
 
-def flag_partial(measurements, share=0.85):
-    """Mark as "partial" the "ok" measurements whose blob area over its expected area
-    (``area_expected``: the disc's projected area, px) is below ``share`` times the median of
-    that ratio: a disc partly hidden or sunk into a curved surface has a biased centroid (the
-    rim ray test misses some). Returns the number flagged."""
+def _flag_by_area(measurements, status, outlier):
+    """Mark as ``status`` the "ok" measurements with an expected area (``area_expected``: the
+    disc's projected area, px) whose ratio of blob area to it is an ``outlier(ratio, median of
+    the ratios)``; returns the number flagged."""
     ok = [m for m in measurements if m["status"] == "ok" and m.get("area_expected")]
     if not ok:
         return 0
     ratio = np.array([m["area"] / m["area_expected"] for m in ok])
-    lim = share * float(np.median(ratio))
-    for m, q in zip(ok, ratio):
-        if q < lim:
-            m["status"] = "partial"
-    return int(np.sum(ratio < lim))
+    hit = outlier(ratio, float(np.median(ratio)))
+    for m, h in zip(ok, hit):
+        if h:
+            m["status"] = status
+    return int(np.sum(hit))
+
+
+def flag_partial(measurements, share=0.85):
+    """Mark as "partial" the "ok" measurements whose blob area over its expected area is below
+    ``share`` times the median of that ratio: a disc partly hidden or sunk into a curved surface
+    has a biased centroid (the rim ray test misses some). Returns the number flagged."""
+    return _flag_by_area(measurements, "partial", lambda q, med: q < share * med)
 
 
 def flag_merged(measurements, share=1.5):
@@ -205,15 +211,7 @@ def flag_merged(measurements, share=1.5):
     closer in that image than the validation's disc size), so its centroid lies between the two
     (measured: 1.2 px off on the scan at a 62 degree view). Like "crowded", a limit of the
     validation's discs, not of the plan. Returns the number flagged."""
-    ok = [m for m in measurements if m["status"] == "ok" and m.get("area_expected")]
-    if not ok:
-        return 0
-    ratio = np.array([m["area"] / m["area_expected"] for m in ok])
-    lim = share * float(np.median(ratio))
-    for m, q in zip(ok, ratio):
-        if q > lim:
-            m["status"] = "merged"
-    return int(np.sum(ratio > lim))
+    return _flag_by_area(measurements, "merged", lambda q, med: q > share * med)
 
 
 def bright_blobs(image, threshold, min_area=3):
