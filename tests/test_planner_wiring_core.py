@@ -146,6 +146,45 @@ def test_prepare_without_evaluator_and_with_automatic_regions():
     assert np.array_equal(q.target_region, p.target_region)
 
 
+def test_regions_tagged_by_automatic_tagging_rank_after_coverage_and_painted_ones_first():
+    """The same stored labels: painted (the user's requirements) the criterion ranks regions
+    first and the exact stage counts them; written by automatic tagging (Tag Regions, the
+    mesh's ``regions_tagged``) coverage first, as a plan that tagged them itself, and the exact
+    stage counts no regions. The two orders differ on a pair of networks picked here."""
+    from parisian_addon.core import exact_stage
+    painted_mesh = box_mesh()
+    tagged_mesh = dataclasses.replace(painted_mesh, regions_tagged=True)
+    s = small_settings()
+    painted, tagged = planner.prepare(painted_mesh, s), planner.prepare(tagged_mesh, s)
+    assert painted.regions_source == tagged.regions_source == "attribute"
+    assert np.array_equal(painted.target_region, tagged.target_region)
+    assert painted.regions_painted and not painted.evaluator.coverage_first
+    assert tagged.regions_automatic and tagged.evaluator.coverage_first
+    # two networks from the grid: one capturing more regions, the other more targets (counted
+    # here from the visibility database: a target is reconstructed from two rays)
+    rng = np.random.default_rng(5)
+    visible, region = painted.database.visible[:, ~painted.excluded], painted.target_region[
+        ~painted.excluded]
+    needed = painted.evaluator.needed
+    drawn = []
+    for _ in range(300):
+        dirs = rng.choice(len(visible), s.cameras, replace=False)
+        twice = visible[dirs].sum(axis=0) >= 2
+        got = sum(int(twice[region == r].sum()) >= needed[r] for r in np.unique(region))
+        drawn.append((got, int(twice.sum()), dirs))
+    pair = next((a, b) for a in drawn for b in drawn if a[0] > b[0] and a[1] < b[1])
+    (n_regions, _, more_regions), (_, _, more_targets) = pair
+    fit = {name: [float(p.evaluator.evaluate(np.array([d]), True, True).fitness[0])
+                  for d in (more_regions, more_targets)]
+           for name, p in (("painted", painted), ("tagged", tagged))}
+    assert fit["painted"][0] > fit["painted"][1] and fit["tagged"][1] > fit["tagged"][0], fit
+    network = exact_stage.network_on_grid(painted, list(more_regions), s.subnet_size)
+    assert exact_stage.measure(painted, network, 1.0).regions_captured == n_regions
+    assert exact_stage.measure(tagged, network, 1.0).regions_captured == 0
+    assert planner.plan(tagged_mesh, s)[1]["object"]["regions_tagged"]
+    assert not planner.plan(painted_mesh, s)[1]["object"]["regions_tagged"]
+
+
 def test_the_bundle_criterion_searches_on_its_surrogate():
     p = small_problem(covariance="bundle")
     assert isinstance(p.evaluator, BundleEvaluator)

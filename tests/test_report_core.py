@@ -179,7 +179,8 @@ def test_build_report_against_a_recount(model, kw):
     assert o == {"name": "box", "center": list(p.sphere.center),
                  "sphere_radius": p.sphere.radius, "n_faces": len(p.mesh.polygons),
                  "n_targets": len(p.X), "n_excluded": int(p.excluded.sum()), "n_regions": 6,
-                 "regions_source": "attribute", "occluders": [], "unit": "cm",
+                 "regions_source": "attribute", "regions_tagged": False, "occluders": [],
+                 "unit": "cm",
                  "mesh_check": p.check.to_dict(), "sides_split": True,
                  "sides_dropped": p.sides_dropped,
                  "modifiers": [], "modifier_evaluation": "viewport settings (what the 3D View "

@@ -131,6 +131,19 @@ def write_tagged_regions(obj, face_region, settings):
     return True
 
 
+def regions_tagged(obj):
+    """Whether the object's region attribute is the one automatic tagging wrote (Tag Regions or
+    a plan), not painted over since (the checksum ``write_tagged_regions`` stored matches)."""
+    stamp = obj.get(REGIONS_TAGGED) if obj is not None else None
+    regions = read_regions(obj.data) if stamp is not None else None
+    if regions is None:
+        return False
+    try:
+        return json.loads(stamp).get("checksum") == _checksum(regions)
+    except (TypeError, ValueError, AttributeError):
+        return False
+
+
 def stale_tagged_regions(obj, tagging_settings):
     """The settings that differ (name -> (tagged for, now)) when the object's region attribute
     is the one automatic tagging wrote (unchanged since: not painted over) for other settings;

@@ -136,7 +136,8 @@ def mesh_data(obj, depsgraph=None, occluders=()) -> MeshData:
                         occluders=[o.name for o in occluders],
                         modifiers=[m.name for m in obj.modifiers if m.show_viewport],
                         geometry_key=_geometry_key(blocker_v, blocker_p),
-                        blocker_vertices=blocker_v)
+                        blocker_vertices=blocker_v,
+                        regions_tagged=attributes.regions_tagged(obj))
     finally:
         bpy.data.meshes.remove(me)
 

@@ -219,7 +219,7 @@ def measure(problem, network, mm_per_unit):
         sigma_mm = np.sqrt(np.trace(np.nan_to_num(Q, nan=np.inf), axis1=1, axis2=2)) * mm_per_unit
     within = ok & (sigma_mm <= s.sigma_max) if s.sigma_max > 0 else ok
     painted, missed = 0, ()
-    if problem.regions_source == "attribute":
+    if problem.regions_painted:
         regions = region_fitness(problem, f1)[0]
         painted = sum(g["captured"] for g in regions)
         missed = tuple(g["index"] for g in regions if g["n_targets"] and not g["captured"])

@@ -156,7 +156,7 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True, mm_per_unit=1
         problem.evaluator = BundleEvaluator.from_problem(problem, s.self_calibration)
     for ev in (problem.evaluator, problem.surrogate):   # automatic regions rank after coverage
         if ev is not None:
-            ev.coverage_first = source == "automatic"
+            ev.coverage_first = problem.regions_automatic
     problem.exclusion_reasons = feas.exclusion_reasons(problem)
     problem.feasibility = feas.analyse(problem)
     problem.leftover_region = problem.feasibility["leftover_region"]

@@ -24,7 +24,8 @@ class MeshData:
     ``geometry_key`` a digest of that geometry, or None; ``modifiers`` the modifiers applied
     (with their viewport settings); ``blocker_vertices`` the vertices of everything ``blocked``
     tests against (the object's and the occluders'), or None when they are not known: then every
-    ray is cast (``visibility.free_sides`` needs them all)."""
+    ray is cast (``visibility.free_sides`` needs them all); ``regions_tagged`` whether the stored
+    regions are the ones automatic tagging wrote, unchanged since (``attributes.regions_tagged``)."""
 
     name: str
     vertices: np.ndarray
@@ -38,6 +39,8 @@ class MeshData:
     modifiers: list = field(default_factory=list)
     geometry_key: str | None = None
     blocker_vertices: np.ndarray | None = field(repr=False, default=None)
+    regions_tagged: bool = False   # ``face_region`` is what automatic tagging wrote (Tag
+    #                                Regions or a plan), not painted over since
 
 
 @dataclass
@@ -85,6 +88,18 @@ class Problem:
         """Back sides count as observations: an inconsistently wound closed mesh (an open one
         has each side as its own target, ``sides_split``)."""
         return self.check.two_sided and not self.sides_split
+
+    @property
+    def regions_painted(self):
+        """The regions are the user's hard requirements: painted (the stored attribute), not the
+        ones automatic tagging wrote and left unchanged (docs/design.md, "What the plan keeps")."""
+        return self.regions_source == "attribute" and not self.mesh.regions_tagged
+
+    @property
+    def regions_automatic(self):
+        """The regions are the optimiser's division of the surface (tagged for this plan, or by
+        Tag Regions or an earlier plan and not painted over): ranked after coverage."""
+        return not self.regions_painted
 
     @property
     def n_regions(self):

@@ -188,6 +188,9 @@ def build_report(problem, cameras, history=(), timing=None, mm_per_unit=1000.0):
                    "sphere_radius": problem.sphere.radius, "n_faces": len(mesh.polygons),
                    "n_targets": int(len(problem.X)), "n_excluded": int(problem.excluded.sum()),
                    "n_regions": problem.n_regions, "regions_source": problem.regions_source,
+                   # regions from the attribute that automatic tagging wrote (Tag Regions)
+                   "regions_tagged": bool(problem.regions_source == "attribute"
+                                          and problem.mesh.regions_tagged),
                    "occluders": list(mesh.occluders), "unit": unit_name(mm_per_unit),
                    "mesh_check": problem.check.to_dict(),
                    # an open mesh: each side of a face is its own target (docs/design.md)
@@ -266,7 +269,8 @@ def summary_lines(report):
         f"({s['n_reconstructable']} of {s['n_valid_targets']}), regions captured "
         f"{s['regions_captured']}/{s['regions_required']}"
         + (" (automatic regions: ranked after coverage)"
-           if o.get("regions_source") == "automatic" and s.get("optimality") else ""),
+           if (o.get("regions_source") == "automatic" or o.get("regions_tagged"))
+           and s.get("optimality") else ""),
         f"target sigma (sqrt trace) over the reconstructed targets: worst "
         f"{mm(s['worst_sigma_total_mm'])}, RMS {mm(s['rms_sigma_total_mm'])}, relative "
         f"precision {'n/a' if rel is None else f'1:{rel:.0f}'}",

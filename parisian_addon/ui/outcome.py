@@ -81,6 +81,13 @@ FIX_REASON = {"elevation_min": "below_band", "elevation_max": "above_band",
               "max_incidence": "grazing", "min_camera_spacing_deg": "narrow"}
 
 
+def _automatic(report_object):
+    """Whether a report's regions are the optimiser's (tagged for the plan, or by Tag Regions
+    and not painted over since), not the user's painted requirements."""
+    return (report_object.get("regions_source") == "automatic"
+            or bool(report_object.get("regions_tagged")))
+
+
 def ranked_fixes(report, regions, regions_automatic=None):
     """The feasibility suggestions a person is offered, best first: each with ``gain`` (the
     targets of missed regions it would let be seen twice, then all the targets it would) and
@@ -111,8 +118,8 @@ def ranked_fixes(report, regions, regions_automatic=None):
                     int(report["summary"].get("n_valid_targets", 0))
                     - int(report["summary"].get("n_reconstructable", 0)))
         elif key == "regions":
-            if (report.get("object", {}).get("regions_source") == "automatic"
-                    if regions_automatic is None else regions_automatic):
+            if (_automatic(report.get("object", {})) if regions_automatic is None
+                    else regions_automatic):
                 continue
             split = [i for i in missed if by_index.get(i, {}).get("capturable_by_network")
                      and not by_index.get(i, {}).get("capturable_by_subnetwork")]
@@ -175,8 +182,7 @@ def outcome(report, regions_automatic=None):
     else:
         state = "missed"
     fixes = ranked_fixes(report, regions, regions_automatic) if state != "ok" else []
-    automatic = (o.get("regions_source") == "automatic" if regions_automatic is None
-                 else bool(regions_automatic))
+    automatic = _automatic(o) if regions_automatic is None else bool(regions_automatic)
     return {"state": state, "regions": regions, "fixes": fixes,
             "regions_automatic": automatic,
             "cannot": cannot_capture(report, regions, fixes) if state == "missed" else [],

@@ -132,19 +132,6 @@ def _write_text(name, content, previous=None):
     return txt.name
 
 
-def regions_are_tagged(obj):
-    """Whether the object's region attribute is the one automatic tagging wrote (Tag Regions or
-    a plan), not painted over since: a plan with another R tags it again."""
-    stamp = obj.get(battr.REGIONS_TAGGED) if obj is not None else None
-    regions = battr.read_regions(obj.data) if stamp is not None else None
-    if regions is None:
-        return False
-    try:
-        return json.loads(stamp).get("checksum") == battr._checksum(regions)
-    except (TypeError, ValueError, AttributeError):
-        return False
-
-
 def store_result(scene, object_name, report, kind, *, cancelled=False, generations_total=0,
                  regions_automatic=None):
     """Write (or replace) the results entry and the report text for an object; returns it."""
@@ -228,8 +215,7 @@ def finish_plan(scene, obj, problem, report, *, generations_total=0, context=Non
         notes.append("modifiers change the face count: each face shows the precision of its nearest target")
     store_result(scene, obj.name, report, "PLAN", cancelled=report.get("cancelled", False),
                  generations_total=generations_total,
-                 regions_automatic=problem.regions_source == "automatic"
-                 or regions_are_tagged(obj))
+                 regions_automatic=problem.regions_automatic)
     if context is not None:
         try:
             show_in_viewports(context, uprops.get(scene))

@@ -64,8 +64,10 @@ def _scan(name="Scan"):
 def test_tag_regions_keeps_apart_what_the_cameras_cannot_reach_and_the_plan_captures_the_rest():
     """Tag Regions tags as a plan does (where each target is seen from, and the targets the
     greedy M-camera network misses in the last region); the plan then reads them back from the
-    mesh, names that region and captures the five others on this scan (a geometry-only k-means
-    left the few hard targets in every region: no plan captured more than two)."""
+    mesh, names that region and, since they are the optimiser's regions, ranks coverage first
+    as a plan that tagged them itself. The same labels painted (no stamp) are the user's
+    requirements: that plan captures the five regions the greedy network captures, at a cost in
+    targets reconstructed."""
     from parisian_addon.core import planner
     from parisian_addon.ui.jobs import scheduler
     obj = _scan()
@@ -81,10 +83,19 @@ def test_tag_regions_keeps_apart_what_the_cameras_cannot_reach_and_the_plan_capt
     assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
     assert next(iter(planner._DATABASE_CACHE.values())) is database   # not built again
     rep = report_of("Scan")
-    assert rep["object"]["regions_source"] == "attribute"
+    assert rep["object"]["regions_source"] == "attribute" and rep["object"]["regions_tagged"]
     assert rep["feasibility"]["leftover_region"] == 5
-    assert [r["captured"] for r in rep["regions"]] == [True] * 5 + [False]
     assert np.array_equal(battr.read_regions(obj.data), labels)   # the plan leaves them alone
+    # they are the optimiser's regions, as if the plan had tagged them: coverage first
+    tagged_plan = rep["summary"]["n_reconstructable"]
+    assert tagged_plan >= rep["feasibility"]["coverage_bound"]["greedy_targets"]
+    # the same labels without the stamp are painted: the user's requirements, regions first
+    del obj[battr.REGIONS_TAGGED]
+    assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
+    rep = report_of("Scan")
+    assert rep["object"]["regions_source"] == "attribute" and not rep["object"]["regions_tagged"]
+    assert [r["captured"] for r in rep["regions"]] == [True] * 5 + [False]
+    assert rep["summary"]["n_reconstructable"] < tagged_plan
 
 
 def test_regions_tagged_for_other_settings_are_tagged_again_and_painted_ones_are_kept():
@@ -104,6 +115,7 @@ def test_regions_tagged_for_other_settings_are_tagged_again_and_painted_ones_are
     assert json.loads(obj[battr.REGIONS_TAGGED])["settings"]["cameras"] == 12
     assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}       # tagged for these: kept
     assert report_of("Scan")["object"]["regions_source"] == "attribute"
+    assert report_of("Scan")["object"]["regions_tagged"]
     # painted over (one face moved to another region): the user's, kept for other settings too
     painted = again.copy()
     painted[0] = (painted[0] + 1) % 6
@@ -111,7 +123,7 @@ def test_regions_tagged_for_other_settings_are_tagged_again_and_painted_ones_are
     fast(cameras=9)
     assert bpy.ops.parisian.plan_cameras() == {'FINISHED'}
     rep = report_of("Scan")
-    assert rep["object"]["regions_source"] == "attribute"
+    assert rep["object"]["regions_source"] == "attribute" and not rep["object"]["regions_tagged"]
     assert not any("tagged automatically" in n for n in rep["notes"])
     assert np.array_equal(battr.read_regions(obj.data), painted)
 
