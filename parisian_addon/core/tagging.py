@@ -83,7 +83,7 @@ def tagging_settings(s: PlanSettings) -> dict:
 
 
 def automatic_regions_steps(mesh, s: PlanSettings, db, target_faces, X, n, excluded,
-                            greedy):
+                            greedy, keep_leftover=True):
     """Target and face regions from a k-means on position, normal and where each target is seen
     from: the first weight of the visibility feature (``VIEW_WEIGHTS``) for which a greedy
     N-camera subnetwork captures every region, else the one that captures the most.
@@ -93,8 +93,10 @@ def automatic_regions_steps(mesh, s: PlanSettings, db, target_faces, X, n, exclu
     themselves, and the k-means tags
     the other R - 1 regions on the rest: those regions can then be captured together (that
     network does it), where a few hard targets spread over every region would leave each one
-    uncaptured. A generator: yields 1.0 after each weight tried (UI timers), returns
-    (face_region, target_region)."""
+    uncaptured. ``keep_leftover`` False tags every valid target by the k-means instead (no
+    region of their own: scripts/leftover_study.py measures both; docs/design.md, "Coverage
+    first for automatic regions"). A generator: yields 1.0 after each weight tried (UI timers),
+    returns (face_region, target_region)."""
     enough = (~excluded).sum() >= s.regions
     valid = ~excluded if enough else np.ones(len(X), bool)
     view = reg.visibility_features(db.visible, db.grid.n_azimuth, db.grid.n_elevation)
@@ -102,7 +104,7 @@ def automatic_regions_steps(mesh, s: PlanSettings, db, target_faces, X, n, exclu
     leftover = np.zeros(len(X), bool)
     if enough and s.regions >= 2:   # the feasibility step's M-camera network, on ~excluded
         leftover[valid] = db.visible[greedy[:s.cameras]][:, valid].sum(axis=0) < 2
-    split = leftover.any() and (valid & ~leftover).sum() >= s.regions - 1
+    split = keep_leftover and leftover.any() and (valid & ~leftover).sum() >= s.regions - 1
     tagged = valid & ~leftover if split else valid
     n_tagged = s.regions - 1 if split else s.regions
     best = None
