@@ -149,3 +149,73 @@ def test_coverage_first_orders_by_targets_reconstructed_then_precision(seed):
     flipped = (np.sign(np.subtract.outer(fit, fit))
                != np.sign(np.subtract.outer(regions_first, regions_first)))
     assert flipped.any()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_with_a_spec_coverage_first_orders_by_targets_within_it_then_their_precision(seed):
+    """A precision spec (``spec2``, sigma total squared) with coverage first: every pair of
+    networks is ordered as (targets whose trace of Lambda_X is within the spec, then their
+    number / the worst f1 among them), recounted with the closed form of diagonal ML terms (the
+    trace is the sum of the inverses); a network that measures every target within the spec keeps
+    eq. 6. Without the spec the same networks order some pair the other way."""
+    rng = np.random.default_rng(10 + seed)
+    T, D, R = 12, 9, 3
+    vis = rng.random((D, T)) < 0.5
+    vis[:3] = True
+    terms = np.zeros((D, T, 6), np.float32)
+    terms[..., :3] = rng.uniform(0.5, 3.0, (D, T, 3)) * vis[..., None]
+    terms[:3, :, :3] = 4.0                 # the network (0, 1, 2): trace 3 / 12 for every target
+    ev = NetworkEvaluator(terms, vis, rng.integers(0, R, T), R, cov.ML, 1.0)
+    ev.coverage_first = True
+    ev.spec2 = 1.0
+    nets = np.array([rng.choice(D, 3, replace=False) for _ in range(80)] + [np.arange(3)])
+    fit = ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness
+
+    def key(net):
+        summed = terms[net].astype(np.float64).sum(axis=0)[:, :3]
+        count = vis[net].sum(axis=0)
+        with np.errstate(divide="ignore"):     # a target no camera sees: zero terms
+            f1 = np.where(count >= 2, 1.0 / summed.min(axis=1), np.inf)
+            trace = np.where(count >= 2, (1.0 / summed).sum(axis=1), np.inf)
+        good = np.isfinite(f1) & (trace <= 1.0)
+        return good.sum(), (good.sum() / f1[good].max()) if good.any() else 0.0
+
+    keys = [key(n) for n in nets]
+    assert len({k[0] for k in keys}) > 3             # the spec splits the networks finely
+    for i in range(len(nets)):
+        for j in range(len(nets)):
+            ki, kj = keys[i], keys[j]
+            if ki[0] != kj[0] or abs(ki[1] - kj[1]) > 1e-5 * max(ki[1], kj[1]):
+                assert (fit[i] > fit[j]) == (ki > kj), (ki, kj, fit[i], fit[j])
+    assert keys[-1][0] == T and fit[-1] == pytest.approx(keys[-1][1], rel=1e-5)
+    ev.spec2 = None
+    coverage = ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness
+    flipped = (np.sign(np.subtract.outer(fit, fit))
+               != np.sign(np.subtract.outer(coverage, coverage)))
+    assert flipped.any()
+
+
+def test_criterion_and_trace_against_the_inverted_matrices():
+    """f1 and the trace from one inversion equal the largest diagonal element and the trace of
+    the covariance matrices inverted by numpy (linear and ML terms of random cameras), inf where
+    a point is seen once."""
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(6, 3))
+    for model in (cov.LINEAR, cov.ML):
+        P = []
+        for _ in range(4):
+            c = rng.normal(size=3) * 6.0
+            R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+            P.append(np.hstack([R, -R @ c[:, None]]))
+        P = np.array(P)
+        G, w = cov.observation_terms(P, X)
+        t = cov.model_terms(G, w, np.full(w.shape, 0.01), model)     # (T, C, k)
+        sums = t.sum(axis=1).astype(np.float64)
+        count = np.array([4, 4, 4, 4, 4, 1])
+        f1, tr = cov.criterion_and_trace(sums, count, model)
+        Q = cov.covariance_matrices(sums[:5], count[:5], model)
+        np.testing.assert_allclose(f1[:5], np.diagonal(Q, axis1=1, axis2=2).max(axis=1),
+                                   rtol=1e-9)
+        np.testing.assert_allclose(tr[:5], np.trace(Q, axis1=1, axis2=2), rtol=1e-9)
+        assert np.isinf(f1[5]) and np.isinf(tr[5])
+        np.testing.assert_array_equal(f1, cov.criterion(sums, count, model))

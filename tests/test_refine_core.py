@@ -362,3 +362,35 @@ def test_refine_steps_end_to_end(problem):
     assert net3.subnetwork.tolist() == other.subnetwork.tolist()
     assert refine._better(refine.exact_key(p, net3.azimuth_deg, net3.elevation_deg, 2.5),
                           refine.exact_key(p, crowded.azimuth_deg, crowded.elevation_deg, 2.5))
+
+
+def test_with_a_spec_the_exact_fitness_ranks_the_targets_within_it():
+    """Automatic regions and a spec: the refinement's exact fitness of a network is the graded
+    value of the targets within the spec (sigma total from the report's own covariances of the
+    same cameras, recounted here), then their number / the worst f1 among them; the planner
+    puts the spec into the scene's unit (mm_per_unit 10: a centimetre scene)."""
+    from parisian_addon.core.fitness import GUARD
+    mesh = core_problem.box_mesh(regions=False)
+    free = planner.prepare(mesh, core_problem.small_settings(), mm_per_unit=10.0)
+    net = planner.greedy_start(free)[0]
+    cams = cameras_from_network(free, net)
+    ev = report.evaluate_cameras(free, cams)
+    valid = ~free.excluded
+    Q = ev["covariances"][valid]
+    ok = np.isfinite(ev["f1"][valid])
+    sigma_mm = np.sqrt(np.trace(np.nan_to_num(Q, nan=np.inf), axis1=1, axis2=2)) * 10.0
+    spec_mm = float(np.percentile(sigma_mm[ok], 60))
+    p = planner.prepare(mesh, core_problem.small_settings(sigma_max=spec_mm), mm_per_unit=10.0)
+    assert p.regions_automatic and p.evaluator.spec2 == pytest.approx((spec_mm / 10.0) ** 2)
+    good = ok & (sigma_mm <= spec_mm)
+    assert 0 < good.sum() < ok.sum()
+    T = int(valid.sum())
+    x = good.sum() / ev["f1"][valid][good].max() / p.evaluator.reference
+    want = GUARD * p.evaluator.reference * (good.sum() + x / (1 + x)) / (T + 1)
+    ex = refine._Exact(p)
+    assert ex.fitness(ev["sums"], ev["counts"]) == pytest.approx(want, rel=1e-6)
+    # without the spec the same network ranks by every target it reconstructs
+    x = ok.sum() / ev["f1"][valid][ok].max() / free.evaluator.reference
+    want_free = GUARD * free.evaluator.reference * (ok.sum() + x / (1 + x)) / (T + 1)
+    assert refine._Exact(free).fitness(ev["sums"], ev["counts"]) == pytest.approx(want_free,
+                                                                               rel=1e-6)

@@ -178,6 +178,20 @@ def criterion(sums, count, model=LINEAR, axis=-1):
     return f1[0] if np.ndim(sums) == 1 else f1
 
 
+def criterion_and_trace(sums, count, model=LINEAR, axis=-1):
+    """(f1, the trace of Lambda_X: sigma total squared), both in scene units squared and inf
+    when not reconstructable, from one inversion (``criterion`` and ``covariance_diagonal``)."""
+    (d0, d1, d2), scale, bad = _diagonal(sums, count, model, axis)
+    f1 = np.maximum(np.maximum(d0, d1), d2)
+    tr = d0 + d1 + d2
+    with np.errstate(invalid="ignore", over="ignore"):
+        f1 *= scale
+        tr *= scale
+    np.copyto(f1, np.inf, where=bad)
+    np.copyto(tr, np.inf, where=bad)
+    return (f1[0], tr[0]) if np.ndim(sums) == 1 else (f1, tr)
+
+
 def covariance_matrices(sums, count, model=LINEAR):
     """Full Lambda_X (T, 3, 3) of T points from their summed terms (T, 12 linear or 6 ML) and
     observation counts (T,), NaN where a point is not reconstructable (the criterion's own test:

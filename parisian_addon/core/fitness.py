@@ -66,6 +66,7 @@ class RegionRule:
         self.needed = np.maximum(self.needed, 1)
         self.pairs_evaluated = 0
         self.coverage_first = False   # rank incomplete global networks by coverage (see above)
+        self.spec2 = None   # with coverage_first: the spec squared (scene units^2, sigma total)
         self.set_reference(1.0)
 
     def set_reference(self, reference):
@@ -73,9 +74,13 @@ class RegionRule:
         self.reference = float(reference)
         self.floor = GUARD * self.reference
 
-    def evaluate_f1(self, f1, seen, penalise_incomplete=False, graded=False) -> Evaluation:
+    def evaluate_f1(self, f1, seen, penalise_incomplete=False, graded=False,
+                    sigma2=None) -> Evaluation:
         """``evaluate`` from per-target f1 (B, T) and observation counts (B, T), targets in the
-        evaluator's order (``order``): also used on exact f1 at off-grid cameras."""
+        evaluator's order (``order``): also used on exact f1 at off-grid cameras. ``sigma2``
+        (B, T): each target's sigma total squared (the trace, scene units^2), read with
+        ``coverage_first`` and a spec (``spec2``): then the targets within it count, not the
+        targets reconstructed."""
         f1 = np.atleast_2d(f1)
         B, R = len(f1), self.n_regions
         region_f1 = np.full((B, R), np.inf)
@@ -93,7 +98,11 @@ class RegionRule:
             fitness = np.where(n_visible > 0, n_visible / worst, 0.0)
         complete = captured[:, self.required].all(axis=1)
         if graded and penalise_incomplete and self.coverage_first:
-            n_ok_all = n_ok.sum(axis=1)      # every target is in a required region
+            if self.spec2 is not None and sigma2 is not None:   # measured: within the spec
+                ok = ok & (np.atleast_2d(sigma2) <= self.spec2)
+                n_ok_all = ok.sum(axis=1)
+            else:
+                n_ok_all = n_ok.sum(axis=1)      # every target is in a required region
             with np.errstate(divide="ignore", invalid="ignore"):
                 x = np.where(n_ok_all > 0, n_ok_all / np.where(ok, f1, 0.0).max(axis=1), 0.0)
             x = x / self.reference
@@ -196,4 +205,8 @@ class NetworkEvaluator(RegionRule):
 
     def evaluate_sums(self, acc, cnt, penalise_incomplete=False, graded=False) -> Evaluation:
         """``evaluate`` from summed terms and counts (``sums``, or sums of them)."""
+        if graded and penalise_incomplete and self.coverage_first and self.spec2 is not None:
+            f1, tr = cov.criterion_and_trace(acc, cnt, self.model, axis=1)
+            scale = np.float32(1.0 / self.term_scale)
+            return self.evaluate_f1(f1 * scale, cnt, True, True, sigma2=tr * scale)
         return self.evaluate_f1(self.f1_from_sums(acc, cnt), cnt, penalise_incomplete, graded)

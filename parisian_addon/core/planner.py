@@ -157,6 +157,8 @@ def prepare_steps(mesh: MeshData, s: PlanSettings, evaluator=True, mm_per_unit=1
     for ev in (problem.evaluator, problem.surrogate):   # automatic regions rank after coverage
         if ev is not None:
             ev.coverage_first = problem.regions_automatic
+            if isinstance(ev, NetworkEvaluator) and s.sigma_max > 0:   # the spec ranks first
+                ev.spec2 = (s.sigma_max / float(mm_per_unit)) ** 2
     problem.exclusion_reasons = feas.exclusion_reasons(problem)
     problem.feasibility = feas.analyse(problem)
     problem.leftover_region = problem.feasibility["leftover_region"]

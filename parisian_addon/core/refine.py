@@ -110,10 +110,11 @@ class _Exact:
 
     def fitness(self, sums, counts):
         """Graded global fitness (``NetworkEvaluator.evaluate_f1``) from exact sums."""
-        f1 = cov.criterion(sums, counts, self.model)
+        f1, tr = cov.criterion_and_trace(sums, counts, self.model)
         sel = np.nonzero(self.valid)[0][self.order]
         ev = self.p.evaluator.evaluate_f1(f1[sel][None], counts[sel][None],
-                                          penalise_incomplete=True, graded=True)
+                                          penalise_incomplete=True, graded=True,
+                                          sigma2=tr[sel][None])
         return float(ev.fitness[0])
 
     def bound(self, base_sums, base_counts, pairs):

@@ -419,7 +419,8 @@ class PlanSettings(EngineSettings):
         0.0, "Precision spec, millimetres (whatever the scene unit): a target counts as measured "
         "when reconstructed with sigma (sqrt trace of its covariance) at most this; the report "
         "gives summary.coverage_at_spec, the share of the valid targets measured within it, and "
-        "the plan keeps the network that measures the most within it. 0 (default): no spec",
+        "the plan keeps the network that measures the most within it (with automatic regions "
+        "the engine and the refinement search on it too). 0 (default): no spec",
         group="precision", label="Precision spec", unit="mm", min=0.0, soft_max=10.0,
         digits=4, cli="--sigma-max")
     sigma_scale: float = setting(1.0, "Global factor on the image noise sigma(x) "
