@@ -1,0 +1,169 @@
+"""The refinement against plain re-implementations of its definitions (core/refine.py; small
+problems of tests/core_problem.py, no Blender): the polish equals a polish that evaluates every
+move exactly (the bound it uses to skip moves only skips moves that could not be accepted), the
+exact terms of one camera equal the report's fresh evaluation under a lens, the ML model and other
+noise settings, and the best-move search counts the pairs it evaluates."""
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from parisian_addon.core import planner, refine, report
+from parisian_addon.core.network_cameras import cameras_from_network
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import core_problem  # noqa: E402
+
+
+def _run(gen):
+    out = []
+    try:
+        while True:
+            out.append(next(gen))
+    except StopIteration as stop:
+        return stop.value, out
+
+
+def _reference_polish(p, az, el, spacing):
+    """The polish by its definition (docs/design.md, "Refinement"): step lengths half the grid
+    step, then a quarter, an eighth; at each, up to two sweeps over the cameras; a camera takes
+    the first of its four moves (about one step of arc east, west, up, down, inside the band)
+    that improves the exact key; a sweep that moves nothing ends the step length. Every move is
+    evaluated from scratch (``refine.exact_key``)."""
+    lo, hi = p.sphere.elevation_min_deg, p.sphere.elevation_max_deg
+    az, el = np.array(az, float), np.array(el, float)
+    current = refine.exact_key(p, az, el, spacing)
+    evaluated = 0
+    for level in range(refine.POLISH_LEVELS):
+        h = p.database.grid.step_deg / 2.0 / 2 ** level
+        for _ in range(refine.POLISH_PASSES):
+            moved = False
+            for j in range(len(az)):
+                slow = h / max(math.cos(math.radians(el[j])), 0.25)
+                for da, de in ((slow, 0.0), (-slow, 0.0), (0.0, h), (0.0, -h)):
+                    a2, e2 = az.copy(), el.copy()
+                    a2[j] = (az[j] + da) % 360.0
+                    e2[j] = min(max(el[j] + de, lo), hi)
+                    if e2[j] == el[j] and da == 0.0:
+                        continue
+                    key = refine.exact_key(p, a2, e2, spacing)
+                    evaluated += 1
+                    if refine._better(key, current):
+                        az, el, current, moved = a2, e2, key, True
+                        break
+            if not moved:
+                break
+    return az, el, current, evaluated
+
+
+@pytest.fixture(scope="module")
+def painted():
+    return core_problem.small_problem()
+
+
+@pytest.fixture(scope="module")
+def lens():
+    return core_problem.small_problem(f_number=1.4, focus="auto")
+
+
+@pytest.fixture(scope="module")
+def automatic_with_spec():
+    """Automatic regions (coverage first) and a spec that some of the greedy network's targets
+    miss: the graded values below the floor, ranked by the targets within the spec."""
+    mesh = core_problem.box_mesh(regions=False)
+    free = planner.prepare(mesh, core_problem.small_settings(), mm_per_unit=10.0)
+    cams = cameras_from_network(free, planner.greedy_start(free)[0])
+    ev = report.evaluate_cameras(free, cams)
+    ok = np.isfinite(ev["f1"]) & ~free.excluded
+    sigma = np.sqrt(np.trace(ev["covariances"][ok], axis1=1, axis2=2)) * 10.0
+    spec = float(np.percentile(sigma, 70))
+    return planner.prepare(mesh, core_problem.small_settings(sigma_max=spec), mm_per_unit=10.0)
+
+
+@pytest.mark.parametrize("which,spacing", [("painted", 2.5), ("painted", 40.0),
+                                           ("automatic_with_spec", 2.5), ("lens", 2.5)])
+def test_the_polish_is_its_definition(request, which, spacing):
+    p = request.getfixturevalue(which)
+    net = planner.greedy_start(p)[0]
+    want_az, want_el, want, evaluated = _reference_polish(p, net.azimuth_deg,
+                                                          net.elevation_deg, spacing)
+    assert evaluated > 20
+    (az, el, key), fr = _run(refine._polish(p, net.azimuth_deg, net.elevation_deg, spacing,
+                                            0.25, 0.5))
+    np.testing.assert_allclose(az, want_az, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(el, want_el, rtol=0, atol=1e-9)
+    assert key[0] == want[0] and key[1] == pytest.approx(want[1], rel=1e-9)
+    # it moved (the test is not idle) and its progress spans its share
+    assert not (np.allclose(az, net.azimuth_deg) and np.allclose(el, net.elevation_deg))
+    assert fr[0] == pytest.approx(0.25) and fr[-1] == pytest.approx(0.75)
+    assert all(a <= b + 1e-12 for a, b in zip(fr, fr[1:]))
+
+
+@pytest.mark.parametrize("kw", [
+    dict(f_number=2.0, focus="auto"),                     # a lens: blurred observations out
+    dict(covariance="ml", sigma_scale=2.5, noise_a=60.0, noise_b=0.002, noise_g=0.02),
+    dict(max_incidence=50.0, covariance="linear", sigma_scale=0.5),
+])
+def test_exact_terms_of_one_camera_are_the_reports(kw):
+    """At the greedy network's cameras, one camera at a time: the refinement's exact terms and
+    mask at every target, and at a few targets, equal the report's fresh evaluation of the same
+    cameras (the lens's blur limit, the noise model, the incidence limit and the model applied
+    the same way), and the counted ray casts grow."""
+    p = core_problem.small_problem(**kw)
+    net = planner.greedy_start(p)[0]
+    ev = report.evaluate_cameras(p, cameras_from_network(p, net))
+    lens = p.optics is not None and p.optics.active
+    assert lens == bool(kw.get("f_number"))
+    ex = refine._Exact(p)
+    sums, rays = 0, 0
+    idx = np.array([5, 1, 30, 12])
+    for j, (a, e) in enumerate(zip(net.azimuth_deg, net.elevation_deg)):
+        t, m = ex.camera(a, e)
+        assert np.array_equal(m, ev["mask"][:, j]), j
+        assert ex.rays > rays
+        rays = ex.rays
+        if not lens:   # a lens focuses on the targets asked for (a bound's focus)
+            t2, m2 = ex.camera(a, e, None, idx)
+            assert np.array_equal(m2, m[idx]) and np.allclose(t2, t[idx], rtol=1e-12, atol=0)
+        sums = sums + t
+    assert np.allclose(sums, ev["sums"], rtol=1e-9, atol=0)
+    assert int(ev["mask"].sum()) < ev["mask"].size      # some pairs are left out
+
+
+def test_a_lens_leaves_out_what_the_pinhole_sees():
+    """The same cameras with and without the lens: the lens's exact masks are the pinhole's
+    less the observations blurred past the limit, as in the report."""
+    lens = core_problem.small_problem(f_number=1.0, focus="auto")
+    pinhole = core_problem.small_problem()
+    net = planner.greedy_start(pinhole)[0]
+    m_lens = np.stack([refine._Exact(lens).camera(a, e)[1]
+                       for a, e in zip(net.azimuth_deg, net.elevation_deg)], axis=1)
+    m_pin = np.stack([refine._Exact(pinhole).camera(a, e)[1]
+                      for a, e in zip(net.azimuth_deg, net.elevation_deg)], axis=1)
+    assert np.all(m_lens <= m_pin) and m_lens.sum() < m_pin.sum()
+    ev = report.evaluate_cameras(lens, cameras_from_network(lens, net))
+    assert np.array_equal(m_lens, ev["mask"])
+
+
+def test_the_best_move_counts_the_pairs_it_evaluates(painted):
+    p, ev = painted, painted.evaluator
+    units = refine._units(*p.database.grid.angles())
+    start = planner.greedy_start(p)[0]
+    dirs = p.database.grid.nearest(np.asarray(start.azimuth_deg), np.asarray(start.elevation_deg))
+    j = 2
+    others = np.delete(dirs, j)
+    base_acc, base_cnt = ev.sums(others[None])
+    base_acc, base_cnt = base_acc[0], base_cnt[0]
+    base_f1 = ev.f1_from_sums(base_acc[None], base_cnt[None])[0]
+    cand = np.array([d for d in range(len(units)) if d not in set(dirs.tolist())])
+    nets = np.repeat(dirs[None], len(cand), axis=0)
+    nets[:, j] = cand
+    from parisian_addon.core.engines import spacing_violations
+    viol = -spacing_violations(units[nets], 2.5)
+    low = (0, 0.0)      # an incomplete network: every candidate is evaluated
+    ev.pairs_evaluated = 1000
+    refine._best_move(ev, cand, viol, base_acc, base_cnt, base_f1, refine._worst(base_f1), low,
+                      chunk=8)
+    assert ev.pairs_evaluated - 1000 == len(cand) * ev.n_targets
