@@ -32,7 +32,7 @@ case "${GROUP:-base}" in
     default_tests="test_covariance test_fitness_regions test_fitness_order test_geometry test_planner_inputs test_variation test_camera" ;;
   stages)
     default_modules="feasibility refine bundle adjust measure report planner"
-    default_tests="core_problem adjust_network test_feasibility test_feasibility_core test_feasibility_advice_core test_refine_core test_refine_reference_core test_bundle test_bundle_core test_adjust test_adjust_core test_measure_core test_measure_analysis_core test_report_core test_report_lines_core test_planner_wiring_core" ;;
+    default_tests="core_problem adjust_network test_feasibility test_feasibility_core test_feasibility_advice_core test_refine_core test_refine_reference_core test_bundle test_bundle_core test_adjust test_adjust_core test_measure_core test_measure_analysis_core test_report_core test_report_lines_core test_planner_wiring_core test_planner_pipeline_core" ;;
   *) echo "GROUP is base or stages" >&2; exit 2 ;;
 esac
 modules="${MODULES:-$default_modules}"

@@ -1,0 +1,99 @@
+"""The plan pipeline's later stages without Blender (core/planner.py, small problems of
+tests/core_problem.py): a cancel during the exact stage or the camera count keeps what it says it
+keeps, ``--cameras auto`` replans at the count it found (population grown with it), the count
+equals a brute force over every subset, and the exact stage's network is the one the report
+gives."""
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from parisian_addon.core import exact, planner
+from parisian_addon.core.network_cameras import PlanError
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from core_problem import box_mesh, small_settings  # noqa: E402
+
+pytestmark = pytest.mark.skipif(not exact.available(), reason="needs highspy")
+
+
+def _until(settings, phase):
+    """A pipeline stepped until it is in ``phase`` (or done)."""
+    pl = planner.PlanPipeline(box_mesh(), settings, mm_per_unit=10.0)
+    while pl.phase != phase and pl.step():
+        pass
+    return pl
+
+
+def _angles(cameras):
+    return [(round(c["azimuth_deg"] % 360.0, 9), round(c["elevation_deg"], 9)) for c in cameras]
+
+
+def test_a_cancel_during_the_exact_stage_reports_the_refined_network():
+    pl = _until(small_settings(generations=2, exact=True, exact_time_limit_s=5.0), "exact")
+    assert pl.phase == "exact" and pl.network is not None
+    refined = pl.network
+    assert pl.cancel() is True and pl.done
+    rep = pl.report
+    assert rep["cancelled"] is True and pl.exact_result is None
+    assert rep["notes"] == ["cancelled during the exact stage: the refined network"]
+    assert _angles(rep["cameras"]) == [(round(a % 360.0, 9), round(e, 9)) for a, e in
+                                       zip(refined.azimuth_deg, refined.elevation_deg)]
+    assert pl.cancel() is True          # done: nothing more
+    # the same plan run to its end keeps a network the exact stage measured
+    full = planner.PlanPipeline(box_mesh(), small_settings(generations=2, exact=True,
+                                                           exact_time_limit_s=5.0),
+                                mm_per_unit=10.0)
+    rep_full = full.run()
+    compared = rep_full["summary"]["optimality"]["networks_compared"]["candidates"]
+    assert rep_full["summary"]["n_reconstructable"] == max(c["reconstructed"] for c in compared)
+    assert not rep_full["cancelled"] and not any("cancelled" in n for n in rep_full["notes"])
+
+
+def test_a_cancel_while_counting_cameras_has_nothing_to_keep():
+    pl = _until(small_settings(generations=2, exact=True, cameras_auto=True), "count")
+    assert pl.phase == "count" and not pl.can_keep_result()
+    assert pl.cancel() is False and pl.done and pl.report is None
+    assert pl.step() is False
+
+
+def test_cameras_auto_replans_at_the_count_with_a_population_to_match():
+    s = small_settings(generations=1, exact=True, cameras_auto=True, refine=False, cameras=3,
+                       subnet_size=3, population=2)
+    pl = planner.PlanPipeline(box_mesh(), s, mm_per_unit=10.0)
+    rep = pl.run()
+    n = pl.count_result.value
+    M = pl.settings.cameras
+    assert M % 3 == 0 and M >= n > 3 and len(rep["cameras"]) == M
+    assert pl.settings.population == max(2, M // 3) == rep["settings"]["population"]
+    assert pl.problem.settings.cameras == M          # prepared again at the count
+    assert rep["summary"]["cameras_auto"]["value"] == n
+
+
+def test_cameras_auto_counts_the_shots_a_brute_force_finds_on_a_small_problem():
+    """The count of ``--cameras auto`` against every subset of the grid: the fewest spaced
+    directions that observe every reconstructable target twice, on a 45-degree grid."""
+    from itertools import combinations
+    s = small_settings(generations=1, exact=True, cameras_auto=True, refine=False,
+                       grid_step=45.0, min_camera_spacing_deg=40.0)
+    pl = planner.PlanPipeline(box_mesh(), s, mm_per_unit=10.0)
+    pl.run()
+    p = pl.problem
+    V = p.database.visible[:, ~p.excluded]
+    dirs = planner.feas.direction_vectors(p.database.grid)
+    reach = V.sum(axis=0) >= 2
+    cos = np.cos(np.radians(40.0))
+    best = None
+    for k in range(2, len(V) + 1):
+        for c in combinations(range(len(V)), k):
+            d = dirs[list(c)]
+            g = d @ d.T
+            if (g[np.triu_indices(k, 1)] >= cos).any():
+                continue
+            if np.all(V[list(c)].sum(axis=0)[reach] >= 2):
+                best = k
+                break
+        if best is not None:
+            break
+    assert pl.count_result.value == best and 2 < best < len(V)
