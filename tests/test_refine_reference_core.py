@@ -167,3 +167,31 @@ def test_the_best_move_counts_the_pairs_it_evaluates(painted):
     refine._best_move(ev, cand, viol, base_acc, base_cnt, base_f1, refine._worst(base_f1), low,
                       chunk=8)
     assert ev.pairs_evaluated - 1000 == len(cand) * ev.n_targets
+
+
+def test_with_auto_focus_the_bound_is_still_a_bound():
+    """Auto focus depends on every target a shot sees, so at the few targets of a bound the
+    blur test is left out: their observations are a superset of the whole shot's, and the bound
+    is never below the exact fitness of the move, on moves of every camera (12 cameras, f/2:
+    the network captures every region, some observations are blurred out)."""
+    p = core_problem.small_problem(f_number=2.0, focus="auto", cameras=12)
+    ex = refine._Exact(p)
+    net = planner.greedy_start(p)[0]
+    parts = [ex.camera(a, e) for a, e in zip(net.azimuth_deg, net.elevation_deg)]
+    sums = sum(t for t, _ in parts)
+    counts = sum(m.astype(np.int64) for _, m in parts)
+    idx = np.arange(0, len(p.X), 3)
+    wider, complete = 0, 0
+    for j in range(len(parts)):
+        base_s, base_c = sums - parts[j][0], counts - parts[j][1]
+        for da, de in ((-20.0, 0.0), (0.0, 0.0), (35.0, 10.0)):
+            pairs = ex.pairs(net.azimuth_deg[j] + da, net.elevation_deg[j] + de)
+            t, m = ex.camera(None, None, pairs)
+            m_few = ex.camera(None, None, pairs, idx)[1]
+            assert np.all(m_few >= m[idx])
+            wider += int((m_few > m[idx]).sum())
+            f = ex.fitness(base_s + t, base_c + m)
+            if f > p.evaluator.floor:
+                complete += 1
+                assert ex.bound(base_s, base_c, pairs) >= f * (1 - 1e-9)
+    assert wider > 0 and complete > 0

@@ -101,8 +101,13 @@ class _Exact:
                                     candidates=(in_view, inc), free=free,
                                     enclosure=p.enclosure)
         self.rays += nr
-        if p.optics is not None and p.optics.active:   # of ``targets`` only: a bound's focus
-            mask = opt.apply(p.optics, P, X, n, mask, self.K[0, 0]).mask
+        if p.optics is not None and p.optics.active:
+            lens = opt.apply(p.optics, P, X, n, mask, self.K[0, 0])
+            # auto focus follows every target the shot sees: at a few targets (a bound's) the
+            # blur test is left out, so that they never have fewer observations than in the
+            # whole shot (the bound stays an upper bound)
+            few = targets is not None and p.optics.focus == "auto"
+            mask = lens.observed & lens.fine if few else lens.mask
         sigma = cov.sigma_incidence(np.where(mask, inc, 0.0), scale=s.sigma_scale, **s.noise())
         G, w = cov.observation_terms(P, X)
         t = cov.model_terms(G, w, sigma, self.model)[:, 0]
