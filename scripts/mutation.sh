@@ -64,6 +64,7 @@ PY
   echo '[tool.pytest.ini_options]'
   echo 'testpaths = ["tests"]'
   echo '[tool.mutmut]'
+  echo "timeout_multiplier = 3.0   # a mutant running past 6x its tests' time is killed (default 15: 30x)"
   echo 'source_paths = ["parisian_addon/core/"]'
   echo 'also_copy = ["parisian_addon/__init__.py", "parisian_addon/blender/"]'
   printf 'only_mutate = ['; for m in $modules; do printf '"parisian_addon/core/%s.py", ' "$m"; done; echo ']'
