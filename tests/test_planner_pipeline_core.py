@@ -49,6 +49,26 @@ def test_a_cancel_during_the_exact_stage_reports_the_refined_network():
     compared = rep_full["summary"]["optimality"]["networks_compared"]["candidates"]
     assert rep_full["summary"]["n_reconstructable"] == max(c["reconstructed"] for c in compared)
     assert not rep_full["cancelled"] and not any("cancelled" in n for n in rep_full["notes"])
+    kept = full.network          # the candidate the exact stage kept is the plan's network
+    assert _angles(rep_full["cameras"]) == [(round(a % 360.0, 9), round(e, 9)) for a, e in
+                                            zip(kept.azimuth_deg, kept.elevation_deg)]
+    assert full.timing["exact_s"] > 0 and full.timing["visibility_s"] > 0
+
+
+def test_close_ends_a_running_plan_without_a_report():
+    pl = _until(small_settings(generations=5, refine=False), "optimise")
+    pl.step()
+    assert pl.phase == "optimise" and pl.generation >= 1
+    pl.close()
+    assert pl.done and pl.report is None and pl.step() is False
+    pl.close()                      # again: nothing changes
+    assert pl.done and pl.report is None
+
+
+def test_plan_evaluates_the_cameras_given():
+    seeds = [{"azimuth_deg": 40.0 * k, "elevation_deg": 25.0} for k in range(6)]
+    _, rep = planner.plan(box_mesh(), small_settings(method="none"), seeds, mm_per_unit=10.0)
+    assert _angles(rep["cameras"]) == [(40.0 * k, 25.0) for k in range(6)]
 
 
 def test_a_cancel_while_counting_cameras_has_nothing_to_keep():
@@ -97,3 +117,19 @@ def test_cameras_auto_counts_the_shots_a_brute_force_finds_on_a_small_problem():
         if best is not None:
             break
     assert pl.count_result.value == best and 2 < best < len(V)
+
+
+def test_the_preparation_time_adds_up_over_its_slices():
+    import time
+    pl = planner.PlanPipeline(box_mesh(), small_settings(generations=1, refine=False),
+                              mm_per_unit=10.0)
+    planner._DATABASE_CACHE.clear()
+    spent, slices = 0.0, 0
+    while pl.phase == "prepare":
+        t0 = time.perf_counter()
+        pl.step()
+        spent += time.perf_counter() - t0
+        slices += 1
+    assert slices > 3
+    assert 0.5 * spent <= pl.timing["visibility_s"] <= spent
+    pl.close()
