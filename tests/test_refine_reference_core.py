@@ -195,3 +195,74 @@ def test_with_auto_focus_the_bound_is_still_a_bound():
                 complete += 1
                 assert ex.bound(base_s, base_c, pairs) >= f * (1 - 1e-9)
     assert wider > 0 and complete > 0
+
+
+def test_refine_steps_progress_shares_the_stages_by_their_work(painted):
+    """Progress: 0.3 per start climbed, 0.15 per kick, 0.7 for the polish, normalised; so with
+    two starts and two kicks the climbs end at 0.375 and the kicks at 0.5625 (the fractions the
+    stages report: the polish's first is 0.5625, as ``_polish`` is given that start)."""
+    from types import SimpleNamespace
+    p = painted
+    start = planner.greedy_start(p)[0]
+    other = refine.Network(np.mod(start.azimuth_deg + 15.0, 360.0), start.elevation_deg,
+                           start.subnetwork, 0.0)
+    s = SimpleNamespace(min_camera_spacing_deg=2.5, refine_kicks=2, seed=3)
+    seen = []
+    real = refine._polish
+
+    def polish(problem, az, el, spacing, begin, share):
+        seen.append((begin, share))
+        return (yield from real(problem, az, el, spacing, begin, share))
+    refine._polish = polish
+    try:
+        net, fr = _run(refine.refine_steps(p, start, s, candidates=[start, other]))
+    finally:
+        refine._polish = real
+    assert seen == [(pytest.approx(0.5625), pytest.approx(0.4375))]
+    assert fr[-1] == 1.0 and all(0.0 <= a <= b + 1e-12 <= 1.0 + 1e-12 for a, b in zip(fr, fr[1:]))
+    climbs = [f for f in fr if f < 0.375 - 1e-12]
+    assert climbs and max(climbs) > 0.1        # the two climbs report inside their share
+    # without kicks (the attribute missing: REFINE_KICKS) the polish starts after the climbs
+    seen.clear()
+    refine._polish = polish
+    try:
+        _run(refine.refine_steps(p, start, SimpleNamespace(min_camera_spacing_deg=2.5)))
+    finally:
+        refine._polish = real
+    k = refine.REFINE_KICKS
+    done = (0.3 + 0.15 * k) / (0.3 + 0.15 * k + 0.7)
+    assert seen == [(pytest.approx(done), pytest.approx(1.0 - done))]
+
+
+def test_kicks_follow_the_seed(painted):
+    """The kicks draw from ``settings.seed``: the same seed gives the same network, and some
+    other seed another one."""
+    from types import SimpleNamespace
+    p = painted
+    start = planner.greedy_start(p)[0]
+
+    def refined(seed):
+        return _run(refine.refine_steps(p, start, SimpleNamespace(
+            min_camera_spacing_deg=2.5, refine_kicks=3, seed=seed)))[0]
+    a, b = refined(5), refined(5)
+    assert np.array_equal(a.azimuth_deg, b.azimuth_deg) and a.fitness == b.fitness
+    others = [refined(s) for s in (6, 7, 8, 9)]
+    assert any(not np.allclose(o.azimuth_deg, a.azimuth_deg)
+               or not np.allclose(o.elevation_deg, a.elevation_deg) for o in others)
+
+
+def test_a_refinement_worse_than_its_start_returns_the_start(painted):
+    """The starts climbed are the candidates; when the best refined one is worse than the
+    network given (evaluated the same exact way), the network given is returned, with its
+    subnetworks and its exact fitness."""
+    from types import SimpleNamespace
+    p = painted
+    good = planner.greedy_start(p)[0]
+    bad = refine.Network(np.zeros(len(good.azimuth_deg)), np.zeros(len(good.azimuth_deg)),
+                         np.zeros(len(good.azimuth_deg), int), 0.0)
+    s = SimpleNamespace(min_camera_spacing_deg=2.5, refine_kicks=0)
+    net, _ = _run(refine.refine_steps(p, good, s, grid_reach=0, candidates=[bad]))
+    key = refine.exact_key(p, good.azimuth_deg, good.elevation_deg, 2.5)
+    assert np.array_equal(net.azimuth_deg, good.azimuth_deg)
+    assert np.array_equal(net.elevation_deg, good.elevation_deg)
+    assert net.subnetwork.tolist() == good.subnetwork.tolist() and net.fitness == key[1]
