@@ -325,12 +325,13 @@ def sentences(rows):
         worst = max(range(len(pairs)), key=lambda i: drop[i])
         below_ring = sum(r is not None and n["n_within_spec"] < r["n_within_spec"]
                          for _, n, r in pairs)
+        same = sum(abs(x) < 0.05 for x in drop)
         out.append(f"Without its exact stage (--no-exact) the Parisian plan measures "
                    f"{sum(drop) / len(drop):.1f} points less of the valid targets within the "
                    f"spec on average (up to {drop[worst]:.1f} points: "
-                   f"{pairs[worst][0]['object']} seed {pairs[worst][0]['seed']}) and fewer "
-                   f"than the ring in {below_ring} of {len(pairs)} cases: the engine and the "
-                   f"refinement do not search on the spec.")
+                   f"{pairs[worst][0]['object']} seed {pairs[worst][0]['seed']}; the same in "
+                   f"{same} of {len(pairs)} cases) and fewer than the ring in {below_ring} of "
+                   f"{len(pairs)} cases.")
     proven = sum(bool(r["proven_optimal"]) for r in defaults)
     worst = max(defaults, key=lambda r: r["gap"])
     tight = {}   # the tightest bound known for each object and seed: the smallest of every run's
