@@ -133,3 +133,60 @@ def test_the_preparation_time_adds_up_over_its_slices():
     assert slices > 3
     assert 0.5 * spent <= pl.timing["visibility_s"] <= spent
     pl.close()
+
+
+def _result(status, value=0, directions=(), optimal=False, bound=2):
+    return exact.ExactResult(list(directions), value, bound, optimal, status, 0.1,
+                             feasible=status != "Infeasible")
+
+
+@pytest.mark.parametrize("share,text", [(1.0, "every reconstructable target"),
+                                        (0.9, "90% of the reconstructable targets")])
+def test_a_count_without_a_network_refuses_with_the_reason(share, text):
+    """``--cameras auto`` when the count found no network: proven impossible, or the solve ran
+    out of time; the message names the goal, the spacing or the time limit, and the fix."""
+    s = small_settings(cameras_auto=True, exact=True, coverage_min=share,
+                       min_camera_spacing_deg=12.5, exact_time_limit_s=7.0)
+    pl = planner.PlanPipeline(box_mesh(), s, mm_per_unit=10.0)
+    with pytest.raises(PlanError) as err:
+        pl._counted(_result("Infeasible"), None)
+    assert str(err.value) == (f"no network keeping the minimum spacing of 12.5 degrees "
+                              f"reconstructs {text} (proven): lower --coverage-min or "
+                              f"--min-spacing")
+    with pytest.raises(PlanError) as err:
+        pl._counted(_result("Time limit reached"), None)
+    assert str(err.value) == (f"--cameras auto found no network that reconstructs {text} "
+                              f"within the exact time limit (7 s): raise --exact-time-limit or "
+                              f"give --cameras")
+    pl.close()
+
+
+def test_a_count_replans_with_the_scenes_unit_and_notes_the_count():
+    """The count's plan is prepared again at the new M with the scene's unit (a lens reads it)
+    and its note counts the valid targets."""
+    s = small_settings(cameras_auto=True, exact=True, f_number=2.0, focus="auto")
+    pl = _until(s, "count")
+    assert pl.problem.optics.mm_per_unit == 10.0
+    n_valid = int((~pl.problem.excluded).sum())
+    res = _result("Optimal", 5, range(5), optimal=True, bound=5)
+    pl._counted(res, 6)
+    from parisian_addon.core import exact_stage
+    assert pl.notes[-1] == exact_stage.count_note(res, 6, 1.0, n_valid)
+    assert pl.settings.cameras == 6 and pl.phase == "prepare"
+    while pl.phase == "prepare":
+        pl.step()
+    assert pl.problem.settings.cameras == 6 and pl.problem.optics.mm_per_unit == 10.0
+    pl.close()
+
+
+def test_prepare_and_plan_pass_the_scene_unit_and_the_candidate_poses():
+    """``prepare`` gives the lens the scene's unit; ``plan`` plans a candidates rig from the
+    poses it is given (every camera one of them)."""
+    p = planner.prepare(box_mesh(), small_settings(f_number=2.0, focus="auto"), mm_per_unit=25.4)
+    assert p.optics.mm_per_unit == 25.4
+    ring = [{"azimuth_deg": 45.0 * k, "elevation_deg": 20.0} for k in range(8)]
+    _, rep = planner.plan(box_mesh(), small_settings(rig="candidates", candidates="given",
+                                                      cameras=3, min_camera_spacing_deg=0.0),
+                          mm_per_unit=10.0, candidates=ring)
+    chosen = _angles(rep["cameras"])
+    assert len(chosen) == 3 and set(chosen) <= {(45.0 * k, 20.0) for k in range(8)}
