@@ -64,6 +64,14 @@ def painted():
 
 
 @pytest.fixture(scope="module")
+def fine():
+    """Automatic regions on a 10-degree grid: 27 coarse directions for the relocations, more
+    than the RELOCATE_TOP the climb screens them to."""
+    return planner.prepare(core_problem.box_mesh(regions=False),
+                           core_problem.small_settings(grid_step=10.0), mm_per_unit=10.0)
+
+
+@pytest.fixture(scope="module")
 def lens():
     return core_problem.small_problem(f_number=1.4, focus="auto")
 
@@ -266,3 +274,84 @@ def test_a_refinement_worse_than_its_start_returns_the_start(painted):
     assert np.array_equal(net.azimuth_deg, good.azimuth_deg)
     assert np.array_equal(net.elevation_deg, good.elevation_deg)
     assert net.subnetwork.tolist() == good.subnetwork.tolist() and net.fitness == key[1]
+
+
+def _reference_climb(p, dirs, spacing, reach):
+    """The grid climb by its definition (docs/design.md, "Refinement", stage 1): cameras in turn;
+    camera j's candidates are the directions within ``reach`` grid steps (elevation clipped,
+    azimuth wrapping) and the ``RELOCATE_TOP`` spaced directions of the coarse grid (every
+    ``RELOCATE_STRIDE``-th elevation and azimuth) that observe most of the network's worst
+    targets twice, then give the smallest worst f1 among them; every candidate is evaluated
+    in full and the best key (-violations, graded fitness; ties to the larger direction) is
+    taken when it beats the network; the climb ends after M trials without a move."""
+    from parisian_addon.core import covariance as cov
+    from parisian_addon.core.engines import spacing_violations
+    ev, grid = p.evaluator, p.database.grid
+    units = refine._units(*grid.angles())
+    na, ne = grid.n_azimuth, grid.n_elevation
+    coarse = [d for d in range(na * ne)
+              if (d // na) % refine.RELOCATE_STRIDE == 0 and (d % na) % refine.RELOCATE_STRIDE == 0]
+    dirs = [int(d) for d in dirs]
+    M = len(dirs)
+
+    def key_of(acc, cnt, net):
+        f = ev.evaluate_sums(acc[None], cnt[None], True, True).fitness[0]
+        return (-int(spacing_violations(units[np.array(net)][None], spacing)[0]), float(f))
+
+    acc, cnt = (x[0] for x in ev.sums(np.array(dirs)[None]))
+    current = key_of(acc, cnt, dirs)
+    unmoved, trials = 0, 0
+    passes = max(refine.MAX_PASSES, -(-refine.MAX_TRIALS // M))
+    while unmoved < M and trials < passes * M:
+        j = trials % M
+        trials += 1
+        ie, ia = divmod(dirs[j], na)
+        local = {min(max(ie + de, 0), ne - 1) * na + (ia + da) % na
+                 for de in range(-reach, reach + 1) for da in range(-reach, reach + 1)}
+        base_acc, base_cnt = acc - ev.terms[dirs[j]], cnt - ev.counts[dirs[j]]
+        base_f1 = ev.f1_from_sums(base_acc[None], base_cnt[None])[0]
+        worst = refine._worst(base_f1)
+        others = [d for i, d in enumerate(dirs) if i != j]
+        screened = []
+        for pos, d in enumerate(coarse):
+            if spacing > 0 and any(units[d] @ units[o] >= math.cos(math.radians(spacing))
+                                   for o in others):
+                continue
+            c = ev.counts[d][worst].astype(int) + base_cnt[worst]
+            f = cov.criterion((ev.terms[d][:, worst] + base_acc[:, worst])[None], c[None],
+                              ev.model, axis=1)[0] / np.float32(ev.term_scale)
+            screened.append((-(c >= 2).sum(), float(np.max(f)), pos, d))
+        reloc = {d for *_, d in sorted(screened)[:refine.RELOCATE_TOP]}
+        best = None
+        for d in sorted((local | reloc) - {dirs[j]}):
+            net = dirs[:j] + [d] + dirs[j + 1:]
+            k = key_of(base_acc + ev.terms[d], base_cnt + ev.counts[d], net)
+            if best is None or (k, d) > best:
+                best = (k, d)
+        unmoved += 1
+        if best is not None and refine._better(best[0], current):
+            dirs[j], current, unmoved = best[1], best[0], 0
+            acc, cnt = (x[0] for x in ev.sums(np.array(dirs)[None]))
+    return dirs, current
+
+
+@pytest.mark.parametrize("which,spacing,reach", [("painted", 2.5, refine.GRID_REACH),
+                                                 ("painted", 40.0, 1),
+                                                 ("automatic_with_spec", 2.5, 2),
+                                                 ("automatic_with_spec", 10.0, 0),
+                                                 ("fine", 12.0, 0),   # relocations only
+                                                 ("fine", 12.0, 1)])
+def test_the_grid_climb_is_its_definition(request, which, spacing, reach):
+    p = request.getfixturevalue(which)
+    net = planner.greedy_start(p)[0]
+    start = p.database.grid.nearest(np.asarray(net.azimuth_deg), np.asarray(net.elevation_deg))
+    start = np.roll(start, 1)          # another order of the cameras than the greedy one
+    if reach == 0:   # relocations only, to the coarse grid's free directions (the first row's
+        na = p.database.grid.n_azimuth  # every fourth azimuth), from the rows above
+        start = na + np.array([d for d in range(2 * na) if d % 4][:len(start)])
+    want, want_key = _reference_climb(p, start, spacing, reach)
+    (dirs, key), fr = _run(refine._grid_climb(p, start.copy(), spacing, 0.1, 0.4, reach))
+    assert list(dirs) == want and key[0] == want_key[0]
+    assert key[1] == pytest.approx(want_key[1], rel=1e-6)
+    assert list(dirs) != list(start)                      # it moved: the test is not idle
+    assert all(0.1 <= a <= b + 1e-12 < 0.5 for a, b in zip(fr, fr[1:]))
