@@ -20,8 +20,9 @@ $(STAMP): requirements-dev.txt scripts/fetch_wheels.sh
 	scripts/fetch_wheels.sh $(PY)
 	touch $@
 
+# one test file per worker, as many workers as cores (pytest-xdist)
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 # The real-Blender GUI test: Blender 4.3 in a cached Debian chroot under Xvfb (needs root).
 test-gui: $(STAMP)
