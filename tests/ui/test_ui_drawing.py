@@ -118,3 +118,34 @@ def test_preview_lines_of_a_run_are_the_built_outlines():
         assert np.linalg.norm(corners[1] - corners[0]) == pytest.approx(ds, rel=1e-4)
         assert np.linalg.norm(corners.mean(axis=0) - apex) == pytest.approx(
             ds * 50.0 / 36.0, rel=1e-4)
+
+
+def test_framing_keeps_every_point_inside_under_perspective():
+    """Random clouds (an object and cameras up to five times as far out, some close to the
+    eye's side), random view rotations, fields and sidebar overlaps: every point projects inside
+    the free part, the extent is centred there, and it fills the free part (within the margin)
+    unless the eye had to stay out of the cloud. A pivot shifted sideways under perspective (the
+    earlier framing) left near cameras outside: 290 of 2000 such cases."""
+    rng = np.random.default_rng(7)
+    fills = []
+    for _ in range(300):
+        pts = [Vector(tuple(rng.normal(size=3) * 0.1)) for _ in range(8)]
+        for _ in range(int(rng.integers(3, 12))):
+            d = rng.normal(size=3)
+            pts.append(Vector(tuple(d / np.linalg.norm(d) * rng.uniform(0.5, 1.0))))
+        rot = Quaternion(tuple(rng.normal(size=4))).normalized()
+        tx, ty = rng.uniform(0.3, 0.8), rng.uniform(0.2, 0.6)
+        covered = float(rng.choice([0.0, 0.25]))
+        pivot, dist = view.fit_view(pts, rot, tx, ty, covered)
+        m = rot.to_matrix()
+        eye, inv = pivot + m @ Vector((0, 0, dist)), m.transposed()
+        q = [inv @ (p - eye) for p in pts]
+        assert all(v.z < 0 for v in q)                          # in front of the eye
+        ndc = np.array([(v.x / (-v.z * tx), v.y / (-v.z * ty)) for v in q])
+        lo, hi = ndc.min(axis=0), ndc.max(axis=0)
+        assert lo[0] >= -1 - 1e-6 and hi[0] <= 1 - 2 * covered + 1e-6
+        assert lo[1] >= -1 - 1e-6 and hi[1] <= 1 + 1e-6
+        assert np.allclose(0.5 * (lo + hi), (-covered, 0.0), atol=1e-4)
+        fills.append(max((hi[0] - lo[0]) / (2 - 2 * covered), (hi[1] - lo[1]) / 2))
+    assert np.median(fills) == pytest.approx(1 / view.FRAME_MARGIN, rel=1e-3)
+    assert np.mean(np.array(fills) > 0.9) > 0.98

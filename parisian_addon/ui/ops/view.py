@@ -181,29 +181,47 @@ def _covered_right(area, region):
 def fit_view(points, rotation, tan_x, tan_y, covered=0.0, margin=FRAME_MARGIN):
     """(pivot, distance) of a perspective view with this rotation (view to world) that shows
     every point inside the part of the view not covered by the sidebar (``covered``: the
-    covered fraction of the width, on the right), centred there."""
-    rot = rotation.to_matrix()
-    inv = rot.transposed()
+    covered fraction of the width, on the right), centred there.
+
+    In the view's frame a point (x, y, z) seen from the eye (ex, ey, ez) lands at x_ndc =
+    (x - ex) / ((ez - z) tan_x); it is inside the free part, shrunk by ``margin``, when ex lies
+    in an interval that widens as the eye backs away. The eye is the nearest ez at which both
+    axes' intervals are open (bisection), placed where the points' projected extent is centred
+    in the free part; the pivot is at the depth midway through the points."""
+    inv = rotation.to_matrix().transposed()
     q = [inv @ Vector(p) for p in points]
-    z_mid = 0.5 * (min(v.z for v in q) + max(v.z for v in q))
-    cx = 0.5 * (min(v.x for v in q) + max(v.x for v in q))
-    cy = 0.5 * (min(v.y for v in q) + max(v.y for v in q))
-    tx = tan_x * (1.0 - covered)
-    free_centre = -covered          # the free part's centre, in the view's x from -1 to 1
-    dist = 1e-6
-    for _ in range(6):
-        # the nearest distance at which every point fits around (cx, cy) ...
-        dist = max(1e-6, max(v.z - z_mid + margin * max(abs(v.x - cx) / tx,
-                                                         abs(v.y - cy) / tan_y) for v in q))
-        # ... then (cx, cy) moved to where the points' projected extent is centred
-        eye_z = z_mid + dist
-        px = [(v.x - cx) / ((eye_z - v.z) * tx) for v in q]
-        py = [(v.y - cy) / ((eye_z - v.z) * tan_y) for v in q]
-        cx += 0.5 * (min(px) + max(px)) * tx * dist
-        cy += 0.5 * (min(py) + max(py)) * tan_y * dist
-    # the free part's centre is left of the view's centre by the covered fraction
-    pivot = Vector((cx - free_centre * tan_x * dist, cy, z_mid))
-    return rot @ pivot, dist
+    zs = [v.z for v in q]
+    axes = ((tuple(v.x for v in q), tan_x, -covered, (1.0 - covered) / margin),
+            (tuple(v.y for v in q), tan_y, 0.0, 1.0 / margin))
+
+    def interval(vals, tan, centre, half, ez):
+        lo = max(v - (centre + half) * tan * (ez - z) for v, z in zip(vals, zs))
+        hi = min(v - (centre - half) * tan * (ez - z) for v, z in zip(vals, zs))
+        return lo, hi
+
+    def fits(ez):
+        return all(lo <= hi for lo, hi in (interval(*a, ez) for a in axes))
+
+    size = max(max(a[0]) - min(a[0]) for a in axes) + max(zs) - min(zs) + 1e-9
+    # the eye at least a tenth of the points' size in front of the nearest one (never inside
+    # their cloud, where the nearest would fill the view)
+    near, far = max(zs) + 0.1 * size, max(zs) + size
+    while not fits(far):
+        far = near + 2.0 * (far - near)
+    for _ in range(60):
+        mid = 0.5 * (near + far)
+        near, far = (near, mid) if fits(mid) else (mid, far)
+    ez = far
+    eye = []
+    for vals, tan, centre, half in axes:   # the extent's centre on the free part's centre
+        lo, hi = interval(vals, tan, centre, half, ez)
+        for _ in range(60):
+            e = 0.5 * (lo + hi)
+            ndc = [(v - e) / ((ez - z) * tan) for v, z in zip(vals, zs)]
+            lo, hi = (e, hi) if 0.5 * (min(ndc) + max(ndc)) > centre else (lo, e)
+        eye.append(0.5 * (lo + hi))
+    z_mid = 0.5 * (min(zs) + max(zs))
+    return rotation.to_matrix() @ Vector((eye[0], eye[1], z_mid)), ez - z_mid
 
 
 def frame_views(context, centre, radius, points=None):
