@@ -46,8 +46,15 @@ def test_a_cancel_during_the_exact_stage_reports_the_refined_network():
                                                            exact_time_limit_s=5.0),
                                 mm_per_unit=10.0)
     rep_full = full.run()
-    compared = rep_full["summary"]["optimality"]["networks_compared"]["candidates"]
-    assert rep_full["summary"]["n_reconstructable"] == max(c["reconstructed"] for c in compared)
+    compared = rep_full["summary"]["optimality"]["networks_compared"]
+    # the kept candidate is the largest by (painted regions, within the spec, reconstructed,
+    # -worst f1), the first of equals
+    order = [(c["regions_captured"], c["within_spec"], c["reconstructed"],
+              -(c["worst_f1"] if c["worst_f1"] is not None else np.inf))
+             for c in compared["candidates"]]
+    best = max(range(len(order)), key=lambda i: (order[i], -i))
+    assert compared["kept"] == compared["candidates"][best]["name"]
+    assert rep_full["summary"]["n_reconstructable"] == compared["candidates"][best]["reconstructed"]
     assert not rep_full["cancelled"] and not any("cancelled" in n for n in rep_full["notes"])
     kept = full.network          # the candidate the exact stage kept is the plan's network
     assert _angles(rep_full["cameras"]) == [(round(a % 360.0, 9), round(e, 9)) for a, e in

@@ -132,8 +132,10 @@ def test_exact_terms_of_one_camera_are_the_reports(kw):
         assert np.array_equal(m, ev["mask"][:, j]), j
         assert ex.rays > rays
         rays = ex.rays
-        if not lens:   # a lens focuses on the targets asked for (a bound's focus)
-            t2, m2 = ex.camera(a, e, None, idx)
+        t2, m2 = ex.camera(a, e, None, idx)
+        if lens:   # at a few targets the blur test is left out: never fewer observations
+            assert np.all(m2 >= m[idx])
+        else:
             assert np.array_equal(m2, m[idx]) and np.allclose(t2, t[idx], rtol=1e-12, atol=0)
         sums = sums + t
     assert np.allclose(sums, ev["sums"], rtol=1e-9, atol=0)
@@ -355,3 +357,29 @@ def test_the_grid_climb_is_its_definition(request, which, spacing, reach):
     assert key[1] == pytest.approx(want_key[1], rel=1e-6)
     assert list(dirs) != list(start)                      # it moved: the test is not idle
     assert all(0.1 <= a <= b + 1e-12 < 0.5 for a, b in zip(fr, fr[1:]))
+
+
+def test_with_a_spec_the_grid_criterion_ranks_the_targets_within_it(automatic_with_spec):
+    """The engines' criterion on the visibility database (float32 terms scaled by the
+    database's term scale) with a spec: the graded value of a grid network is the one the
+    report's covariances of the same cameras give (targets whose sigma total is within the spec,
+    then their number / the worst f1 among them)."""
+    from parisian_addon.core.fitness import GUARD
+    p = automatic_with_spec
+    ev = p.evaluator
+    assert ev.term_scale != 1.0 and ev.spec2 is not None
+    net = planner.greedy_start(p)[0]
+    dirs = p.database.grid.nearest(np.asarray(net.azimuth_deg), np.asarray(net.elevation_deg))
+    got = float(ev.evaluate(dirs[None], penalise_incomplete=True, graded=True).fitness[0])
+    az, el = p.database.grid.angles()
+    grid_net = refine.Network(az[dirs], el[dirs], net.subnetwork, 0.0)
+    rep = report.evaluate_cameras(p, cameras_from_network(p, grid_net))
+    valid = ~p.excluded
+    f1 = rep["f1"][valid]
+    ok = np.isfinite(f1)
+    trace = np.trace(np.nan_to_num(rep["covariances"][valid], nan=np.inf), axis1=1, axis2=2)
+    good = ok & (trace <= ev.spec2)
+    assert 0 < good.sum() < ok.sum()
+    x = good.sum() / f1[good].max() / ev.reference
+    want = GUARD * ev.reference * (good.sum() + x / (1 + x)) / (int(valid.sum()) + 1)
+    assert got == pytest.approx(want, rel=1e-5)

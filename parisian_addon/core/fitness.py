@@ -20,7 +20,8 @@ reconstructable target), then by precision; the values of eq. 5-6 themselves are
 (automatic regions: the optimiser's division of the surface, not the user's requirement) a
 global network that does not reconstruct every target ranks by the targets it reconstructs,
 then by precision (its targets / worst f1), regions aside; one that reconstructs all keeps
-eq. 6 (docs/design.md, "Coverage first for automatic regions").
+eq. 6 (docs/design.md, "Coverage first for automatic regions"). With a precision spec as well
+(``spec2``) the targets within it count instead of the targets reconstructed.
 """
 from __future__ import annotations
 

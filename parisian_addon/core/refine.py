@@ -86,8 +86,9 @@ class _Exact:
 
     def camera(self, az, el, pairs=None, targets=None):
         """(terms (T, k) float64, mask (T,)) of one camera at azimuth/elevation (degrees), at
-        every target or at the indices ``targets``; ``pairs``: its ``pairs`` when already
-        computed."""
+        every target or at the indices ``targets`` (with a lens on auto focus, there without
+        the blur test: a superset of the whole shot's observations, for ``bound``); ``pairs``:
+        its ``pairs`` when already computed."""
         p, s = self.p, self.p.settings
         intr = p.intrinsics
         P, C, (in_view, inc) = pairs or self.pairs(az, el)

@@ -149,3 +149,12 @@ def test_framing_keeps_every_point_inside_under_perspective():
         fills.append(max((hi[0] - lo[0]) / (2 - 2 * covered), (hi[1] - lo[1]) / 2))
     assert np.median(fills) == pytest.approx(1 / view.FRAME_MARGIN, rel=1e-3)
     assert np.mean(np.array(fills) > 0.9) > 0.98
+
+
+def test_framing_a_single_point_or_a_view_under_the_sidebar_ends():
+    rot = Quaternion((0.9, 0.1, 0.3, 0.2)).normalized()
+    pivot, dist = view.fit_view([Vector((1.0, 2.0, 3.0))], rot, 0.5, 0.4)
+    assert dist > 0 and (pivot - Vector((1.0, 2.0, 3.0))).length < 1e-3
+    pts = [Vector((0, 0, 0)), Vector((1, 0, 0)), Vector((0, 1, 0))]
+    pivot, dist = view.fit_view(pts, rot, 0.5, 0.4, covered=1.0)   # clamped: the 10 % left
+    assert 0 < dist < 100

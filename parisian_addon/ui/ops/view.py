@@ -188,6 +188,7 @@ def fit_view(points, rotation, tan_x, tan_y, covered=0.0, margin=FRAME_MARGIN):
     in an interval that widens as the eye backs away. The eye is the nearest ez at which both
     axes' intervals are open (bisection), placed where the points' projected extent is centred
     in the free part; the pivot is at the depth midway through the points."""
+    covered = min(max(covered, 0.0), 0.9)   # a sidebar over the whole view: frame the rest
     inv = rotation.to_matrix().transposed()
     q = [inv @ Vector(p) for p in points]
     zs = [v.z for v in q]
@@ -202,7 +203,8 @@ def fit_view(points, rotation, tan_x, tan_y, covered=0.0, margin=FRAME_MARGIN):
     def fits(ez):
         return all(lo <= hi for lo, hi in (interval(*a, ez) for a in axes))
 
-    size = max(max(a[0]) - min(a[0]) for a in axes) + max(zs) - min(zs) + 1e-9
+    size = max(max(a[0]) - min(a[0]) for a in axes) + max(zs) - min(zs)
+    size = max(size, 1e-6 * (1.0 + max(abs(z) for z in zs)))   # one point: a small view
     # the eye at least a tenth of the points' size in front of the nearest one (never inside
     # their cloud, where the nearest would fill the view)
     near, far = max(zs) + 0.1 * size, max(zs) + size
