@@ -27,6 +27,16 @@ def box_mesh(cell=0.25, regions=True, name="box"):
                             visibility.BruteForceRayCaster(verts, tris, tri_faces))
 
 
+def run_collecting(steps):
+    """Run a generator of progress fractions to its end: (its return value, the fractions)."""
+    fractions = []
+    try:
+        while True:
+            fractions.append(next(steps))
+    except StopIteration as stop:
+        return stop.value, fractions
+
+
 def small_settings(**kw):
     """Settings of a quick plan: 60 targets, a 30-degree grid, few generations."""
     base = dict(population=8, generations=2, grid_step=30.0, min_targets=60, max_targets=60,

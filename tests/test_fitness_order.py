@@ -108,6 +108,34 @@ def test_coverage_always_ranks_first_on_the_builtin_object(problem):
     np.testing.assert_array_equal(g.fitness[complete], paper.fitness[complete])
 
 
+def _diagonal_instance(rng, seen_share, first_terms=None, T=12, D=9, R=3):
+    """A random coverage-first instance with diagonal ML terms: (terms, visibility, evaluator);
+    the network (0, 1, 2) reconstructs every target (with ``first_terms`` as its terms)."""
+    vis = rng.random((D, T)) < seen_share
+    vis[:3] = True
+    terms = np.zeros((D, T, 6), np.float32)
+    terms[..., :3] = rng.uniform(0.5, 3.0, (D, T, 3)) * vis[..., None]
+    if first_terms is not None:
+        terms[:3, :, :3] = first_terms
+    ev = NetworkEvaluator(terms, vis, rng.integers(0, R, T), R, cov.ML, 1.0)
+    ev.coverage_first = True
+    return terms, vis, ev
+
+
+def _assert_ordered_by(fit, keys):
+    """Every pair of networks whose keys differ clearly (the count, or the precision by more
+    than float32 noise) is ordered by its key."""
+    for i, ki in enumerate(keys):
+        for j, kj in enumerate(keys):
+            if ki[0] != kj[0] or abs(ki[1] - kj[1]) > 1e-5 * max(ki[1], kj[1]):
+                assert (fit[i] > fit[j]) == (ki > kj), (ki, kj, fit[i], fit[j])
+
+
+def _orders_differ(a, b):
+    """Whether two fitness vectors order some pair of networks differently."""
+    return bool((np.sign(np.subtract.outer(a, a)) != np.sign(np.subtract.outer(b, b))).any())
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_coverage_first_orders_by_targets_reconstructed_then_precision(seed):
     """Automatic regions (``coverage_first``): on random instances, every pair of networks is
@@ -115,13 +143,8 @@ def test_coverage_first_orders_by_targets_reconstructed_then_precision(seed):
     recounted here with the closed-form f1 of each target, regions aside; a network that
     reconstructs every target keeps eq. 6 and ranks above all others."""
     rng = np.random.default_rng(seed)
-    T, D, R = 12, 9, 3
-    vis = rng.random((D, T)) < 0.45
-    vis[:3] = True                      # the network (0, 1, 2) reconstructs every target
-    terms = np.zeros((D, T, 6), np.float32)
-    terms[..., :3] = rng.uniform(0.5, 3.0, (D, T, 3)) * vis[..., None]
-    ev = NetworkEvaluator(terms, vis, rng.integers(0, R, T), R, cov.ML, 1.0)
-    ev.coverage_first = True
+    terms, vis, ev = _diagonal_instance(rng, 0.45)
+    T, D = vis.shape[1], vis.shape[0]
     nets = np.array([rng.choice(D, 3, replace=False) for _ in range(60)] + [np.arange(3)])
     fit = ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness
 
@@ -133,11 +156,7 @@ def test_coverage_first_orders_by_targets_reconstructed_then_precision(seed):
         return ok.sum(), (ok.sum() / f1[ok].max()) if ok.any() else 0.0
 
     keys = [key(n) for n in nets]
-    for i in range(len(nets)):
-        for j in range(len(nets)):
-            ki, kj = keys[i], keys[j]
-            if ki[0] != kj[0] or abs(ki[1] - kj[1]) > 1e-5 * max(ki[1], kj[1]):
-                assert (fit[i] > fit[j]) == (ki > kj), (ki, kj, fit[i], fit[j])
+    _assert_ordered_by(fit, keys)
     full = [i for i, k in enumerate(keys) if k[0] == T]
     assert full
     for i in full:   # eq. 6 itself (float32 terms)
@@ -145,10 +164,7 @@ def test_coverage_first_orders_by_targets_reconstructed_then_precision(seed):
         assert fit[i] > GUARD * ev.reference
     # regions first (painted regions) orders some pair the other way: the rule is not idle
     ev.coverage_first = False
-    regions_first = ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness
-    flipped = (np.sign(np.subtract.outer(fit, fit))
-               != np.sign(np.subtract.outer(regions_first, regions_first)))
-    assert flipped.any()
+    assert _orders_differ(fit, ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -159,14 +175,9 @@ def test_with_a_spec_coverage_first_orders_by_targets_within_it_then_their_preci
     trace is the sum of the inverses); a network that measures every target within the spec keeps
     eq. 6. Without the spec the same networks order some pair the other way."""
     rng = np.random.default_rng(10 + seed)
-    T, D, R = 12, 9, 3
-    vis = rng.random((D, T)) < 0.5
-    vis[:3] = True
-    terms = np.zeros((D, T, 6), np.float32)
-    terms[..., :3] = rng.uniform(0.5, 3.0, (D, T, 3)) * vis[..., None]
-    terms[:3, :, :3] = 4.0                 # the network (0, 1, 2): trace 3 / 12 for every target
-    ev = NetworkEvaluator(terms, vis, rng.integers(0, R, T), R, cov.ML, 1.0)
-    ev.coverage_first = True
+    # the network (0, 1, 2): terms 4 each, trace 3 / 12 for every target
+    terms, vis, ev = _diagonal_instance(rng, 0.5, first_terms=4.0)
+    T, D = vis.shape[1], vis.shape[0]
     ev.spec2 = 1.0
     nets = np.array([rng.choice(D, 3, replace=False) for _ in range(80)] + [np.arange(3)])
     fit = ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness
@@ -182,17 +193,10 @@ def test_with_a_spec_coverage_first_orders_by_targets_within_it_then_their_preci
 
     keys = [key(n) for n in nets]
     assert len({k[0] for k in keys}) > 3             # the spec splits the networks finely
-    for i in range(len(nets)):
-        for j in range(len(nets)):
-            ki, kj = keys[i], keys[j]
-            if ki[0] != kj[0] or abs(ki[1] - kj[1]) > 1e-5 * max(ki[1], kj[1]):
-                assert (fit[i] > fit[j]) == (ki > kj), (ki, kj, fit[i], fit[j])
+    _assert_ordered_by(fit, keys)
     assert keys[-1][0] == T and fit[-1] == pytest.approx(keys[-1][1], rel=1e-5)
     ev.spec2 = None
-    coverage = ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness
-    flipped = (np.sign(np.subtract.outer(fit, fit))
-               != np.sign(np.subtract.outer(coverage, coverage)))
-    assert flipped.any()
+    assert _orders_differ(fit, ev.evaluate(nets, penalise_incomplete=True, graded=True).fitness)
 
 
 def test_criterion_and_trace_against_the_inverted_matrices():

@@ -30,6 +30,11 @@ def _angles(cameras):
     return [(round(c["azimuth_deg"] % 360.0, 9), round(c["elevation_deg"], 9)) for c in cameras]
 
 
+def _network_angles(net):
+    return _angles([{"azimuth_deg": a, "elevation_deg": e}
+                    for a, e in zip(net.azimuth_deg, net.elevation_deg)])
+
+
 def test_a_cancel_during_the_exact_stage_reports_the_refined_network():
     pl = _until(small_settings(generations=2, exact=True, exact_time_limit_s=5.0), "exact")
     assert pl.phase == "exact" and pl.network is not None
@@ -38,8 +43,7 @@ def test_a_cancel_during_the_exact_stage_reports_the_refined_network():
     rep = pl.report
     assert rep["cancelled"] is True and pl.exact_result is None
     assert rep["notes"] == ["cancelled during the exact stage: the refined network"]
-    assert _angles(rep["cameras"]) == [(round(a % 360.0, 9), round(e, 9)) for a, e in
-                                       zip(refined.azimuth_deg, refined.elevation_deg)]
+    assert _angles(rep["cameras"]) == _network_angles(refined)
     assert pl.cancel() is True          # done: nothing more
     # the same plan run to its end keeps a network the exact stage measured
     full = planner.PlanPipeline(box_mesh(), small_settings(generations=2, exact=True,
@@ -57,8 +61,7 @@ def test_a_cancel_during_the_exact_stage_reports_the_refined_network():
     assert rep_full["summary"]["n_reconstructable"] == compared["candidates"][best]["reconstructed"]
     assert not rep_full["cancelled"] and not any("cancelled" in n for n in rep_full["notes"])
     kept = full.network          # the candidate the exact stage kept is the plan's network
-    assert _angles(rep_full["cameras"]) == [(round(a % 360.0, 9), round(e, 9)) for a, e in
-                                            zip(kept.azimuth_deg, kept.elevation_deg)]
+    assert _angles(rep_full["cameras"]) == _network_angles(kept)
     assert full.timing["exact_s"] > 0 and full.timing["visibility_s"] > 0
 
 

@@ -18,6 +18,8 @@ from parisian_addon.core.network_cameras import cameras_from_network
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import core_problem  # noqa: E402
 
+_run = core_problem.run_collecting
+
 
 @pytest.fixture(scope="module")
 def problem():
@@ -309,15 +311,6 @@ def test_kicks_never_lose_the_best_key(problem):
     assert refine._better(k, key)
     a2, c2 = ev.sums(np.asarray(out)[None])
     assert k[1] == pytest.approx(float(ev.evaluate_sums(a2, c2, True, True).fitness[0]))
-
-
-def _run(gen):
-    fr = []
-    try:
-        while True:
-            fr.append(next(gen))
-    except StopIteration as stop:
-        return stop.value, fr
 
 
 def test_polish_never_worse_and_inside_the_band(problem):

@@ -16,14 +16,7 @@ from parisian_addon.core.network_cameras import cameras_from_network
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import core_problem  # noqa: E402
 
-
-def _run(gen):
-    out = []
-    try:
-        while True:
-            out.append(next(gen))
-    except StopIteration as stop:
-        return stop.value, out
+_run = core_problem.run_collecting
 
 
 def _reference_polish(p, az, el, spacing):
@@ -148,9 +141,10 @@ def test_a_lens_leaves_out_what_the_pinhole_sees():
     lens = core_problem.small_problem(f_number=1.0, focus="auto")
     pinhole = core_problem.small_problem()
     net = planner.greedy_start(pinhole)[0]
-    m_lens = np.stack([refine._Exact(lens).camera(a, e)[1]
+    ex_lens, ex_pin = refine._Exact(lens), refine._Exact(pinhole)
+    m_lens = np.stack([ex_lens.camera(a, e)[1]
                        for a, e in zip(net.azimuth_deg, net.elevation_deg)], axis=1)
-    m_pin = np.stack([refine._Exact(pinhole).camera(a, e)[1]
+    m_pin = np.stack([ex_pin.camera(a, e)[1]
                       for a, e in zip(net.azimuth_deg, net.elevation_deg)], axis=1)
     assert np.all(m_lens <= m_pin) and m_lens.sum() < m_pin.sum()
     ev = report.evaluate_cameras(lens, cameras_from_network(lens, net))

@@ -131,31 +131,33 @@ def write_tagged_regions(obj, face_region, settings):
     return True
 
 
-def regions_tagged(obj):
-    """Whether the object's region attribute is the one automatic tagging wrote (Tag Regions or
-    a plan), not painted over since (the checksum ``write_tagged_regions`` stored matches)."""
+def _tagged_stamp(obj):
+    """The stamp ``write_tagged_regions`` stored ({settings, checksum}) when the object's region
+    attribute is still the one automatic tagging wrote (not painted over since), else None."""
     stamp = obj.get(REGIONS_TAGGED) if obj is not None else None
     regions = read_regions(obj.data) if stamp is not None else None
     if regions is None:
-        return False
+        return None
     try:
-        return json.loads(stamp).get("checksum") == _checksum(regions)
-    except (TypeError, ValueError, AttributeError):
-        return False
+        stamp = json.loads(stamp)
+    except (TypeError, ValueError):
+        return None
+    return stamp if isinstance(stamp, dict) and stamp.get("checksum") == _checksum(regions) \
+        else None
+
+
+def regions_tagged(obj):
+    """Whether the object's region attribute is the one automatic tagging wrote (Tag Regions or
+    a plan), not painted over since (the checksum ``write_tagged_regions`` stored matches)."""
+    return _tagged_stamp(obj) is not None
 
 
 def stale_tagged_regions(obj, tagging_settings):
     """The settings that differ (name -> (tagged for, now)) when the object's region attribute
     is the one automatic tagging wrote (unchanged since: not painted over) for other settings;
     {} otherwise (painted regions, regions tagged for these settings, no regions)."""
-    stamp, regions = obj.get(REGIONS_TAGGED), read_regions(obj.data)
-    if stamp is None or regions is None:
-        return {}
-    try:
-        stamp = json.loads(stamp)
-    except (TypeError, ValueError):
-        return {}
-    if stamp.get("checksum") != _checksum(regions):
+    stamp = _tagged_stamp(obj)
+    if stamp is None:
         return {}
     old = stamp.get("settings", {})
     return {k: (old.get(k), v) for k, v in tagging_settings.items() if old.get(k) != v}

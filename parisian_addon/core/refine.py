@@ -116,11 +116,14 @@ class _Exact:
 
     def fitness(self, sums, counts):
         """Graded global fitness (``NetworkEvaluator.evaluate_f1``) from exact sums."""
-        f1, tr = cov.criterion_and_trace(sums, counts, self.model)
         sel = np.nonzero(self.valid)[0][self.order]
+        if self.p.evaluator.spec2 is None:
+            f1, sigma2 = cov.criterion(sums, counts, self.model), None
+        else:   # a spec: the trace too, from the same inversion
+            f1, tr = cov.criterion_and_trace(sums, counts, self.model)
+            sigma2 = tr[sel][None]
         ev = self.p.evaluator.evaluate_f1(f1[sel][None], counts[sel][None],
-                                          penalise_incomplete=True, graded=True,
-                                          sigma2=tr[sel][None])
+                                          penalise_incomplete=True, graded=True, sigma2=sigma2)
         return float(ev.fitness[0])
 
     def bound(self, base_sums, base_counts, pairs):
